@@ -1,0 +1,335 @@
+//! The `haemolab` command-line runner (native only).
+//!
+//! ```text
+//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six>
+//!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
+//!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
+//! haemolab models
+//! ```
+//! `simulate` prints one JSON object; without `--beats`/`--duration` it runs
+//! until the periodic steady state (at most 2000 beats). Bad arguments give a
+//! one-line error on stderr and exit code 2, with nothing on stdout.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::sim::beat::STEADY_STATE_TOLERANCE;
+use crate::sim::presets;
+use crate::sim::{Network, Scheme, Simulation};
+
+/// Beats run at most when waiting for the steady state.
+pub const MAX_SETTLE_BEATS: u64 = 2000;
+/// Trace rows are written at most this often [s].
+pub const TRACE_INTERVAL_S: f64 = 1e-3;
+
+/// A CLI failure: the message and the exit code.
+#[derive(Debug)]
+pub struct CliError {
+    /// One line.
+    pub message: String,
+    /// 2 for bad arguments/models, 1 for a failed run or I/O.
+    pub code: i32,
+}
+
+fn usage(message: impl Into<String>) -> CliError {
+    CliError { message: message.into(), code: 2 }
+}
+
+/// Options of `simulate`.
+#[derive(Debug, Default)]
+struct SimulateArgs {
+    model: Option<String>,
+    scenario: Option<String>,
+    sets: Vec<(String, f64)>,
+    beats: Option<u64>,
+    duration: Option<f64>,
+    dt: Option<f64>,
+    scheme: Scheme,
+    trace: Option<String>,
+}
+
+/// The JSON `simulate` prints.
+#[derive(Serialize)]
+struct Output {
+    model: String,
+    scenario: String,
+    scheme: &'static str,
+    dt_s: f64,
+    beats: u64,
+    steps: u64,
+    converged: bool,
+    wall_time_s: f64,
+    total_volume_ml: f64,
+    volume_drift_rel: Option<f64>,
+    metrics: BTreeMap<String, Option<f64>>,
+    #[serde(rename = "final")]
+    final_values: BTreeMap<String, f64>,
+}
+
+/// Runs the CLI on `args` (without the program name); returns stdout text.
+pub fn run(args: &[String]) -> Result<String, CliError> {
+    match args.first().map(String::as_str) {
+        Some("simulate") => simulate(parse_simulate(&args[1..])?),
+        Some("models") => Ok(models_text()),
+        Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
+        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate or models)"))),
+    }
+}
+
+const HELP: &str = "haemolab — lumped-parameter circulation simulator
+
+  haemolab simulate --model NAME [--scenario NAME] [--set PARAM=VALUE]...
+                    [--beats N | --duration S] [--dt S]
+                    [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
+  haemolab models      list models, scenarios and parameters with units
+  haemolab gui         open the desktop app (also: no arguments)
+";
+
+fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
+    let mut out = SimulateArgs::default();
+    let mut scheme_given = None;
+    let mut it = args.iter();
+    while let Some(flag) = it.next() {
+        let mut value = |what: &str| {
+            it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")))
+        };
+        match flag.as_str() {
+            "--model" => out.model = Some(value("a model name")?),
+            "--scenario" => out.scenario = Some(value("a scenario name")?),
+            "--set" => {
+                let text = value("NAME=VALUE")?;
+                let (name, v) = text
+                    .split_once('=')
+                    .ok_or_else(|| usage(format!("--set expects NAME=VALUE, got \"{text}\"")))?;
+                let v: f64 =
+                    v.trim().parse().map_err(|_| usage(format!("--set {name}: \"{v}\" is not a number")))?;
+                out.sets.push((name.trim().to_string(), v));
+            }
+            "--beats" => {
+                let text = value("a number of beats")?;
+                let n: u64 = text.parse().map_err(|_| usage(format!("--beats: \"{text}\" is not a whole number")))?;
+                if n == 0 {
+                    return Err(usage("--beats must be at least 1"));
+                }
+                out.beats = Some(n);
+            }
+            "--duration" => {
+                let text = value("seconds")?;
+                let s: f64 = text.parse().map_err(|_| usage(format!("--duration: \"{text}\" is not a number")))?;
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(usage("--duration must be a positive number of seconds"));
+                }
+                out.duration = Some(s);
+            }
+            "--dt" => {
+                let text = value("seconds")?;
+                let s: f64 = text.parse().map_err(|_| usage(format!("--dt: \"{text}\" is not a number")))?;
+                out.dt = Some(s);
+            }
+            "--scheme" => {
+                let text = value("a scheme name")?;
+                let scheme = Scheme::from_name(&text).ok_or_else(|| {
+                    let names: Vec<&str> = Scheme::ALL.iter().map(|s| s.name()).collect();
+                    usage(format!("unknown scheme \"{text}\"; choose one of {}", names.join(", ")))
+                })?;
+                scheme_given = Some(scheme);
+            }
+            "--trace" => out.trace = Some(value("a file name")?),
+            other => return Err(usage(format!("unknown option \"{other}\" for simulate"))),
+        }
+    }
+    if out.model.is_none() {
+        return Err(usage(format!("simulate needs --model ({})", presets::model_names().join("|"))));
+    }
+    if out.beats.is_some() && out.duration.is_some() {
+        return Err(usage("give --beats or --duration, not both"));
+    }
+    out.scheme = scheme_given.unwrap_or_default();
+    Ok(out)
+}
+
+fn simulate(args: SimulateArgs) -> Result<String, CliError> {
+    let model = args.model.clone().unwrap_or_default();
+    let scenario = args.scenario.clone().unwrap_or_else(|| presets::HEALTHY.to_string());
+    let netlist =
+        presets::model_with_scenario(&model, Some(&scenario)).map_err(|e| usage(e.to_string()))?;
+    let dt = args.dt.unwrap_or_else(|| args.scheme.default_dt());
+    let mut sim = Simulation::new(netlist, args.scheme, dt).map_err(|e| usage(e.to_string()))?;
+    for (name, value) in &args.sets {
+        sim.set_param(name, *value).map_err(|e| usage(e.to_string()))?;
+    }
+    // The stressed-volume change above rebuilt the initial state: restart the analysis from it.
+    let start = sim.state().clone();
+    sim.set_state(start).map_err(|e| usage(e.to_string()))?;
+    let initial_volume = sim.network().total_volume(sim.state());
+    let closed_loop = !sim.network().compartment_laws().iter().any(|l| l.is_boundary());
+
+    let mut trace = match &args.trace {
+        Some(path) => Some(Trace::new(path, sim.network(), dt)?),
+        None => None,
+    };
+    let began = Instant::now();
+    let failed = |e: crate::sim::SimError| CliError { message: e.to_string(), code: 1 };
+    let mut step = |sim: &mut Simulation| -> Result<(), CliError> {
+        sim.step();
+        if let Some(e) = sim.instability().cloned() {
+            return Err(failed(e));
+        }
+        if let Some(t) = trace.as_mut() {
+            t.record(sim)?;
+        }
+        Ok(())
+    };
+    if let Some(beats) = args.beats {
+        while sim.state().clock.beats < beats {
+            step(&mut sim)?;
+        }
+    } else if let Some(duration) = args.duration {
+        while sim.state().time < duration - 1e-12 {
+            step(&mut sim)?;
+        }
+    } else {
+        while sim.state().clock.beats < MAX_SETTLE_BEATS {
+            step(&mut sim)?;
+            if sim.state().clock.beats >= 2 && sim.is_steady(STEADY_STATE_TOLERANCE) {
+                break;
+            }
+        }
+    }
+    let wall_time_s = began.elapsed().as_secs_f64();
+    if let Some(t) = trace {
+        t.finish()?;
+    }
+
+    let network = sim.network();
+    let state = sim.state();
+    let total = network.total_volume(state);
+    let metrics = sim.last_beat().map(|b| b.metrics(network)).unwrap_or_default();
+    let output = Output {
+        model,
+        scenario,
+        scheme: sim.scheme().name(),
+        dt_s: dt,
+        beats: state.clock.beats,
+        steps: sim.steps(),
+        converged: sim.is_steady(STEADY_STATE_TOLERANCE),
+        wall_time_s,
+        total_volume_ml: total,
+        volume_drift_rel: if closed_loop && initial_volume > 0.0 {
+            Some((total - initial_volume) / initial_volume)
+        } else {
+            None
+        },
+        metrics,
+        final_values: final_values(network, state),
+    };
+    serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// Every compartment's pressure and volume and every connection's flow, by name.
+pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<String, f64> {
+    let mut out = BTreeMap::new();
+    for i in 0..network.compartment_count() {
+        let name = network.compartment_name(i);
+        out.insert(format!("{name}_p_mmhg"), state.pressures[i]);
+        if !network.compartment_laws()[i].is_boundary() {
+            out.insert(format!("{name}_v_ml"), state.volumes[i]);
+        }
+    }
+    for j in 0..network.connection_count() {
+        out.insert(format!("{}_q_ml_s", network.connection_name(j)), state.flows[j]);
+    }
+    out
+}
+
+/// A CSV trace written while the run goes.
+struct Trace {
+    path: String,
+    out: std::io::BufWriter<std::fs::File>,
+    stride: u64,
+}
+
+impl Trace {
+    fn new(path: &str, network: &Network, dt: f64) -> Result<Self, CliError> {
+        let file = std::fs::File::create(path)
+            .map_err(|e| CliError { message: format!("cannot write trace \"{path}\": {e}"), code: 2 })?;
+        let mut header = String::from("t_s,beat,activation");
+        for i in 0..network.compartment_count() {
+            let _ = write!(header, ",{0}_p_mmhg,{0}_v_ml", network.compartment_name(i));
+        }
+        for j in 0..network.connection_count() {
+            let _ = write!(header, ",{}_q_ml_s", network.connection_name(j));
+        }
+        let mut trace = Self {
+            path: path.to_string(),
+            out: std::io::BufWriter::new(file),
+            stride: ((TRACE_INTERVAL_S / dt).round() as u64).max(1),
+        };
+        trace.line(&header)?;
+        Ok(trace)
+    }
+
+    fn line(&mut self, text: &str) -> Result<(), CliError> {
+        writeln!(self.out, "{text}")
+            .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
+    }
+
+    fn record(&mut self, sim: &Simulation) -> Result<(), CliError> {
+        if sim.steps() % self.stride != 0 {
+            return Ok(());
+        }
+        let s = sim.state();
+        let mut row = format!("{:.6},{},{:.6}", s.time, s.clock.beats, s.activation);
+        for (p, v) in s.pressures.iter().zip(&s.volumes) {
+            let _ = write!(row, ",{p:.6},{v:.6}");
+        }
+        for q in &s.flows {
+            let _ = write!(row, ",{q:.6}");
+        }
+        self.line(&row)
+    }
+
+    fn finish(mut self) -> Result<(), CliError> {
+        self.out
+            .flush()
+            .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
+    }
+}
+
+/// The text of `haemolab models`.
+pub fn models_text() -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "Models (haemolab simulate --model NAME):");
+    for name in presets::model_names() {
+        let Ok(netlist) = presets::model(name) else { continue };
+        let _ = writeln!(out, "\n{name} — {}", netlist.description);
+        let scenarios: Vec<String> = presets::scenarios_for(name).into_iter().map(|s| s.name).collect();
+        let _ = writeln!(
+            out,
+            "  scenarios: {}{}{}",
+            presets::HEALTHY,
+            if scenarios.is_empty() { "" } else { ", " },
+            scenarios.join(", ")
+        );
+        let Ok(network) = Network::new(netlist) else { continue };
+        let _ = writeln!(out, "  parameters (--set NAME=VALUE):");
+        for p in network.params() {
+            let unit = p.unit.symbol();
+            let _ = writeln!(
+                out,
+                "    {:<28} {:>12.6} {:<11} {} — {}",
+                p.path,
+                p.value,
+                if unit.is_empty() { "-" } else { unit },
+                p.element,
+                p.label
+            );
+        }
+    }
+    let _ = writeln!(out, "\nSchemes (--scheme): gauss-seidel (default), jacobi, rk4");
+    out
+}

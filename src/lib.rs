@@ -1,0 +1,10 @@
+//! HaemoLab: a lumped-parameter (0D) circulation simulator.
+//!
+//! - [`sim`]: the pure simulation core (netlists, elements, schemes, beat analysis).
+//! - `app` (feature `gui`): the egui front end, shared by the web and desktop builds.
+//! - `cli` (native): the `haemolab` command-line runner.
+
+pub mod sim;
+
+#[cfg(not(target_arch = "wasm32"))]
+pub mod cli;

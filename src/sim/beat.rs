@@ -1,0 +1,494 @@
+//! Per-beat analysis: clinical read-outs and the periodic-steady-state test.
+//!
+//! A [`BeatAnalyzer`] is fed every accepted step and closes a
+//! [`BeatSummary`] each time the beat clock fires. Definitions (MODEL.md §6):
+//! ```text
+//! EDV, ESV   largest and smallest ventricular volume in the beat
+//! SV         EDV − ESV;   EF = SV / EDV
+//! forward SV net volume through the outflow valve (forward − backflow)
+//! CO         forward SV × HR                         [L/min]
+//! EDP        ventricular pressure when the inflow valve closes (else at EDV)
+//! Pes        ventricular pressure when the outflow valve closes (else at ESV)
+//! SBP/DBP/MAP max, min, time-mean pressure of the artery downstream
+//! stroke work  −∮ P dV, the PV-loop area             [mmHg·ml]
+//! Ea         Pes / SV;   coupling Ees / Ea
+//! phases     isovolumic contraction  inflow closes → outflow opens
+//!            ejection                outflow opens → outflow closes
+//!            isovolumic relaxation   outflow closes → inflow opens
+//!            filling                 inflow opens → inflow closes (across the beat end)
+//! ```
+//! Steady state: the largest change of any compartment volume between
+//! consecutive beat starts, relative to the loop's volume, below a tolerance.
+
+use std::collections::BTreeMap;
+
+use super::elements::CompartmentLaw;
+use super::network::{HeartSide, Network, State};
+use super::schemes::StepReport;
+
+/// Default periodic-steady-state tolerance (relative volume change per beat).
+pub const STEADY_STATE_TOLERANCE: f64 = 1e-6;
+
+/// Pressure and volume statistics of one compartment over a beat.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SiteStats {
+    /// min P [mmHg].
+    pub p_min: f64,
+    /// max P [mmHg].
+    pub p_max: f64,
+    /// time-mean P [mmHg].
+    pub p_mean: f64,
+    /// min V [ml].
+    pub v_min: f64,
+    /// max V [ml].
+    pub v_max: f64,
+    /// time-mean V [ml].
+    pub v_mean: f64,
+}
+
+/// Flow statistics of one connection over a beat.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FlowStats {
+    /// Volume carried forward [ml].
+    pub forward_ml: f64,
+    /// Volume carried backward [ml] (≥ 0).
+    pub backward_ml: f64,
+    /// Peak forward flow [ml/s].
+    pub q_max: f64,
+    /// Time-mean flow [ml/s].
+    pub q_mean: f64,
+}
+
+/// Valve timings within a beat, seconds from the beat's start.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ValveTimes {
+    /// Inflow valve closes (end-diastole).
+    pub inflow_close: Option<f64>,
+    /// Outflow valve opens.
+    pub outflow_open: Option<f64>,
+    /// Outflow valve closes (end-systole).
+    pub outflow_close: Option<f64>,
+    /// Inflow valve opens.
+    pub inflow_open: Option<f64>,
+}
+
+/// Read-outs of one ventricle over a beat.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SideMetrics {
+    /// EDV [ml].
+    pub edv: f64,
+    /// ESV [ml].
+    pub esv: f64,
+    /// SV = EDV − ESV [ml].
+    pub sv: f64,
+    /// Net forward volume through the outflow valve [ml].
+    pub forward_sv: f64,
+    /// EF (fraction).
+    pub ef: f64,
+    /// CO [L/min], net of backflow.
+    pub co_l_min: f64,
+    /// EDP [mmHg].
+    pub edp: f64,
+    /// End-systolic pressure [mmHg].
+    pub esp: f64,
+    /// Stroke work [mmHg·ml].
+    pub stroke_work: f64,
+    /// Ea = Pes/SV [mmHg/ml].
+    pub ea: f64,
+    /// Ees/Ea.
+    pub ees_over_ea: f64,
+    /// Artery systolic pressure [mmHg].
+    pub systolic: f64,
+    /// Artery diastolic pressure [mmHg].
+    pub diastolic: f64,
+    /// Artery mean pressure [mmHg].
+    pub mean_arterial: f64,
+    /// Peak ventricular minus peak arterial pressure [mmHg].
+    pub peak_gradient: f64,
+    /// Backflow through the outflow valve / its forward volume.
+    pub outflow_regurgitant_fraction: f64,
+    /// Backflow through the inflow valve / forward SV through the outflow.
+    pub inflow_regurgitant_fraction: f64,
+    /// Valve events.
+    pub times: ValveTimes,
+}
+
+impl SideMetrics {
+    /// The four phase durations [s]: (isovolumic contraction, ejection,
+    /// isovolumic relaxation, filling), where the valve events exist.
+    pub fn phases(&self, beat_duration: f64) -> [Option<f64>; 4] {
+        let ValveTimes { inflow_close, outflow_open, outflow_close, inflow_open } = self.times;
+        let diff = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => Some((b - a).rem_euclid(beat_duration)),
+            _ => None,
+        };
+        [
+            diff(inflow_close, outflow_open),
+            diff(outflow_open, outflow_close),
+            diff(outflow_close, inflow_open),
+            diff(inflow_open, inflow_close),
+        ]
+    }
+}
+
+/// Everything measured over one beat.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BeatSummary {
+    /// Beat number (0 = the first).
+    pub index: u64,
+    /// Simulated time at its start [s].
+    pub start_time: f64,
+    /// Duration [s].
+    pub duration: f64,
+    /// Per compartment.
+    pub sites: Vec<SiteStats>,
+    /// Per connection.
+    pub flows: Vec<FlowStats>,
+    /// Left ventricle read-outs.
+    pub left: Option<SideMetrics>,
+    /// Right ventricle read-outs.
+    pub right: Option<SideMetrics>,
+    /// Compartment volumes at the beat's start [ml].
+    pub start_volumes: Vec<f64>,
+    /// Compartment volumes at its end [ml].
+    pub end_volumes: Vec<f64>,
+    /// Largest |V_end − V_start| relative to the loop volume.
+    pub periodicity_error: f64,
+}
+
+impl BeatSummary {
+    /// Heart rate of this beat [bpm].
+    pub fn heart_rate_bpm(&self) -> f64 {
+        if self.duration > 0.0 { 60.0 / self.duration } else { 0.0 }
+    }
+
+    /// The CLI's `metrics` object: clinical read-outs and per-site statistics.
+    /// Missing values (no valve event, no ventricle) are `None`.
+    pub fn metrics(&self, network: &Network) -> BTreeMap<String, Option<f64>> {
+        let mut m = BTreeMap::new();
+        let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
+        m.insert("hr_bpm".to_string(), finite(self.heart_rate_bpm()));
+        let mut side = |prefix: &str, s: &Option<SideMetrics>| {
+            let keys: [(&str, Option<f64>); 17] = match s {
+                Some(s) => [
+                    ("sv_ml", Some(s.sv)),
+                    ("forward_sv_ml", Some(s.forward_sv)),
+                    ("ef", finite(s.ef)),
+                    ("co_l_min", Some(s.co_l_min)),
+                    ("edv_ml", Some(s.edv)),
+                    ("esv_ml", Some(s.esv)),
+                    ("edp_mmhg", Some(s.edp)),
+                    ("esp_mmhg", Some(s.esp)),
+                    ("stroke_work_mmhg_ml", Some(s.stroke_work)),
+                    ("ea_mmhg_per_ml", finite(s.ea)),
+                    ("ees_ea", finite(s.ees_over_ea)),
+                    ("sbp_mmhg", Some(s.systolic)),
+                    ("dbp_mmhg", Some(s.diastolic)),
+                    ("map_mmhg", Some(s.mean_arterial)),
+                    ("peak_gradient_mmhg", Some(s.peak_gradient)),
+                    ("outflow_regurgitant_fraction", finite(s.outflow_regurgitant_fraction)),
+                    ("inflow_regurgitant_fraction", finite(s.inflow_regurgitant_fraction)),
+                ],
+                None => return,
+            };
+            for (k, v) in keys {
+                m.insert(format!("{prefix}{k}"), v);
+            }
+            let t = s.as_ref().map(|s| s.times).unwrap_or_default();
+            for (k, v) in [
+                ("inflow_close_s", t.inflow_close),
+                ("outflow_open_s", t.outflow_open),
+                ("outflow_close_s", t.outflow_close),
+                ("inflow_open_s", t.inflow_open),
+            ] {
+                m.insert(format!("{prefix}{k}"), v);
+            }
+            let phases = s.as_ref().map(|s| s.phases(self.duration)).unwrap_or([None; 4]);
+            for (k, v) in ["ivc_s", "ejection_s", "ivr_s", "filling_s"].into_iter().zip(phases) {
+                m.insert(format!("{prefix}{k}"), v);
+            }
+        };
+        side("", &self.left);
+        side("rv_", &self.right);
+        for (i, s) in self.sites.iter().enumerate() {
+            if network.compartment_laws()[i].is_boundary() {
+                continue;
+            }
+            let name = network.compartment_name(i);
+            for (k, v) in [
+                ("p_max_mmhg", s.p_max),
+                ("p_min_mmhg", s.p_min),
+                ("p_mean_mmhg", s.p_mean),
+                ("v_max_ml", s.v_max),
+                ("v_min_ml", s.v_min),
+                ("v_mean_ml", s.v_mean),
+            ] {
+                m.insert(format!("{name}_{k}"), finite(v));
+            }
+        }
+        m
+    }
+}
+
+/// Running statistics of the beat in progress.
+#[derive(Clone, Debug, Default)]
+pub struct BeatAnalyzer {
+    index: u64,
+    start_time: f64,
+    elapsed: f64,
+    sites: Vec<SiteStats>,
+    p_integral: Vec<f64>,
+    v_integral: Vec<f64>,
+    flows: Vec<FlowStats>,
+    q_integral: Vec<f64>,
+    start_volumes: Vec<f64>,
+    prev_volumes: Vec<f64>,
+    prev_open: Vec<bool>,
+    left: SideTracker,
+    right: SideTracker,
+    samples: u64,
+}
+
+/// Running values for one ventricle.
+#[derive(Clone, Copy, Debug, Default)]
+struct SideTracker {
+    stroke_integral: f64,
+    prev_p: f64,
+    prev_v: f64,
+    max_v_pressure: f64,
+    min_v_pressure: f64,
+    edp: Option<f64>,
+    esp: Option<f64>,
+    times: ValveTimes,
+}
+
+impl BeatAnalyzer {
+    /// Starts analysing at the given state (the first beat may be partial).
+    pub fn new(network: &Network, state: &State) -> Self {
+        let mut a = Self::default();
+        a.begin(network, state, state.time, &state.volumes.clone());
+        a
+    }
+
+    fn begin(&mut self, network: &Network, state: &State, start_time: f64, start_volumes: &[f64]) {
+        let n = network.compartment_count();
+        let m = network.connection_count();
+        self.start_time = start_time;
+        self.elapsed = 0.0;
+        let blank = SiteStats {
+            p_min: f64::INFINITY,
+            p_max: f64::NEG_INFINITY,
+            p_mean: 0.0,
+            v_min: f64::INFINITY,
+            v_max: f64::NEG_INFINITY,
+            v_mean: 0.0,
+        };
+        self.sites.clear();
+        self.sites.resize(n, blank);
+        self.p_integral.clear();
+        self.p_integral.resize(n, 0.0);
+        self.v_integral.clear();
+        self.v_integral.resize(n, 0.0);
+        self.flows.clear();
+        self.flows.resize(m, FlowStats { q_max: f64::NEG_INFINITY, ..Default::default() });
+        self.q_integral.clear();
+        self.q_integral.resize(m, 0.0);
+        self.start_volumes.clear();
+        self.start_volumes.extend_from_slice(start_volumes);
+        self.prev_volumes.clear();
+        self.prev_volumes.extend_from_slice(&state.volumes);
+        self.prev_open.clear();
+        self.prev_open.extend_from_slice(&state.open);
+        self.samples = 0;
+        let roles = network.roles();
+        for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
+            *tracker = SideTracker::default();
+            if let Some(side) = side {
+                tracker.prev_p = state.pressures[side.ventricle];
+                tracker.prev_v = state.volumes[side.ventricle];
+            }
+        }
+        self.sample(network, state, 0.0);
+    }
+
+    /// Records one step; returns the finished beat when the step started a new one.
+    pub fn record(&mut self, network: &Network, state: &State, report: StepReport) -> Option<BeatSummary> {
+        if report.beat_started {
+            // Split the step at the beat boundary: the state there is
+            // interpolated linearly between the step's ends (exact for RK4,
+            // which steps onto the boundary).
+            let f = report.beat_fraction.clamp(0.0, 1.0);
+            let boundary: Vec<f64> =
+                self.prev_volumes.iter().zip(&state.volumes).map(|(a, b)| a + f * (b - a)).collect();
+            self.sample(network, state, f * report.dt);
+            let summary = self.finish(network, &boundary);
+            let start_time = state.time - (1.0 - f) * report.dt;
+            self.index += 1;
+            self.begin(network, state, start_time, &boundary);
+            if f < 1.0 {
+                self.sample(network, state, (1.0 - f) * report.dt);
+            }
+            self.prev_volumes.clear();
+            self.prev_volumes.extend_from_slice(&state.volumes);
+            Some(summary)
+        } else {
+            self.sample(network, state, report.dt);
+            self.prev_volumes.clear();
+            self.prev_volumes.extend_from_slice(&state.volumes);
+            None
+        }
+    }
+
+    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+        self.samples += 1;
+        self.elapsed += weight;
+        for (i, s) in self.sites.iter_mut().enumerate() {
+            let (p, v) = (state.pressures[i], state.volumes[i]);
+            s.p_min = s.p_min.min(p);
+            s.p_max = s.p_max.max(p);
+            s.v_min = s.v_min.min(v);
+            s.v_max = s.v_max.max(v);
+            self.p_integral[i] += p * weight;
+            self.v_integral[i] += v * weight;
+        }
+        for (j, f) in self.flows.iter_mut().enumerate() {
+            let q = state.flows[j];
+            f.q_max = f.q_max.max(q);
+            self.q_integral[j] += q * weight;
+            if q >= 0.0 {
+                f.forward_ml += q * weight;
+            } else {
+                f.backward_ml -= q * weight;
+            }
+        }
+        let roles = network.roles();
+        let t_in_beat = state.time - self.start_time;
+        for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
+            let Some(side) = side else { continue };
+            let (p, v) = (state.pressures[side.ventricle], state.volumes[side.ventricle]);
+            if weight > 0.0 {
+                tracker.stroke_integral += 0.5 * (p + tracker.prev_p) * (v - tracker.prev_v);
+            }
+            tracker.prev_p = p;
+            tracker.prev_v = v;
+            let site = &self.sites[side.ventricle];
+            if v >= site.v_max {
+                tracker.max_v_pressure = p;
+            }
+            if v <= site.v_min {
+                tracker.min_v_pressure = p;
+            }
+            let changed = |j: Option<usize>| j.filter(|&j| state.open[j] != self.prev_open[j]).map(|j| state.open[j]);
+            if let Some(now_open) = changed(side.inflow) {
+                if !now_open && tracker.times.inflow_close.is_none() {
+                    tracker.times.inflow_close = Some(t_in_beat);
+                    tracker.edp = Some(p);
+                } else if now_open && tracker.times.inflow_close.is_some() && tracker.times.inflow_open.is_none() {
+                    tracker.times.inflow_open = Some(t_in_beat);
+                }
+            }
+            if let Some(now_open) = changed(side.outflow) {
+                if now_open && tracker.times.outflow_open.is_none() {
+                    tracker.times.outflow_open = Some(t_in_beat);
+                } else if !now_open && tracker.times.outflow_open.is_some() && tracker.times.outflow_close.is_none() {
+                    tracker.times.outflow_close = Some(t_in_beat);
+                    tracker.esp = Some(p);
+                }
+            }
+        }
+        self.prev_open.clear();
+        self.prev_open.extend_from_slice(&state.open);
+    }
+
+    fn finish(&mut self, network: &Network, end_volumes: &[f64]) -> BeatSummary {
+        let duration = self.elapsed;
+        let mut sites = self.sites.clone();
+        for (i, s) in sites.iter_mut().enumerate() {
+            if duration > 0.0 {
+                s.p_mean = self.p_integral[i] / duration;
+                s.v_mean = self.v_integral[i] / duration;
+            }
+        }
+        let mut flows = self.flows.clone();
+        for (j, f) in flows.iter_mut().enumerate() {
+            if duration > 0.0 {
+                f.q_mean = self.q_integral[j] / duration;
+            }
+        }
+        let roles = network.roles();
+        let side_metrics = |tracker: &SideTracker, side: Option<HeartSide>| -> Option<SideMetrics> {
+            let side = side?;
+            let site = sites[side.ventricle];
+            let edv = site.v_max;
+            let esv = site.v_min;
+            let sv = edv - esv;
+            let forward_sv = side.outflow.map(|j| flows[j].forward_ml - flows[j].backward_ml).unwrap_or(0.0);
+            let esp = tracker.esp.unwrap_or(tracker.min_v_pressure);
+            let ea = if sv > 1e-9 { esp / sv } else { f64::NAN };
+            let ees = match &network.compartment_laws()[side.ventricle] {
+                CompartmentLaw::Chamber(c) => c.ees,
+                _ => f64::NAN,
+            };
+            let artery = side.artery.map(|a| sites[a]).unwrap_or_default();
+            let outflow = side.outflow.map(|j| flows[j]).unwrap_or_default();
+            let inflow = side.inflow.map(|j| flows[j]).unwrap_or_default();
+            let hr = if duration > 0.0 { 60.0 / duration } else { 0.0 };
+            Some(SideMetrics {
+                edv,
+                esv,
+                sv,
+                forward_sv,
+                ef: if edv > 0.0 { sv / edv } else { f64::NAN },
+                co_l_min: forward_sv * hr / 1000.0,
+                edp: tracker.edp.unwrap_or(tracker.max_v_pressure),
+                esp,
+                stroke_work: -tracker.stroke_integral,
+                ea,
+                ees_over_ea: ees / ea,
+                systolic: artery.p_max,
+                diastolic: artery.p_min,
+                mean_arterial: artery.p_mean,
+                peak_gradient: site.p_max - artery.p_max,
+                outflow_regurgitant_fraction: if outflow.forward_ml > 0.0 {
+                    outflow.backward_ml / outflow.forward_ml
+                } else {
+                    f64::NAN
+                },
+                inflow_regurgitant_fraction: if outflow.forward_ml > 0.0 {
+                    inflow.backward_ml / outflow.forward_ml
+                } else {
+                    f64::NAN
+                },
+                times: tracker.times,
+            })
+        };
+        let total: f64 = network
+            .compartment_laws()
+            .iter()
+            .zip(end_volumes)
+            .filter(|(l, _)| !l.is_boundary())
+            .map(|(_, v)| v.abs())
+            .sum::<f64>()
+            .max(1e-12);
+        let periodicity_error = network
+            .compartment_laws()
+            .iter()
+            .zip(end_volumes.iter().zip(&self.start_volumes))
+            .filter(|(l, _)| !l.is_boundary())
+            .map(|(_, (a, b))| (a - b).abs())
+            .fold(0.0, f64::max)
+            / total;
+        BeatSummary {
+            index: self.index,
+            start_time: self.start_time,
+            duration,
+            left: side_metrics(&self.left, roles.left),
+            right: side_metrics(&self.right, roles.right),
+            sites,
+            flows,
+            start_volumes: self.start_volumes.clone(),
+            end_volumes: end_volumes.to_vec(),
+            periodicity_error,
+        }
+    }
+}

@@ -1,0 +1,297 @@
+//! Cardiac activation e(t) ∈ [0, 1] and the running beat phase.
+//!
+//! Shapes, with t_b the time since the start of the beat and T = 60/HR:
+//! ```text
+//! gaussian       e = Σ Aᵢ exp(−Bᵢ′ (t_b − Cᵢ′)²)            (Smith; A 1, B 80 s⁻², C 0.27 s)
+//! sin_squared    e = sin²(π t_b / Ts′)  for t_b < Ts′, else 0   (Ursino)
+//! sine           e = sin(π t_b / Ts′)   for t_b < Ts′, else 0
+//! raised_cosine  e = (1 − cos(π t_b/Ts))/2        for t_b < Ts      (Heldt)
+//!                  = (1 + cos(2π(t_b − Ts)/Ts))/2  for Ts ≤ t_b < 1.5 Ts, else 0,
+//!                Ts = k·√T, k = 0.3 s^½ (Bazett)
+//! off            e = 0                                          (heart block)
+//! ```
+//! **Timing and heart rate (design decision).** A shape's times are given at
+//! the reference period T_ref = 0.75 s (80 bpm, the thesis's rate). With
+//! `timing: "bazett"` (the default) they scale like the QT interval,
+//! by s = √(T/T_ref): C′ = C·s, B′ = B/s², Ts′ = Ts·s — systole shortens less
+//! than diastole as the rate rises, as in a real heart, and the Gaussian stays
+//! inside its beat up to ≈ 200 bpm. `timing: "fixed"` keeps them as given.
+//!
+//! **Beat phase.** The phase φ ∈ [0, 1) integrates dφ/dt = HR/60 ("integrate
+//! and fire", Ursino [2.28]); a beat starts when φ reaches 1. A heart-rate
+//! change therefore never makes the phase jump: the current beat simply ends
+//! sooner or later. The beat's shape is latched at its start (its period T_b),
+//! so e(t) is continuous within a beat whatever the rate does.
+
+use serde::{Deserialize, Serialize};
+
+/// Reference beat period [s] at which shape times are given (80 bpm).
+pub const REFERENCE_PERIOD_S: f64 = 0.75;
+
+/// How a shape's times follow the heart rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Timing {
+    /// Scale times by √(T/T_ref).
+    #[default]
+    Bazett,
+    /// Keep times as given.
+    Fixed,
+}
+
+/// One Gaussian term A·exp(−B(t_b − C)²).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaussianTerm {
+    /// Amplitude A (dimensionless).
+    pub a: f64,
+    /// Width B [s⁻²].
+    pub b: f64,
+    /// Peak time C [s].
+    pub c: f64,
+}
+
+fn default_raised_cosine() -> f64 {
+    0.3
+}
+
+/// The activation function's shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DriverShape {
+    /// Sum of Gaussians.
+    Gaussian {
+        /// Terms (usually one).
+        terms: Vec<GaussianTerm>,
+        /// Heart-rate scaling of the times.
+        #[serde(default)]
+        timing: Timing,
+    },
+    /// sin² over systole.
+    SinSquared {
+        /// Systole duration Ts [s] at the reference period.
+        systole_s: f64,
+        /// Heart-rate scaling of the times.
+        #[serde(default)]
+        timing: Timing,
+    },
+    /// sin over systole.
+    Sine {
+        /// Systole duration Ts [s] at the reference period.
+        systole_s: f64,
+        /// Heart-rate scaling of the times.
+        #[serde(default)]
+        timing: Timing,
+    },
+    /// Heldt's raised cosine, Ts = k·√T.
+    RaisedCosine {
+        /// k [s^½].
+        #[serde(default = "default_raised_cosine")]
+        coefficient: f64,
+    },
+    /// No activation (heart block).
+    Off,
+}
+
+impl DriverShape {
+    /// The thesis's Gaussian: A 1, B 80 s⁻², C given.
+    pub fn gaussian(peak_time_s: f64) -> Self {
+        DriverShape::Gaussian { terms: vec![GaussianTerm { a: 1.0, b: 80.0, c: peak_time_s }], timing: Timing::Bazett }
+    }
+
+    /// e(t_b) for a beat of period `period_s`.
+    #[inline]
+    pub fn activation(&self, time_in_beat: f64, period_s: f64) -> f64 {
+        let scale = |timing: Timing| match timing {
+            Timing::Bazett => (period_s / REFERENCE_PERIOD_S).sqrt(),
+            Timing::Fixed => 1.0,
+        };
+        match self {
+            DriverShape::Gaussian { terms, timing } => {
+                let s = scale(*timing);
+                let mut e = 0.0;
+                for term in terms {
+                    let d = time_in_beat - term.c * s;
+                    e += term.a * (-(term.b / (s * s)) * d * d).exp();
+                }
+                e
+            }
+            DriverShape::SinSquared { systole_s, timing } => {
+                let ts = systole_s * scale(*timing);
+                if time_in_beat < ts {
+                    let x = (std::f64::consts::PI * time_in_beat / ts).sin();
+                    x * x
+                } else {
+                    0.0
+                }
+            }
+            DriverShape::Sine { systole_s, timing } => {
+                let ts = systole_s * scale(*timing);
+                if time_in_beat < ts { (std::f64::consts::PI * time_in_beat / ts).sin() } else { 0.0 }
+            }
+            DriverShape::RaisedCosine { coefficient } => {
+                let ts = coefficient * period_s.sqrt();
+                use std::f64::consts::PI;
+                if time_in_beat < ts {
+                    0.5 * (1.0 - (PI * time_in_beat / ts).cos())
+                } else if time_in_beat < 1.5 * ts {
+                    0.5 * (1.0 + (2.0 * PI * (time_in_beat - ts) / ts).cos())
+                } else {
+                    0.0
+                }
+            }
+            DriverShape::Off => 0.0,
+        }
+    }
+
+    /// Checks the shape's parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("driver: {name} must be positive, got {v}")) }
+        };
+        match self {
+            DriverShape::Gaussian { terms, .. } => {
+                if terms.is_empty() {
+                    return Err("driver: a gaussian needs at least one term".into());
+                }
+                for t in terms {
+                    positive("a", t.a)?;
+                    positive("b", t.b)?;
+                    positive("c", t.c)?;
+                }
+                Ok(())
+            }
+            DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
+                positive("systole_s", *systole_s)
+            }
+            DriverShape::RaisedCosine { coefficient } => positive("coefficient", *coefficient),
+            DriverShape::Off => Ok(()),
+        }
+    }
+
+    /// The shape's name, as in the netlist.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            DriverShape::Gaussian { .. } => "gaussian",
+            DriverShape::SinSquared { .. } => "sin_squared",
+            DriverShape::Sine { .. } => "sine",
+            DriverShape::RaisedCosine { .. } => "raised_cosine",
+            DriverShape::Off => "off",
+        }
+    }
+
+    /// Settable parameters: (key, label, unit) with their values.
+    pub fn params(&self) -> Vec<(&'static str, &'static str, crate::sim::units::Unit, f64)> {
+        use crate::sim::units::Unit;
+        match self {
+            DriverShape::Gaussian { terms, .. } => match terms.first() {
+                Some(t) => vec![
+                    ("a", "Activation amplitude A", Unit::Ratio, t.a),
+                    ("b", "Activation width B", Unit::PerSecondSquared, t.b),
+                    ("c", "Activation peak time C", Unit::Time, t.c),
+                ],
+                None => vec![],
+            },
+            DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
+                vec![("systole_s", "Systole duration", Unit::Time, *systole_s)]
+            }
+            DriverShape::RaisedCosine { coefficient } => {
+                vec![("coefficient", "Bazett coefficient k", Unit::Ratio, *coefficient)]
+            }
+            DriverShape::Off => vec![],
+        }
+    }
+
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match (self, key) {
+            (DriverShape::Gaussian { terms, .. }, "a") => terms.first_mut().map(|t| &mut t.a),
+            (DriverShape::Gaussian { terms, .. }, "b") => terms.first_mut().map(|t| &mut t.b),
+            (DriverShape::Gaussian { terms, .. }, "c") => terms.first_mut().map(|t| &mut t.c),
+            (DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. }, "systole_s") => {
+                Some(systole_s)
+            }
+            (DriverShape::RaisedCosine { coefficient }, "coefficient") => Some(coefficient),
+            _ => None,
+        }
+    }
+}
+
+/// The running beat phase.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeatClock {
+    /// φ ∈ [0, 1).
+    pub phase: f64,
+    /// Time since the current beat started [s].
+    pub time_in_beat: f64,
+    /// The current beat's latched period T_b [s].
+    pub beat_period: f64,
+    /// Completed beats.
+    pub beats: u64,
+}
+
+impl BeatClock {
+    /// A clock at the start of a beat.
+    pub fn new(heart_rate_bpm: f64) -> Self {
+        Self { phase: 0.0, time_in_beat: 0.0, beat_period: 60.0 / heart_rate_bpm, beats: 0 }
+    }
+
+    /// Time until the current beat ends at a heart rate [s].
+    pub fn time_to_next_beat(&self, heart_rate_bpm: f64) -> f64 {
+        (1.0 - self.phase) * 60.0 / heart_rate_bpm
+    }
+
+    /// Advances by `dt`; returns the fraction of `dt` at which a new beat
+    /// started, if one did.
+    #[inline]
+    pub fn advance(&mut self, dt: f64, heart_rate_bpm: f64) -> Option<f64> {
+        let dphase = dt * heart_rate_bpm / 60.0;
+        let next = self.phase + dphase;
+        if next >= 1.0 {
+            let fraction = (1.0 - self.phase) / dphase;
+            self.phase = next - 1.0;
+            self.beats += 1;
+            self.beat_period = 60.0 / heart_rate_bpm;
+            self.time_in_beat = self.phase * self.beat_period;
+            Some(fraction)
+        } else {
+            self.phase = next;
+            self.time_in_beat += dt;
+            None
+        }
+    }
+
+    /// Ends the current beat exactly (used by schemes that step to beat ends).
+    pub fn fire(&mut self, heart_rate_bpm: f64) {
+        self.phase = 0.0;
+        self.time_in_beat = 0.0;
+        self.beats += 1;
+        self.beat_period = 60.0 / heart_rate_bpm;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaussian_peaks_at_c_and_follows_bazett() {
+        let g = DriverShape::gaussian(0.27);
+        assert!((g.activation(0.27, 0.75) - 1.0).abs() < 1e-15);
+        // At 120 bpm (T = 0.5 s) the peak moves to 0.27·√(0.5/0.75).
+        let t_peak = 0.27 * (0.5f64 / 0.75).sqrt();
+        assert!((g.activation(t_peak, 0.5) - 1.0).abs() < 1e-15);
+        assert!(g.activation(0.27, 0.5) < 0.999);
+    }
+
+    #[test]
+    fn clock_keeps_phase_across_rate_change() {
+        let mut clock = BeatClock::new(60.0);
+        for _ in 0..500 {
+            clock.advance(1e-3, 60.0);
+        }
+        let phase = clock.phase;
+        clock.advance(1e-3, 120.0);
+        assert!((clock.phase - phase - 2e-3).abs() < 1e-12);
+        assert_eq!(clock.beats, 0);
+    }
+}

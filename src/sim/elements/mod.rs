@@ -1,0 +1,345 @@
+//! Circuit elements, one per file, each documenting its equations.
+//!
+//! Compartments (nodes holding a volume and a pressure) and connections
+//! (edges carrying a flow) are tagged enums so a netlist names them by `kind`
+//! and the network dispatches without virtual calls in its hot loop.
+
+mod elastance_chamber;
+mod exponential_compartment;
+mod external_pressure;
+mod inertial_resistor;
+mod inertial_valve;
+mod leaky_valve;
+mod linear_compartment;
+mod pressure_boundary;
+mod resistor;
+mod valve;
+
+pub use elastance_chamber::{ElastanceChamber, Edpvr};
+pub use exponential_compartment::ExponentialCompartment;
+pub use external_pressure::ExternalPressure;
+pub use inertial_resistor::InertialResistor;
+pub use inertial_valve::InertialValve;
+pub use leaky_valve::LeakyValve;
+pub use linear_compartment::LinearCompartment;
+pub use pressure_boundary::PressureBoundary;
+pub use resistor::Resistor;
+pub use valve::Valve;
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::units::Unit;
+
+/// Which values a parameter may take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParamScale {
+    /// Strictly positive, often spanning decades (resistances, compliances).
+    Positive,
+    /// Zero or positive (volumes).
+    NonNegative,
+    /// Any finite value (intercepts, pressures).
+    Any,
+}
+
+/// Description of one settable parameter of an element.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParamInfo {
+    /// Key within the element, e.g. `resistance`.
+    pub key: &'static str,
+    /// Human label.
+    pub label: &'static str,
+    /// Clinical unit.
+    pub unit: Unit,
+    /// Admissible values.
+    pub scale: ParamScale,
+}
+
+impl ParamInfo {
+    /// Builds a parameter description.
+    pub const fn new(key: &'static str, label: &'static str, unit: Unit, scale: ParamScale) -> Self {
+        Self { key, label, unit, scale }
+    }
+
+    /// Checks a value against this parameter's admissible range.
+    pub fn check(&self, value: f64) -> Result<(), String> {
+        let ok = match self.scale {
+            ParamScale::Positive => value > 0.0 && (value.is_finite() || self.key == "backflow_factor"),
+            ParamScale::NonNegative => value >= 0.0 && value.is_finite(),
+            ParamScale::Any => value.is_finite(),
+        };
+        if ok {
+            Ok(())
+        } else {
+            let want = match self.scale {
+                ParamScale::Positive => "a positive number",
+                ParamScale::NonNegative => "zero or a positive number",
+                ParamScale::Any => "a finite number",
+            };
+            Err(format!("{} must be {want}, got {value}", self.key))
+        }
+    }
+}
+
+/// A compartment's pressure–volume law.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum CompartmentLaw {
+    /// Linear vessel.
+    Linear(LinearCompartment),
+    /// Exponential vessel.
+    Exponential(ExponentialCompartment),
+    /// Time-varying elastance chamber (ventricle).
+    Chamber(ElastanceChamber),
+    /// Fixed-pressure boundary.
+    Boundary(PressureBoundary),
+}
+
+impl CompartmentLaw {
+    /// P(V, e) [mmHg] before any external pressure.
+    #[inline]
+    pub fn pressure(&self, volume: f64, activation: f64) -> f64 {
+        match self {
+            CompartmentLaw::Linear(c) => c.pressure(volume),
+            CompartmentLaw::Exponential(c) => c.pressure(volume),
+            CompartmentLaw::Chamber(c) => c.pressure(volume, activation),
+            CompartmentLaw::Boundary(b) => b.pressure,
+        }
+    }
+
+    /// Volume of the relaxed (e = 0) compartment at a pressure; `None` for a boundary.
+    pub fn relaxed_volume_at(&self, pressure: f64) -> Option<f64> {
+        match self {
+            CompartmentLaw::Linear(c) => Some(c.volume_at(pressure)),
+            CompartmentLaw::Exponential(c) => Some(c.volume_at(pressure)),
+            CompartmentLaw::Chamber(c) => Some(c.edpvr.volume_at(pressure)),
+            CompartmentLaw::Boundary(_) => None,
+        }
+    }
+
+    /// Unstressed volume counted outside the stressed volume (vessels only).
+    pub fn unstressed_volume(&self) -> f64 {
+        match self {
+            CompartmentLaw::Linear(c) => c.unstressed_volume,
+            CompartmentLaw::Exponential(c) => c.unstressed_volume,
+            CompartmentLaw::Chamber(_) | CompartmentLaw::Boundary(_) => 0.0,
+        }
+    }
+
+    /// True for a fixed-pressure boundary (its volume is not blood in the loop).
+    pub fn is_boundary(&self) -> bool {
+        matches!(self, CompartmentLaw::Boundary(_))
+    }
+
+    /// True for a time-varying elastance chamber.
+    pub fn is_chamber(&self) -> bool {
+        matches!(self, CompartmentLaw::Chamber(_))
+    }
+
+    /// The element kind's name, as in the netlist.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            CompartmentLaw::Linear(_) => "linear",
+            CompartmentLaw::Exponential(_) => "exponential",
+            CompartmentLaw::Chamber(_) => "chamber",
+            CompartmentLaw::Boundary(_) => "boundary",
+        }
+    }
+
+    /// Parameters this law has.
+    pub fn params(&self) -> &'static [ParamInfo] {
+        match self {
+            CompartmentLaw::Linear(_) => LinearCompartment::PARAMS,
+            CompartmentLaw::Exponential(_) => ExponentialCompartment::PARAMS,
+            CompartmentLaw::Chamber(c) => c.params(),
+            CompartmentLaw::Boundary(_) => PressureBoundary::PARAMS,
+        }
+    }
+
+    /// Mutable access to a parameter by key.
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match self {
+            CompartmentLaw::Linear(c) => c.param_mut(key),
+            CompartmentLaw::Exponential(c) => c.param_mut(key),
+            CompartmentLaw::Chamber(c) => c.param_mut(key),
+            CompartmentLaw::Boundary(b) => b.param_mut(key),
+        }
+    }
+
+    /// Every parameter value, in [`Self::params`] order.
+    pub fn values(&self) -> Vec<(ParamInfo, f64)> {
+        let mut copy = self.clone();
+        self.params()
+            .iter()
+            .filter_map(|info| copy.param_mut(info.key).map(|v| (*info, *v)))
+            .collect()
+    }
+}
+
+/// A connection's flow law.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ConnectionLaw {
+    /// Linear resistor.
+    Resistor(Resistor),
+    /// Resistor with inertance.
+    InertialResistor(InertialResistor),
+    /// Ideal valve.
+    Valve(Valve),
+    /// Valve with regurgitant backflow.
+    LeakyValve(LeakyValve),
+    /// Valve with inertia, closing on zero flow.
+    InertialValve(InertialValve),
+}
+
+impl ConnectionLaw {
+    /// True if the flow is a state variable (it has an inertance).
+    pub fn is_inertial(&self) -> bool {
+        matches!(self, ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_))
+    }
+
+    /// True for the valve kinds (they open and close).
+    pub fn is_valve(&self) -> bool {
+        matches!(self, ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) | ConnectionLaw::InertialValve(_))
+    }
+
+    /// The element kind's name, as in the netlist.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            ConnectionLaw::Resistor(_) => "resistor",
+            ConnectionLaw::InertialResistor(_) => "inertial_resistor",
+            ConnectionLaw::Valve(_) => "valve",
+            ConnectionLaw::LeakyValve(_) => "leaky_valve",
+            ConnectionLaw::InertialValve(_) => "inertial_valve",
+        }
+    }
+
+    /// The forward resistance every connection has [mmHg·s/ml].
+    pub fn resistance(&self) -> f64 {
+        match self {
+            ConnectionLaw::Resistor(c) => c.resistance,
+            ConnectionLaw::InertialResistor(c) => c.resistance,
+            ConnectionLaw::Valve(c) => c.resistance,
+            ConnectionLaw::LeakyValve(c) => c.resistance,
+            ConnectionLaw::InertialValve(c) => c.resistance,
+        }
+    }
+
+    /// Parameters this law has.
+    pub fn params(&self) -> &'static [ParamInfo] {
+        match self {
+            ConnectionLaw::Resistor(_) => Resistor::PARAMS,
+            ConnectionLaw::InertialResistor(_) => InertialResistor::PARAMS,
+            ConnectionLaw::Valve(_) => Valve::PARAMS,
+            ConnectionLaw::LeakyValve(_) => LeakyValve::PARAMS,
+            ConnectionLaw::InertialValve(_) => InertialValve::PARAMS,
+        }
+    }
+
+    /// Current value of a parameter; an ideal valve's backflow factor is +∞.
+    pub fn param(&self, key: &str) -> Option<f64> {
+        if let (ConnectionLaw::Valve(_), "backflow_factor") = (self, key) {
+            return Some(f64::INFINITY);
+        }
+        self.clone().param_mut(key).map(|v| *v)
+    }
+
+    /// Sets a parameter. Setting a finite `backflow_factor` on an ideal valve
+    /// makes it leak; setting it to +∞ makes a leaky valve competent again.
+    pub fn set_param(&mut self, key: &str, value: f64) -> Result<(), String> {
+        match (&*self, key) {
+            (ConnectionLaw::Valve(v), "backflow_factor") => {
+                if value.is_finite() {
+                    *self = ConnectionLaw::LeakyValve(LeakyValve { resistance: v.resistance, backflow_factor: value });
+                }
+                Ok(())
+            }
+            (ConnectionLaw::LeakyValve(v), "backflow_factor") if value.is_infinite() => {
+                *self = ConnectionLaw::Valve(Valve { resistance: v.resistance });
+                Ok(())
+            }
+            _ => match self.param_mut(key) {
+                Some(slot) => {
+                    *slot = value;
+                    Ok(())
+                }
+                None => Err(format!("a {} has no parameter {key}", self.kind_name())),
+            },
+        }
+    }
+
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match self {
+            ConnectionLaw::Resistor(c) => c.param_mut(key),
+            ConnectionLaw::InertialResistor(c) => c.param_mut(key),
+            ConnectionLaw::Valve(c) => c.param_mut(key),
+            ConnectionLaw::LeakyValve(c) => c.param_mut(key),
+            ConnectionLaw::InertialValve(c) => c.param_mut(key),
+        }
+    }
+
+    /// Algebraic flow [ml/s] for a non-inertial connection in a given valve mode.
+    #[inline]
+    pub fn algebraic_flow(&self, pressure_drop: f64, open: bool) -> f64 {
+        match self {
+            ConnectionLaw::Resistor(c) => c.flow(pressure_drop),
+            ConnectionLaw::Valve(c) => c.flow(pressure_drop, open),
+            ConnectionLaw::LeakyValve(c) => c.flow(pressure_drop, open),
+            ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_) => 0.0,
+        }
+    }
+
+    /// dQ/dt [ml/s²] for an inertial connection in a given mode (0 otherwise).
+    #[inline]
+    pub fn flow_rate_of_change(&self, pressure_drop: f64, flow: f64, open: bool) -> f64 {
+        match self {
+            ConnectionLaw::InertialResistor(c) => c.flow_rate_of_change(pressure_drop, flow),
+            ConnectionLaw::InertialValve(c) => c.flow_rate_of_change(pressure_drop, flow, open),
+            _ => 0.0,
+        }
+    }
+
+    /// The flow after one Gauss–Seidel/Jacobi-like step, from the pressure drop
+    /// the scheme supplies; updates the valve's open state.
+    #[inline]
+    pub fn explicit_step(&self, pressure_drop: f64, flow: f64, open: &mut bool, dt: f64) -> f64 {
+        match self {
+            ConnectionLaw::Resistor(c) => c.flow(pressure_drop),
+            ConnectionLaw::Valve(c) => {
+                *open = pressure_drop > 0.0;
+                c.flow(pressure_drop, *open)
+            }
+            ConnectionLaw::LeakyValve(c) => {
+                *open = pressure_drop > 0.0;
+                c.flow(pressure_drop, *open)
+            }
+            ConnectionLaw::InertialResistor(c) => flow + dt * c.flow_rate_of_change(pressure_drop, flow),
+            ConnectionLaw::InertialValve(c) => c.step(pressure_drop, flow, open, dt),
+        }
+    }
+
+    /// The valve mode consistent with a state (used at start and after jumps).
+    pub fn consistent_mode(&self, pressure_drop: f64, flow: f64, open: bool) -> bool {
+        match self {
+            ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => true,
+            ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => pressure_drop > 0.0,
+            ConnectionLaw::InertialValve(_) => {
+                if open { flow > 0.0 || pressure_drop > 0.0 } else { pressure_drop > 0.0 }
+            }
+        }
+    }
+
+    /// Switching function for event location: its sign change ends the mode.
+    /// Positive while the current mode stays valid.
+    #[inline]
+    pub fn switching_function(&self, pressure_drop: f64, flow: f64, open: bool) -> f64 {
+        match self {
+            ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => 1.0,
+            ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => {
+                if open { pressure_drop } else { -pressure_drop }
+            }
+            ConnectionLaw::InertialValve(_) => {
+                if open { flow } else { -pressure_drop }
+            }
+        }
+    }
+}

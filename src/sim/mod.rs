@@ -1,0 +1,23 @@
+//! The pure simulation core: no UI, no web, no clock, no randomness.
+//!
+//! Data flow: [`netlist::Netlist`] (serde model) → [`network::Network`]
+//! (validated, index-based) → a [`schemes::Scheme`] steps the
+//! [`network::State`] → [`beat::BeatAnalyzer`] turns steps into per-beat
+//! read-outs. [`simulation::Simulation`] bundles them; [`presets`] holds the
+//! thesis's models and the scenarios as data.
+
+pub mod beat;
+pub mod driver;
+pub mod elements;
+pub mod netlist;
+pub mod network;
+pub mod presets;
+pub mod schemes;
+pub mod simulation;
+pub mod units;
+
+pub use beat::BeatSummary;
+pub use netlist::{ModelError, Netlist};
+pub use network::{Network, State};
+pub use schemes::Scheme;
+pub use simulation::{SimError, Simulation};

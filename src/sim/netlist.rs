@@ -1,0 +1,296 @@
+//! The model description: a serde netlist of compartments and connections.
+//!
+//! A model is data. The presets in `assets/models/*.json` use this format, and
+//! so do the files a user saves and loads. [`Netlist::validate`] checks it and
+//! names the offending element in every error; the engine never panics on a
+//! bad netlist. Adding a compartment (a carotid segment, an atrium) is one
+//! more entry in `compartments` and the connections that join it.
+//!
+//! ```json
+//! { "name": "three", "heart_rate_bpm": 80,
+//!   "driver": { "kind": "gaussian", "terms": [{ "a": 1, "b": 80, "c": 0.27 }] },
+//!   "stressed_volume_ml": 350,
+//!   "compartments": [
+//!     { "name": "lv", "law": { "kind": "chamber", "ees": 0.6376,
+//!                              "edpvr": { "kind": "linear", "eed": 0.001125 } } },
+//!     ... ],
+//!   "connections": [
+//!     { "name": "av", "from": "lv", "to": "ao", "law": { "kind": "valve", "resistance": 0.0506 } },
+//!     ... ] }
+//! ```
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use super::driver::DriverShape;
+use super::elements::{CompartmentLaw, ConnectionLaw, ExternalPressure};
+
+/// A compartment entry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompartmentSpec {
+    /// Short unique name (`lv`, `ao`); also the prefix of its parameters.
+    pub name: String,
+    /// Human label.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// Pressure–volume law.
+    pub law: CompartmentLaw,
+    /// Starting volume [ml]; when absent the engine fills the compartment
+    /// at the common resting pressure (see [`Netlist::stressed_volume_ml`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_volume_ml: Option<f64>,
+}
+
+/// A connection entry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConnectionSpec {
+    /// Short unique name (`av`, `sys`); also the prefix of its parameters.
+    pub name: String,
+    /// Human label.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// Upstream compartment.
+    pub from: String,
+    /// Downstream compartment.
+    pub to: String,
+    /// Flow law.
+    pub law: ConnectionLaw,
+}
+
+/// An external pressure acting on a group of compartments.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalSpec {
+    /// Unique name (`thorax`); also the prefix of its parameters.
+    pub name: String,
+    /// Human label.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// The pressure and its group.
+    #[serde(flatten)]
+    pub law: ExternalPressure,
+}
+
+/// A closed-loop (or boundary-driven) circulation model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Netlist {
+    /// Model name (`three`, `six`, ...).
+    pub name: String,
+    /// One line on what it is.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub description: String,
+    /// Heart rate [bpm].
+    pub heart_rate_bpm: f64,
+    /// Cardiac activation shape.
+    pub driver: DriverShape,
+    /// Stressed blood volume [ml]: the blood in the loop above the vessels'
+    /// unstressed volumes. Compartments without an `initial_volume_ml` share
+    /// what the others leave at one common resting pressure (the mean
+    /// filling pressure with the heart relaxed). Without it, those
+    /// compartments start relaxed at 0 mmHg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stressed_volume_ml: Option<f64>,
+    /// Nodes.
+    pub compartments: Vec<CompartmentSpec>,
+    /// Edges.
+    pub connections: Vec<ConnectionSpec>,
+    /// External pressures on groups of compartments.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external_pressures: Vec<ExternalSpec>,
+}
+
+/// A netlist error, naming the element at fault.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ModelError {
+    /// The element (`connection "av"`) or field at fault.
+    pub element: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl ModelError {
+    /// Builds an error.
+    pub fn new(element: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { element: element.into(), message: message.into() }
+    }
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.element, self.message)
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+/// Names that parameters use for model-wide settings; no element may take them.
+pub const RESERVED_NAMES: &[&str] = &["heart_rate", "stressed_volume", "driver", "blood", "heart"];
+
+impl Netlist {
+    /// Parses a netlist from JSON and validates it.
+    pub fn from_json(text: &str) -> Result<Self, ModelError> {
+        let netlist: Netlist =
+            serde_json::from_str(text).map_err(|e| ModelError::new("model file", e.to_string()))?;
+        netlist.validate()?;
+        Ok(netlist)
+    }
+
+    /// Pretty JSON of this netlist.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Index of a compartment by name.
+    pub fn compartment_index(&self, name: &str) -> Option<usize> {
+        self.compartments.iter().position(|c| c.name == name)
+    }
+
+    /// Index of a connection by name.
+    pub fn connection_index(&self, name: &str) -> Option<usize> {
+        self.connections.iter().position(|c| c.name == name)
+    }
+
+    /// Checks everything the engine relies on.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let model = format!("model \"{}\"", self.name);
+        if self.compartments.is_empty() {
+            return Err(ModelError::new(model, "has no compartments (empty loop)"));
+        }
+        if self.connections.is_empty() {
+            return Err(ModelError::new(model, "has no connections (empty loop)"));
+        }
+        if !(self.heart_rate_bpm > 0.0 && self.heart_rate_bpm <= 400.0) {
+            return Err(ModelError::new(
+                "heart_rate_bpm",
+                format!("must be in (0, 400] bpm, got {}", self.heart_rate_bpm),
+            ));
+        }
+        self.driver.validate().map_err(|m| ModelError::new("driver", m))?;
+        if let Some(v) = self.stressed_volume_ml
+            && !(v > 0.0 && v.is_finite())
+        {
+            return Err(ModelError::new("stressed_volume_ml", format!("must be a positive volume, got {v}")));
+        }
+
+        let mut names = BTreeSet::new();
+        let mut check_name = |kind: &str, name: &str| -> Result<(), ModelError> {
+            let element = format!("{kind} \"{name}\"");
+            if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                return Err(ModelError::new(element, "names use letters, digits, '_' and '-' only"));
+            }
+            if RESERVED_NAMES.contains(&name) {
+                return Err(ModelError::new(element, "this name is reserved for model-wide parameters"));
+            }
+            if !names.insert(name.to_string()) {
+                return Err(ModelError::new(element, "duplicated name"));
+            }
+            Ok(())
+        };
+        for c in &self.compartments {
+            check_name("compartment", &c.name)?;
+        }
+        for c in &self.connections {
+            check_name("connection", &c.name)?;
+        }
+        for x in &self.external_pressures {
+            check_name("external pressure", &x.name)?;
+        }
+
+        for c in &self.compartments {
+            let element = format!("compartment \"{}\"", c.name);
+            for (info, value) in c.law.values() {
+                info.check(value).map_err(|m| ModelError::new(&element, m))?;
+            }
+            if let Some(v) = c.initial_volume_ml
+                && !(v >= 0.0 && v.is_finite())
+            {
+                return Err(ModelError::new(element, format!("initial_volume_ml must be ≥ 0, got {v}")));
+            }
+        }
+
+        let mut degree: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut pairs = BTreeSet::new();
+        for c in &self.connections {
+            let element = format!("connection \"{}\"", c.name);
+            for end in [&c.from, &c.to] {
+                if self.compartment_index(end).is_none() {
+                    return Err(ModelError::new(element, format!("unknown compartment \"{end}\"")));
+                }
+            }
+            if c.from == c.to {
+                return Err(ModelError::new(element, "joins a compartment to itself"));
+            }
+            if !pairs.insert((c.from.as_str(), c.to.as_str())) {
+                return Err(ModelError::new(
+                    element,
+                    format!("duplicated connection {} → {} (combine parallel elements into one)", c.from, c.to),
+                ));
+            }
+            for info in c.law.params() {
+                if let Some(value) = c.law.param(info.key) {
+                    info.check(value).map_err(|m| ModelError::new(&element, m))?;
+                }
+            }
+            *degree.entry(c.from.as_str()).or_default() += 1;
+            *degree.entry(c.to.as_str()).or_default() += 1;
+        }
+        for c in &self.compartments {
+            let n = degree.get(c.name.as_str()).copied().unwrap_or(0);
+            let needed = if c.law.is_boundary() { 1 } else { 2 };
+            if n < needed {
+                return Err(ModelError::new(
+                    format!("compartment \"{}\"", c.name),
+                    format!("is dangling: it has {n} connection(s), blood needs a way in and a way out"),
+                ));
+            }
+        }
+        self.check_connected()?;
+
+        for x in &self.external_pressures {
+            let element = format!("external pressure \"{}\"", x.name);
+            if !x.law.pressure.is_finite() {
+                return Err(ModelError::new(element, "pressure must be finite"));
+            }
+            for name in &x.law.compartments {
+                if self.compartment_index(name).is_none() {
+                    return Err(ModelError::new(element, format!("unknown compartment \"{name}\"")));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Every compartment must be reachable from the first one.
+    fn check_connected(&self) -> Result<(), ModelError> {
+        let n = self.compartments.len();
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for c in &self.connections {
+            if let (Some(a), Some(b)) = (self.compartment_index(&c.from), self.compartment_index(&c.to)) {
+                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                parent[ra] = rb;
+            }
+        }
+        let first = root(&mut parent, 0);
+        for i in 1..n {
+            if root(&mut parent, i) != first {
+                return Err(ModelError::new(
+                    format!("compartment \"{}\"", self.compartments[i].name),
+                    format!("is not connected to \"{}\" (the model falls apart into separate loops)", self.compartments[0].name),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,459 @@
+//! The assembled model: index-based elements, the state vector, named parameters.
+//!
+//! [`Network::new`] validates a [`Netlist`] and lays its elements out for the
+//! schemes' hot loops. The state ([`State`]) holds every compartment's volume
+//! and pressure and every connection's flow and valve mode, all named by the
+//! netlist so outputs explain themselves (`lv_p_mmhg`, `av_q_ml_s`).
+
+use super::driver::BeatClock;
+use super::elements::{CompartmentLaw, ConnectionLaw, ParamInfo, ParamScale};
+use super::netlist::{ModelError, Netlist};
+use super::units::Unit;
+
+/// The chambers and valves of one side of the heart, found from the netlist.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HeartSide {
+    /// The ventricle (time-varying elastance chamber).
+    pub ventricle: usize,
+    /// Connection filling it (mitral / tricuspid).
+    pub inflow: Option<usize>,
+    /// Connection it ejects through (aortic / pulmonary valve).
+    pub outflow: Option<usize>,
+    /// Compartment downstream of the outflow (aorta / pulmonary artery).
+    pub artery: Option<usize>,
+    /// Compartment upstream of the inflow (atrial side: `bc`, `pu`, `vc`).
+    pub atrium: Option<usize>,
+}
+
+/// Where the read-outs look: the left side (named `lv`, else the first
+/// chamber) and the right side (named `rv`) when the model has them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Roles {
+    /// Left (systemic) ventricle and its valves.
+    pub left: Option<HeartSide>,
+    /// Right ventricle and its valves.
+    pub right: Option<HeartSide>,
+}
+
+/// Everything that changes during a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    /// Simulated time [s].
+    pub time: f64,
+    /// Beat phase.
+    pub clock: BeatClock,
+    /// Activation e(t) at `time`.
+    pub activation: f64,
+    /// Compartment volumes [ml].
+    pub volumes: Vec<f64>,
+    /// Compartment pressures [mmHg] (external pressures included).
+    pub pressures: Vec<f64>,
+    /// Connection flows [ml/s], positive from `from` to `to`.
+    pub flows: Vec<f64>,
+    /// Valve modes: true = open (forward). Always true for non-valves.
+    pub open: Vec<bool>,
+}
+
+/// One settable parameter of a model, with its current value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamDesc {
+    /// Path used by `--set` and the app: `lv.ees`, `av.resistance`, `heart_rate`.
+    pub path: String,
+    /// The element's label (or name).
+    pub element: String,
+    /// The parameter's label.
+    pub label: &'static str,
+    /// Clinical unit.
+    pub unit: Unit,
+    /// Admissible values.
+    pub scale: ParamScale,
+    /// Current value.
+    pub value: f64,
+}
+
+/// The assembled model.
+#[derive(Clone, Debug)]
+pub struct Network {
+    netlist: Netlist,
+    laws: Vec<CompartmentLaw>,
+    conns: Vec<ConnectionLaw>,
+    from: Vec<usize>,
+    to: Vec<usize>,
+    external: Vec<(f64, Vec<usize>)>,
+    roles: Roles,
+}
+
+impl Network {
+    /// Validates and assembles a netlist.
+    pub fn new(netlist: Netlist) -> Result<Self, ModelError> {
+        netlist.validate()?;
+        let index = |name: &str| netlist.compartment_index(name).unwrap_or(0);
+        let laws = netlist.compartments.iter().map(|c| c.law.clone()).collect();
+        let conns = netlist.connections.iter().map(|c| c.law.clone()).collect();
+        let from = netlist.connections.iter().map(|c| index(&c.from)).collect();
+        let to = netlist.connections.iter().map(|c| index(&c.to)).collect();
+        let external = netlist
+            .external_pressures
+            .iter()
+            .map(|x| (x.law.pressure, x.law.compartments.iter().map(|n| index(n)).collect()))
+            .collect();
+        let mut network = Self { netlist, laws, conns, from, to, external, roles: Roles::default() };
+        network.roles = network.find_roles();
+        Ok(network)
+    }
+
+    fn find_roles(&self) -> Roles {
+        let chamber = |name: &str| {
+            self.netlist.compartment_index(name).filter(|&i| self.laws[i].is_chamber())
+        };
+        let left = chamber("lv").or_else(|| self.laws.iter().position(|l| l.is_chamber()));
+        let right = chamber("rv").filter(|&r| Some(r) != left);
+        let side = |ventricle: usize| {
+            let pick = |incoming: bool| {
+                let candidates: Vec<usize> = (0..self.conns.len())
+                    .filter(|&j| if incoming { self.to[j] == ventricle } else { self.from[j] == ventricle })
+                    .collect();
+                candidates.iter().copied().find(|&j| self.conns[j].is_valve()).or(candidates.first().copied())
+            };
+            let inflow = pick(true);
+            let outflow = pick(false);
+            HeartSide {
+                ventricle,
+                inflow,
+                outflow,
+                artery: outflow.map(|j| self.to[j]),
+                atrium: inflow.map(|j| self.from[j]),
+            }
+        };
+        Roles { left: left.map(side), right: right.map(side) }
+    }
+
+    /// The netlist as it stands now (parameters included).
+    pub fn netlist(&self) -> &Netlist {
+        &self.netlist
+    }
+
+    /// The heart sides the read-outs use.
+    pub fn roles(&self) -> Roles {
+        self.roles
+    }
+
+    /// Number of compartments.
+    pub fn compartment_count(&self) -> usize {
+        self.laws.len()
+    }
+
+    /// Number of connections.
+    pub fn connection_count(&self) -> usize {
+        self.conns.len()
+    }
+
+    /// Compartment laws, by index.
+    pub fn compartment_laws(&self) -> &[CompartmentLaw] {
+        &self.laws
+    }
+
+    /// Connection laws, by index.
+    pub fn connection_laws(&self) -> &[ConnectionLaw] {
+        &self.conns
+    }
+
+    /// Upstream compartment of each connection.
+    pub fn connection_from(&self) -> &[usize] {
+        &self.from
+    }
+
+    /// Downstream compartment of each connection.
+    pub fn connection_to(&self) -> &[usize] {
+        &self.to
+    }
+
+    /// Compartment name by index.
+    pub fn compartment_name(&self, i: usize) -> &str {
+        self.netlist.compartments.get(i).map(|c| c.name.as_str()).unwrap_or("?")
+    }
+
+    /// Connection name by index.
+    pub fn connection_name(&self, j: usize) -> &str {
+        self.netlist.connections.get(j).map(|c| c.name.as_str()).unwrap_or("?")
+    }
+
+    /// Heart rate [bpm].
+    pub fn heart_rate_bpm(&self) -> f64 {
+        self.netlist.heart_rate_bpm
+    }
+
+    /// Activation at a time in a beat of period `period_s`.
+    #[inline]
+    pub fn activation(&self, time_in_beat: f64, period_s: f64) -> f64 {
+        self.netlist.driver.activation(time_in_beat, period_s)
+    }
+
+    /// Evaluates every pressure from the volumes at activation `e`.
+    #[inline]
+    pub fn compute_pressures(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
+        for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
+            *p = law.pressure(v, activation);
+        }
+        for (pressure, group) in &self.external {
+            for &i in group {
+                if let Some(p) = pressures.get_mut(i) {
+                    *p += *pressure;
+                }
+            }
+        }
+    }
+
+    /// Volume in the loop [ml] (boundaries excluded).
+    pub fn total_volume(&self, state: &State) -> f64 {
+        self.laws.iter().zip(&state.volumes).filter(|(l, _)| !l.is_boundary()).map(|(_, v)| v).sum()
+    }
+
+    /// Stressed volume [ml]: total minus the vessels' unstressed volumes.
+    pub fn stressed_volume(&self, state: &State) -> f64 {
+        self.total_volume(state) - self.laws.iter().map(|l| l.unstressed_volume()).sum::<f64>()
+    }
+
+    /// The state at t = 0: given initial volumes, the rest filled at one
+    /// common relaxed pressure so the stressed volume is met; flows and valve
+    /// modes consistent with the pressures, inertial flows zero.
+    pub fn initial_state(&self) -> State {
+        let n = self.laws.len();
+        let mut volumes = vec![0.0; n];
+        let mut free = Vec::new();
+        let mut given = 0.0;
+        for (i, spec) in self.netlist.compartments.iter().enumerate() {
+            match (spec.initial_volume_ml, &spec.law) {
+                (_, CompartmentLaw::Boundary(_)) => {}
+                (Some(v), _) => {
+                    volumes[i] = v;
+                    given += v;
+                }
+                (None, _) => free.push(i),
+            }
+        }
+        let common_pressure = match self.netlist.stressed_volume_ml {
+            Some(stressed) if !free.is_empty() => {
+                let unstressed: f64 = self.laws.iter().map(|l| l.unstressed_volume()).sum();
+                let target = stressed + unstressed - given;
+                self.resting_pressure(&free, target)
+            }
+            _ => 0.0,
+        };
+        for &i in &free {
+            volumes[i] = self.laws[i].relaxed_volume_at(common_pressure).unwrap_or(0.0);
+        }
+        let clock = BeatClock::new(self.netlist.heart_rate_bpm);
+        let activation = self.activation(0.0, clock.beat_period);
+        let mut state = State {
+            time: 0.0,
+            clock,
+            activation,
+            volumes,
+            pressures: vec![0.0; n],
+            flows: vec![0.0; self.conns.len()],
+            open: vec![true; self.conns.len()],
+        };
+        self.refresh_algebraic(&mut state);
+        state
+    }
+
+    /// The common relaxed pressure at which the `free` compartments hold `target` ml.
+    fn resting_pressure(&self, free: &[usize], target: f64) -> f64 {
+        let held = |p: f64| -> f64 { free.iter().filter_map(|&i| self.laws[i].relaxed_volume_at(p)).sum() };
+        let mut lo = -50.0_f64;
+        for &i in free {
+            if let CompartmentLaw::Exponential(c) = &self.laws[i] {
+                lo = lo.max(-c.p0 * (1.0 - 1e-9));
+            }
+            if let CompartmentLaw::Chamber(c) = &self.laws[i]
+                && let super::elements::Edpvr::Exponential { p0, .. } = c.edpvr
+            {
+                lo = lo.max(-p0 * (1.0 - 1e-9));
+            }
+        }
+        let mut hi = 10.0_f64;
+        while held(hi) < target && hi < 1e6 {
+            hi *= 2.0;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if held(mid) < target { lo = mid } else { hi = mid }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Recomputes pressures from volumes, then valve modes and algebraic flows
+    /// consistent with them (inertial flows are kept).
+    pub fn refresh_algebraic(&self, state: &mut State) {
+        self.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        for j in 0..self.conns.len() {
+            let dp = state.pressures[self.from[j]] - state.pressures[self.to[j]];
+            let law = &self.conns[j];
+            state.open[j] = law.consistent_mode(dp, state.flows[j], state.open[j]);
+            if !law.is_inertial() {
+                state.flows[j] = law.algebraic_flow(dp, state.open[j]);
+            } else if !state.open[j] {
+                state.flows[j] = 0.0;
+            }
+        }
+    }
+
+    /// Every settable parameter with its current value, model-wide ones first.
+    pub fn params(&self) -> Vec<ParamDesc> {
+        let mut out = vec![
+            ParamDesc {
+                path: "heart_rate".into(),
+                element: "Heart".into(),
+                label: "Heart rate",
+                unit: Unit::HeartRate,
+                scale: ParamScale::Positive,
+                value: self.netlist.heart_rate_bpm,
+            },
+        ];
+        if let Some(v) = self.netlist.stressed_volume_ml {
+            out.push(ParamDesc {
+                path: "stressed_volume".into(),
+                element: "Blood".into(),
+                label: "Stressed volume",
+                unit: Unit::Volume,
+                scale: ParamScale::Positive,
+                value: v,
+            });
+        }
+        for (key, label, unit, value) in self.netlist.driver.params() {
+            out.push(ParamDesc {
+                path: format!("driver.{key}"),
+                element: "Activation".into(),
+                label,
+                unit,
+                scale: ParamScale::Positive,
+                value,
+            });
+        }
+        let describe = |name: &str, label: &str, info: &ParamInfo, value: f64| ParamDesc {
+            path: format!("{name}.{}", info.key),
+            element: if label.is_empty() { name.to_string() } else { label.to_string() },
+            label: info.label,
+            unit: info.unit,
+            scale: info.scale,
+            value,
+        };
+        for c in &self.netlist.compartments {
+            for (info, value) in c.law.values() {
+                out.push(describe(&c.name, &c.label, &info, value));
+            }
+        }
+        for c in &self.netlist.connections {
+            for info in c.law.params() {
+                if let Some(value) = c.law.param(info.key) {
+                    out.push(describe(&c.name, &c.label, info, value));
+                }
+            }
+        }
+        for x in &self.netlist.external_pressures {
+            for info in super::elements::ExternalPressure::PARAMS {
+                out.push(describe(&x.name, &x.label, info, x.law.pressure));
+            }
+        }
+        out
+    }
+
+    /// A parameter's current value by path.
+    pub fn param(&self, path: &str) -> Result<f64, ModelError> {
+        self.params()
+            .into_iter()
+            .find(|p| p.path == path)
+            .map(|p| p.value)
+            .ok_or_else(|| self.unknown_param(path))
+    }
+
+    fn unknown_param(&self, path: &str) -> ModelError {
+        ModelError::new(
+            format!("parameter \"{path}\""),
+            format!("model \"{}\" has no such parameter (`haemolab models` lists them)", self.netlist.name),
+        )
+    }
+
+    /// Sets a parameter by path, in clinical units. The state is adjusted
+    /// where the parameter is part of it (stressed volume, boundary pressures)
+    /// and the pressures/flows refreshed. On error nothing changes.
+    pub fn set_param(&mut self, path: &str, value: f64, state: &mut State) -> Result<(), ModelError> {
+        let desc = self.params().into_iter().find(|p| p.path == path).ok_or_else(|| self.unknown_param(path))?;
+        let element = format!("parameter \"{path}\"");
+        let info = ParamInfo::new("value", desc.label, desc.unit, desc.scale);
+        let allows_infinity = path.ends_with(".backflow_factor");
+        if !(allows_infinity && value == f64::INFINITY) {
+            info.check(value).map_err(|m| ModelError::new(&element, m.replacen("value", desc.label, 1)))?;
+        }
+        match path {
+            "heart_rate" => {
+                if !(value > 0.0 && value <= 400.0) {
+                    return Err(ModelError::new(element, format!("heart rate must be in (0, 400] bpm, got {value}")));
+                }
+                self.netlist.heart_rate_bpm = value;
+            }
+            "stressed_volume" => {
+                let delta = value - self.stressed_volume(state);
+                self.add_volume(state, delta);
+                self.netlist.stressed_volume_ml = Some(value);
+            }
+            _ => {
+                let (name, key) = path.split_once('.').ok_or_else(|| self.unknown_param(path))?;
+                if name == "driver" {
+                    let mut driver = self.netlist.driver.clone();
+                    if let Some(slot) = driver.param_mut(key) {
+                        *slot = value;
+                    }
+                    driver.validate().map_err(|m| ModelError::new(&element, m))?;
+                    self.netlist.driver = driver;
+                } else if let Some(i) = self.netlist.compartment_index(name) {
+                    let mut law = self.netlist.compartments[i].law.clone();
+                    if let Some(slot) = law.param_mut(key) {
+                        *slot = value;
+                    }
+                    self.netlist.compartments[i].law = law.clone();
+                    self.laws[i] = law;
+                } else if let Some(j) = self.netlist.connection_index(name) {
+                    let mut law = self.netlist.connections[j].law.clone();
+                    law.set_param(key, value).map_err(|m| ModelError::new(&element, m))?;
+                    self.netlist.connections[j].law = law.clone();
+                    self.conns[j] = law;
+                } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
+                    self.netlist.external_pressures[k].law.pressure = value;
+                    self.external[k].0 = value;
+                } else {
+                    return Err(self.unknown_param(path));
+                }
+            }
+        }
+        self.refresh_algebraic(state);
+        Ok(())
+    }
+
+    /// Adds (or, negative, removes) blood, spread over the vessel compartments
+    /// in proportion to their compliance — as a transfusion or haemorrhage
+    /// spreads through the vasculature. The total changes by exactly `delta`.
+    pub fn add_volume(&self, state: &mut State, delta: f64) {
+        let weights: Vec<(usize, f64)> = self
+            .laws
+            .iter()
+            .enumerate()
+            .filter_map(|(i, law)| match law {
+                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
+                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
+                _ => None,
+            })
+            .collect();
+        let sum: f64 = weights.iter().map(|(_, w)| w).sum();
+        if weights.is_empty() || !(sum > 0.0) {
+            if let Some(i) = self.laws.iter().position(|l| !l.is_boundary()) {
+                state.volumes[i] += delta;
+            }
+            return;
+        }
+        for (i, w) in weights {
+            state.volumes[i] += delta * w / sum;
+        }
+    }
+}

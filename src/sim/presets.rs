@@ -1,0 +1,194 @@
+//! Built-in models and scenarios, compiled in from `assets/` as JSON.
+//!
+//! Models (`assets/models/*.json`) are [`Netlist`]s in clinical units; the
+//! thesis's SI values are converted once, with full precision (the test
+//! `presets_match_thesis_si_values` checks them against the thesis tables).
+//! Scenarios (`assets/scenarios/*.json`) are parameter changes relative to a
+//! base model, with a plain-language description, "what to look for", and
+//! machine-checked expectations.
+
+use serde::{Deserialize, Serialize};
+
+use super::driver::DriverShape;
+use super::netlist::{ModelError, Netlist};
+use super::network::{Network, State};
+
+/// (name, JSON) of every built-in model, in menu order.
+pub const MODEL_FILES: &[(&str, &str)] = &[
+    ("single-passive", include_str!("../../assets/models/single-passive.json")),
+    ("single-inertia", include_str!("../../assets/models/single-inertia.json")),
+    ("single-active", include_str!("../../assets/models/single-active.json")),
+    ("three", include_str!("../../assets/models/three.json")),
+    ("six", include_str!("../../assets/models/six.json")),
+];
+
+/// (name, JSON) of every built-in scenario.
+pub const SCENARIO_FILES: &[(&str, &str)] = &[
+    ("diastolic-dysfunction", include_str!("../../assets/scenarios/diastolic-dysfunction.json")),
+    ("systolic-dysfunction", include_str!("../../assets/scenarios/systolic-dysfunction.json")),
+    ("aortic-stenosis", include_str!("../../assets/scenarios/aortic-stenosis.json")),
+    ("aortic-insufficiency", include_str!("../../assets/scenarios/aortic-insufficiency.json")),
+    ("heart-block", include_str!("../../assets/scenarios/heart-block.json")),
+];
+
+/// Name of the unchanged model, offered beside the scenarios.
+pub const HEALTHY: &str = "healthy";
+
+/// Names of the built-in models.
+pub fn model_names() -> Vec<&'static str> {
+    MODEL_FILES.iter().map(|(n, _)| *n).collect()
+}
+
+/// A built-in model by name.
+pub fn model(name: &str) -> Result<Netlist, ModelError> {
+    let (_, text) = MODEL_FILES.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        ModelError::new(format!("model \"{name}\""), format!("unknown model; choose one of {}", model_names().join(", ")))
+    })?;
+    Netlist::from_json(text)
+}
+
+/// How a scenario changes one parameter, or the driver.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Change {
+    /// Parameter path (`av.resistance`), absent for a driver change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub param: Option<String>,
+    /// Multiply the base value by this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
+    /// Set this value (clinical units).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set: Option<f64>,
+    /// Replace the cardiac driver.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub driver: Option<DriverShape>,
+}
+
+/// Which way a read-out moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Larger than in the base model.
+    Increase,
+    /// Smaller than in the base model.
+    Decrease,
+}
+
+/// A claim a scenario makes about a read-out, checked by the tests.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expectation {
+    /// A key of the metrics map (`edp_mmhg`).
+    pub metric: String,
+    /// The direction against the base model at steady state.
+    pub change: Direction,
+}
+
+/// A disease or teaching scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Identifier (`aortic-stenosis`).
+    pub name: String,
+    /// Title shown in the app.
+    pub title: String,
+    /// Base models it applies to.
+    pub models: Vec<String>,
+    /// The physiology in plain language.
+    pub description: String,
+    /// What to look for in the plots and read-outs.
+    pub look_for: Vec<String>,
+    /// Changes relative to the base model.
+    pub changes: Vec<Change>,
+    /// Directional claims, tested.
+    #[serde(default)]
+    pub expect: Vec<Expectation>,
+}
+
+impl Scenario {
+    /// Applies the changes to a base netlist, returning the scenario's netlist.
+    pub fn apply(&self, base: &Netlist) -> Result<Netlist, ModelError> {
+        let mut network = Network::new(base.clone())?;
+        let mut state: State = network.initial_state();
+        let mut netlist_driver = None;
+        for change in &self.changes {
+            let element = format!("scenario \"{}\"", self.name);
+            match (change.param.as_deref(), change.scale, change.set, &change.driver) {
+                (None, None, None, Some(driver)) => {
+                    driver.validate().map_err(|m| ModelError::new(&element, m))?;
+                    netlist_driver = Some(driver.clone());
+                }
+                (Some(path), Some(factor), None, None) => {
+                    let base_value = network.param(path)?;
+                    network.set_param(path, base_value * factor, &mut state)?;
+                }
+                (Some(path), None, Some(value), None) => network.set_param(path, value, &mut state)?,
+                _ => {
+                    return Err(ModelError::new(
+                        element,
+                        "each change needs a `param` with `scale` or `set`, or a `driver`",
+                    ));
+                }
+            }
+        }
+        let mut netlist = network.netlist().clone();
+        if let Some(driver) = netlist_driver {
+            netlist.driver = driver;
+        }
+        netlist.validate()?;
+        Ok(netlist)
+    }
+}
+
+/// Every built-in scenario.
+pub fn scenarios() -> Vec<Scenario> {
+    SCENARIO_FILES.iter().filter_map(|(_, text)| serde_json::from_str(text).ok()).collect()
+}
+
+/// The scenarios that apply to a model.
+pub fn scenarios_for(model: &str) -> Vec<Scenario> {
+    scenarios().into_iter().filter(|s| s.models.iter().any(|m| m == model)).collect()
+}
+
+/// A model with a scenario applied (`healthy` or `None` = the model itself).
+pub fn model_with_scenario(model_name: &str, scenario: Option<&str>) -> Result<Netlist, ModelError> {
+    let base = model(model_name)?;
+    match scenario {
+        None | Some(HEALTHY) => Ok(base),
+        Some(name) => {
+            let scenario = scenarios_for(model_name).into_iter().find(|s| s.name == name).ok_or_else(|| {
+                let names: Vec<String> = scenarios_for(model_name).into_iter().map(|s| s.name).collect();
+                ModelError::new(
+                    format!("scenario \"{name}\""),
+                    format!(
+                        "not available for model \"{model_name}\"; choose one of: {HEALTHY}{}{}",
+                        if names.is_empty() { "" } else { ", " },
+                        names.join(", ")
+                    ),
+                )
+            })?;
+            let mut netlist = scenario.apply(&base)?;
+            netlist.description = format!("{} — {}", scenario.title, scenario.description);
+            Ok(netlist)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_and_scenario_parses() {
+        for name in model_names() {
+            assert!(model(name).is_ok(), "{name}");
+        }
+        assert_eq!(scenarios().len(), SCENARIO_FILES.len());
+        for s in scenarios() {
+            for m in &s.models {
+                assert!(model_with_scenario(m, Some(&s.name)).is_ok(), "{} on {m}", s.name);
+            }
+        }
+    }
+}

@@ -1,0 +1,22 @@
+//! The thesis's Gauss–Seidel-like scheme [4.4, 4.10, 4.13].
+//!
+//! ```text
+//! V⁽ⁿ⁺¹⁾ = V⁽ⁿ⁾ + δt (Q_in⁽ⁿ⁾ − Q_out⁽ⁿ⁾)
+//! P⁽ⁿ⁺¹⁾ = P(V⁽ⁿ⁺¹⁾, e(t⁽ⁿ⁺¹⁾))             (active: (C⁽ⁿ⁾P⁽ⁿ⁾ + δtΔQ)/C⁽ⁿ⁺¹⁾)
+//! Q⁽ⁿ⁺¹⁾ = (P_from⁽ⁿ⁺¹⁾ − P_to⁽ⁿ⁺¹⁾)/R         (valves: 0 when the drop is ≤ 0)
+//! Q⁽ⁿ⁺¹⁾ = Q⁽ⁿ⁾ + δt/L (ΔP⁽ⁿ⁺¹⁾ − R Q⁽ⁿ⁾)      (inertial connections)
+//! ```
+//! Stable for the single passive compartment while δt < 2·C·R1R2/(R1+R2).
+
+use super::{StepReport, advance_clock, move_volumes, update_flows};
+use crate::sim::network::{Network, State};
+
+/// One step.
+#[inline]
+pub fn step(network: &Network, state: &mut State, dt: f64) -> StepReport {
+    let report = advance_clock(network, state, dt);
+    move_volumes(network, state, dt);
+    network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+    update_flows(network, state, dt);
+    report
+}

@@ -1,0 +1,136 @@
+//! Unit conversions, all in one place.
+//!
+//! The simulation core works in **clinical units** throughout:
+//! pressure mmHg, volume ml, flow ml/s, time s, elastance mmHg/ml,
+//! compliance ml/mmHg, resistance mmHg·s/ml, inertance mmHg·s²/ml.
+//! The thesis states its parameters in SI (Pa, m³, Pa·s/m³, ...); the
+//! functions here convert those, and the display units (kPa, L/min) a user
+//! may choose.
+
+/// Pascals in one mmHg.
+pub const PA_PER_MMHG: f64 = 133.322;
+/// Cubic metres in one millilitre.
+pub const M3_PER_ML: f64 = 1e-6;
+/// Kilopascals in one mmHg.
+pub const KPA_PER_MMHG: f64 = PA_PER_MMHG / 1000.0;
+
+/// Elastance Pa/m³ → mmHg/ml (e.g. Ees 100e6 → 0.750).
+pub fn elastance_from_si(pa_per_m3: f64) -> f64 {
+    pa_per_m3 * M3_PER_ML / PA_PER_MMHG
+}
+
+/// Compliance m³/Pa → ml/mmHg (the reciprocal of [`elastance_from_si`]).
+pub fn compliance_from_si(m3_per_pa: f64) -> f64 {
+    m3_per_pa / M3_PER_ML * PA_PER_MMHG
+}
+
+/// Resistance Pa·s/m³ → mmHg·s/ml (e.g. Rsys 170e6 → 1.275).
+pub fn resistance_from_si(pa_s_per_m3: f64) -> f64 {
+    pa_s_per_m3 * M3_PER_ML / PA_PER_MMHG
+}
+
+/// Inertance Pa·s²/m³ → mmHg·s²/ml.
+pub fn inertance_from_si(pa_s2_per_m3: f64) -> f64 {
+    pa_s2_per_m3 * M3_PER_ML / PA_PER_MMHG
+}
+
+/// Pressure Pa → mmHg.
+pub fn pressure_from_si(pa: f64) -> f64 {
+    pa / PA_PER_MMHG
+}
+
+/// Exponential stiffness λ in m⁻³ → ml⁻¹.
+pub fn stiffness_from_si(per_m3: f64) -> f64 {
+    per_m3 * M3_PER_ML
+}
+
+/// mmHg → kPa, for the display toggle.
+pub fn mmhg_to_kpa(mmhg: f64) -> f64 {
+    mmhg * KPA_PER_MMHG
+}
+
+/// kPa → mmHg.
+pub fn kpa_to_mmhg(kpa: f64) -> f64 {
+    kpa / KPA_PER_MMHG
+}
+
+/// Flow ml/s → L/min (cardiac output).
+pub fn ml_per_s_to_l_per_min(ml_per_s: f64) -> f64 {
+    ml_per_s * 60.0 / 1000.0
+}
+
+/// Heart rate bpm → beat period s.
+pub fn period_from_bpm(bpm: f64) -> f64 {
+    60.0 / bpm
+}
+
+/// A quantity's clinical unit, printed next to every number a person sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unit {
+    /// mmHg
+    Pressure,
+    /// ml
+    Volume,
+    /// ml/s
+    Flow,
+    /// L/min
+    CardiacOutput,
+    /// mmHg/ml
+    Elastance,
+    /// ml/mmHg
+    Compliance,
+    /// mmHg·s/ml
+    Resistance,
+    /// mmHg·s²/ml
+    Inertance,
+    /// 1/ml
+    Stiffness,
+    /// s
+    Time,
+    /// s⁻²
+    PerSecondSquared,
+    /// beats/min
+    HeartRate,
+    /// no unit (a ratio or factor)
+    Ratio,
+    /// mmHg·ml
+    StrokeWork,
+}
+
+impl Unit {
+    /// The unit as printed.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Unit::Pressure => "mmHg",
+            Unit::Volume => "ml",
+            Unit::Flow => "ml/s",
+            Unit::CardiacOutput => "L/min",
+            Unit::Elastance => "mmHg/ml",
+            Unit::Compliance => "ml/mmHg",
+            Unit::Resistance => "mmHg·s/ml",
+            Unit::Inertance => "mmHg·s²/ml",
+            Unit::Stiffness => "1/ml",
+            Unit::Time => "s",
+            Unit::PerSecondSquared => "1/s²",
+            Unit::HeartRate => "bpm",
+            Unit::Ratio => "",
+            Unit::StrokeWork => "mmHg·ml",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thesis_conversions() {
+        assert!((elastance_from_si(100e6) - 0.750_064).abs() < 1e-6);
+        assert!((resistance_from_si(170e6) - 1.275_108).abs() < 1e-6);
+        assert!((compliance_from_si(1.0 / 98e6) * elastance_from_si(98e6) - 1.0).abs() < 1e-12);
+        assert!((stiffness_from_si(33000.0) - 0.033).abs() < 1e-15);
+        assert!((kpa_to_mmhg(mmhg_to_kpa(93.0)) - 93.0).abs() < 1e-12);
+        assert!((ml_per_s_to_l_per_min(100.0) - 6.0).abs() < 1e-12);
+    }
+}
