@@ -94,19 +94,15 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
     let mut scheme_given = None;
     let mut it = args.iter();
     while let Some(flag) = it.next() {
-        let mut value = |what: &str| {
-            it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")))
-        };
+        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
         match flag.as_str() {
             "--model" => out.model = Some(value("a model name")?),
             "--scenario" => out.scenario = Some(value("a scenario name")?),
             "--set" => {
                 let text = value("NAME=VALUE")?;
-                let (name, v) = text
-                    .split_once('=')
-                    .ok_or_else(|| usage(format!("--set expects NAME=VALUE, got \"{text}\"")))?;
-                let v: f64 =
-                    v.trim().parse().map_err(|_| usage(format!("--set {name}: \"{v}\" is not a number")))?;
+                let (name, v) =
+                    text.split_once('=').ok_or_else(|| usage(format!("--set expects NAME=VALUE, got \"{text}\"")))?;
+                let v: f64 = v.trim().parse().map_err(|_| usage(format!("--set {name}: \"{v}\" is not a number")))?;
                 out.sets.push((name.trim().to_string(), v));
             }
             "--beats" => {
@@ -155,8 +151,7 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
 fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     let model = args.model.clone().unwrap_or_default();
     let scenario = args.scenario.clone().unwrap_or_else(|| presets::HEALTHY.to_string());
-    let netlist =
-        presets::model_with_scenario(&model, Some(&scenario)).map_err(|e| usage(e.to_string()))?;
+    let netlist = presets::model_with_scenario(&model, Some(&scenario)).map_err(|e| usage(e.to_string()))?;
     let dt = args.dt.unwrap_or_else(|| args.scheme.default_dt());
     let mut sim = Simulation::new(netlist, args.scheme, dt).map_err(|e| usage(e.to_string()))?;
     for (name, value) in &args.sets {

@@ -134,8 +134,7 @@ pub const RESERVED_NAMES: &[&str] = &["heart_rate", "stressed_volume", "driver",
 impl Netlist {
     /// Parses a netlist from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, ModelError> {
-        let netlist: Netlist =
-            serde_json::from_str(text).map_err(|e| ModelError::new("model file", e.to_string()))?;
+        let netlist: Netlist = serde_json::from_str(text).map_err(|e| ModelError::new("model file", e.to_string()))?;
         netlist.validate()?;
         Ok(netlist)
     }
@@ -287,7 +286,10 @@ impl Netlist {
             if root(&mut parent, i) != first {
                 return Err(ModelError::new(
                     format!("compartment \"{}\"", self.compartments[i].name),
-                    format!("is not connected to \"{}\" (the model falls apart into separate loops)", self.compartments[0].name),
+                    format!(
+                        "is not connected to \"{}\" (the model falls apart into separate loops)",
+                        self.compartments[0].name
+                    ),
                 ));
             }
         }

@@ -103,9 +103,7 @@ impl Network {
     }
 
     fn find_roles(&self) -> Roles {
-        let chamber = |name: &str| {
-            self.netlist.compartment_index(name).filter(|&i| self.laws[i].is_chamber())
-        };
+        let chamber = |name: &str| self.netlist.compartment_index(name).filter(|&i| self.laws[i].is_chamber());
         let left = chamber("lv").or_else(|| self.laws.iter().position(|l| l.is_chamber()));
         let right = chamber("rv").filter(|&r| Some(r) != left);
         let side = |ventricle: usize| {
@@ -301,16 +299,14 @@ impl Network {
 
     /// Every settable parameter with its current value, model-wide ones first.
     pub fn params(&self) -> Vec<ParamDesc> {
-        let mut out = vec![
-            ParamDesc {
-                path: "heart_rate".into(),
-                element: "Heart".into(),
-                label: "Heart rate",
-                unit: Unit::HeartRate,
-                scale: ParamScale::Positive,
-                value: self.netlist.heart_rate_bpm,
-            },
-        ];
+        let mut out = vec![ParamDesc {
+            path: "heart_rate".into(),
+            element: "Heart".into(),
+            label: "Heart rate",
+            unit: Unit::HeartRate,
+            scale: ParamScale::Positive,
+            value: self.netlist.heart_rate_bpm,
+        }];
         if let Some(v) = self.netlist.stressed_volume_ml {
             out.push(ParamDesc {
                 path: "stressed_volume".into(),
@@ -361,11 +357,7 @@ impl Network {
 
     /// A parameter's current value by path.
     pub fn param(&self, path: &str) -> Result<f64, ModelError> {
-        self.params()
-            .into_iter()
-            .find(|p| p.path == path)
-            .map(|p| p.value)
-            .ok_or_else(|| self.unknown_param(path))
+        self.params().into_iter().find(|p| p.path == path).map(|p| p.value).ok_or_else(|| self.unknown_param(path))
     }
 
     fn unknown_param(&self, path: &str) -> ModelError {

@@ -42,7 +42,10 @@ pub fn model_names() -> Vec<&'static str> {
 /// A built-in model by name.
 pub fn model(name: &str) -> Result<Netlist, ModelError> {
     let (_, text) = MODEL_FILES.iter().find(|(n, _)| *n == name).ok_or_else(|| {
-        ModelError::new(format!("model \"{name}\""), format!("unknown model; choose one of {}", model_names().join(", ")))
+        ModelError::new(
+            format!("model \"{name}\""),
+            format!("unknown model; choose one of {}", model_names().join(", ")),
+        )
     })?;
     Netlist::from_json(text)
 }

@@ -207,8 +207,11 @@ impl Simulation {
             .or_else(|| self.state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied());
         let Some(bad) = bad else { return Ok(()) };
         let time = self.state.time;
-        let reason =
-            if bad.is_finite() { format!("a value reached {bad:.3e}") } else { "a value became NaN or infinite".into() };
+        let reason = if bad.is_finite() {
+            format!("a value reached {bad:.3e}")
+        } else {
+            "a value became NaN or infinite".into()
+        };
         if let Some((network, state)) = self.good.clone() {
             self.network = network;
             self.state = state;

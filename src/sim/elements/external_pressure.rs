@@ -27,5 +27,4 @@ impl ExternalPressure {
     /// Parameters a user may set, with units.
     pub const PARAMS: &'static [ParamInfo] =
         &[ParamInfo::new("pressure", "External pressure", Unit::Pressure, ParamScale::Any)];
-
 }

@@ -32,11 +32,7 @@ impl LeakyValve {
     /// Q [ml/s]; `open` means forward (ΔP > 0).
     #[inline]
     pub fn flow(&self, pressure_drop: f64, open: bool) -> f64 {
-        if open {
-            pressure_drop / self.resistance
-        } else {
-            pressure_drop / (self.backflow_factor * self.resistance)
-        }
+        if open { pressure_drop / self.resistance } else { pressure_drop / (self.backflow_factor * self.resistance) }
     }
 
     pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {

@@ -15,7 +15,7 @@ mod pressure_boundary;
 mod resistor;
 mod valve;
 
-pub use elastance_chamber::{ElastanceChamber, Edpvr};
+pub use elastance_chamber::{Edpvr, ElastanceChamber};
 pub use exponential_compartment::ExponentialCompartment;
 pub use external_pressure::ExternalPressure;
 pub use inertial_resistor::InertialResistor;
@@ -168,10 +168,7 @@ impl CompartmentLaw {
     /// Every parameter value, in [`Self::params`] order.
     pub fn values(&self) -> Vec<(ParamInfo, f64)> {
         let mut copy = self.clone();
-        self.params()
-            .iter()
-            .filter_map(|info| copy.param_mut(info.key).map(|v| (*info, *v)))
-            .collect()
+        self.params().iter().filter_map(|info| copy.param_mut(info.key).map(|v| (*info, *v))).collect()
     }
 }
 
@@ -323,7 +320,11 @@ impl ConnectionLaw {
             ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => true,
             ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => pressure_drop > 0.0,
             ConnectionLaw::InertialValve(_) => {
-                if open { flow > 0.0 || pressure_drop > 0.0 } else { pressure_drop > 0.0 }
+                if open {
+                    flow > 0.0 || pressure_drop > 0.0
+                } else {
+                    pressure_drop > 0.0
+                }
             }
         }
     }
@@ -335,10 +336,18 @@ impl ConnectionLaw {
         match self {
             ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => 1.0,
             ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => {
-                if open { pressure_drop } else { -pressure_drop }
+                if open {
+                    pressure_drop
+                } else {
+                    -pressure_drop
+                }
             }
             ConnectionLaw::InertialValve(_) => {
-                if open { flow } else { -pressure_drop }
+                if open {
+                    flow
+                } else {
+                    -pressure_drop
+                }
             }
         }
     }

@@ -21,8 +21,7 @@ pub struct PressureBoundary {
 
 impl PressureBoundary {
     /// Parameters a user may set, with units.
-    pub const PARAMS: &'static [ParamInfo] =
-        &[ParamInfo::new("pressure", "Pressure", Unit::Pressure, ParamScale::Any)];
+    pub const PARAMS: &'static [ParamInfo] = &[ParamInfo::new("pressure", "Pressure", Unit::Pressure, ParamScale::Any)];
 
     pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
         match key {
