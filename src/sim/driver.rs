@@ -246,9 +246,12 @@ impl BeatClock {
     pub fn advance(&mut self, dt: f64, heart_rate_bpm: f64) -> Option<f64> {
         let dphase = dt * heart_rate_bpm / 60.0;
         let next = self.phase + dphase;
-        if next >= 1.0 {
-            let fraction = (1.0 - self.phase) / dphase;
-            self.phase = next - 1.0;
+        // A crossing within rounding of the step's end counts as on it, so a
+        // period that is a whole number of steps gives beats of exactly that
+        // many steps (the phase is a sum of thousands of increments).
+        if next >= 1.0 - 1e-9 * dphase {
+            let fraction = ((1.0 - self.phase) / dphase).min(1.0);
+            self.phase = (next - 1.0).max(0.0);
             self.beats += 1;
             self.beat_period = 60.0 / heart_rate_bpm;
             self.time_in_beat = self.phase * self.beat_period;

@@ -1,0 +1,128 @@
+//! The `haemolab` command line: its JSON keys, its errors, its trace.
+
+use std::process::Command;
+
+fn haemolab(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_haemolab")).args(args).output().expect("run haemolab")
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = haemolab(args);
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+#[test]
+fn simulate_prints_the_documented_keys() {
+    let v = json(&["simulate", "--model", "three", "--beats", "3"]);
+    for key in [
+        "model",
+        "scenario",
+        "scheme",
+        "dt_s",
+        "beats",
+        "steps",
+        "converged",
+        "wall_time_s",
+        "total_volume_ml",
+        "volume_drift_rel",
+        "metrics",
+        "final",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["beats"], 3);
+    assert_eq!(v["scheme"], "gauss-seidel");
+    assert_eq!(v["steps"], 3 * 7500);
+    let metrics = &v["metrics"];
+    for key in [
+        "hr_bpm",
+        "sv_ml",
+        "ef",
+        "co_l_min",
+        "edv_ml",
+        "esv_ml",
+        "edp_mmhg",
+        "stroke_work_mmhg_ml",
+        "ea_mmhg_per_ml",
+    ] {
+        assert!(metrics[key].is_number(), "metrics.{key} = {}", metrics[key]);
+    }
+    for site in ["lv", "ao", "bc"] {
+        for stat in ["p_max_mmhg", "p_min_mmhg", "p_mean_mmhg", "v_max_ml", "v_min_ml", "v_mean_ml"] {
+            assert!(metrics[format!("{site}_{stat}")].is_number(), "metrics.{site}_{stat}");
+        }
+        assert!(v["final"][format!("{site}_p_mmhg")].is_number());
+        assert!(v["final"][format!("{site}_v_ml")].is_number());
+    }
+    for conn in ["av", "sys", "mv"] {
+        assert!(v["final"][format!("{conn}_q_ml_s")].is_number());
+    }
+}
+
+#[test]
+fn set_and_scenario_change_the_result() {
+    let base = json(&["simulate", "--model", "three", "--beats", "20"]);
+    let stiff = json(&["simulate", "--model", "three", "--beats", "20", "--set", "sys.resistance=3"]);
+    let as_ = json(&["simulate", "--model", "three", "--beats", "20", "--scenario", "aortic-stenosis"]);
+    let p = |v: &serde_json::Value, k: &str| v["metrics"][k].as_f64().unwrap_or(f64::NAN);
+    assert!(p(&stiff, "map_mmhg") > p(&base, "map_mmhg") + 10.0);
+    assert!(p(&as_, "lv_p_max_mmhg") > p(&base, "lv_p_max_mmhg"));
+    assert_eq!(as_["scenario"], "aortic-stenosis");
+}
+
+#[test]
+fn without_length_it_runs_to_steady_state() {
+    let v = json(&["simulate", "--model", "three"]);
+    assert_eq!(v["converged"], true);
+    assert!(v["volume_drift_rel"].as_f64().is_some_and(|d| d.abs() < 1e-12));
+}
+
+#[test]
+fn bad_arguments_exit_2_with_one_line_and_no_json() {
+    for args in [
+        vec!["simulate"],
+        vec!["simulate", "--model", "seven"],
+        vec!["simulate", "--model", "three", "--scheme", "euler"],
+        vec!["simulate", "--model", "three", "--set", "lv.ees=-1"],
+        vec!["simulate", "--model", "three", "--set", "nonsense=1"],
+        vec!["simulate", "--model", "three", "--set", "lv.ees"],
+        vec!["simulate", "--model", "three", "--beats", "0"],
+        vec!["simulate", "--model", "three", "--dt", "abc"],
+        vec!["simulate", "--model", "three", "--dt", "-1"],
+        vec!["simulate", "--model", "three", "--scenario", "flu"],
+        vec!["simulate", "--model", "three", "--beats", "2", "--duration", "1"],
+        vec!["frobnicate"],
+    ] {
+        let out = haemolab(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(out.stdout.is_empty(), "{args:?} printed {}", String::from_utf8_lossy(&out.stdout));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("haemolab: error: "), "{err}");
+    }
+}
+
+#[test]
+fn models_lists_parameters_with_units() {
+    let out = haemolab(&["models"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for needle in ["three", "six", "single-passive", "lv.ees", "mmHg/ml", "av.resistance", "mmHg·s/ml", "heart_rate"] {
+        assert!(text.contains(needle), "models output lacks {needle}");
+    }
+}
+
+#[test]
+fn trace_writes_a_csv_with_named_columns() {
+    let path = std::env::temp_dir().join(format!("haemolab-trace-{}.csv", std::process::id()));
+    let p = path.to_string_lossy().to_string();
+    let _ = json(&["simulate", "--model", "three", "--duration", "0.1", "--trace", &p]);
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    let _ = std::fs::remove_file(&path);
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    assert!(header.starts_with("t_s,beat,activation,lv_p_mmhg,lv_v_ml"), "{header}");
+    assert!(header.contains("av_q_ml_s"));
+    assert_eq!(lines.count(), 100, "one row per millisecond");
+}
