@@ -6,5 +6,11 @@
 
 pub mod sim;
 
+#[cfg(feature = "gui")]
+pub mod app;
+
+#[cfg(all(target_arch = "wasm32", feature = "gui"))]
+pub mod web;
+
 #[cfg(not(target_arch = "wasm32"))]
 pub mod cli;

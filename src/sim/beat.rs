@@ -154,6 +154,8 @@ pub struct BeatSummary {
     pub end_volumes: Vec<f64>,
     /// Largest |V_end − V_start| relative to the loop volume.
     pub periodicity_error: f64,
+    /// Septum and pericardium statistics (models with couplings).
+    pub coupling: Option<CouplingStats>,
 }
 
 impl BeatSummary {
@@ -226,6 +228,9 @@ impl BeatSummary {
                 m.insert(format!("{name}_{k}"), finite(v));
             }
         }
+        if let Some(c) = &self.coupling {
+            c.insert_metrics(&mut m);
+        }
         m
     }
 }
@@ -247,6 +252,7 @@ pub struct BeatAnalyzer {
     left: SideTracker,
     right: SideTracker,
     samples: u64,
+    coupling: CouplingTracker,
 }
 
 /// Running values for one ventricle.
@@ -254,12 +260,47 @@ pub struct BeatAnalyzer {
 struct SideTracker {
     stroke_integral: f64,
     prev_p: f64,
+    /// Pressure drops across the inflow and outflow valves at the previous sample.
+    prev_drops: [f64; 2],
     prev_v: f64,
     max_v_pressure: f64,
     min_v_pressure: f64,
     edp: Option<f64>,
     esp: Option<f64>,
     times: ValveTimes,
+}
+
+/// Pressure drop across connection `j` [mmHg].
+#[inline]
+fn drop(network: &Network, state: &State, j: usize) -> f64 {
+    state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]]
+}
+
+/// Did valve `j` open or close between the previous sample and this one?
+/// Returns (open now, fraction of the step at which it switched).
+///
+/// A valve without inertia (ideal or leaky) is open exactly while its pressure
+/// drop is positive, so its event is where the drop crosses zero, found by
+/// linear interpolation between the samples: the read-outs taken there (EDP,
+/// end-systolic pressure, valve times) are second-order accurate in dt for
+/// every scheme, instead of lagging by up to a step. A valve with inertia
+/// closes when its flow reaches zero, which the scheme itself decides: its
+/// event is the step where its mode flipped.
+#[inline]
+fn valve_event(network: &Network, j: usize, before: f64, now: f64, was_open: bool, is_open: bool) -> Option<(bool, f64)> {
+    let law = &network.connection_laws()[j];
+    if !law.is_valve() {
+        return None;
+    }
+    if law.is_inertial() {
+        return (was_open != is_open).then_some((is_open, 1.0));
+    }
+    let (was, is) = (before > 0.0, now > 0.0);
+    if was == is {
+        return None;
+    }
+    let f = if before != now { (before / (before - now)).clamp(0.0, 1.0) } else { 1.0 };
+    Some((is, f))
 }
 
 impl BeatAnalyzer {
@@ -273,6 +314,7 @@ impl BeatAnalyzer {
     fn begin(&mut self, network: &Network, state: &State, start_time: f64, start_volumes: &[f64]) {
         let n = network.compartment_count();
         let m = network.connection_count();
+        self.coupling = CouplingTracker::default();
         self.start_time = start_time;
         self.elapsed = 0.0;
         let blank = SiteStats {
@@ -305,6 +347,7 @@ impl BeatAnalyzer {
             *tracker = SideTracker::default();
             if let Some(side) = side {
                 tracker.prev_p = state.pressures[side.ventricle];
+                tracker.prev_drops = [side.inflow, side.outflow].map(|j| j.map_or(0.0, |j| drop(network, state, j)));
                 tracker.prev_v = state.volumes[side.ventricle];
             }
         }
@@ -333,39 +376,63 @@ impl BeatAnalyzer {
             Some(summary)
         } else {
             self.sample(network, state, report.dt);
-            self.prev_volumes.clear();
-            self.prev_volumes.extend_from_slice(&state.volumes);
+            self.prev_volumes.copy_from_slice(&state.volumes);
             None
         }
     }
 
     fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+        self.coupling.sample(network, state, weight);
         self.samples += 1;
         self.elapsed += weight;
-        for (i, s) in self.sites.iter_mut().enumerate() {
-            let (p, v) = (state.pressures[i], state.volumes[i]);
-            s.p_min = s.p_min.min(p);
-            s.p_max = s.p_max.max(p);
-            s.v_min = s.v_min.min(v);
-            s.v_max = s.v_max.max(v);
-            self.p_integral[i] += p * weight;
-            self.v_integral[i] += v * weight;
-        }
-        for (j, f) in self.flows.iter_mut().enumerate() {
-            let q = state.flows[j];
-            f.q_max = f.q_max.max(q);
-            self.q_integral[j] += q * weight;
-            if q >= 0.0 {
-                f.forward_ml += q * weight;
-            } else {
-                f.backward_ml -= q * weight;
+        // Hot loop (every step): zipped slices, no bounds checks; plain
+        // comparisons instead of f64::min/max (same result for the finite
+        // values a healthy state holds; a NaN is caught by the health check).
+        let sites = self.sites.iter_mut().zip(self.p_integral.iter_mut().zip(self.v_integral.iter_mut()));
+        for ((s, (pi, vi)), (&p, &v)) in sites.zip(state.pressures.iter().zip(&state.volumes)) {
+            if p < s.p_min {
+                s.p_min = p;
             }
+            if p > s.p_max {
+                s.p_max = p;
+            }
+            if v < s.v_min {
+                s.v_min = v;
+            }
+            if v > s.v_max {
+                s.v_max = v;
+            }
+            *pi += p * weight;
+            *vi += v * weight;
+        }
+        for ((f, qi), &q) in self.flows.iter_mut().zip(self.q_integral.iter_mut()).zip(&state.flows) {
+            if q > f.q_max {
+                f.q_max = q;
+            }
+            let moved = q * weight;
+            *qi += moved;
+            // Branch-free split into forward and backward volume (adding
+            // 0.0 leaves a sum unchanged).
+            f.forward_ml += moved.max(0.0);
+            f.backward_ml -= moved.min(0.0);
         }
         let roles = network.roles();
         let t_in_beat = state.time - self.start_time;
         for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
             let Some(side) = side else { continue };
             let (p, v) = (state.pressures[side.ventricle], state.volumes[side.ventricle]);
+            // Valve events inside the last step, located by linear interpolation
+            // (see `valve_event`); the pressure there is interpolated the same way.
+            let mut events = [None; 2];
+            for (k, j) in [side.inflow, side.outflow].into_iter().enumerate() {
+                let Some(j) = j else { continue };
+                let now = drop(network, state, j);
+                if weight > 0.0 {
+                    events[k] = valve_event(network, j, tracker.prev_drops[k], now, self.prev_open[j], state.open[j]);
+                }
+                tracker.prev_drops[k] = now;
+            }
+            let prev_p = tracker.prev_p;
             if weight > 0.0 {
                 tracker.stroke_integral += 0.5 * (p + tracker.prev_p) * (v - tracker.prev_v);
             }
@@ -378,26 +445,27 @@ impl BeatAnalyzer {
             if v <= site.v_min {
                 tracker.min_v_pressure = p;
             }
-            let changed = |j: Option<usize>| j.filter(|&j| state.open[j] != self.prev_open[j]).map(|j| state.open[j]);
-            if let Some(now_open) = changed(side.inflow) {
+            let at = |f: f64| (t_in_beat - (1.0 - f) * weight, prev_p + f * (p - prev_p));
+            if let Some((now_open, f)) = events[0] {
+                let (t, p) = at(f);
                 if !now_open && tracker.times.inflow_close.is_none() {
-                    tracker.times.inflow_close = Some(t_in_beat);
+                    tracker.times.inflow_close = Some(t);
                     tracker.edp = Some(p);
                 } else if now_open && tracker.times.inflow_close.is_some() && tracker.times.inflow_open.is_none() {
-                    tracker.times.inflow_open = Some(t_in_beat);
+                    tracker.times.inflow_open = Some(t);
                 }
             }
-            if let Some(now_open) = changed(side.outflow) {
+            if let Some((now_open, f)) = events[1] {
+                let (t, p) = at(f);
                 if now_open && tracker.times.outflow_open.is_none() {
-                    tracker.times.outflow_open = Some(t_in_beat);
+                    tracker.times.outflow_open = Some(t);
                 } else if !now_open && tracker.times.outflow_open.is_some() && tracker.times.outflow_close.is_none() {
-                    tracker.times.outflow_close = Some(t_in_beat);
+                    tracker.times.outflow_close = Some(t);
                     tracker.esp = Some(p);
                 }
             }
         }
-        self.prev_open.clear();
-        self.prev_open.extend_from_slice(&state.open);
+        self.prev_open.copy_from_slice(&state.open);
     }
 
     fn finish(&mut self, network: &Network, end_volumes: &[f64]) -> BeatSummary {
@@ -489,6 +557,62 @@ impl BeatAnalyzer {
             start_volumes: self.start_volumes.clone(),
             end_volumes: end_volumes.to_vec(),
             periodicity_error,
+            coupling: self.coupling.finish(duration),
         }
+    }
+}
+
+// ---- Septum and pericardium read-outs (Smith 2004 models) ----
+
+/// Septal volume and pericardial pressure over a beat.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CouplingStats {
+    /// min / max V_spt [ml] (None without a septum).
+    pub septum_volume: Option<(f64, f64)>,
+    /// time-mean P_peri = P_pcd + P_th [mmHg] (None without a pericardium).
+    pub pericardial_pressure_mean: Option<f64>,
+}
+
+impl CouplingStats {
+    fn insert_metrics(&self, m: &mut BTreeMap<String, Option<f64>>) {
+        if let Some((lo, hi)) = self.septum_volume {
+            m.insert("spt_v_min_ml".to_string(), Some(lo));
+            m.insert("spt_v_max_ml".to_string(), Some(hi));
+        }
+        if let Some(p) = self.pericardial_pressure_mean {
+            m.insert("peri_p_mean_mmhg".to_string(), Some(p));
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct CouplingTracker {
+    septum: Option<(f64, f64)>,
+    peri_integral: Option<f64>,
+}
+
+impl CouplingTracker {
+    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+        if !network.has_couplings() {
+            return;
+        }
+        let r = network.coupling_readout(&state.volumes, state.activation);
+        if let Some(v) = r.septum_volume {
+            let (lo, hi) = self.septum.unwrap_or((v, v));
+            self.septum = Some((lo.min(v), hi.max(v)));
+        }
+        if let Some(p) = r.pericardial_pressure {
+            *self.peri_integral.get_or_insert(0.0) += p * weight;
+        }
+    }
+
+    fn finish(&self, duration: f64) -> Option<CouplingStats> {
+        if self.septum.is_none() && self.peri_integral.is_none() {
+            return None;
+        }
+        Some(CouplingStats {
+            septum_volume: self.septum,
+            pericardial_pressure_mean: self.peri_integral.map(|i| if duration > 0.0 { i / duration } else { f64::NAN }),
+        })
     }
 }

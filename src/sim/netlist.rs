@@ -25,7 +25,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::driver::DriverShape;
-use super::elements::{CompartmentLaw, ConnectionLaw, ExternalPressure};
+use super::elements::{CompartmentLaw, ConnectionLaw, CouplingLaw, ExternalPressure};
 
 /// A compartment entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -75,6 +75,20 @@ pub struct ExternalSpec {
     pub law: ExternalPressure,
 }
 
+/// A coupling element acting on the pressures of several compartments
+/// (Smith's septum and pericardium).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSpec {
+    /// Unique name (`spt`, `pcd`); also the prefix of its parameters.
+    pub name: String,
+    /// Human label.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// The coupling law and the compartments it joins.
+    pub law: CouplingLaw,
+}
+
 /// A closed-loop (or boundary-driven) circulation model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -102,6 +116,9 @@ pub struct Netlist {
     /// External pressures on groups of compartments.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external_pressures: Vec<ExternalSpec>,
+    /// Couplings between compartments (septum, pericardium).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub couplings: Vec<CouplingSpec>,
 }
 
 /// A netlist error, naming the element at fault.
@@ -199,6 +216,9 @@ impl Netlist {
         for x in &self.external_pressures {
             check_name("external pressure", &x.name)?;
         }
+        for x in &self.couplings {
+            check_name("coupling", &x.name)?;
+        }
 
         for c in &self.compartments {
             let element = format!("compartment \"{}\"", c.name);
@@ -258,6 +278,74 @@ impl Netlist {
             for name in &x.law.compartments {
                 if self.compartment_index(name).is_none() {
                     return Err(ModelError::new(element, format!("unknown compartment \"{name}\"")));
+                }
+            }
+        }
+        self.validate_couplings()?;
+        Ok(())
+    }
+
+    /// Couplings: known chambers, sane parameters, no double counting.
+    fn validate_couplings(&self) -> Result<(), ModelError> {
+        let mut in_septum = BTreeSet::new();
+        let mut in_sac = BTreeSet::new();
+        for x in &self.couplings {
+            let element = format!("coupling \"{}\"", x.name);
+            for (info, value) in x.law.values() {
+                info.check(value).map_err(|m| ModelError::new(&element, m))?;
+            }
+            let names = x.law.compartments();
+            if names.is_empty() {
+                return Err(ModelError::new(element, "couples no compartments"));
+            }
+            for name in &names {
+                let Some(i) = self.compartment_index(name) else {
+                    return Err(ModelError::new(element, format!("unknown compartment \"{name}\"")));
+                };
+                if self.compartments[i].law.is_boundary() {
+                    return Err(ModelError::new(element, format!("\"{name}\" is a fixed-pressure boundary")));
+                }
+            }
+            match &x.law {
+                CouplingLaw::Septum(s) => {
+                    if s.left == s.right {
+                        return Err(ModelError::new(element, "joins a chamber to itself"));
+                    }
+                    for name in [&s.left, &s.right] {
+                        let i = self.compartment_index(name).unwrap_or(0);
+                        match &self.compartments[i].law {
+                            CompartmentLaw::Chamber(_) => {}
+                            other => {
+                                return Err(ModelError::new(
+                                    element,
+                                    format!("\"{name}\" must be a chamber (its law is the free wall), not {}", other.kind_name()),
+                                ));
+                            }
+                        }
+                        if !in_septum.insert(name.clone()) {
+                            return Err(ModelError::new(element, format!("\"{name}\" already shares a septum")));
+                        }
+                    }
+                }
+                CouplingLaw::Pericardium(p) => {
+                    for name in &p.compartments {
+                        if !in_sac.insert(name.clone()) {
+                            return Err(ModelError::new(element, format!("\"{name}\" is already inside a pericardium")));
+                        }
+                    }
+                    if let Some(ext) = &p.external {
+                        let Some(x) = self.external_pressures.iter().find(|x| &x.name == ext) else {
+                            return Err(ModelError::new(element, format!("unknown external pressure \"{ext}\"")));
+                        };
+                        if let Some(dup) = p.compartments.iter().find(|c| x.law.compartments.contains(c)) {
+                            return Err(ModelError::new(
+                                element,
+                                format!(
+                                    "\"{dup}\" is in external pressure \"{ext}\"'s group too: the pericardium passes that pressure on, so it would count twice"
+                                ),
+                            ));
+                        }
+                    }
                 }
             }
         }

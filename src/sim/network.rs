@@ -6,7 +6,7 @@
 //! netlist so outputs explain themselves (`lv_p_mmhg`, `av_q_ml_s`).
 
 use super::driver::BeatClock;
-use super::elements::{CompartmentLaw, ConnectionLaw, ParamInfo, ParamScale};
+use super::elements::{CompartmentLaw, ConnectionLaw, CouplingLaw, ParamInfo, ParamScale, SeptumCache};
 use super::netlist::{ModelError, Netlist};
 use super::units::Unit;
 
@@ -81,6 +81,7 @@ pub struct Network {
     to: Vec<usize>,
     external: Vec<(f64, Vec<usize>)>,
     roles: Roles,
+    couplings: Vec<Coupling>,
 }
 
 impl Network {
@@ -97,7 +98,8 @@ impl Network {
             .iter()
             .map(|x| (x.law.pressure, x.law.compartments.iter().map(|n| index(n)).collect()))
             .collect();
-        let mut network = Self { netlist, laws, conns, from, to, external, roles: Roles::default() };
+        let couplings = Coupling::assemble(&netlist);
+        let mut network = Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings };
         network.roles = network.find_roles();
         Ok(network)
     }
@@ -193,6 +195,11 @@ impl Network {
         for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
             *p = law.pressure(v, activation);
         }
+        // ---- Couplings (septum, pericardium): replace/add before external pressures ----
+        if !self.couplings.is_empty() {
+            self.apply_couplings(volumes, activation, pressures);
+        }
+        // ---- end couplings ----
         for (pressure, group) in &self.external {
             for &i in group {
                 if let Some(p) = pressures.get_mut(i) {
@@ -352,6 +359,11 @@ impl Network {
                 out.push(describe(&x.name, &x.label, info, x.law.pressure));
             }
         }
+        for x in &self.netlist.couplings {
+            for (info, value) in x.law.values() {
+                out.push(describe(&x.name, &x.label, &info, value));
+            }
+        }
         out
     }
 
@@ -414,6 +426,13 @@ impl Network {
                 } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
                     self.netlist.external_pressures[k].law.pressure = value;
                     self.external[k].0 = value;
+                } else if let Some(k) = self.netlist.couplings.iter().position(|x| x.name == name) {
+                    let mut law = self.netlist.couplings[k].law.clone();
+                    *law.param_mut(key).ok_or_else(|| self.unknown_param(path))? = value;
+                    self.netlist.couplings[k].law = law.clone();
+                    if let Some(c) = self.couplings.iter_mut().find(|c| c.spec == k) {
+                        c.law = law;
+                    }
                 } else {
                     return Err(self.unknown_param(path));
                 }
@@ -446,6 +465,135 @@ impl Network {
         }
         for (i, w) in weights {
             state.volumes[i] += delta * w / sum;
+        }
+    }
+}
+
+// ---- Couplings between compartments (Smith 2004: septum, pericardium) ----
+
+/// A coupling laid out for the hot loop.
+#[derive(Clone, Debug)]
+struct Coupling {
+    /// Index into the netlist's `couplings`.
+    spec: usize,
+    law: CouplingLaw,
+    /// Coupled compartments (septum: [left, right]).
+    members: Vec<usize>,
+    /// External pressure passed on (pericardium), index into `external`.
+    external: Option<usize>,
+    /// Septum warm start and iteration counters.
+    cache: SeptumCache,
+}
+
+/// What the couplings show at one state, for the read-outs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CouplingReadout {
+    /// Septal volume V_spt [ml] (first septum), if the model has one.
+    pub septum_volume: Option<f64>,
+    /// Pericardial pressure P_peri = P_pcd + P_ext [mmHg] (first pericardium), if any.
+    pub pericardial_pressure: Option<f64>,
+}
+
+impl Coupling {
+    /// Septa first (they replace the free-wall pressures), then pericardia (they add).
+    fn assemble(netlist: &Netlist) -> Vec<Coupling> {
+        let index = |name: &str| netlist.compartment_index(name).unwrap_or(0);
+        let mut out: Vec<Coupling> = netlist
+            .couplings
+            .iter()
+            .enumerate()
+            .map(|(spec, x)| {
+                let (external, guess) = match &x.law {
+                    CouplingLaw::Pericardium(p) => (
+                        p.external.as_ref().and_then(|e| netlist.external_pressures.iter().position(|x| &x.name == e)),
+                        0.0,
+                    ),
+                    CouplingLaw::Septum(s) => (None, s.vd),
+                };
+                Coupling {
+                    spec,
+                    law: x.law.clone(),
+                    members: x.law.compartments().into_iter().map(index).collect(),
+                    external,
+                    cache: SeptumCache::new(guess),
+                }
+            })
+            .collect();
+        out.sort_by_key(|c| !matches!(c.law, CouplingLaw::Septum(_)));
+        out
+    }
+}
+
+impl Network {
+    /// The couplings' pressures: a septum replaces its chambers' pressures by
+    /// the free-wall pressures at the solved septal volume; a pericardium adds
+    /// P_pcd + P_ext to its compartments.
+    fn apply_couplings(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
+        for c in &self.couplings {
+            match &c.law {
+                CouplingLaw::Septum(s) => {
+                    let (a, b) = (c.members[0], c.members[1]);
+                    let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) = (&self.laws[a], &self.laws[b])
+                    else {
+                        continue;
+                    };
+                    let sol = s.solve(left, right, volumes[a], volumes[b], activation, c.cache.last_root());
+                    c.cache.record(&sol);
+                    pressures[a] = sol.p_left;
+                    pressures[b] = sol.p_right;
+                }
+                CouplingLaw::Pericardium(p) => {
+                    let peri = self.pericardial_pressure(c, p, volumes);
+                    for &i in &c.members {
+                        pressures[i] += peri;
+                    }
+                }
+            }
+        }
+    }
+
+    fn pericardial_pressure(&self, c: &Coupling, p: &super::elements::Pericardium, volumes: &[f64]) -> f64 {
+        let enclosed: f64 = c.members.iter().map(|&i| volumes[i]).sum();
+        p.pressure(enclosed) + c.external.map(|k| self.external[k].0).unwrap_or(0.0)
+    }
+
+    /// True if the model has couplings (septum or pericardium).
+    pub fn has_couplings(&self) -> bool {
+        !self.couplings.is_empty()
+    }
+
+    /// Septal volume and pericardial pressure at a state (warm-started solve).
+    pub fn coupling_readout(&self, volumes: &[f64], activation: f64) -> CouplingReadout {
+        let mut out = CouplingReadout::default();
+        for c in &self.couplings {
+            match &c.law {
+                CouplingLaw::Septum(s) if out.septum_volume.is_none() => {
+                    let (a, b) = (c.members[0], c.members[1]);
+                    if let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) = (&self.laws[a], &self.laws[b]) {
+                        let sol = s.solve(left, right, volumes[a], volumes[b], activation, c.cache.last_root());
+                        c.cache.record(&sol);
+                        out.septum_volume = Some(sol.volume);
+                    }
+                }
+                CouplingLaw::Pericardium(p) if out.pericardial_pressure.is_none() => {
+                    out.pericardial_pressure = Some(self.pericardial_pressure(c, p, volumes));
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
+    /// Septum solves and residual evaluations (Newton/bisection iterations)
+    /// since assembly or the last [`Self::reset_septum_counts`], summed over septa.
+    pub fn septum_counts(&self) -> (u64, u64) {
+        self.couplings.iter().map(|c| c.cache.counts()).fold((0, 0), |(a, b), (c, d)| (a + c, b + d))
+    }
+
+    /// Zeroes the septum counters.
+    pub fn reset_septum_counts(&self) {
+        for c in &self.couplings {
+            c.cache.reset_counts();
         }
     }
 }

@@ -20,6 +20,8 @@ pub const MODEL_FILES: &[(&str, &str)] = &[
     ("single-active", include_str!("../../assets/models/single-active.json")),
     ("three", include_str!("../../assets/models/three.json")),
     ("six", include_str!("../../assets/models/six.json")),
+    ("smith", include_str!("../../assets/models/smith.json")),
+    ("smith-2004", include_str!("../../assets/models/smith-2004.json")),
 ];
 
 /// (name, JSON) of every built-in scenario.
@@ -29,6 +31,23 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("aortic-stenosis", include_str!("../../assets/scenarios/aortic-stenosis.json")),
     ("aortic-insufficiency", include_str!("../../assets/scenarios/aortic-insufficiency.json")),
     ("heart-block", include_str!("../../assets/scenarios/heart-block.json")),
+    ("mitral-stenosis", include_str!("../../assets/scenarios/mitral-stenosis.json")),
+    ("mitral-regurgitation", include_str!("../../assets/scenarios/mitral-regurgitation.json")),
+    ("aortic-regurgitation-mild", include_str!("../../assets/scenarios/aortic-regurgitation-mild.json")),
+    ("aortic-regurgitation-moderate", include_str!("../../assets/scenarios/aortic-regurgitation-moderate.json")),
+    ("aortic-regurgitation-severe", include_str!("../../assets/scenarios/aortic-regurgitation-severe.json")),
+    ("hypertension", include_str!("../../assets/scenarios/hypertension.json")),
+    ("haemorrhage", include_str!("../../assets/scenarios/haemorrhage.json")),
+    ("volume-overload", include_str!("../../assets/scenarios/volume-overload.json")),
+    ("tachycardia", include_str!("../../assets/scenarios/tachycardia.json")),
+    ("bradycardia", include_str!("../../assets/scenarios/bradycardia.json")),
+    ("hfref", include_str!("../../assets/scenarios/hfref.json")),
+    ("hfpef", include_str!("../../assets/scenarios/hfpef.json")),
+    ("right-heart-failure", include_str!("../../assets/scenarios/right-heart-failure.json")),
+    ("pulmonary-arterial-hypertension", include_str!("../../assets/scenarios/pulmonary-arterial-hypertension.json")),
+    ("tricuspid-regurgitation", include_str!("../../assets/scenarios/tricuspid-regurgitation.json")),
+    ("tamponade", include_str!("../../assets/scenarios/tamponade.json")),
+    ("pulmonary-hypertension", include_str!("../../assets/scenarios/pulmonary-hypertension.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.

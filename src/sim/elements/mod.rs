@@ -11,8 +11,10 @@ mod inertial_resistor;
 mod inertial_valve;
 mod leaky_valve;
 mod linear_compartment;
+mod pericardium;
 mod pressure_boundary;
 mod resistor;
+mod septal_coupling;
 mod valve;
 
 pub use elastance_chamber::{Edpvr, ElastanceChamber};
@@ -22,8 +24,10 @@ pub use inertial_resistor::InertialResistor;
 pub use inertial_valve::InertialValve;
 pub use leaky_valve::LeakyValve;
 pub use linear_compartment::LinearCompartment;
+pub use pericardium::Pericardium;
 pub use pressure_boundary::PressureBoundary;
 pub use resistor::Resistor;
+pub use septal_coupling::{SEPTUM_MAX_ITERATIONS, SEPTUM_TOLERANCE_ML, SeptalCoupling, SeptumCache, SeptumSolution};
 pub use valve::Valve;
 
 use serde::{Deserialize, Serialize};
@@ -350,5 +354,57 @@ impl ConnectionLaw {
                 }
             }
         }
+    }
+}
+
+// ---- Couplings between compartments (Smith 2004: septum, pericardium) ----
+
+/// An element that couples the pressures of several compartments.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum CouplingLaw {
+    /// Interventricular septum between two chambers.
+    Septum(SeptalCoupling),
+    /// Pericardial sac around a group of compartments.
+    Pericardium(Pericardium),
+}
+
+impl CouplingLaw {
+    /// The element kind's name, as in the netlist.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            CouplingLaw::Septum(_) => "septum",
+            CouplingLaw::Pericardium(_) => "pericardium",
+        }
+    }
+
+    /// Parameters this law has.
+    pub fn params(&self) -> &'static [ParamInfo] {
+        match self {
+            CouplingLaw::Septum(_) => SeptalCoupling::PARAMS,
+            CouplingLaw::Pericardium(_) => Pericardium::PARAMS,
+        }
+    }
+
+    /// Names of the compartments it couples.
+    pub fn compartments(&self) -> Vec<&str> {
+        match self {
+            CouplingLaw::Septum(s) => vec![s.left.as_str(), s.right.as_str()],
+            CouplingLaw::Pericardium(p) => p.compartments.iter().map(String::as_str).collect(),
+        }
+    }
+
+    /// Mutable access to a parameter by key.
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match self {
+            CouplingLaw::Septum(s) => s.param_mut(key),
+            CouplingLaw::Pericardium(p) => p.param_mut(key),
+        }
+    }
+
+    /// Every parameter value, in [`Self::params`] order.
+    pub fn values(&self) -> Vec<(ParamInfo, f64)> {
+        let mut copy = self.clone();
+        self.params().iter().filter_map(|info| copy.param_mut(info.key).map(|v| (*info, *v))).collect()
     }
 }

@@ -12,7 +12,8 @@
 //! crossing is found by the Illinois method on the step length — each trial
 //! is a full RK4 step from the step's start, so the located time is accurate
 //! to the scheme's order — the step is cut there, the mode flipped, and the
-//! rest of the step taken in the new mode. Steps also end exactly on beat
+//! step ends there (so every valve event is a step end the beat analysis
+//! sees, and its read-outs are exact). Steps also end exactly on beat
 //! boundaries, where the activation restarts. Every stage moves each flow out
 //! of one compartment and into another, so volume is conserved to rounding.
 
@@ -76,6 +77,8 @@ impl Rk4Workspace {
         let period = state.clock.beat_period;
         let mut tb = state.clock.time_in_beat;
         let mut remaining = step;
+        // How far this step gets: all of `step`, unless a valve event ends it.
+        let mut taken = step;
 
         self.fix_inconsistent_modes(network, state, tb, period);
         let mut events = 0;
@@ -102,6 +105,13 @@ impl Rk4Workspace {
                     self.events.push((j, state.time + (step - remaining)));
                     if remaining <= step * 1e-14 {
                         remaining = 0.0;
+                    } else if s > step * 1e-9 {
+                        // End the step at the event, so the state there (EDV,
+                        // EDP, end-systolic pressure, the valve's time) is a
+                        // step end the beat analysis sees. Events at the very
+                        // start of a step (a mode set right) go on in the same step.
+                        taken = step - remaining;
+                        remaining = 0.0;
                     }
                 }
                 _ => {
@@ -112,11 +122,12 @@ impl Rk4Workspace {
             }
         }
 
-        state.time += step;
+        let ends_beat = ends_beat && taken == step;
+        state.time += taken;
         if ends_beat {
             state.clock.fire(hr);
         } else {
-            state.clock.advance(step, hr);
+            state.clock.advance(taken, hr);
         }
         state.activation = network.activation(state.clock.time_in_beat, state.clock.beat_period);
         // Pressures jump at a beat start (the activation restarts): re-derive
@@ -126,7 +137,7 @@ impl Rk4Workspace {
         } else {
             self.refresh_keeping_modes(network, state);
         }
-        StepReport { dt: step, beat_started: ends_beat, beat_fraction: 1.0 }
+        StepReport { dt: taken, beat_started: ends_beat, beat_fraction: 1.0 }
     }
 
     /// Flips modes that contradict the state at the start of a step.

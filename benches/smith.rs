@@ -1,0 +1,126 @@
+//! Smith benchmark (issue 4, "Speed"): ns per step of `smith` and `smith-2004`
+//! against `six`, all at dt 1e-4 s (goal: Smith ≤ 3 × six), and the mean
+//! number of septum residual evaluations (Newton/bisection iterations) per step.
+//!
+//! ```text
+//! cargo bench --no-default-features --bench smith
+//! ```
+//! Each criterion iteration runs one whole beat (7500 steps at 80 bpm). After
+//! criterion, a plain timed run (best of 5 × 200 beats, from the periodic
+//! steady state) prints the table and writes it to
+//! `$CARGO_TARGET_DIR/smith-bench-report.md` (else `target/`).
+
+use std::fmt::Write as _;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group};
+use haemolab::sim::{Scheme, Simulation, presets};
+
+const DT: f64 = 1e-4;
+const STEPS_PER_BEAT: u64 = 7500;
+
+/// (model, scheme, with beat analysis).
+const CASES: &[(&str, Scheme, bool)] = &[
+    ("six", Scheme::GaussSeidel, false),
+    ("smith", Scheme::GaussSeidel, false),
+    ("smith-2004", Scheme::GaussSeidel, false),
+    ("six", Scheme::GaussSeidel, true),
+    ("smith", Scheme::GaussSeidel, true),
+    ("smith-2004", Scheme::GaussSeidel, true),
+    ("six", Scheme::Rk4, false),
+    ("smith", Scheme::Rk4, false),
+];
+
+fn settled(model: &str, scheme: Scheme) -> Simulation {
+    let netlist = presets::model(model).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(netlist, scheme, DT).unwrap_or_else(|e| panic!("{e}"));
+    let _ = sim.settle(300);
+    sim
+}
+
+#[inline]
+fn run(sim: &mut Simulation, steps: u64, analysed: bool) {
+    if analysed {
+        for _ in 0..steps {
+            black_box(sim.step());
+        }
+    } else {
+        for _ in 0..steps {
+            black_box(sim.step_unobserved());
+        }
+    }
+}
+
+fn label(model: &str, scheme: Scheme, analysed: bool) -> String {
+    format!("{model} {} {}", scheme.name(), if analysed { "with analysis" } else { "bare step" })
+}
+
+fn bench_smith(c: &mut Criterion) {
+    let mut group = c.benchmark_group("smith");
+    group.measurement_time(Duration::from_secs(3)).sample_size(15);
+    for &(model, scheme, analysed) in CASES {
+        let mut sim = settled(model, scheme);
+        group.throughput(Throughput::Elements(STEPS_PER_BEAT));
+        group.bench_function(format!("one beat: {}", label(model, scheme, analysed)), |b| {
+            b.iter(|| run(&mut sim, STEPS_PER_BEAT, analysed))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_smith);
+
+fn summary() {
+    let mut text = String::from(
+        "# Smith benchmark (`cargo bench --no-default-features --bench smith`)\n\n\
+         dt 1e-4 s, 80 bpm, from the periodic steady state; best of 5 runs of 200 beats.\n\
+         Septum iterations = residual evaluations per step (each RK4 step evaluates\n\
+         the pressures ≈ 10+ times).\n\n\
+         | case | ns/step | × six (same case) | septum solves/step | septum iterations/step | iterations/solve |\n\
+         |---|---:|---:|---:|---:|---:|\n",
+    );
+    let mut six_ns = std::collections::BTreeMap::new();
+    for &(model, scheme, analysed) in CASES {
+        let mut sim = settled(model, scheme);
+        let n = STEPS_PER_BEAT * 200;
+        let mut best = f64::INFINITY;
+        let mut per_step = (0.0, 0.0);
+        for _ in 0..5 {
+            sim.network().reset_septum_counts();
+            let start = Instant::now();
+            run(&mut sim, n, analysed);
+            best = best.min(start.elapsed().as_secs_f64() / n as f64);
+            let (solves, iterations) = sim.network().septum_counts();
+            per_step = (solves as f64 / n as f64, iterations as f64 / n as f64);
+        }
+        let ns = best * 1e9;
+        let key = (scheme.name(), analysed);
+        if model == "six" {
+            six_ns.insert(key, ns);
+        }
+        let ratio = six_ns.get(&key).map(|s| ns / s).unwrap_or(f64::NAN);
+        let per_solve = if per_step.0 > 0.0 { per_step.1 / per_step.0 } else { 0.0 };
+        let name = label(model, scheme, analysed);
+        println!(
+            "{name:40} {ns:8.2} ns/step  ×{ratio:5.2}  solves/step {:6.3}  iterations/step {:6.3}  iterations/solve {per_solve:5.3}",
+            per_step.0, per_step.1
+        );
+        let _ = writeln!(
+            text,
+            "| {name} | {ns:.1} | {ratio:.2} | {:.3} | {:.3} | {per_solve:.3} |",
+            per_step.0, per_step.1
+        );
+    }
+    let dir = std::env::var("CARGO_TARGET_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"));
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join("smith-bench-report.md"), text);
+}
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}

@@ -1,0 +1,64 @@
+//! What the UI (and keyboard) asks for: a [`Command`] queued during a frame
+//! and applied after it by [`super::HaemoApp::apply`], so drawing never
+//! mutates the simulation.
+
+use super::settings::PressureUnit;
+
+/// One user action.
+#[derive(Clone, Debug, PartialEq)]
+#[must_use]
+pub enum Command {
+    /// Switch model (its healthy scenario).
+    SetModel(String),
+    /// Switch scenario of the current model.
+    SetScenario(String),
+    /// Back to the scenario's defaults.
+    Reset,
+    /// Change a parameter of the running simulation (clinical units).
+    SetParam {
+        /// Parameter path.
+        path: String,
+        /// New value.
+        value: f64,
+    },
+    /// Play ↔ pause.
+    TogglePlay,
+    /// Simulated seconds per wall second.
+    SetSpeed(f32),
+    /// Multiply the speed (keyboard + / −).
+    ScaleSpeed(f32),
+    /// Run to the end of the current beat (pauses).
+    StepBeat,
+    /// Jump to the periodic steady state.
+    Settle,
+    /// Keep the current loop, traces and read-outs as a grey baseline.
+    PinBaseline,
+    /// Forget the baseline.
+    ClearBaseline,
+    /// Pressure display unit.
+    SetPressureUnit(PressureUnit),
+    /// Light/dark theme.
+    SetDark(bool),
+    /// Presenter mode (large).
+    SetPresenter(bool),
+    /// Open/close the help panel.
+    ToggleHelp,
+    /// Beats in the Wiggers diagram.
+    SetBeatsShown(u32),
+    /// Put the scenario in the URL fragment and on the clipboard.
+    CopyLink,
+    /// Load a scenario from a link or fragment.
+    LoadLink(String),
+    /// Save the scenario as a JSON netlist.
+    SaveScenario,
+    /// Ask for a scenario file (web: file dialog; desktop: the fixed file).
+    OpenScenario,
+    /// Load a scenario from JSON netlist text.
+    LoadScenarioText(String),
+    /// Export the last beat's traces and the read-outs as CSV.
+    ExportCsv,
+    /// Save the window as PNG.
+    Screenshot,
+    /// Show an error in the status line.
+    ShowError(String),
+}

@@ -1,0 +1,336 @@
+//! The running simulation and everything recorded from it: one handle shared
+//! by the app and (on the web) the `window.haemolab` scripting hook, so a
+//! script acts on exactly what is on screen.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, VecDeque};
+use std::rc::Rc;
+
+use crate::sim::beat::ValveTimes;
+use crate::sim::network::ParamDesc;
+use crate::sim::presets;
+use crate::sim::{Netlist, Scheme, SimError, Simulation};
+
+use super::clock::now_ms;
+use super::settings::ParamOverride;
+use super::traces::{SAMPLE_INTERVAL_S, Traces};
+
+/// Step size of the live simulation [s].
+pub const DT: f64 = 1e-4;
+/// Scenario name of a netlist loaded from a file or link.
+pub const CUSTOM: &str = "custom";
+/// Beats run at most by "jump to steady state".
+pub const SETTLE_MAX_BEATS: u64 = 500;
+/// Beats run at most by "step one beat" before giving up (a stopped heart never ends a beat).
+const STEP_BEAT_MAX_S: f64 = 20.0;
+/// Beat-to-beat change below which the read-outs show "steady".
+pub const STEADY_DISPLAY_TOLERANCE: f64 = 1e-4;
+/// Beats whose valve events are kept for shading.
+const BEAT_HISTORY: usize = 8;
+
+/// The shared handle.
+pub type SharedCore = Rc<RefCell<Core>>;
+
+/// Valve timing of one finished beat (left side), for the phase shading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeatMark {
+    /// Simulated time at the beat's start [s].
+    pub start: f64,
+    /// Its duration [s].
+    pub duration: f64,
+    /// Valve events, seconds from the start.
+    pub times: Option<ValveTimes>,
+}
+
+/// A status-line message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Status {
+    /// The text.
+    pub text: String,
+    /// An error (red) rather than information.
+    pub error: bool,
+}
+
+/// Timing of the last frame, for the read-out and `frameStats()`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    /// CPU time eframe reports for the previous frame [ms].
+    pub frame_cpu_ms: f64,
+    /// Time spent stepping the simulation in the last frame [ms].
+    pub sim_ms: f64,
+    /// Steps taken in the last frame.
+    pub steps: u64,
+    /// Frames run.
+    pub frames: u64,
+    /// Frames per second (smoothed).
+    pub fps: f64,
+    /// Wall time of the previous frame [ms].
+    pub last_frame_at_ms: f64,
+}
+
+/// The simulation, its scenario defaults and its traces.
+#[derive(Debug)]
+pub struct Core {
+    /// The simulation.
+    pub sim: Simulation,
+    /// Model name.
+    pub model: String,
+    /// Scenario name (`healthy`, a scenario name, or [`CUSTOM`]).
+    pub scenario: String,
+    /// The parameters as the scenario defines them (slider ranges, default marks, reset).
+    pub defaults: Vec<ParamDesc>,
+    /// Recorded traces.
+    pub traces: Traces,
+    /// Recent beats (newest last).
+    pub beats: VecDeque<BeatMark>,
+    /// Status line.
+    pub status: Option<Status>,
+    /// Frame timing.
+    pub frame: FrameStats,
+    steps_per_sample: u64,
+    sim_time_debt: f64,
+}
+
+impl Core {
+    /// A core running a model with a scenario (`healthy` for the plain model).
+    pub fn new(model: &str, scenario: &str, kpa: bool) -> Result<Self, String> {
+        let netlist = presets::model_with_scenario(model, Some(scenario)).map_err(|e| e.to_string())?;
+        Self::from_netlist(netlist, model, scenario, kpa)
+    }
+
+    /// A core running any netlist.
+    pub fn from_netlist(netlist: Netlist, model: &str, scenario: &str, kpa: bool) -> Result<Self, String> {
+        let sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
+        let defaults = sim.network().params();
+        let traces = Traces::for_network(sim.network(), kpa);
+        let mut core = Self {
+            sim,
+            model: model.to_string(),
+            scenario: scenario.to_string(),
+            defaults,
+            traces,
+            beats: VecDeque::new(),
+            status: None,
+            frame: FrameStats::default(),
+            steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
+            sim_time_debt: 0.0,
+        };
+        core.traces.record(core.sim.state());
+        Ok(core)
+    }
+
+    /// A shared handle to a new core.
+    pub fn shared(self) -> SharedCore {
+        Rc::new(RefCell::new(self))
+    }
+
+    /// Replaces the running model and scenario; on error nothing changes.
+    pub fn load(&mut self, model: &str, scenario: &str) -> Result<(), String> {
+        let fresh = Self::new(model, scenario, self.traces.kpa)?;
+        self.replace(fresh);
+        Ok(())
+    }
+
+    /// Replaces the running netlist (a file or link); on error nothing changes.
+    pub fn load_netlist(&mut self, netlist: Netlist, model: &str, scenario: &str) -> Result<(), String> {
+        let fresh = Self::from_netlist(netlist, model, scenario, self.traces.kpa)?;
+        self.replace(fresh);
+        Ok(())
+    }
+
+    fn replace(&mut self, fresh: Core) {
+        let frame = self.frame;
+        *self = fresh;
+        self.frame = frame;
+    }
+
+    /// Back to the scenario's defaults (same model and scenario).
+    pub fn reset(&mut self) -> Result<(), String> {
+        if self.scenario == CUSTOM {
+            let netlist = self.default_netlist()?;
+            let (model, scenario) = (self.model.clone(), self.scenario.clone());
+            return self.load_netlist(netlist, &model, &scenario);
+        }
+        let (model, scenario) = (self.model.clone(), self.scenario.clone());
+        self.load(&model, &scenario)
+    }
+
+    /// The netlist with the defaults' values (a custom scenario's loaded values).
+    fn default_netlist(&self) -> Result<Netlist, String> {
+        let mut sim = self.sim.clone();
+        for p in &self.defaults {
+            sim.set_param(&p.path, p.value).map_err(|e| e.to_string())?;
+        }
+        Ok(sim.network().netlist().clone())
+    }
+
+    /// Sets a parameter on the running simulation (clinical units); on error nothing changes.
+    pub fn set_param(&mut self, path: &str, value: f64) -> Result<(), String> {
+        if value.is_nan() {
+            return Err(format!("parameter \"{path}\": not a number"));
+        }
+        self.sim.set_param(path, value).map_err(|e| e.to_string())
+    }
+
+    /// The current value of a parameter.
+    pub fn param(&self, path: &str) -> Option<f64> {
+        self.sim.network().param(path).ok()
+    }
+
+    /// The scenario default of a parameter.
+    pub fn default_of(&self, path: &str) -> Option<f64> {
+        self.defaults.iter().find(|p| p.path == path).map(|p| p.value)
+    }
+
+    /// Parameters that differ from the scenario's defaults.
+    pub fn overrides(&self) -> Vec<ParamOverride> {
+        self.sim
+            .network()
+            .params()
+            .into_iter()
+            .filter(|p| self.default_of(&p.path).is_none_or(|d| d != p.value))
+            .map(|p| ParamOverride { infinite: p.value.is_infinite(), value: p.value, path: p.path })
+            .collect()
+    }
+
+    /// The last beat's metrics (the CLI's keys); empty before the first beat.
+    pub fn metrics(&self) -> BTreeMap<String, Option<f64>> {
+        self.sim.last_beat().map(|b| b.metrics(self.sim.network())).unwrap_or_default()
+    }
+
+    /// The metrics as a JSON object (missing values are `null`).
+    pub fn metrics_json(&self) -> String {
+        serde_json::to_string(&self.metrics()).unwrap_or_else(|_| "{}".into())
+    }
+
+    /// Whether the last beat met the display steady-state tolerance.
+    pub fn is_steady(&self) -> bool {
+        self.sim.is_steady(STEADY_DISPLAY_TOLERANCE)
+    }
+
+    /// One step of the simulation with recording and health checks.
+    /// Returns false when the run stopped on an instability.
+    fn step_once(&mut self) -> bool {
+        let ended = self.sim.step().map(|b| BeatMark {
+            start: b.start_time,
+            duration: b.duration,
+            times: b.left.as_ref().map(|s| s.times),
+        });
+        if let Some(mark) = ended {
+            self.beats.push_back(mark);
+            while self.beats.len() > BEAT_HISTORY {
+                self.beats.pop_front();
+            }
+        }
+        if let Some(e) = self.sim.instability().cloned() {
+            self.sim.clear_instability();
+            self.on_unstable(&e);
+            return false;
+        }
+        if self.sim.steps() % self.steps_per_sample == 0 {
+            let state = self.sim.state();
+            let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
+            if bad {
+                // Do not wait for the beat's end: restore now.
+                if let Err(e) = self.sim.check_health() {
+                    self.on_unstable(&e);
+                    return false;
+                }
+            }
+            self.traces.record(self.sim.state());
+        }
+        true
+    }
+
+    fn on_unstable(&mut self, e: &SimError) {
+        self.status = Some(Status { text: e.to_string(), error: true });
+        self.traces.clear();
+        self.beats.clear();
+        self.sim_time_debt = 0.0;
+        self.traces.record(self.sim.state());
+    }
+
+    /// Advances by `sim_seconds` of simulated time, but stops after `budget_ms`
+    /// of wall time so a slow frame never freezes the page (the rest is
+    /// dropped, not caught up). Returns false if an instability stopped it.
+    pub fn advance(&mut self, sim_seconds: f64, budget_ms: f64) -> bool {
+        let start = now_ms();
+        self.sim_time_debt += sim_seconds.max(0.0);
+        let dt = self.sim.dt();
+        let mut n = (self.sim_time_debt / dt).floor() as u64;
+        self.sim_time_debt -= n as f64 * dt;
+        let mut steps = 0;
+        let mut ok = true;
+        while n > 0 {
+            if !self.step_once() {
+                ok = false;
+                break;
+            }
+            n -= 1;
+            steps += 1;
+            if steps % 256 == 0 && now_ms() - start > budget_ms {
+                self.sim_time_debt = 0.0;
+                break;
+            }
+        }
+        self.frame.sim_ms = now_ms() - start;
+        self.frame.steps = steps;
+        ok
+    }
+
+    /// Runs until the current beat ends.
+    pub fn step_beat(&mut self) -> Result<(), String> {
+        let beats = self.sim.state().clock.beats;
+        let end = self.sim.state().time + STEP_BEAT_MAX_S;
+        while self.sim.state().clock.beats == beats && self.sim.state().time < end {
+            if !self.step_once() {
+                return Err(self.status_text());
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs to the periodic steady state (at most [`SETTLE_MAX_BEATS`] beats),
+    /// then one recorded beat so the plots show it.
+    pub fn settle(&mut self) -> Result<bool, String> {
+        let converged = match self.sim.settle(SETTLE_MAX_BEATS) {
+            Ok(c) => c,
+            Err(e) => {
+                self.sim.clear_instability();
+                self.on_unstable(&e);
+                return Err(e.to_string());
+            }
+        };
+        self.traces.clear();
+        self.beats.clear();
+        self.traces.record(self.sim.state());
+        self.step_beat()?;
+        self.step_beat()?;
+        Ok(converged)
+    }
+
+    /// Indices `[a, b)` into the time traces' [`super::traces::Ring::as_slice`]
+    /// (and the PV rings', recorded in step) covering the last finished beat.
+    pub fn last_beat_range(&self) -> Option<(usize, usize)> {
+        let mark = self.beats.back()?;
+        let samples = self.traces.channels.first()?.ring.as_slice();
+        let a = samples.partition_point(|p| p.x < mark.start - 1e-9);
+        let b = samples.partition_point(|p| p.x <= mark.start + mark.duration + 1e-9);
+        let covered = samples.first().is_some_and(|p| p.x <= mark.start + SAMPLE_INTERVAL_S);
+        (covered && b > a + 1).then_some((a, b))
+    }
+
+    fn status_text(&self) -> String {
+        self.status.as_ref().map(|s| s.text.clone()).unwrap_or_default()
+    }
+
+    /// Sets an information message.
+    pub fn info(&mut self, text: impl Into<String>) {
+        self.status = Some(Status { text: text.into(), error: false });
+    }
+
+    /// Sets an error message.
+    pub fn error(&mut self, text: impl Into<String>) {
+        self.status = Some(Status { text: text.into(), error: true });
+    }
+}

@@ -1,0 +1,443 @@
+//! The egui front end, shared by the desktop window and the web app.
+//!
+//! - [`core`]: the running simulation and its traces, one handle shared with
+//!   the web scripting hook.
+//! - [`logic`](HaemoApp::tick): per-frame stepping in `App::logic`, real time × speed,
+//!   capped per frame.
+//! - [`ui`]/[`plots`]: drawing in `App::ui`; widgets only queue [`Command`]s.
+//! - [`commands`]: the commands, applied after the frame by [`HaemoApp::apply`].
+//! - [`settings`]: what persists (eframe storage → localStorage).
+//! - [`share`]: links, files, CSV, PNG.
+
+pub mod clock;
+pub mod commands;
+pub mod compare;
+pub mod core;
+pub mod platform;
+pub mod plots;
+pub mod readouts;
+pub mod settings;
+pub mod share;
+pub mod traces;
+pub mod ui;
+
+use std::sync::{Arc, Mutex};
+
+pub use commands::Command;
+pub use core::{Core, SharedCore};
+pub use settings::Settings;
+
+use crate::sim::presets;
+use compare::Baseline;
+use platform::Inbox;
+use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
+
+/// Longest wall-clock interval one frame simulates [s] (a hidden tab must not
+/// come back to a minute of catching up).
+pub const MAX_FRAME_WALL_S: f64 = 0.1;
+/// Wall-time budget for stepping in one frame [ms].
+pub const FRAME_BUDGET_MS: f64 = 8.0;
+
+/// The HaemoLab app.
+pub struct HaemoApp {
+    /// The simulation (shared with the scripting hook on the web).
+    pub core: SharedCore,
+    /// Persisted settings (model, scenario and overrides are refreshed from the core on save).
+    pub settings: Settings,
+    /// The pinned baseline.
+    pub baseline: Option<Baseline>,
+    /// The text of the "load link / JSON" box.
+    pub paste_text: String,
+    /// The last link made by "copy link".
+    pub last_link: Option<String>,
+    queue: Vec<Command>,
+    inbox: Inbox,
+    screenshot: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
+    style_applied: Option<(bool, bool)>,
+}
+
+impl HaemoApp {
+    /// An app restored from settings (unknown or broken saved state falls back
+    /// to the `three` model, healthy).
+    pub fn new(settings: Settings) -> Result<Self, String> {
+        let core = restore_core(&settings)?;
+        Ok(Self::with_core(core.shared(), settings))
+    }
+
+    /// An app around an existing shared core (the web hook keeps a clone).
+    pub fn with_core(core: SharedCore, mut settings: Settings) -> Self {
+        settings.speed = clamp_speed(settings.speed);
+        if let Ok(mut c) = core.try_borrow_mut() {
+            c.traces.set_kpa(settings.pressure_unit == PressureUnit::Kpa);
+        }
+        let mut app = Self {
+            core,
+            settings,
+            baseline: None,
+            paste_text: String::new(),
+            last_link: None,
+            queue: Vec::new(),
+            inbox: Inbox::default(),
+            screenshot: Arc::default(),
+            style_applied: None,
+        };
+        if let Some(fragment) = platform::url_fragment() {
+            app.load_link(&fragment);
+        }
+        app
+    }
+
+    /// The app as eframe creates it: settings from storage, fonts and theme.
+    pub fn from_creation_context(cc: &eframe::CreationContext<'_>) -> Result<Self, String> {
+        let settings =
+            cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
+        Self::new(settings)
+    }
+
+    /// The app for the web, sharing `core` with the scripting hook.
+    pub fn from_creation_context_shared(cc: &eframe::CreationContext<'_>, core: SharedCore) -> Self {
+        let settings =
+            cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
+        if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings)) {
+            let frame = c.frame;
+            *c = restored;
+            c.frame = frame;
+        }
+        Self::with_core(core, settings)
+    }
+
+    /// Queues a command for after the frame.
+    pub fn push(&mut self, command: Command) {
+        self.queue.push(command);
+    }
+
+    /// Applies every queued command (and those that arrived from async file reads).
+    pub fn apply_queued(&mut self, ctx: Option<&egui::Context>) {
+        let mut pending = std::mem::take(&mut self.queue);
+        if let Ok(mut inbox) = self.inbox.try_borrow_mut() {
+            pending.append(&mut inbox);
+        }
+        for command in pending {
+            self.apply(ctx, command);
+        }
+    }
+
+    /// Advances the simulation by a wall-clock interval × speed (if playing).
+    pub fn tick(&mut self, wall_dt_s: f64) {
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        if self.settings.playing {
+            let wall = if wall_dt_s.is_finite() { wall_dt_s.clamp(0.0, MAX_FRAME_WALL_S) } else { 0.0 };
+            if !core.advance(wall * f64::from(self.settings.speed), FRAME_BUDGET_MS) {
+                self.settings.playing = false;
+            }
+        } else {
+            core.frame.sim_ms = 0.0;
+            core.frame.steps = 0;
+        }
+        if let Some(b) = &mut self.baseline {
+            b.align(&core);
+        }
+    }
+
+    /// Applies one command.
+    pub fn apply(&mut self, ctx: Option<&egui::Context>, command: Command) {
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        match command {
+            Command::SetModel(model) => {
+                if let Err(e) = core.load(&model, presets::HEALTHY) {
+                    core.error(e);
+                } else {
+                    core.status = None;
+                    drop(core);
+                    self.baseline = None;
+                }
+            }
+            Command::SetScenario(scenario) => {
+                let model = core.model.clone();
+                match core.load(&model, &scenario) {
+                    Ok(()) => core.status = None,
+                    Err(e) => core.error(e),
+                }
+            }
+            Command::Reset => match core.reset() {
+                Ok(()) => core.info("reset to the scenario's values"),
+                Err(e) => core.error(e),
+            },
+            Command::SetParam { path, value } => match core.set_param(&path, value) {
+                Ok(()) => {
+                    if core.status.as_ref().is_some_and(|s| !s.error || s.text.starts_with("parameter")) {
+                        core.status = None;
+                    }
+                }
+                Err(e) => core.error(e),
+            },
+            Command::TogglePlay => self.settings.playing = !self.settings.playing,
+            Command::SetSpeed(s) => self.settings.speed = clamp_speed(s),
+            Command::ScaleSpeed(f) => self.settings.speed = clamp_speed(self.settings.speed * f),
+            Command::StepBeat => {
+                self.settings.playing = false;
+                if let Err(e) = core.step_beat() {
+                    core.error(e);
+                }
+            }
+            Command::Settle => match core.settle() {
+                Ok(true) => core.info("steady state reached"),
+                Ok(false) => core.info(format!(
+                    "not yet periodic after {} beats; showing the latest beat",
+                    core::SETTLE_MAX_BEATS
+                )),
+                Err(e) => core.error(e),
+            },
+            Command::PinBaseline => match Baseline::capture(&core) {
+                Some(b) => {
+                    self.baseline = Some(b);
+                    core.info("baseline pinned: grey traces and Δ in the read-outs");
+                }
+                None => core.error("no complete beat yet to pin"),
+            },
+            Command::ClearBaseline => self.baseline = None,
+            Command::SetPressureUnit(unit) => {
+                self.settings.pressure_unit = unit;
+                let kpa = unit == PressureUnit::Kpa;
+                core.traces.set_kpa(kpa);
+                if let Some(b) = &mut self.baseline {
+                    b.set_kpa(kpa);
+                }
+            }
+            Command::SetDark(dark) => self.settings.dark = dark,
+            Command::SetPresenter(on) => self.settings.presenter = on,
+            Command::ToggleHelp => self.settings.show_help = !self.settings.show_help,
+            Command::SetBeatsShown(n) => self.settings.beats_shown = n.clamp(1, 3),
+            Command::CopyLink => {
+                let fragment = share::fragment_for(core.sim.network().netlist());
+                platform::set_url_fragment(&fragment);
+                let link = format!("{}{fragment}", platform::page_url());
+                if let Some(ctx) = ctx {
+                    ctx.copy_text(link.clone());
+                }
+                core.info(format!("link copied ({} characters); opening it restores this scenario", link.len()));
+                self.last_link = Some(link);
+            }
+            Command::LoadLink(text) => {
+                drop(core);
+                self.load_link(&text);
+            }
+            Command::SaveScenario => {
+                let json = core.sim.network().netlist().to_json();
+                match platform::save_file(share::SCENARIO_FILE, "application/json", json.as_bytes()) {
+                    Ok(path) => core.info(format!("scenario saved: {path}")),
+                    Err(e) => core.error(e),
+                }
+            }
+            Command::OpenScenario => {
+                if let Err(e) = platform::pick_scenario_file(&self.inbox) {
+                    core.error(e);
+                }
+            }
+            Command::LoadScenarioText(text) => {
+                drop(core);
+                self.load_scenario_text(&text);
+            }
+            Command::ExportCsv => {
+                let csv = readouts::csv_export(&core, self.settings.pressure_unit);
+                match csv.and_then(|csv| platform::save_file("haemolab-beat.csv", "text/csv", csv.as_bytes())) {
+                    Ok(path) => core.info(format!("CSV saved: {path}")),
+                    Err(e) => core.error(e),
+                }
+            }
+            Command::Screenshot => match ctx {
+                Some(ctx) => {
+                    let slot = self.screenshot.clone();
+                    ctx.request_screenshot(move |image| {
+                        if let Ok(mut s) = slot.lock() {
+                            *s = Some(image);
+                        }
+                    });
+                    core.info("taking a screenshot…");
+                }
+                None => core.error("screenshots need a running window"),
+            },
+            Command::ShowError(e) => core.error(e),
+        }
+    }
+
+    /// Loads a link or fragment; a malformed one shows why and changes nothing.
+    pub fn load_link(&mut self, text: &str) {
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        match share::netlist_from_link(text) {
+            Ok(Some(netlist)) => {
+                let model = netlist.name.clone();
+                match core.load_netlist(netlist, &model, core::CUSTOM) {
+                    Ok(()) => core.info("scenario restored from the link"),
+                    Err(e) => core.error(format!("the link's scenario cannot run: {e}")),
+                }
+            }
+            Ok(None) => {}
+            Err(e) => core.error(e),
+        }
+    }
+
+    /// Loads a JSON netlist; a malformed one shows why and changes nothing.
+    pub fn load_scenario_text(&mut self, text: &str) {
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        let netlist = match share::parse_netlist(text) {
+            Ok(n) => n,
+            Err(e) => return core.error(format!("could not load the file: {e}")),
+        };
+        let model = netlist.name.clone();
+        match core.load_netlist(netlist, &model, core::CUSTOM) {
+            Ok(()) => core.info("scenario loaded from the file"),
+            Err(e) => core.error(format!("could not load the file: {e}")),
+        }
+    }
+
+    /// The settings as they should be saved now (model, scenario, overrides from the core).
+    pub fn settings_snapshot(&self) -> Settings {
+        let mut s = self.settings.clone();
+        if let Ok(core) = self.core.try_borrow() {
+            s.model = core.model.clone();
+            s.scenario = core.scenario.clone();
+            if core.scenario == core::CUSTOM {
+                s.custom_netlist = Some(core.sim.network().netlist().to_json());
+                s.overrides.clear();
+            } else {
+                s.custom_netlist = None;
+                s.overrides = core.overrides();
+            }
+        }
+        s
+    }
+
+    /// Handles keyboard shortcuts (not while a text field has focus).
+    pub fn handle_shortcuts(&mut self, ctx: &egui::Context) {
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        use egui::Key;
+        let pressed: Vec<Key> = ctx.input(|i| {
+            ui::SHORTCUTS.iter().map(|s| s.0).filter(|k| i.key_pressed(*k)).collect()
+        });
+        for key in pressed {
+            let command = match key {
+                Key::Space => Command::TogglePlay,
+                Key::ArrowRight => Command::StepBeat,
+                Key::S => Command::Settle,
+                Key::B => {
+                    if self.baseline.is_some() {
+                        Command::ClearBaseline
+                    } else {
+                        Command::PinBaseline
+                    }
+                }
+                Key::R => Command::Reset,
+                Key::U => Command::SetPressureUnit(match self.settings.pressure_unit {
+                    PressureUnit::Mmhg => PressureUnit::Kpa,
+                    PressureUnit::Kpa => PressureUnit::Mmhg,
+                }),
+                Key::T => Command::SetDark(!self.settings.dark),
+                Key::F => Command::SetPresenter(!self.settings.presenter),
+                Key::Plus | Key::Equals => Command::ScaleSpeed(2.0),
+                Key::Minus => Command::ScaleSpeed(0.5),
+                Key::H | Key::F1 => Command::ToggleHelp,
+                _ => continue,
+            };
+            self.push(command);
+        }
+    }
+
+    /// Applies theme and text sizes when they changed.
+    pub fn apply_style(&mut self, ctx: &egui::Context) {
+        let want = (self.settings.dark, self.settings.presenter);
+        if self.style_applied == Some(want) {
+            return;
+        }
+        self.style_applied = Some(want);
+        ctx.set_theme(if want.0 { egui::Theme::Dark } else { egui::Theme::Light });
+        ctx.all_styles_mut(ui::apply_text_sizes);
+        ctx.set_zoom_factor(if want.1 { 1.5 } else { 1.0 });
+    }
+
+    fn poll_screenshot(&mut self) {
+        let image = self.screenshot.lock().ok().and_then(|mut s| s.take());
+        let Some(image) = image else { return };
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        let [w, h] = image.size;
+        let rgba: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
+        let png = share::encode_png(w as u32, h as u32, &rgba);
+        match platform::save_file("haemolab-plots.png", "image/png", &png) {
+            Ok(path) => core.info(format!("screenshot saved: {path}")),
+            Err(e) => core.error(e),
+        }
+    }
+
+    fn record_frame(&mut self, frame: &eframe::Frame) {
+        let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        let now = clock::now_ms();
+        let f = &mut core.frame;
+        f.frame_cpu_ms = frame.info().cpu_usage.map_or(0.0, |s| f64::from(s) * 1000.0);
+        if f.last_frame_at_ms > 0.0 {
+            let dt = (now - f.last_frame_at_ms).max(1e-3);
+            let fps = 1000.0 / dt;
+            f.fps = if f.fps > 0.0 { 0.9 * f.fps + 0.1 * fps } else { fps };
+        }
+        f.last_frame_at_ms = now;
+        f.frames += 1;
+    }
+}
+
+/// A core from saved settings; anything that fails falls back step by step
+/// (saved scenario → its model's healthy → `three`).
+fn restore_core(settings: &Settings) -> Result<Core, String> {
+    let kpa = settings.pressure_unit == PressureUnit::Kpa;
+    if let Some(json) = &settings.custom_netlist
+        && let Ok(netlist) = share::parse_netlist(json)
+        && let Ok(core) = Core::from_netlist(netlist, &settings.model, core::CUSTOM, kpa)
+    {
+        return Ok(core);
+    }
+    let mut core = Core::new(&settings.model, &settings.scenario, kpa)
+        .or_else(|_| Core::new(&settings.model, presets::HEALTHY, kpa))
+        .or_else(|_| Core::new("three", presets::HEALTHY, kpa))?;
+    for o in &settings.overrides {
+        if core.set_param(&o.path, o.number()).is_err() {
+            core.error(format!("a saved value for {} no longer applies; it was skipped", o.path));
+        }
+    }
+    Ok(core)
+}
+
+impl eframe::App for HaemoApp {
+    fn logic(&mut self, ctx: &egui::Context, frame: &mut eframe::Frame) {
+        self.record_frame(frame);
+        self.apply_style(ctx);
+        self.handle_shortcuts(ctx);
+        let dropped = ctx.input_mut(|i| std::mem::take(&mut i.raw.dropped_files));
+        if !dropped.is_empty() {
+            platform::read_dropped(dropped, &self.inbox);
+        }
+        self.poll_screenshot();
+        self.apply_queued(Some(ctx));
+        let dt = ctx.input(|i| f64::from(i.unstable_dt));
+        self.tick(dt);
+        if self.settings.playing {
+            ctx.request_repaint();
+        }
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.draw(ui);
+        let ctx = ui.ctx().clone();
+        self.apply_queued(Some(&ctx));
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if let Ok(json) = serde_json::to_string(&self.settings_snapshot()) {
+            storage.set_string(STORAGE_KEY, json);
+        }
+    }
+
+    #[cfg(target_arch = "wasm32")]
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        Some(&mut *self)
+    }
+}

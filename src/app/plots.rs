@@ -1,0 +1,194 @@
+//! The PV loops and the Wiggers diagram. Live traces are borrowed from the
+//! ring buffers (`PlotPoints::Borrowed`); only the short ESPVR/EDPVR lines are
+//! computed per frame.
+
+use egui::{Color32, Ui};
+use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
+
+use super::HaemoApp;
+use super::core::{BeatMark, Core};
+use super::traces::{Group, SAMPLE_INTERVAL_S};
+use crate::sim::elements::CompartmentLaw;
+use crate::sim::units::mmhg_to_kpa;
+
+const BASELINE_GREY: Color32 = Color32::from_gray(150);
+const COLORS: [Color32; 6] = [
+    Color32::from_rgb(0xd6, 0x27, 0x28),
+    Color32::from_rgb(0x1f, 0x77, 0xb4),
+    Color32::from_rgb(0x2c, 0xa0, 0x2c),
+    Color32::from_rgb(0x94, 0x67, 0xbd),
+    Color32::from_rgb(0xff, 0x7f, 0x0e),
+    Color32::from_rgb(0x8c, 0x56, 0x4b),
+];
+/// Phase shading: (name, colour).
+const PHASES: [(&str, Color32); 4] = [
+    ("isovolumic contraction", Color32::from_rgba_premultiplied(60, 40, 0, 40)),
+    ("ejection", Color32::from_rgba_premultiplied(60, 0, 0, 40)),
+    ("isovolumic relaxation", Color32::from_rgba_premultiplied(0, 20, 60, 40)),
+    ("filling", Color32::from_rgba_premultiplied(0, 50, 10, 40)),
+];
+
+impl HaemoApp {
+    /// Draws the PV loops above the stacked Wiggers plots.
+    pub(super) fn plots(&mut self, ui: &mut Ui) {
+        let Ok(core) = self.core.try_borrow() else { return };
+        let unit = self.settings.pressure_unit.symbol();
+        let height = ui.available_height();
+        let width = ui.available_width();
+        let pv_height = (height * 0.42).max(160.0);
+        let n_pv = core.traces.pv.len().max(1);
+        let period = core.sim.state().clock.beat_period;
+        let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
+        ui.horizontal(|ui| {
+            for (k, pv) in core.traces.pv.iter().enumerate() {
+                let (espvr, edpvr) = pv_lines(&core, pv.chamber, pv.ring.tail(loop_samples), core.traces.kpa);
+                let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
+                Plot::new(("pv", k))
+                    .width(width / n_pv as f32 - 8.0)
+                    .height(pv_height)
+                    .x_axis_label("volume [ml]")
+                    .y_axis_label(format!("{} pressure [{unit}]", pv.label))
+                    .legend(Legend::default())
+                    .include_x(0.0)
+                    .include_y(0.0)
+                    .show(ui, |plot| {
+                        if let Some(b) = baseline {
+                            plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
+                        }
+                        plot.line(Line::new("ESPVR", PlotPoints::from(espvr)).style(LineStyle::dashed_dense()).color(COLORS[4]));
+                        plot.line(Line::new("EDPVR", PlotPoints::from(edpvr)).style(LineStyle::dashed_dense()).color(COLORS[2]));
+                        plot.line(
+                            Line::new(format!("{} loop", pv.label), PlotPoints::Borrowed(pv.ring.tail(loop_samples)))
+                                .color(COLORS[k % COLORS.len()])
+                                .width(2.5),
+                        );
+                        if let Some(p) = pv.ring.last() {
+                            plot.points(
+                                Points::new("now", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(COLORS[0]),
+                            );
+                        }
+                    });
+            }
+            if core.traces.pv.is_empty() {
+                ui.label("This model has no ventricle: no pressure–volume loop.");
+            }
+        });
+        self.wiggers(ui, &core);
+    }
+
+    fn wiggers(&self, ui: &mut Ui, core: &Core) {
+        let now = core.sim.state().time;
+        let period = core.sim.state().clock.beat_period;
+        let window = f64::from(self.settings.beats_shown) * period;
+        let x0 = now - window;
+        let samples = (window / SAMPLE_INTERVAL_S).ceil() as usize + 1;
+        let link = egui::Id::unique("wiggers_time");
+        let unit = self.settings.pressure_unit.symbol();
+        let groups = [
+            (Group::Pressure, format!("pressure [{unit}]")),
+            (Group::Volume, "volume [ml]".to_string()),
+            (Group::Flow, "flow [ml/s]".to_string()),
+        ];
+        let plot_height = ((ui.available_height() - 12.0) / 3.0).max(90.0);
+        let marks = phase_marks(core, x0, now);
+        for (g, (group, label)) in groups.into_iter().enumerate() {
+            let channels: Vec<_> = core.traces.channels.iter().filter(|c| c.group == group).collect();
+            if channels.is_empty() {
+                continue;
+            }
+            let baseline: Vec<&[PlotPoint]> = self
+                .baseline
+                .as_ref()
+                .map(|b| b.shifted.iter().filter(|(gr, _)| *gr == group).map(|(_, p)| p.as_slice()).collect())
+                .unwrap_or_default();
+            let last = g == 2;
+            Plot::new(("wiggers", g))
+                .height(plot_height)
+                .link_axis(link, [true, false])
+                .link_cursor(link, [true, false])
+                .y_axis_label(label)
+                .x_axis_label(if last { "time [s]" } else { "" })
+                .show_x(true)
+                .legend(Legend::default())
+                .allow_drag([false, true])
+                .allow_zoom([false, true])
+                .show(ui, |plot| {
+                    plot.set_plot_bounds_x(x0..=now);
+                    for (start, end, phase) in &marks {
+                        let (name, color) = PHASES[*phase];
+                        let name = if g == 0 { name } else { "" };
+                        plot.span(Span::new(name, *start..=*end).fill(color).border_width(0.0));
+                    }
+                    for (k, (start, _, phase)) in marks.iter().enumerate() {
+                        if k == 0 && *start <= x0 {
+                            continue;
+                        }
+                        let _ = phase;
+                        plot.vline(VLine::new("", *start).color(Color32::from_gray(120)).style(LineStyle::dashed_loose()));
+                    }
+                    for b in &baseline {
+                        plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(1.5));
+                    }
+                    for (k, c) in channels.iter().enumerate() {
+                        plot.line(
+                            Line::new(c.label.clone(), PlotPoints::Borrowed(c.ring.tail(samples)))
+                                .color(COLORS[k % COLORS.len()])
+                                .width(2.0),
+                        );
+                    }
+                });
+        }
+    }
+}
+
+/// Phase intervals `(start, end, phase index)` inside `[x0, now]`, from the
+/// recorded beats' valve events; the beat in progress repeats the last beat's timing.
+fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize)> {
+    let mut beats: Vec<BeatMark> = core.beats.iter().copied().collect();
+    if let Some(last) = beats.last().copied() {
+        beats.push(BeatMark { start: last.start + last.duration, ..last });
+    }
+    let mut out = Vec::new();
+    for b in beats {
+        let Some(t) = b.times else { continue };
+        let (Some(ic), Some(oo), Some(oc), Some(io)) = (t.inflow_close, t.outflow_open, t.outflow_close, t.inflow_open)
+        else {
+            continue;
+        };
+        let s = b.start;
+        let pieces = [(0.0, ic, 3), (ic, oo, 0), (oo, oc, 1), (oc, io, 2), (io, b.duration, 3)];
+        for (a, z, phase) in pieces {
+            let (a, z) = ((s + a).max(x0), (s + z).min(now));
+            if z > a {
+                out.push((a, z, phase));
+            }
+        }
+    }
+    out
+}
+
+/// ESPVR and EDPVR lines of a chamber over the volumes of its loop.
+fn pv_lines(core: &Core, chamber: usize, loop_: &[PlotPoint], kpa: bool) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+    let Some(CompartmentLaw::Chamber(c)) = core.sim.network().compartment_laws().get(chamber) else {
+        return (Vec::new(), Vec::new());
+    };
+    let conv = |p: f64| if kpa { mmhg_to_kpa(p) } else { p };
+    let v_max = loop_.iter().map(|p| p.x).filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
+    let p_max = loop_.iter().map(|p| p.y).filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
+    if !v_max.is_finite() || !p_max.is_finite() {
+        return (Vec::new(), Vec::new());
+    }
+    let v_top = v_max * 1.15;
+    // ESPVR from Vd up to where it reaches 1.2× the loop's peak pressure.
+    let v_es_end = if c.ees > 0.0 { (c.vd + 1.2 * p_max.max(1.0) / conv(c.ees)).min(v_top) } else { v_top };
+    let espvr = vec![[c.vd, 0.0], [v_es_end, conv(c.espvr(v_es_end))]];
+    let v_lo = 0.0_f64.min(c.vd);
+    let edpvr = (0..=40)
+        .map(|i| {
+            let v = v_lo + (v_top - v_lo) * f64::from(i) / 40.0;
+            [v, conv(c.edpvr.pressure(v))]
+        })
+        .filter(|p| p[1].is_finite() && p[1] <= 1.5 * p_max.max(1.0))
+        .collect();
+    (espvr, edpvr)
+}

@@ -1,0 +1,290 @@
+//! Runtime traces: fixed-capacity ring buffers of plot points, recorded every
+//! [`SAMPLE_INTERVAL_S`] of simulated time and borrowed into the plots.
+//!
+//! [`Ring`] writes every sample twice (at `i` and `i + capacity`), so the newest
+//! `n` samples are always one contiguous slice: the plots take them with
+//! `PlotPoints::Borrowed` and a frame copies nothing. Samples are the exact
+//! simulation states at fixed step counts, never resampled, so a periodic loop
+//! draws identically frame after frame.
+
+use egui_plot::PlotPoint;
+
+use crate::sim::network::{Network, State};
+use crate::sim::units::mmhg_to_kpa;
+
+/// Simulated time between two recorded samples [s].
+pub const SAMPLE_INTERVAL_S: f64 = 1e-3;
+/// Samples each ring holds (12 s of simulated time: three beats down to 15 bpm).
+pub const RING_CAPACITY: usize = 12_000;
+
+/// A ring buffer whose newest samples are one contiguous slice.
+#[derive(Clone, Debug)]
+pub struct Ring {
+    buf: Vec<PlotPoint>,
+    cap: usize,
+    head: usize,
+    len: usize,
+}
+
+impl Ring {
+    /// An empty ring of `cap` samples (at least 1).
+    pub fn new(cap: usize) -> Self {
+        let cap = cap.max(1);
+        Self { buf: vec![PlotPoint::new(0.0, 0.0); 2 * cap], cap, head: 0, len: 0 }
+    }
+
+    /// Appends a sample, dropping the oldest when full.
+    #[inline]
+    pub fn push(&mut self, x: f64, y: f64) {
+        let p = PlotPoint::new(x, y);
+        if let Some(slot) = self.buf.get_mut(self.head) {
+            *slot = p;
+        }
+        if let Some(slot) = self.buf.get_mut(self.head + self.cap) {
+            *slot = p;
+        }
+        self.head = (self.head + 1) % self.cap;
+        self.len = (self.len + 1).min(self.cap);
+    }
+
+    /// Number of samples held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when nothing is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Forgets every sample.
+    pub fn clear(&mut self) {
+        self.head = 0;
+        self.len = 0;
+    }
+
+    /// All samples held, oldest first, as one slice.
+    pub fn as_slice(&self) -> &[PlotPoint] {
+        self.tail(self.len)
+    }
+
+    /// The newest `n` samples (fewer if not held), oldest first.
+    pub fn tail(&self, n: usize) -> &[PlotPoint] {
+        let n = n.min(self.len);
+        let end = (self.head + self.cap - 1) % self.cap + self.cap + 1;
+        self.buf.get(end - n..end).unwrap_or(&[])
+    }
+
+    /// The newest sample.
+    pub fn last(&self) -> Option<PlotPoint> {
+        self.tail(1).first().copied()
+    }
+
+    /// Applies `f` to every stored y value (unit changes).
+    pub fn map_y(&mut self, f: impl Fn(f64) -> f64) {
+        for p in &mut self.buf {
+            p.y = f(p.y);
+        }
+    }
+
+    /// Applies `f` to every stored x value.
+    pub fn map_x(&mut self, f: impl Fn(f64) -> f64) {
+        for p in &mut self.buf {
+            p.x = f(p.x);
+        }
+    }
+}
+
+/// What a trace records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// A compartment's pressure.
+    Pressure(usize),
+    /// A compartment's volume.
+    Volume(usize),
+    /// A connection's flow.
+    Flow(usize),
+}
+
+/// Which stacked Wiggers plot a trace belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Group {
+    /// Pressures [mmHg or kPa].
+    Pressure,
+    /// Volumes [ml].
+    Volume,
+    /// Flows [ml/s].
+    Flow,
+}
+
+/// One time trace (x = simulated time).
+#[derive(Clone, Debug)]
+pub struct Channel {
+    /// Legend label (`Aorta`).
+    pub label: String,
+    /// Short name for CSV headers (`ao_p_mmhg`).
+    pub key: String,
+    /// What is recorded.
+    pub source: Source,
+    /// Its plot.
+    pub group: Group,
+    /// The samples.
+    pub ring: Ring,
+}
+
+/// One pressure–volume loop (x = volume, y = pressure).
+#[derive(Clone, Debug)]
+pub struct PvChannel {
+    /// `LV` / `RV`.
+    pub label: String,
+    /// The chamber's compartment index.
+    pub chamber: usize,
+    /// The samples.
+    pub ring: Ring,
+}
+
+/// Every trace of the running model.
+#[derive(Clone, Debug)]
+pub struct Traces {
+    /// Time traces, in plot order.
+    pub channels: Vec<Channel>,
+    /// PV loops (LV first).
+    pub pv: Vec<PvChannel>,
+    /// True when pressures are stored in kPa (else mmHg).
+    pub kpa: bool,
+}
+
+impl Traces {
+    /// The traces a model shows: the left heart's pressures (artery, ventricle,
+    /// atrial side), its volume and valve flows; every compartment and
+    /// connection for a model without a ventricle.
+    pub fn for_network(network: &Network, kpa: bool) -> Self {
+        let roles = network.roles();
+        let mut channels = Vec::new();
+        let comp = |i: usize| {
+            let label = network.netlist().compartments.get(i).map(|c| c.label.clone()).unwrap_or_default();
+            if label.is_empty() { network.compartment_name(i).to_string() } else { label }
+        };
+        let conn = |j: usize| {
+            let label = network.netlist().connections.get(j).map(|c| c.label.clone()).unwrap_or_default();
+            if label.is_empty() { network.connection_name(j).to_string() } else { label }
+        };
+        let mut add = |source: Source, group: Group| {
+            let (label, key) = match source {
+                Source::Pressure(i) => (comp(i), format!("{}_p", network.compartment_name(i))),
+                Source::Volume(i) => (comp(i), format!("{}_v_ml", network.compartment_name(i))),
+                Source::Flow(j) => (conn(j), format!("{}_q_ml_s", network.connection_name(j))),
+            };
+            channels.push(Channel { label, key, source, group, ring: Ring::new(RING_CAPACITY) });
+        };
+        match roles.left {
+            Some(left) => {
+                if let Some(a) = left.artery {
+                    add(Source::Pressure(a), Group::Pressure);
+                }
+                add(Source::Pressure(left.ventricle), Group::Pressure);
+                if let Some(a) = left.atrium {
+                    add(Source::Pressure(a), Group::Pressure);
+                }
+                add(Source::Volume(left.ventricle), Group::Volume);
+                if let Some(j) = left.inflow {
+                    add(Source::Flow(j), Group::Flow);
+                }
+                if let Some(j) = left.outflow {
+                    add(Source::Flow(j), Group::Flow);
+                }
+            }
+            None => {
+                for i in 0..network.compartment_count() {
+                    if network.compartment_laws().get(i).is_some_and(|l| !l.is_boundary()) {
+                        add(Source::Pressure(i), Group::Pressure);
+                        add(Source::Volume(i), Group::Volume);
+                    }
+                }
+                for j in 0..network.connection_count() {
+                    add(Source::Flow(j), Group::Flow);
+                }
+            }
+        }
+        let mut pv = Vec::new();
+        for (label, side) in [("LV", roles.left), ("RV", roles.right)] {
+            if let Some(side) = side {
+                pv.push(PvChannel { label: label.into(), chamber: side.ventricle, ring: Ring::new(RING_CAPACITY) });
+            }
+        }
+        Self { channels, pv, kpa }
+    }
+
+    /// Records the state as one sample.
+    pub fn record(&mut self, state: &State) {
+        let t = state.time;
+        let kpa = self.kpa;
+        let pressure = |i: usize| {
+            let p = state.pressures.get(i).copied().unwrap_or(f64::NAN);
+            if kpa { mmhg_to_kpa(p) } else { p }
+        };
+        for c in &mut self.channels {
+            let y = match c.source {
+                Source::Pressure(i) => pressure(i),
+                Source::Volume(i) => state.volumes.get(i).copied().unwrap_or(f64::NAN),
+                Source::Flow(j) => state.flows.get(j).copied().unwrap_or(f64::NAN),
+            };
+            c.ring.push(t, y);
+        }
+        for c in &mut self.pv {
+            let v = state.volumes.get(c.chamber).copied().unwrap_or(f64::NAN);
+            c.ring.push(v, pressure(c.chamber));
+        }
+    }
+
+    /// Forgets every sample (after a model change or a restored state).
+    pub fn clear(&mut self) {
+        for c in &mut self.channels {
+            c.ring.clear();
+        }
+        for c in &mut self.pv {
+            c.ring.clear();
+        }
+    }
+
+    /// Time of the newest sample.
+    pub fn last_time(&self) -> Option<f64> {
+        self.channels.first().and_then(|c| c.ring.last()).map(|p| p.x)
+    }
+
+    /// Switches the stored pressures between mmHg and kPa, in place.
+    pub fn set_kpa(&mut self, kpa: bool) {
+        if kpa == self.kpa {
+            return;
+        }
+        let f = |p: f64| if kpa { mmhg_to_kpa(p) } else { crate::sim::units::kpa_to_mmhg(p) };
+        for c in &mut self.channels {
+            if c.group == Group::Pressure {
+                c.ring.map_y(f);
+            }
+        }
+        for c in &mut self.pv {
+            c.ring.map_y(f);
+        }
+        self.kpa = kpa;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_tail_is_contiguous_and_newest_last() {
+        let mut r = Ring::new(4);
+        for i in 0..10 {
+            r.push(i as f64, 0.0);
+            let xs: Vec<f64> = r.as_slice().iter().map(|p| p.x).collect();
+            let lo = (i as i64 - 3).max(0);
+            let want: Vec<f64> = (lo..=i as i64).map(|k| k as f64).collect();
+            assert_eq!(xs, want);
+        }
+        assert_eq!(r.tail(2).len(), 2);
+        assert_eq!(r.last().map(|p| p.x), Some(9.0));
+    }
+}

@@ -1,0 +1,468 @@
+//! Drawing: panels, pickers, run controls, sliders, read-outs, help. Widgets
+//! never touch the simulation; they queue [`Command`]s.
+
+use egui::{Color32, RichText, Ui};
+
+use super::HaemoApp;
+use super::commands::Command;
+use super::core::{CUSTOM, Core};
+use super::readouts::{Readout, fmt, readouts};
+use super::settings::{PressureUnit, SPEED_RANGE};
+use crate::sim::elements::ParamScale;
+use crate::sim::network::ParamDesc;
+use crate::sim::presets;
+
+/// Keyboard shortcuts (key, description), listed in the help panel.
+pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
+    (egui::Key::Space, "Space", "play / pause"),
+    (egui::Key::ArrowRight, "→", "step one beat"),
+    (egui::Key::S, "S", "jump to steady state"),
+    (egui::Key::B, "B", "pin / clear the baseline"),
+    (egui::Key::R, "R", "reset to the scenario"),
+    (egui::Key::Plus, "+", "faster"),
+    (egui::Key::Equals, "=", "faster"),
+    (egui::Key::Minus, "−", "slower"),
+    (egui::Key::U, "U", "mmHg ↔ kPa"),
+    (egui::Key::T, "T", "light / dark theme"),
+    (egui::Key::F, "F", "presenter mode (large)"),
+    (egui::Key::H, "H", "this help"),
+    (egui::Key::F1, "F1", "this help"),
+];
+
+/// Text sizes readable on a projector even without presenter mode.
+pub fn apply_text_sizes(style: &mut egui::Style) {
+    use egui::{FontFamily, FontId, TextStyle};
+    style.text_styles = [
+        (TextStyle::Heading, FontId::new(24.0, FontFamily::Proportional)),
+        (TextStyle::Body, FontId::new(17.0, FontFamily::Proportional)),
+        (TextStyle::Monospace, FontId::new(16.0, FontFamily::Monospace)),
+        (TextStyle::Button, FontId::new(17.0, FontFamily::Proportional)),
+        (TextStyle::Small, FontId::new(13.0, FontFamily::Proportional)),
+    ]
+    .into();
+    style.spacing.slider_width = 150.0;
+}
+
+/// Which slider group a parameter belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum ParamGroup {
+    /// Heart rate, chambers, the activation driver.
+    Heart,
+    /// Valve resistances and backflow factors.
+    Valves,
+    /// Vessel resistances, compliances, boundary pressures.
+    Vessels,
+    /// Stressed volume.
+    Blood,
+}
+
+impl ParamGroup {
+    /// All groups, in panel order.
+    pub const ALL: [ParamGroup; 4] = [ParamGroup::Heart, ParamGroup::Valves, ParamGroup::Vessels, ParamGroup::Blood];
+
+    /// Heading text.
+    pub fn title(self) -> &'static str {
+        match self {
+            ParamGroup::Heart => "Heart",
+            ParamGroup::Valves => "Valves",
+            ParamGroup::Vessels => "Vessels",
+            ParamGroup::Blood => "Blood",
+        }
+    }
+}
+
+/// A parameter's control: its group, slider range and scenario default.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamRow {
+    /// The parameter (current value included).
+    pub desc: ParamDesc,
+    /// Its group.
+    pub group: ParamGroup,
+    /// Slider minimum.
+    pub min: f64,
+    /// Slider maximum.
+    pub max: f64,
+    /// Logarithmic slider.
+    pub log: bool,
+    /// The scenario's value (the mark), if the scenario defines one.
+    pub default: Option<f64>,
+    /// A valve's backflow factor: +∞ = competent (shown as a checkbox).
+    pub backflow: bool,
+}
+
+/// Backflow factor offered when a competent valve is made leaky (the thesis's k).
+pub const LEAKY_BACKFLOW_FACTOR: f64 = 20.0;
+
+/// The slider range for a parameter around its scenario default.
+pub fn slider_range(path: &str, scale: ParamScale, default: f64) -> (f64, f64, bool) {
+    if path == "heart_rate" {
+        return (20.0, 250.0, false);
+    }
+    if path.ends_with(".backflow_factor") {
+        return (1.0, 1000.0, true);
+    }
+    match scale {
+        ParamScale::Positive if default > 0.0 && default.is_finite() => (default / 10.0, default * 10.0, true),
+        ParamScale::Positive => (1e-3, 1e3, true),
+        ParamScale::NonNegative => (0.0, (2.0 * default).max(10.0), false),
+        ParamScale::Any => {
+            let d = if default.is_finite() { default } else { 0.0 };
+            let span = d.abs().max(10.0);
+            (d - span, d + span, false)
+        }
+    }
+}
+
+/// Every parameter of the running model as a slider row, in group order.
+pub fn param_rows(core: &Core) -> Vec<ParamRow> {
+    let network = core.sim.network();
+    let netlist = network.netlist();
+    let mut rows: Vec<ParamRow> = network
+        .params()
+        .into_iter()
+        .map(|desc| {
+            let element = desc.path.split_once('.').map_or(desc.path.as_str(), |(e, _)| e);
+            let group = if desc.path == "stressed_volume" {
+                ParamGroup::Blood
+            } else if desc.path == "heart_rate" || element == "driver" {
+                ParamGroup::Heart
+            } else if let Some(i) = netlist.compartment_index(element) {
+                if network.compartment_laws().get(i).is_some_and(|l| l.is_chamber()) {
+                    ParamGroup::Heart
+                } else {
+                    ParamGroup::Vessels
+                }
+            } else if let Some(j) = netlist.connection_index(element) {
+                if network.connection_laws().get(j).is_some_and(|l| l.is_valve()) {
+                    ParamGroup::Valves
+                } else {
+                    ParamGroup::Vessels
+                }
+            } else {
+                ParamGroup::Vessels
+            };
+            let default = core.default_of(&desc.path);
+            let (min, max, log) = slider_range(&desc.path, desc.scale, default.unwrap_or(desc.value));
+            let backflow = desc.path.ends_with(".backflow_factor");
+            ParamRow { desc, group, min, max, log, default, backflow }
+        })
+        .collect();
+    rows.sort_by_key(|r| r.group);
+    rows
+}
+
+impl HaemoApp {
+    /// Draws the whole screen into `ui` (queues commands; applies none).
+    pub fn draw(&mut self, ui: &mut Ui) {
+        egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        egui::Panel::left("params").default_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.param_panel(ui));
+        });
+        egui::Panel::right("readouts").default_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
+        });
+        egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
+    }
+
+    fn top_bar(&mut self, ui: &mut Ui) {
+        let (model, scenario) = match self.core.try_borrow() {
+            Ok(c) => (c.model.clone(), c.scenario.clone()),
+            Err(_) => return,
+        };
+        ui.horizontal_wrapped(|ui| {
+            ui.heading("HaemoLab");
+            ui.separator();
+            ui.label("Model");
+            egui::ComboBox::from_id_salt("model").selected_text(&model).show_ui(ui, |ui| {
+                for name in presets::model_names() {
+                    if ui.selectable_label(name == model, name).clicked() && name != model {
+                        self.queue.push(Command::SetModel(name.to_string()));
+                    }
+                }
+            });
+            ui.label("Scenario");
+            let titles: Vec<(String, String)> = std::iter::once((presets::HEALTHY.to_string(), "Healthy".to_string()))
+                .chain(presets::scenarios_for(&model).into_iter().map(|s| (s.name, s.title)))
+                .collect();
+            let shown = titles
+                .iter()
+                .find(|(n, _)| *n == scenario)
+                .map_or_else(|| if scenario == CUSTOM { "Custom (file/link)".into() } else { scenario.clone() }, |(_, t)| t.clone());
+            egui::ComboBox::from_id_salt("scenario").selected_text(shown).show_ui(ui, |ui| {
+                for (name, title) in &titles {
+                    if ui.selectable_label(*name == scenario, title).clicked() {
+                        self.queue.push(Command::SetScenario(name.clone()));
+                    }
+                }
+            });
+            if ui.button("⟲ Reset").on_hover_text("back to the scenario's values (R)").clicked() {
+                self.queue.push(Command::Reset);
+            }
+            ui.separator();
+            let play = if self.settings.playing { "⏸ Pause" } else { "▶ Play" };
+            if ui.button(play).on_hover_text("Space").clicked() {
+                self.queue.push(Command::TogglePlay);
+            }
+            if ui.button("⏭ Beat").on_hover_text("step one beat (→)").clicked() {
+                self.queue.push(Command::StepBeat);
+            }
+            if ui.button("⏩ Steady state").on_hover_text("jump to the periodic steady state (S)").clicked() {
+                self.queue.push(Command::Settle);
+            }
+            let mut speed = self.settings.speed;
+            let r = ui.add(
+                egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1)
+                    .logarithmic(true)
+                    .text("speed ×")
+                    .max_decimals(2),
+            );
+            if r.changed() {
+                self.queue.push(Command::SetSpeed(speed));
+            }
+            ui.separator();
+            let pinned = self.baseline.is_some();
+            if ui.selectable_label(pinned, "📌 Baseline").on_hover_text("pin the current beat as a grey baseline (B)").clicked() {
+                self.queue.push(if pinned { Command::ClearBaseline } else { Command::PinBaseline });
+            }
+            ui.menu_button("Share / export", |ui| self.share_menu(ui));
+            ui.menu_button("View", |ui| self.view_menu(ui));
+            if ui.selectable_label(self.settings.show_help, "？ Help").clicked() {
+                self.queue.push(Command::ToggleHelp);
+            }
+        });
+    }
+
+    fn share_menu(&mut self, ui: &mut Ui) {
+        if ui.button("🔗 Copy link").clicked() {
+            self.queue.push(Command::CopyLink);
+        }
+        if ui.button("💾 Save scenario (JSON)").clicked() {
+            self.queue.push(Command::SaveScenario);
+        }
+        let open = if cfg!(target_arch = "wasm32") {
+            "📂 Open scenario file…".to_string()
+        } else {
+            format!("📂 Open {}", super::share::SCENARIO_FILE)
+        };
+        if ui.button(open).clicked() {
+            self.queue.push(Command::OpenScenario);
+        }
+        if ui.button("📄 Export last beat (CSV)").clicked() {
+            self.queue.push(Command::ExportCsv);
+        }
+        if ui.button("🖼 Save plots (PNG)").clicked() {
+            self.queue.push(Command::Screenshot);
+        }
+        ui.separator();
+        ui.label("Paste a link or scenario JSON:");
+        ui.add(egui::TextEdit::multiline(&mut self.paste_text).desired_rows(3).desired_width(280.0));
+        if ui.button("Load pasted").clicked() {
+            let text = std::mem::take(&mut self.paste_text);
+            self.queue.push(if text.trim_start().starts_with('{') {
+                Command::LoadScenarioText(text)
+            } else {
+                Command::LoadLink(text)
+            });
+        }
+        ui.small("You can also drop a .json scenario file on the window.");
+    }
+
+    fn view_menu(&mut self, ui: &mut Ui) {
+        let mut kpa = self.settings.pressure_unit == PressureUnit::Kpa;
+        if ui.checkbox(&mut kpa, "Pressures in kPa (U)").changed() {
+            self.queue.push(Command::SetPressureUnit(if kpa { PressureUnit::Kpa } else { PressureUnit::Mmhg }));
+        }
+        let mut dark = self.settings.dark;
+        if ui.checkbox(&mut dark, "Dark theme (T)").changed() {
+            self.queue.push(Command::SetDark(dark));
+        }
+        let mut presenter = self.settings.presenter;
+        if ui.checkbox(&mut presenter, "Presenter mode (F)").changed() {
+            self.queue.push(Command::SetPresenter(presenter));
+        }
+        ui.horizontal(|ui| {
+            ui.label("Beats shown");
+            for n in 1..=3u32 {
+                if ui.selectable_label(self.settings.beats_shown == n, n.to_string()).clicked() {
+                    self.queue.push(Command::SetBeatsShown(n));
+                }
+            }
+        });
+    }
+
+    fn status_line(&mut self, ui: &mut Ui) {
+        let Ok(core) = self.core.try_borrow() else { return };
+        ui.horizontal_wrapped(|ui| {
+            match &core.status {
+                Some(s) if s.error => {
+                    ui.colored_label(Color32::from_rgb(0xd0, 0x30, 0x30), RichText::new(format!("⚠ {}", s.text)).strong());
+                }
+                Some(s) => {
+                    ui.label(&s.text);
+                }
+                None => {
+                    ui.label(if self.settings.playing { "running" } else { "paused" });
+                }
+            }
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                let f = core.frame;
+                ui.small(format!(
+                    "t = {:.2} s · sim {:.2} ms/frame · {:.0} fps · speed {:.2}×",
+                    core.sim.state().time,
+                    f.sim_ms,
+                    f.fps,
+                    self.settings.speed
+                ));
+            });
+        });
+    }
+
+    fn param_panel(&mut self, ui: &mut Ui) {
+        let rows = match self.core.try_borrow() {
+            Ok(c) => param_rows(&c),
+            Err(_) => return,
+        };
+        for group in ParamGroup::ALL {
+            let in_group: Vec<&ParamRow> = rows.iter().filter(|r| r.group == group).collect();
+            if in_group.is_empty() {
+                continue;
+            }
+            egui::CollapsingHeader::new(RichText::new(group.title()).strong()).default_open(true).show(ui, |ui| {
+                for row in in_group {
+                    self.param_row(ui, row);
+                }
+            });
+        }
+    }
+
+    fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
+        let d = &row.desc;
+        let unit = d.unit.symbol();
+        let title = if unit.is_empty() {
+            format!("{} · {}", d.element, d.label)
+        } else {
+            format!("{} · {} [{unit}]", d.element, d.label)
+        };
+        let label = ui.label(&title);
+        if row.backflow {
+            let mut competent = d.value.is_infinite();
+            let r = ui.checkbox(&mut competent, "competent (no backflow)");
+            if r.changed() {
+                let value = if competent { f64::INFINITY } else { row.default.filter(|v| v.is_finite()).unwrap_or(LEAKY_BACKFLOW_FACTOR) };
+                self.queue.push(Command::SetParam { path: d.path.clone(), value });
+            }
+            if competent {
+                return;
+            }
+        }
+        ui.horizontal(|ui| {
+            let mut value = d.value;
+            let slider = ui.add(
+                egui::Slider::new(&mut value, row.min..=row.max)
+                    .logarithmic(row.log)
+                    .show_value(false)
+                    .clamping(egui::SliderClamping::Never),
+            );
+            let slider = slider.labelled_by(label.id);
+            if let Some(def) = row.default.filter(|v| v.is_finite()) {
+                mark_default(ui, &slider, row, def);
+            }
+            let mut typed = d.value;
+            let speed = (d.value.abs() * 0.005).max(1e-6);
+            let field = ui.add(egui::DragValue::new(&mut typed).speed(speed).max_decimals(6)).on_hover_text(format!(
+                "{} — type a value; scenario default {}",
+                d.path,
+                fmt(row.default)
+            ));
+            if slider.changed() && value != d.value {
+                self.queue.push(Command::SetParam { path: d.path.clone(), value });
+            } else if field.changed() && typed != d.value {
+                self.queue.push(Command::SetParam { path: d.path.clone(), value: typed });
+            }
+        });
+    }
+
+    fn side_panel(&mut self, ui: &mut Ui) {
+        let Ok(core) = self.core.try_borrow() else { return };
+        ui.heading("Read-outs");
+        let rows = readouts(&core, self.baseline.as_ref(), self.settings.pressure_unit);
+        readout_grid(ui, &rows, self.baseline.is_some());
+        let steady = core.is_steady();
+        let err = core.sim.last_beat().map(|b| b.periodicity_error);
+        let text = match (steady, err) {
+            (true, _) => RichText::new("● steady state").color(Color32::from_rgb(0x2a, 0x9d, 0x4a)),
+            (false, Some(e)) if e.is_finite() => {
+                RichText::new(format!("○ settling (beat-to-beat change {e:.1e})")).color(Color32::from_rgb(0xc0, 0x80, 0x00))
+            }
+            _ => RichText::new("○ first beat running…"),
+        };
+        ui.label(text);
+        ui.separator();
+        if let Some(s) = presets::scenarios_for(&core.model).into_iter().find(|s| s.name == core.scenario) {
+            ui.heading(&s.title);
+            ui.label(&s.description);
+            ui.label(RichText::new("Look for").strong());
+            for item in &s.look_for {
+                ui.label(format!("• {item}"));
+            }
+        } else {
+            let netlist = core.sim.network().netlist();
+            ui.heading(if core.scenario == CUSTOM { "Custom scenario" } else { "Healthy" });
+            ui.label(&netlist.description);
+            if core.scenario != CUSTOM {
+                ui.label("Pick a scenario above to see a disease; drag the sliders to explore.");
+            }
+        }
+        if self.settings.show_help {
+            ui.separator();
+            help(ui);
+        }
+    }
+}
+
+fn readout_grid(ui: &mut Ui, rows: &[Readout], with_baseline: bool) {
+    egui::Grid::new("readouts").striped(true).num_columns(if with_baseline { 3 } else { 2 }).show(ui, |ui| {
+        for r in rows {
+            ui.label(RichText::new(r.label).strong());
+            ui.label(RichText::new(format!("{} {}", r.value_text(), r.unit)).monospace());
+            if with_baseline {
+                ui.label(RichText::new(r.delta_text()).small().color(Color32::GRAY));
+            }
+            ui.end_row();
+        }
+    });
+}
+
+fn help(ui: &mut Ui) {
+    ui.heading("Keyboard");
+    egui::Grid::new("help").num_columns(2).show(ui, |ui| {
+        for (_, key, what) in SHORTCUTS {
+            ui.label(RichText::new(*key).monospace().strong());
+            ui.label(*what);
+            ui.end_row();
+        }
+    });
+    ui.label("Sliders: drag, or click the number to type a value. The small tick marks the scenario's value.");
+    ui.label("Plots: drag to pan, scroll to zoom, double-click to reset.");
+}
+
+/// A tick under the slider at the scenario's default.
+fn mark_default(ui: &Ui, slider: &egui::Response, row: &ParamRow, default: f64) {
+    let t = if row.log {
+        let (lo, hi) = (row.min.max(1e-300), row.max.max(1e-300));
+        (default.max(1e-300) / lo).ln() / (hi / lo).ln()
+    } else if row.max > row.min {
+        (default - row.min) / (row.max - row.min)
+    } else {
+        0.5
+    };
+    if !(0.0..=1.0).contains(&t) {
+        return;
+    }
+    let rect = slider.rect;
+    let inset = rect.height() / 2.0;
+    let x = rect.left() + inset + (rect.width() - 2.0 * inset) * t as f32;
+    let color = ui.visuals().strong_text_color();
+    ui.painter().line_segment([egui::pos2(x, rect.bottom() - 3.0), egui::pos2(x, rect.bottom() + 2.0)], (2.0, color));
+}

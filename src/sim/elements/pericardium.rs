@@ -1,0 +1,64 @@
+//! Pericardium (Smith 2004) — a stiff sac around both ventricles.
+//!
+//! ```text
+//! V_pcd  = Σ V_i                         over the enclosed compartments (lv, rv)
+//! P_pcd  = P0 · (exp(λ (V_pcd − V0)) − 1)
+//! P_peri = P_pcd + P_ext                  P_ext: the named external pressure (thorax), if any
+//! P_i   += P_peri                         for every enclosed compartment
+//! ```
+//! Parameters: `p0` [mmHg], `lambda` [1/ml], `v0` [ml]. Smith's thesis set
+//! (Table 2.2): P0 66.7 Pa (0.500 mmHg), λ 30000 m⁻³ (0.030 /ml), V0 200 ml
+//! — the published CellML set has P0 0.5003 mmHg, λ 0.03 /ml, V0 200 ml.
+//!
+//! The surrounding pressure (Smith: thoracic P_th = −4 mmHg) is *named*
+//! (`external: "thorax"`) rather than copied: the pericardium passes it on to
+//! the ventricles, so the external pressure's own group must not list them
+//! too (the netlist check rejects that, as it would count P_th twice). A
+//! tamponade raises P0 (a stiffer, fluid-filled sac) or lowers V0.
+
+use serde::{Deserialize, Serialize};
+
+use super::{ParamInfo, ParamScale};
+use crate::sim::units::Unit;
+
+/// The pericardial sac.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pericardium {
+    /// Names of the enclosed compartments.
+    pub compartments: Vec<String>,
+    /// P0 [mmHg].
+    pub p0: f64,
+    /// λ [1/ml].
+    pub lambda: f64,
+    /// V0 [ml].
+    #[serde(default)]
+    pub v0: f64,
+    /// The external pressure surrounding the sac (`thorax`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<String>,
+}
+
+impl Pericardium {
+    /// Parameters a user may set, with units.
+    pub const PARAMS: &'static [ParamInfo] = &[
+        ParamInfo::new("p0", "Pericardium P0", Unit::Pressure, ParamScale::Positive),
+        ParamInfo::new("lambda", "Pericardium λ (stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("v0", "Pericardium V0", Unit::Volume, ParamScale::Any),
+    ];
+
+    /// P_pcd [mmHg] for the enclosed volume `volume` [ml] (the surrounding pressure excluded).
+    #[inline]
+    pub fn pressure(&self, volume: f64) -> f64 {
+        self.p0 * ((self.lambda * (volume - self.v0)).exp() - 1.0)
+    }
+
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match key {
+            "p0" => Some(&mut self.p0),
+            "lambda" => Some(&mut self.lambda),
+            "v0" => Some(&mut self.v0),
+            _ => None,
+        }
+    }
+}

@@ -1,0 +1,247 @@
+//! Septal coupling (Smith 2004) — two ventricles sharing an interventricular septum.
+//!
+//! The two coupled compartments (`left` = lv, `right` = rv) are elastance
+//! chambers whose own laws are the **free walls**. The septum is a third
+//! elastance between them whose volume V_spt (the septum's displacement into
+//! the right ventricle) is algebraic:
+//! ```text
+//! V_lvf = V_lv − V_spt                       V_rvf = V_rv + V_spt
+//! P_lvf = e·Ees_lvf·(V_lvf − Vd_lvf) + (1 − e)·P0_lvf·(exp(λ_lvf (V_lvf − V0_lvf)) − 1)
+//! P_rvf = e·Ees_rvf·(V_rvf − Vd_rvf) + (1 − e)·P0_rvf·(exp(λ_rvf (V_rvf − V0_rvf)) − 1)
+//! P_spt = e·Ees_spt·(V_spt − Vd_spt) + (1 − e)·P0_spt·(exp(λ_spt (V_spt − V0_spt)) − 1)
+//! V_spt solves  r(V_spt) = P_spt(V_spt) − P_lvf(V_lv − V_spt) + P_rvf(V_rv + V_spt) = 0
+//! P_lv  = P_lvf (+ pericardium, + external)   P_rv = P_rvf (+ pericardium, + external)
+//! ```
+//! Parameters (this element): septum `ees` [mmHg/ml], `vd` [ml], `p0`
+//! [mmHg], `lambda` [1/ml], `v0` [ml]. Smith's thesis set: Ees 6500e6 Pa/m³
+//! (48.75 mmHg/ml), Vd = V0 = 2 ml, λ 435000 m⁻³ (0.435 /ml), P0 148 Pa
+//! (1.110 mmHg) — the published CellML set has the same numbers.
+//!
+//! **Solver.** r is strictly increasing in V_spt (dr/dV_spt = E_spt + E_lvf +
+//! E_rvf > 0 for e ∈ [0, 1]) and tends to ∓∞ as V_spt → ∓∞, so exactly one root
+//! exists. Newton starts from the last root (warm start); every evaluation
+//! narrows a bracket [lo, hi] with r(lo) < 0 < r(hi). A Newton step that
+//! leaves the bracket (or is not finite) is replaced by a bisection, and while
+//! one side of the bracket is still open the search expands by doubling steps
+//! towards the root — so it can neither diverge nor loop. It stops when the
+//! Newton correction is below [`SEPTUM_TOLERANCE_ML`] (the accepted point's
+//! error is then ≈ that correction), or after [`SEPTUM_MAX_ITERATIONS`].
+//! Each residual evaluation counts as one iteration.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+use super::{Edpvr, ElastanceChamber, ParamInfo, ParamScale};
+use crate::sim::units::Unit;
+
+/// Newton stops once its correction is below this [ml].
+pub const SEPTUM_TOLERANCE_ML: f64 = 1e-10;
+/// Hard cap on residual evaluations per solve.
+pub const SEPTUM_MAX_ITERATIONS: u32 = 200;
+
+/// The septum between two elastance chambers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeptalCoupling {
+    /// The left ventricle compartment (its law is the LV free wall).
+    pub left: String,
+    /// The right ventricle compartment (its law is the RV free wall).
+    pub right: String,
+    /// Septum Ees [mmHg/ml].
+    pub ees: f64,
+    /// Septum Vd [ml].
+    #[serde(default)]
+    pub vd: f64,
+    /// Septum P0 [mmHg].
+    pub p0: f64,
+    /// Septum λ [1/ml].
+    pub lambda: f64,
+    /// Septum V0 [ml].
+    #[serde(default)]
+    pub v0: f64,
+}
+
+/// The septum's root and the free-wall pressures there.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SeptumSolution {
+    /// V_spt [ml].
+    pub volume: f64,
+    /// P_lvf(V_lv − V_spt) [mmHg].
+    pub p_left: f64,
+    /// P_rvf(V_rv + V_spt) [mmHg].
+    pub p_right: f64,
+    /// Residual evaluations used.
+    pub iterations: u32,
+}
+
+/// P and dP/dV of a chamber law with one exponential.
+#[inline]
+fn chamber_eval(c: &ElastanceChamber, volume: f64, e: f64) -> (f64, f64) {
+    match c.edpvr {
+        Edpvr::Exponential { p0, lambda, v0 } => {
+            if e >= 1.0 {
+                return (c.ees * (volume - c.vd), c.ees); // no 0·∞ when the exponential overflows
+            }
+            let x = p0 * (lambda * (volume - v0)).exp();
+            (e * c.ees * (volume - c.vd) + (1.0 - e) * (x - p0), e * c.ees + (1.0 - e) * lambda * x)
+        }
+        Edpvr::Linear { eed, v0 } => {
+            (e * c.ees * (volume - c.vd) + (1.0 - e) * eed * (volume - v0), e * c.ees + (1.0 - e) * eed)
+        }
+    }
+}
+
+impl SeptalCoupling {
+    /// Parameters a user may set, with units.
+    pub const PARAMS: &'static [ParamInfo] = &[
+        ParamInfo::new("ees", "Septum Ees", Unit::Elastance, ParamScale::Positive),
+        ParamInfo::new("p0", "Septum P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive),
+        ParamInfo::new("lambda", "Septum λ (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("vd", "Septum Vd (ESPVR intercept)", Unit::Volume, ParamScale::Any),
+        ParamInfo::new("v0", "Septum V0 (EDPVR intercept)", Unit::Volume, ParamScale::Any),
+    ];
+
+    /// The septum as a chamber law (same P(V, e) form).
+    fn as_chamber(&self) -> ElastanceChamber {
+        ElastanceChamber {
+            ees: self.ees,
+            vd: self.vd,
+            edpvr: Edpvr::Exponential { p0: self.p0, lambda: self.lambda, v0: self.v0 },
+        }
+    }
+
+    /// P_spt(V_spt, e) [mmHg].
+    pub fn pressure(&self, volume: f64, activation: f64) -> f64 {
+        chamber_eval(&self.as_chamber(), volume, activation).0
+    }
+
+    /// Solves r(V_spt) = 0 for ventricle volumes `v_left`, `v_right`, free
+    /// walls `left`, `right` and activation `e`, starting from `guess`.
+    pub fn solve(
+        &self,
+        left: &ElastanceChamber,
+        right: &ElastanceChamber,
+        v_left: f64,
+        v_right: f64,
+        e: f64,
+        guess: f64,
+    ) -> SeptumSolution {
+        let septum = self.as_chamber();
+        let eval = |x: f64| {
+            let (ps, es) = chamber_eval(&septum, x, e);
+            let (pl, el) = chamber_eval(left, v_left - x, e);
+            let (pr, er) = chamber_eval(right, v_right + x, e);
+            (ps - pl + pr, es + el + er, pl, pr)
+        };
+        let mut x = if guess.is_finite() { guess } else { self.vd };
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        let mut last_step = f64::INFINITY;
+        let mut expand = 1.0_f64;
+        let mut iterations = 0;
+        loop {
+            iterations += 1;
+            let (r, dr, pl, pr) = eval(x);
+            let done = |x| SeptumSolution { volume: x, p_left: pl, p_right: pr, iterations };
+            if r == 0.0 || r.is_nan() || iterations >= SEPTUM_MAX_ITERATIONS {
+                return done(x);
+            }
+            if r > 0.0 {
+                hi = x;
+            } else {
+                lo = x;
+            }
+            let newton = x - r / dr;
+            if (newton - x).abs() <= SEPTUM_TOLERANCE_ML {
+                return done(x);
+            }
+            // Newton is taken while it stays inside the bracket and at least
+            // halves the previous step; otherwise bisect (closed bracket) or
+            // expand by doubling steps towards the root (open bracket).
+            let next = if newton.is_finite() && newton > lo && newton < hi && (newton - x).abs() <= 0.5 * last_step {
+                newton
+            } else if lo.is_finite() && hi.is_finite() {
+                if hi - lo <= SEPTUM_TOLERANCE_ML {
+                    return done(x);
+                }
+                0.5 * (lo + hi)
+            } else {
+                if last_step.is_finite() {
+                    expand = expand.max(2.0 * last_step);
+                }
+                let next = if r > 0.0 { x - expand } else { x + expand };
+                expand *= 2.0;
+                next
+            };
+            last_step = (next - x).abs();
+            x = next;
+        }
+    }
+
+    pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        match key {
+            "ees" => Some(&mut self.ees),
+            "vd" => Some(&mut self.vd),
+            "p0" => Some(&mut self.p0),
+            "lambda" => Some(&mut self.lambda),
+            "v0" => Some(&mut self.v0),
+            _ => None,
+        }
+    }
+}
+
+/// The warm start and iteration counters of one septum, shared by `&self`
+/// pressure evaluations (atomics keep the network `Sync`; results depend
+/// only on the sequence of evaluations, so runs are deterministic).
+#[derive(Debug, Default)]
+pub struct SeptumCache {
+    last_root: AtomicU64,
+    solves: AtomicU64,
+    iterations: AtomicU64,
+}
+
+impl Clone for SeptumCache {
+    fn clone(&self) -> Self {
+        Self {
+            last_root: AtomicU64::new(self.last_root.load(Ordering::Relaxed)),
+            solves: AtomicU64::new(self.solves.load(Ordering::Relaxed)),
+            iterations: AtomicU64::new(self.iterations.load(Ordering::Relaxed)),
+        }
+    }
+}
+
+impl SeptumCache {
+    /// A cache starting from `guess` [ml].
+    pub fn new(guess: f64) -> Self {
+        let cache = Self::default();
+        cache.last_root.store(guess.to_bits(), Ordering::Relaxed);
+        cache
+    }
+
+    /// The last root [ml].
+    #[inline]
+    pub fn last_root(&self) -> f64 {
+        f64::from_bits(self.last_root.load(Ordering::Relaxed))
+    }
+
+    /// Stores a root and counts its solve.
+    #[inline]
+    pub fn record(&self, solution: &SeptumSolution) {
+        if solution.volume.is_finite() {
+            self.last_root.store(solution.volume.to_bits(), Ordering::Relaxed);
+        }
+        self.solves.fetch_add(1, Ordering::Relaxed);
+        self.iterations.fetch_add(u64::from(solution.iterations), Ordering::Relaxed);
+    }
+
+    /// (solves, residual evaluations) since the start or the last reset.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.solves.load(Ordering::Relaxed), self.iterations.load(Ordering::Relaxed))
+    }
+
+    /// Zeroes the counters (the warm start is kept).
+    pub fn reset_counts(&self) {
+        self.solves.store(0, Ordering::Relaxed);
+        self.iterations.store(0, Ordering::Relaxed);
+    }
+}

@@ -1,0 +1,331 @@
+//! Bedside manoeuvres on a running [`Simulation`]: preload reduction (vena
+//! cava occlusion) with an ESPVR fit, an afterload step and an inotrope.
+//!
+//! Pure: the caller owns time and the simulation; nothing here reads a clock.
+//!
+//! **Vena cava occlusion.** The stressed volume is ramped down linearly
+//! (updated every [`RAMP_UPDATE_S`]), by `reduction` × its starting value over
+//! `beats` beats (a balloon slowly inflated in the inferior vena cava: venous
+//! return falls, each loop is smaller and further left). Every beat's (V, P)
+//! loop is kept, decimated, and one end-systolic point is taken per beat; a
+//! least-squares line through those points is the measured ESPVR,
+//! P = slope·(V − intercept), whose slope estimates Ees and whose volume-axis
+//! intercept estimates Vd.
+//!
+//! **Which point is "end-systolic" (design decision).** The default
+//! [`EndSystole::MaxElastance`] is Suga–Sagawa's: the instant of the beat at
+//! which P/(V − Vd) is largest, with Vd found iteratively (start from the
+//! first fit's intercept, pick each beat's maximum-elastance point, refit,
+//! repeat until Vd stops moving). In a time-varying-elastance ventricle with
+//! peak activation e = 1 these points lie on Ees·(V − Vd) exactly, whatever
+//! the loading, so the fit recovers the model's Ees. The alternative
+//! [`EndSystole::ValveClosure`] takes the beat summary's (ESV, Pes): the
+//! smallest volume and the pressure when the outflow valve closes. With the
+//! Gaussian driver the valve closes after peak activation, on the falling
+//! limb of e(t), and not at the instant of minimum volume, so that slope is
+//! biased (lower than Ees in the thesis's models); it is offered because it
+//! is what a clinician reading an echo or a conductance catheter would
+//! often take.
+
+use super::beat::BeatSummary;
+use super::elements::CompartmentLaw;
+use super::simulation::{SimError, Simulation};
+
+/// How the end-systolic point of each beat is chosen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EndSystole {
+    /// The point of maximal P/(V − Vd) in the beat, Vd iterated (Suga–Sagawa).
+    #[default]
+    MaxElastance,
+    /// (ESV, pressure at outflow-valve closure) from the beat summary.
+    ValveClosure,
+}
+
+/// Settings of a vena cava occlusion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OcclusionParams {
+    /// Fraction of the starting stressed volume removed by the end of the ramp (0.3 = −30 %).
+    pub reduction: f64,
+    /// Beats over which the ramp runs; one loop is kept per beat.
+    pub beats: u32,
+    /// Spacing of the kept loop samples [s] (the fit uses every step).
+    pub sample_interval_s: f64,
+    /// Definition of each beat's end-systolic point.
+    pub end_systole: EndSystole,
+}
+
+impl Default for OcclusionParams {
+    fn default() -> Self {
+        Self { reduction: 0.3, beats: 8, sample_interval_s: 1e-3, end_systole: EndSystole::MaxElastance }
+    }
+}
+
+/// One beat of the occlusion: its loop and its end-systolic point.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OcclusionBeat {
+    /// Left-ventricular (volume [ml], pressure [mmHg]) samples, every `sample_interval_s`.
+    pub samples: Vec<(f64, f64)>,
+    /// End-systolic volume [ml] by the chosen definition.
+    pub es_volume: f64,
+    /// End-systolic pressure [mmHg] by the chosen definition.
+    pub es_pressure: f64,
+    /// Stressed volume at the beat's end [ml].
+    pub stressed_volume_ml: f64,
+    /// The beat's read-outs.
+    pub summary: BeatSummary,
+}
+
+/// A least-squares ESPVR through the end-systolic points of an occlusion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EspvrFit {
+    /// Slope [mmHg/ml] (≈ Ees).
+    pub slope: f64,
+    /// Volume-axis intercept [ml] (≈ Vd).
+    pub intercept_ml: f64,
+    /// Coefficient of determination of the line.
+    pub r_squared: f64,
+    /// The model's Ees [mmHg/ml] at the start, for comparison (None if the left ventricle is not a chamber).
+    pub model_ees: Option<f64>,
+    /// The model's Vd [ml] at the start.
+    pub model_vd: Option<f64>,
+    /// Stressed volume before the occlusion [ml]: set it back to release the occlusion.
+    pub baseline_stressed_volume_ml: f64,
+    /// The definition used.
+    pub end_systole: EndSystole,
+    /// Every beat of the ramp, in order.
+    pub beats: Vec<OcclusionBeat>,
+}
+
+/// Straight line y = a + b·x fitted by least squares: (slope b, y-intercept a, r²).
+pub fn least_squares(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for (x, y) in points {
+        sxx += (x - mx) * (x - mx);
+        sxy += (x - mx) * (y - my);
+        syy += (y - my) * (y - my);
+    }
+    if sxx.is_nan() || sxx <= 0.0 {
+        return None;
+    }
+    let slope = sxy / sxx;
+    let intercept = my - slope * mx;
+    let r_squared = if syy > 0.0 { (sxy * sxy) / (sxx * syy) } else { 1.0 };
+    Some((slope, intercept, r_squared))
+}
+
+/// The left ventricle's (Ees, Vd), if it is a time-varying elastance chamber.
+pub fn left_ventricle_espvr(sim: &Simulation) -> Option<(f64, f64)> {
+    let lv = sim.network().roles().left?.ventricle;
+    match &sim.network().compartment_laws()[lv] {
+        CompartmentLaw::Chamber(c) => Some((c.ees, c.vd)),
+        _ => None,
+    }
+}
+
+/// How often the occlusion ramp updates the stressed volume [s]: a staircase
+/// of 0.1 ms–1 ms treads is indistinguishable from a linear ramp, and setting a
+/// parameter every 0.1 ms step would cost more than the step itself.
+pub const RAMP_UPDATE_S: f64 = 1e-3;
+
+fn no_fit(reason: &str) -> SimError {
+    SimError::Model(super::netlist::ModelError::new("vena cava occlusion", reason))
+}
+
+/// Ramps the stressed volume down over `params.beats` beats, keeping every
+/// beat's loop, and fits the ESPVR through the end-systolic points.
+///
+/// Starts at the next beat boundary (the rest of the current beat is run
+/// first). The stressed volume is left reduced: set `stressed_volume` back
+/// to [`EspvrFit::baseline_stressed_volume_ml`] to release the occlusion.
+pub fn vena_cava_occlusion(sim: &mut Simulation, params: OcclusionParams) -> Result<EspvrFit, SimError> {
+    if !(params.reduction > 0.0 && params.reduction < 1.0) {
+        return Err(no_fit("the reduction must be a fraction in (0, 1)"));
+    }
+    if params.beats < 2 {
+        return Err(no_fit("at least two beats are needed for a line"));
+    }
+    if !(params.sample_interval_s > 0.0 && params.sample_interval_s.is_finite()) {
+        return Err(no_fit("the sample interval must be positive"));
+    }
+    let Some(lv) = sim.network().roles().left.map(|s| s.ventricle) else {
+        return Err(no_fit("the model has no ventricle"));
+    };
+    let model_espvr = left_ventricle_espvr(sim);
+    let baseline = sim.network().param("stressed_volume")?;
+
+    // Align with a beat start.
+    sim.run_beats(1)?;
+    let ramp_duration = f64::from(params.beats) * 60.0 / sim.network().heart_rate_bpm();
+    let t0 = sim.state().time;
+    let mut beats: Vec<OcclusionBeat> = Vec::with_capacity(params.beats as usize);
+    let mut full: Vec<Vec<(f64, f64)>> = Vec::with_capacity(params.beats as usize);
+    let mut current_full: Vec<(f64, f64)> = Vec::new();
+    let mut current_kept: Vec<(f64, f64)> = Vec::new();
+    let mut next_keep = t0;
+    let sample = |sim: &Simulation| (sim.state().volumes[lv], sim.state().pressures[lv]);
+    current_full.push(sample(sim));
+    current_kept.push(sample(sim));
+    next_keep += params.sample_interval_s;
+
+    let mut next_ramp = t0;
+    while beats.len() < params.beats as usize {
+        if sim.state().time >= next_ramp - 1e-12 {
+            let progress = ((sim.state().time - t0) / ramp_duration).clamp(0.0, 1.0);
+            sim.set_param("stressed_volume", baseline * (1.0 - params.reduction * progress))?;
+            next_ramp += RAMP_UPDATE_S;
+        }
+        let finished = sim.step().cloned();
+        if let Some(e) = sim.instability().cloned() {
+            sim.clear_instability();
+            return Err(e);
+        }
+        let point = sample(sim);
+        if let Some(summary) = finished {
+            full.push(std::mem::take(&mut current_full));
+            let samples = std::mem::take(&mut current_kept);
+            let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
+            let stressed_volume_ml = sim.network().param("stressed_volume")?;
+            beats.push(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
+        }
+        current_full.push(point);
+        if sim.state().time >= next_keep - 1e-12 {
+            current_kept.push(point);
+            next_keep += params.sample_interval_s;
+        }
+    }
+
+    let closure_points: Vec<(f64, f64)> = beats.iter().map(|b| (b.es_volume, b.es_pressure)).collect();
+    let (mut slope, mut p_intercept, mut r_squared) =
+        least_squares(&closure_points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
+    if params.end_systole == EndSystole::MaxElastance {
+        let mut vd = if slope.abs() > 0.0 { -p_intercept / slope } else { 0.0 };
+        for _ in 0..50 {
+            let points: Vec<(f64, f64)> = full.iter().filter_map(|loop_| max_elastance_point(loop_, vd)).collect();
+            if points.len() < 2 {
+                return Err(no_fit("no end-systolic points to the right of the volume intercept"));
+            }
+            (slope, p_intercept, r_squared) =
+                least_squares(&points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
+            let new_vd = -p_intercept / slope;
+            for (beat, point) in beats.iter_mut().zip(&points) {
+                (beat.es_volume, beat.es_pressure) = *point;
+            }
+            let converged = (new_vd - vd).abs() < 1e-9 * (1.0 + vd.abs());
+            vd = new_vd;
+            if converged {
+                break;
+            }
+        }
+    }
+    let intercept_ml = if slope != 0.0 { -p_intercept / slope } else { f64::NAN };
+    if !(slope.is_finite() && intercept_ml.is_finite()) {
+        return Err(no_fit("the fitted line is not finite"));
+    }
+    Ok(EspvrFit {
+        slope,
+        intercept_ml,
+        r_squared,
+        model_ees: model_espvr.map(|(e, _)| e),
+        model_vd: model_espvr.map(|(_, v)| v),
+        baseline_stressed_volume_ml: baseline,
+        end_systole: params.end_systole,
+        beats,
+    })
+}
+
+/// The sample of a loop with the largest P/(V − vd), among samples with V > vd.
+fn max_elastance_point(samples: &[(f64, f64)], vd: f64) -> Option<(f64, f64)> {
+    samples
+        .iter()
+        .filter(|(v, _)| *v > vd + 1e-9)
+        .max_by(|a, b| (a.1 / (a.0 - vd)).total_cmp(&(b.1 / (b.0 - vd))))
+        .copied()
+}
+
+/// A parameter changed by a one-click step, so the app can show and undo it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamStep {
+    /// Parameter path (`sys.resistance`).
+    pub path: String,
+    /// Value before [clinical units].
+    pub before: f64,
+    /// Value after.
+    pub after: f64,
+}
+
+impl ParamStep {
+    /// Sets the parameter back to its value before the step.
+    pub fn undo(&self, sim: &mut Simulation) -> Result<(), SimError> {
+        sim.set_param(&self.path, self.before)?;
+        Ok(())
+    }
+}
+
+/// Multiplies a parameter by `factor`; returns what changed. On error nothing changes.
+pub fn scale_param(sim: &mut Simulation, path: &str, factor: f64) -> Result<ParamStep, SimError> {
+    let before = sim.network().param(path)?;
+    let after = before * factor;
+    sim.set_param(path, after)?;
+    Ok(ParamStep { path: path.to_string(), before, after })
+}
+
+/// Afterload step: systemic resistance (`sys.resistance`) × `factor`.
+pub fn afterload_step(sim: &mut Simulation, factor: f64) -> Result<ParamStep, SimError> {
+    scale_param(sim, "sys.resistance", factor)
+}
+
+/// Inotrope: left-ventricular contractility (`lv.ees`) × `factor`.
+pub fn inotrope(sim: &mut Simulation, factor: f64) -> Result<ParamStep, SimError> {
+    scale_param(sim, "lv.ees", factor)
+}
+
+/// Runs one whole beat from the next beat start and returns its left
+/// ventricular (V, P) loop, sampled every `sample_interval_s`, with its
+/// read-outs: the loop to pin before a step.
+pub fn record_beat(sim: &mut Simulation, sample_interval_s: f64) -> Result<OcclusionBeat, SimError> {
+    if !(sample_interval_s > 0.0 && sample_interval_s.is_finite()) {
+        return Err(no_fit("the sample interval must be positive"));
+    }
+    let Some(lv) = sim.network().roles().left.map(|s| s.ventricle) else {
+        return Err(no_fit("the model has no ventricle"));
+    };
+    sim.run_beats(1)?;
+    let mut samples = vec![(sim.state().volumes[lv], sim.state().pressures[lv])];
+    let mut next_keep = sim.state().time + sample_interval_s;
+    loop {
+        let finished = sim.step().cloned();
+        if let Some(e) = sim.instability().cloned() {
+            sim.clear_instability();
+            return Err(e);
+        }
+        if let Some(summary) = finished {
+            let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
+            let stressed_volume_ml = sim.network().param("stressed_volume").unwrap_or(f64::NAN);
+            return Ok(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
+        }
+        if sim.state().time >= next_keep - 1e-12 {
+            samples.push((sim.state().volumes[lv], sim.state().pressures[lv]));
+            next_keep += sample_interval_s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn least_squares_recovers_a_line() {
+        let pts: Vec<(f64, f64)> = (0..5).map(|i| (f64::from(i), 2.0 * f64::from(i) + 1.0)).collect();
+        let (b, a, r2) = least_squares(&pts).unwrap_or((0.0, 0.0, 0.0));
+        assert!((b - 2.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12 && (r2 - 1.0).abs() < 1e-12);
+        assert!(least_squares(&[(1.0, 1.0)]).is_none());
+        assert!(least_squares(&[(1.0, 1.0), (1.0, 2.0)]).is_none());
+    }
+}

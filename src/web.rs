@@ -1,0 +1,222 @@
+//! The web entry point and the `window.haemolab` scripting hook (wasm32 + `gui`).
+//!
+//! The running app and the hook share one [`SharedCore`], so a script acts on
+//! exactly what is on screen, synchronously: JavaScript runs between frames,
+//! so a hook call never meets a frame in progress.
+//!
+//! ```js
+//! haemolab.setScenario("aortic-stenosis"); // loads, runs to steady state
+//! JSON.parse(haemolab.metrics()).sbp_mmhg;
+//! haemolab.setParam("lv.ees", 1.2);        // applies at once; metrics() updates after the next beat
+//! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation
+//! ```
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen::prelude::*;
+
+use crate::app::clock::now_ms;
+use crate::app::core::{Core, DT, SharedCore};
+use crate::app::HaemoApp;
+use crate::sim::{Scheme, Simulation, presets};
+
+/// Id of the canvas eframe draws on.
+pub const CANVAS_ID: &str = "haemolab_canvas";
+/// Id of the element that shows a crash or start-up failure.
+pub const ERROR_ID: &str = "haemolab_error";
+/// Id of the loading message, removed once the app runs.
+pub const LOADING_ID: &str = "loading_text";
+
+/// The scripting interface (`window.haemolab`).
+#[wasm_bindgen]
+pub struct HaemoLabHook {
+    core: SharedCore,
+}
+
+fn js_err(message: impl AsRef<str>) -> JsValue {
+    js_sys::Error::new(message.as_ref()).into()
+}
+
+impl HaemoLabHook {
+    /// A hook acting on a shared core (the running app's).
+    pub fn for_core(core: SharedCore) -> Self {
+        Self { core }
+    }
+
+    fn with<R>(&self, f: impl FnOnce(&mut Core) -> R) -> Result<R, JsValue> {
+        let mut core = self.core.try_borrow_mut().map_err(|_| js_err("haemolab is busy (called during a frame)"))?;
+        Ok(f(&mut core))
+    }
+}
+
+#[wasm_bindgen]
+impl HaemoLabHook {
+    /// A standalone hook with its own simulation of model `three` (for tests).
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> Result<HaemoLabHook, JsValue> {
+        let core = Core::new("three", presets::HEALTHY, false).map_err(js_err)?;
+        Ok(Self { core: core.shared() })
+    }
+
+    /// The last beat's metrics as a JSON object (the CLI's keys; missing values `null`).
+    pub fn metrics(&self) -> String {
+        self.with(|c| c.metrics_json()).unwrap_or_else(|_| "{}".into())
+    }
+
+    /// Sets a parameter (clinical units) on the running simulation.
+    #[wasm_bindgen(js_name = setParam)]
+    pub fn set_param(&self, name: &str, value: f64) -> Result<(), JsValue> {
+        self.with(|c| c.set_param(name, value))?.map_err(js_err)
+    }
+
+    /// Switches model (healthy), then runs to the steady state so `metrics()` is ready.
+    #[wasm_bindgen(js_name = setModel)]
+    pub fn set_model(&self, name: &str) -> Result<(), JsValue> {
+        self.with(|c| {
+            c.load(name, presets::HEALTHY)?;
+            c.settle().map(|_| ())
+        })?
+        .map_err(js_err)
+    }
+
+    /// Switches scenario of the current model, then runs to the steady state.
+    #[wasm_bindgen(js_name = setScenario)]
+    pub fn set_scenario(&self, name: &str) -> Result<(), JsValue> {
+        self.with(|c| {
+            let model = c.model.clone();
+            c.load(&model, name)?;
+            c.settle().map(|_| ())
+        })?
+        .map_err(js_err)
+    }
+
+    /// Runs to the periodic steady state now; returns the metrics JSON.
+    #[wasm_bindgen(js_name = steadyState)]
+    pub fn steady_state(&self) -> Result<String, JsValue> {
+        self.with(|c| c.settle().map(|_| c.metrics_json()))?.map_err(js_err)
+    }
+
+    /// Milliseconds to simulate `beats` beats of the current model in a fresh simulation.
+    pub fn benchmark(&self, beats: u32) -> f64 {
+        let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return f64::NAN };
+        let Ok(mut sim) = Simulation::new(netlist, Scheme::GaussSeidel, DT) else { return f64::NAN };
+        let start = now_ms();
+        if sim.run_beats(u64::from(beats)).is_err() {
+            return f64::NAN;
+        }
+        now_ms() - start
+    }
+
+    /// Every parameter as a JSON array of `{path, value, unit}` (value `null` for +∞).
+    pub fn params(&self) -> String {
+        self.with(|c| {
+            let list: Vec<serde_json::Value> = c
+                .sim
+                .network()
+                .params()
+                .into_iter()
+                .map(|p| serde_json::json!({ "path": p.path, "value": p.value, "unit": p.unit.symbol() }))
+                .collect();
+            serde_json::to_string(&list).unwrap_or_else(|_| "[]".into())
+        })
+        .unwrap_or_else(|_| "[]".into())
+    }
+
+    /// `{"frame_cpu_ms", "sim_ms", "frames", "fps"}` of the running app.
+    #[wasm_bindgen(js_name = frameStats)]
+    pub fn frame_stats(&self) -> String {
+        self.with(|c| {
+            let f = c.frame;
+            serde_json::json!({
+                "frame_cpu_ms": f.frame_cpu_ms,
+                "sim_ms": f.sim_ms,
+                "frames": f.frames,
+                "fps": f.fps,
+                "steps": f.steps,
+            })
+            .to_string()
+        })
+        .unwrap_or_else(|_| "{}".into())
+    }
+
+    /// The current model's name.
+    pub fn model(&self) -> String {
+        self.with(|c| c.model.clone()).unwrap_or_default()
+    }
+
+    /// The current scenario's name (`healthy`, a scenario, or `custom`).
+    pub fn scenario(&self) -> String {
+        self.with(|c| c.scenario.clone()).unwrap_or_default()
+    }
+}
+
+/// Sets `window.haemolab` to a hook on `core`.
+pub fn install_hook(core: SharedCore) -> Result<(), JsValue> {
+    let window = web_sys::window().ok_or_else(|| js_err("no window"))?;
+    let hook: JsValue = HaemoLabHook::for_core(core).into();
+    js_sys::Reflect::set(&window, &JsValue::from_str("haemolab"), &hook)?;
+    Ok(())
+}
+
+/// Shows a message in place of the canvas.
+pub fn show_error(message: &str) {
+    let Some(document) = web_sys::window().and_then(|w| w.document()) else { return };
+    if let Some(canvas) = document.get_element_by_id(CANVAS_ID) {
+        let _ = canvas.set_attribute("style", "display:none");
+    }
+    if let Some(loading) = document.get_element_by_id(LOADING_ID) {
+        loading.remove();
+    }
+    if let Some(el) = document.get_element_by_id(ERROR_ID) {
+        let _ = el.remove_attribute("hidden");
+        if let Some(el) = el.dyn_ref::<web_sys::HtmlElement>() {
+            el.set_inner_text(message);
+        }
+    }
+}
+
+/// A panic hook that replaces the canvas with a readable message (chained
+/// after the current hook, so eframe's logging still runs).
+pub fn install_panic_hook() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        previous(info);
+        show_error(&format!(
+            "HaemoLab stopped because of an internal error:\n\n{info}\n\nReload the page to start again; \
+             your settings are kept. Please report this message."
+        ));
+    }));
+}
+
+/// Starts the web app on the `haemolab_canvas` canvas and installs `window.haemolab`.
+pub fn start() {
+    let runner = eframe::WebRunner::new();
+    install_panic_hook();
+    wasm_bindgen_futures::spawn_local(async move {
+        if let Err(message) = run(runner).await {
+            show_error(&format!("HaemoLab could not start: {message}"));
+        }
+    });
+}
+
+async fn run(runner: eframe::WebRunner) -> Result<(), String> {
+    let document = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
+    let canvas = document
+        .get_element_by_id(CANVAS_ID)
+        .ok_or_else(|| format!("the page has no element #{CANVAS_ID}"))?
+        .dyn_into::<web_sys::HtmlCanvasElement>()
+        .map_err(|_| format!("#{CANVAS_ID} is not a canvas"))?;
+    let core = Core::new("three", presets::HEALTHY, false)?.shared();
+    install_hook(core.clone()).map_err(|e| format!("{e:?}"))?;
+    runner
+        .start(
+            canvas,
+            eframe::WebOptions::default(),
+            Box::new(move |cc| Ok(Box::new(HaemoApp::from_creation_context_shared(cc, core)))),
+        )
+        .await
+        .map_err(|e| e.as_string().unwrap_or_else(|| format!("{e:?}")))?;
+    if let Some(loading) = document.get_element_by_id(LOADING_ID) {
+        loading.remove();
+    }
+    Ok(())
+}

@@ -1,0 +1,286 @@
+// End-to-end test of the built web app (dist/) in headless Chromium.
+//
+//   HAEMOLAB_URL=http://127.0.0.1:PORT/ [HAEMOLAB_SERVER_PID=PID] node tests/e2e/app.test.mjs
+//
+// `bash .ci/e2e` serves dist/ and runs this. Playwright (npm playwright-core, installed in
+// web/ by .ci/setup) drives Debian's /usr/bin/chromium; it never downloads a browser.
+// egui draws everything on one canvas, so the app is driven through its scripting hook
+// `window.haemolab`. Writes target/e2e-report.json (measured numbers) and
+// target/screenshot.png (1400×900). Prints "e2e: N passed, N failed" last.
+
+import { createRequire } from "node:module";
+import { mkdirSync, writeFileSync } from "node:fs";
+import { inflateSync } from "node:zlib";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+
+const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
+const require = createRequire(join(ROOT, "web", "package.json"));
+const { chromium } = require("playwright-core");
+
+const URL_ = process.env.HAEMOLAB_URL ?? "http://127.0.0.1:8080/";
+const SERVER_PID = process.env.HAEMOLAB_SERVER_PID ? Number(process.env.HAEMOLAB_SERVER_PID) : null;
+const OUT = join(ROOT, "target");
+const VIEWPORT = { width: 1400, height: 900 };
+const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
+const DRAG_MS = 5_000;
+const DT_S = 1e-4; // the app's time step (stated in the README); used for ns/step
+
+const results = [];
+const report = { url: URL_, viewport: VIEWPORT, started: new Date().toISOString() };
+
+async function check(name, fn) {
+  const t0 = Date.now();
+  try {
+    const detail = await fn();
+    results.push({ name, ok: true });
+    console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
+    return true;
+  } catch (err) {
+    results.push({ name, ok: false, error: String(err?.message ?? err) });
+    console.log(`FAIL ${name} — ${err?.stack ?? err}`);
+    return false;
+  }
+}
+function assert(cond, msg) {
+  if (!cond) throw new Error(msg);
+}
+
+/** Decodes an 8-bit, non-interlaced RGB/RGBA PNG (what Chromium's screenshots are). */
+function decodePng(buf) {
+  assert(buf.readUInt32BE(0) === 0x89504e47, "not a PNG");
+  let off = 8, width = 0, height = 0, depth = 0, ctype = 0;
+  const idat = [];
+  while (off < buf.length) {
+    const len = buf.readUInt32BE(off);
+    const type = buf.toString("latin1", off + 4, off + 8);
+    const data = buf.subarray(off + 8, off + 8 + len);
+    if (type === "IHDR") {
+      width = data.readUInt32BE(0); height = data.readUInt32BE(4); depth = data[8]; ctype = data[9];
+      assert(data[12] === 0, "interlaced PNG not supported");
+    } else if (type === "IDAT") idat.push(data);
+    else if (type === "IEND") break;
+    off += 12 + len;
+  }
+  assert(depth === 8 && (ctype === 2 || ctype === 6), `unsupported PNG (depth ${depth}, colour type ${ctype})`);
+  const bpp = ctype === 6 ? 4 : 3, stride = width * bpp;
+  const raw = inflateSync(Buffer.concat(idat));
+  const px = Buffer.alloc(stride * height);
+  for (let y = 0; y < height; y++) {
+    const f = raw[y * (stride + 1)], src = y * (stride + 1) + 1, dst = y * stride;
+    for (let x = 0; x < stride; x++) {
+      const a = x >= bpp ? px[dst + x - bpp] : 0, b = y > 0 ? px[dst + x - stride] : 0;
+      const c = x >= bpp && y > 0 ? px[dst + x - stride - bpp] : 0;
+      let v = raw[src + x];
+      if (f === 1) v += a;
+      else if (f === 2) v += b;
+      else if (f === 3) v += (a + b) >> 1;
+      else if (f === 4) { const p = a + b - c, pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c); v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c; }
+      px[dst + x] = v & 0xff;
+    }
+  }
+  return { width, height, bpp, px };
+}
+
+/** Share of pixels differing from the most common colour, and the number of colours. */
+function pixelStats(png) {
+  const counts = new Map();
+  for (let i = 0; i < png.px.length; i += png.bpp) {
+    const k = (png.px[i] << 16) | (png.px[i + 1] << 8) | png.px[i + 2];
+    counts.set(k, (counts.get(k) ?? 0) + 1);
+  }
+  const n = png.width * png.height, top = Math.max(...counts.values());
+  return { colours: counts.size, nonBackground: 1 - top / n };
+}
+
+const parseMetrics = async (page) => JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+const waitForHook = (page) =>
+  page.waitForFunction(() => typeof window.haemolab === "object" && window.haemolab !== null
+    && typeof window.haemolab.metrics === "function", null, { timeout: START_TIMEOUT });
+
+const consoleErrors = [];
+let browser;
+const watchdog = setTimeout(() => {
+  console.log("FAIL e2e watchdog: the test took longer than 8 minutes");
+  browser?.close().finally(() => process.exit(1));
+}, 480_000);
+
+try {
+  browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+    headless: true,
+    args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync",
+      "--disable-dev-shm-usage"],
+  });
+  report.chromium = browser.version();
+  const context = await browser.newContext({ viewport: VIEWPORT, deviceScaleFactor: 1 });
+  const page = await context.newPage();
+  page.on("console", (msg) => { if (msg.type() === "error") consoleErrors.push(`console: ${msg.text()}`); });
+  page.on("pageerror", (err) => consoleErrors.push(`pageerror: ${err.message}`));
+  page.on("requestfailed", (req) => {
+    // Requests to anything but our server would be a CSP/offline bug.
+    if (!req.url().startsWith(URL_)) consoleErrors.push(`request to another origin: ${req.url()}`);
+  });
+
+  const started = await check("page loads and window.haemolab appears", async () => {
+    const t0 = Date.now();
+    await page.goto(URL_, { waitUntil: "load" });
+    await waitForHook(page);
+    report.startup_ms = Date.now() - t0;
+    const err = await page.evaluate(() => { const e = document.getElementById("haemolab_error"); return e && !e.hidden ? e.textContent : ""; });
+    assert(err === "", `error box shown: ${err}`);
+    return `${report.startup_ms} ms to the hook`;
+  });
+
+  if (started) {
+    await check("loading text is gone once the app runs", async () => {
+      await page.waitForFunction(() => { const e = document.getElementById("loading_text"); return !e || e.hidden || e.offsetParent === null; }, null, { timeout: 30_000 });
+    });
+
+    await check("canvas is drawn (not blank)", async () => {
+      const canvas = page.locator("#haemolab_canvas");
+      let stats = { colours: 0, nonBackground: 0 };
+      const deadline = Date.now() + 30_000;
+      while (Date.now() < deadline) {
+        stats = pixelStats(decodePng(await canvas.screenshot()));
+        if (stats.colours >= 16 && stats.nonBackground >= 0.01) break;
+        await page.waitForTimeout(500);
+      }
+      report.canvas_pixels = stats;
+      assert(stats.colours >= 16 && stats.nonBackground >= 0.01, `canvas looks blank: ${JSON.stringify(stats)}`);
+      return `${stats.colours} colours, ${(100 * stats.nonBackground).toFixed(1)} % non-background`;
+    });
+
+    await check("screenshot target/screenshot.png (1400×900)", async () => {
+      await page.evaluate(() => window.haemolab.steadyState());
+      await page.waitForTimeout(3000); // let the traces fill a few beats
+      mkdirSync(OUT, { recursive: true });
+      await page.screenshot({ path: join(OUT, "screenshot.png") });
+    });
+
+    let healthy;
+    await check("metrics(): JSON with the CLI's keys", async () => {
+      healthy = await parseMetrics(page);
+      for (const k of ["hr_bpm", "sv_ml", "ef", "co_l_min", "lv_p_max_mmhg"]) assert(k in healthy, `metrics lacks ${k}`);
+      assert(Number.isFinite(healthy.lv_p_max_mmhg), "lv_p_max_mmhg is not a number");
+    });
+
+    await check("setModel('six') + steadyState(): healthy read-outs", async () => {
+      await page.evaluate(() => { window.haemolab.setModel("six"); window.haemolab.setScenario("healthy"); });
+      const ss = await page.evaluate(() => window.haemolab.steadyState());
+      healthy = await parseMetrics(page);
+      report.six_healthy = pick(healthy);
+      assert(healthy.lv_p_max_mmhg > 60 && healthy.lv_p_max_mmhg < 250, `implausible LV peak ${healthy.lv_p_max_mmhg}`);
+      return `steadyState() → ${String(ss).slice(0, 80)}; LV peak ${healthy.lv_p_max_mmhg.toFixed(1)} mmHg, SV ${healthy.sv_ml?.toFixed(1)} ml`;
+    });
+
+    await check("setScenario('aortic-stenosis') raises the LV peak pressure", async () => {
+      await page.evaluate(() => { window.haemolab.setScenario("aortic-stenosis"); return window.haemolab.steadyState(); });
+      const as = await parseMetrics(page);
+      report.six_aortic_stenosis = pick(as);
+      assert(as.lv_p_max_mmhg > healthy.lv_p_max_mmhg, `LV peak ${as.lv_p_max_mmhg} not above healthy ${healthy.lv_p_max_mmhg}`);
+      return `LV peak ${healthy.lv_p_max_mmhg.toFixed(1)} → ${as.lv_p_max_mmhg.toFixed(1)} mmHg`;
+    });
+
+    await check("setParam with an unknown name throws", async () => {
+      const r = await page.evaluate(() => { try { window.haemolab.setParam("no.such_param", 1); return "no error"; } catch (e) { return `threw: ${e?.message ?? e}`; } });
+      assert(r.startsWith("threw"), `setParam('no.such_param') did not throw (${r})`);
+      return r.slice(0, 100);
+    });
+
+    await check(`speed: setParam('lv.ees') every frame for ${DRAG_MS / 1000} s, model six`, async () => {
+      await page.evaluate(() => { window.haemolab.setModel("six"); window.haemolab.setScenario("healthy"); });
+      const base = healthy.ees_mmhg_per_ml ?? paramValue(await page.evaluate(() => window.haemolab.params()), "lv.ees") ?? 0.75;
+      const drag = await page.evaluate(([ms, base]) => new Promise((resolve) => {
+        let frames = 0, callMs = 0, t0 = null;
+        const tick = (t) => {
+          if (t0 === null) t0 = t;
+          const c0 = performance.now();
+          window.haemolab.setParam("lv.ees", base * (1 + 0.3 * Math.sin((t - t0) / 400)));
+          callMs += performance.now() - c0;
+          frames++;
+          if (t - t0 < ms) requestAnimationFrame(tick);
+          else resolve({ frames, elapsed_ms: t - t0, set_param_ms_mean: callMs / frames });
+        };
+        requestAnimationFrame(tick);
+      }), [DRAG_MS, base]);
+      const fs = JSON.parse(await page.evaluate(() => window.haemolab.frameStats()));
+      await page.evaluate((b) => window.haemolab.setParam("lv.ees", b), base);
+      report.drag = { ...drag, raf_fps: (1000 * drag.frames) / drag.elapsed_ms, ees_base: base };
+      report.frame_stats = fs;
+      report.frame_cpu_ms = num(fs.frame_cpu_ms);
+      report.sim_ms = num(fs.sim_ms);
+      report.fps_software_rendered = num(fs.fps) ?? report.drag.raf_fps;
+      return `frame CPU ${fmt(report.frame_cpu_ms)} ms, sim ${fmt(report.sim_ms)} ms per frame, ` +
+        `${fmt(report.fps_software_rendered)} fps (software-rendered; rAF ${fmt(report.drag.raf_fps)}), ` +
+        `setParam ${fmt(drag.set_param_ms_mean, 3)} ms/call`;
+    });
+
+    await check("benchmark(100): ms for 100 beats of six → ns per step", async () => {
+      const ms = await page.evaluate(() => window.haemolab.benchmark(100));
+      assert(Number.isFinite(ms) && ms > 0, `benchmark returned ${ms}`);
+      const hr = healthy.hr_bpm ?? 80;
+      const steps = (100 * (60 / hr)) / DT_S;
+      report.benchmark = { beats: 100, ms, hr_bpm: hr, dt_s: DT_S, steps, ns_per_step: (ms * 1e6) / steps };
+      return `${ms.toFixed(1)} ms → ${report.benchmark.ns_per_step.toFixed(1)} ns/step (${steps} steps)`;
+    });
+
+    await check("no console errors and no CSP violations", async () => {
+      const csp = await page.evaluate(() => window.haemolabCspViolations ?? []);
+      const all = [...consoleErrors, ...csp.map((v) => `CSP: ${v}`)];
+      report.console_errors = all;
+      assert(all.length === 0, all.join("\n"));
+    });
+
+    await check("works offline after the first load (service worker)", async () => {
+      await page.evaluate(() => navigator.serviceWorker.ready.then(() => true));
+      await page.waitForFunction(async () => {
+        const c = await caches.open("haemolab-v1");
+        return (await c.keys()).length >= 6;
+      }, null, { timeout: 30_000 });
+      assert(SERVER_PID, "HAEMOLAB_SERVER_PID not set: cannot take the server away");
+      process.kill(SERVER_PID, "SIGTERM");
+      await new Promise((r) => setTimeout(r, 500));
+      const n = consoleErrors.length;
+      await page.reload({ waitUntil: "load" });
+      await waitForHook(page);
+      const m = await parseMetrics(page);
+      assert(Number.isFinite(m.hr_bpm), "no metrics offline");
+      const offlineErrors = consoleErrors.slice(n);
+      assert(offlineErrors.length === 0, `errors offline: ${offlineErrors.join("\n")}`);
+      return "reloaded with the server stopped";
+    });
+  }
+  await context.close();
+} catch (err) {
+  results.push({ name: "e2e harness", ok: false, error: String(err?.stack ?? err) });
+  console.log(`FAIL e2e harness — ${err?.stack ?? err}`);
+} finally {
+  clearTimeout(watchdog);
+  await browser?.close().catch(() => {});
+}
+
+function pick(m) {
+  const keys = ["hr_bpm", "sv_ml", "ef", "co_l_min", "edv_ml", "esv_ml", "lv_p_max_mmhg", "ao_p_max_mmhg", "ao_p_min_mmhg", "peak_gradient_mmhg"];
+  return Object.fromEntries(keys.filter((k) => k in m).map((k) => [k, m[k]]));
+}
+function num(v) { return typeof v === "number" && Number.isFinite(v) ? v : undefined; }
+function fmt(v, d = 2) { return typeof v === "number" ? v.toFixed(d) : "n/a"; }
+function paramValue(json, name) {
+  try {
+    const p = JSON.parse(json);
+    const list = Array.isArray(p) ? p : Array.isArray(p.params) ? p.params : Object.entries(p).map(([k, v]) => ({ name: k, ...(typeof v === "object" ? v : { value: v }) }));
+    const hit = list.find((e) => e.name === name || e.path === name);
+    return num(hit?.value) ?? num(hit?.default);
+  } catch { return undefined; }
+}
+
+const passed = results.filter((r) => r.ok).length, failed = results.length - passed;
+report.checks = results;
+report.finished = new Date().toISOString();
+mkdirSync(OUT, { recursive: true });
+writeFileSync(join(OUT, "e2e-report.json"), JSON.stringify(report, null, 2) + "\n");
+console.log(`report: ${join(OUT, "e2e-report.json")}`);
+console.log(`e2e: ${passed} passed, ${failed} failed`);
+process.exit(failed === 0 && passed > 0 ? 0 : 1);

@@ -1,0 +1,378 @@
+//! The scenario library and the manoeuvres, checked against the models.
+//!
+//! Every scenario × each of its models is settled (Gauss–Seidel, dt 1e-4 s,
+//! up to 500 beats) next to its base model, and every `expect` claim of the
+//! scenario file is checked as a direction against the base; claims that
+//! need a model-specific read-out (the pressure upstream of the mitral valve
+//! is `bc` on `three` and `pu` on `six` and `smith`; what only `smith`'s
+//! exponential EDPVR shows) and the regurgitation grades are in
+//! tables here. The jobs run on all cores (`std::thread::scope`).
+
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+
+use haemolab::sim::manoeuvre::{self, EndSystole, OcclusionParams};
+use haemolab::sim::presets::{self, Direction, Scenario};
+use haemolab::sim::{Netlist, Scheme, Simulation};
+
+type Metrics = BTreeMap<String, Option<f64>>;
+
+const DT: f64 = 1e-4;
+const MAX_BEATS: u64 = 500;
+
+/// Scenarios this file owns: each must apply to at least one model and make claims.
+const LIBRARY: &[&str] = &[
+    "mitral-stenosis",
+    "mitral-regurgitation",
+    "aortic-regurgitation-mild",
+    "aortic-regurgitation-moderate",
+    "aortic-regurgitation-severe",
+    "hypertension",
+    "haemorrhage",
+    "volume-overload",
+    "tachycardia",
+    "bradycardia",
+    "hfref",
+    "hfpef",
+    "right-heart-failure",
+    "pulmonary-arterial-hypertension",
+    "tricuspid-regurgitation",
+];
+
+/// Claims of the `look_for` text whose read-out is named differently per model.
+const MODEL_SPECIFIC: &[(&str, &str, &str, Direction)] = &[
+    ("mitral-stenosis", "three", "bc_p_mean_mmhg", Direction::Increase),
+    ("mitral-stenosis", "six", "pu_p_mean_mmhg", Direction::Increase),
+    ("mitral-regurgitation", "three", "bc_p_max_mmhg", Direction::Increase),
+    ("mitral-regurgitation", "six", "pu_p_max_mmhg", Direction::Increase),
+    ("hfpef", "three", "bc_p_mean_mmhg", Direction::Increase),
+    ("hfpef", "six", "pu_p_mean_mmhg", Direction::Increase),
+    ("mitral-stenosis", "smith", "pu_p_mean_mmhg", Direction::Increase),
+    ("mitral-stenosis", "smith-2004", "pu_p_mean_mmhg", Direction::Increase),
+    ("right-heart-failure", "smith", "vc_p_mean_mmhg", Direction::Increase),
+    ("right-heart-failure", "smith-2004", "vc_p_mean_mmhg", Direction::Increase),
+    ("hfref", "smith", "edp_mmhg", Direction::Increase),
+    ("hfref", "smith", "pu_p_mean_mmhg", Direction::Increase),
+];
+
+/// Claims that a read-out does not rise (scenario ≤ base + 0.1 %).
+const NOT_RISING: &[(&str, &str, &str)] =
+    &[("right-heart-failure", "six", "vc_p_mean_mmhg"), ("hfref", "three", "edp_mmhg")];
+
+/// ACC/AHA grading by regurgitant fraction: [lo, hi) of `metric` in the scenario.
+const GRADES: &[(&str, &str, f64, f64)] = &[
+    ("aortic-regurgitation-mild", "outflow_regurgitant_fraction", 0.0, 0.30),
+    ("aortic-regurgitation-moderate", "outflow_regurgitant_fraction", 0.30, 0.50),
+    ("aortic-regurgitation-severe", "outflow_regurgitant_fraction", 0.50, 1.0),
+];
+
+struct Settled {
+    metrics: Metrics,
+    steady: bool,
+}
+
+fn settle(netlist: Netlist) -> Result<Settled, String> {
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
+    let steady = sim.settle(MAX_BEATS).map_err(|e| e.to_string())?;
+    let beat = sim.last_beat().ok_or("no beat completed")?;
+    Ok(Settled { metrics: beat.metrics(sim.network()), steady })
+}
+
+fn get(m: &Metrics, key: &str) -> Option<f64> {
+    m.get(key).copied().flatten()
+}
+
+/// Runs `jobs` on every core, collecting results in order.
+fn parallel<T: Send, R: Send>(jobs: Vec<T>, f: impl Fn(T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(4).min(jobs.len().max(1));
+    let queue = Mutex::new(jobs.into_iter().enumerate().collect::<Vec<_>>());
+    let out = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let Some((i, job)) = queue.lock().map(|mut q| q.pop()).ok().flatten() else { break };
+                    let r = f(job);
+                    if let Ok(mut o) = out.lock() {
+                        o.push((i, r));
+                    }
+                }
+            });
+        }
+    });
+    let mut out = out.into_inner().unwrap_or_default();
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
+fn direction_word(d: Direction) -> &'static str {
+    match d {
+        Direction::Increase => "increase",
+        Direction::Decrease => "decrease",
+    }
+}
+
+fn check_claim(
+    failures: &mut Vec<String>,
+    lines: &mut Vec<String>,
+    label: &str,
+    base: &Metrics,
+    scen: &Metrics,
+    metric: &str,
+    d: Direction,
+) {
+    let (Some(b), Some(s)) = (get(base, metric), get(scen, metric)) else {
+        failures.push(format!(
+            "{label}: {metric} is missing (base {:?}, scenario {:?})",
+            base.get(metric),
+            scen.get(metric)
+        ));
+        return;
+    };
+    let ok = match d {
+        Direction::Increase => s > b,
+        Direction::Decrease => s < b,
+    };
+    let line = format!("{label}: {metric} should {}: {b:.4} → {s:.4}", direction_word(d));
+    if !ok {
+        failures.push(line.clone());
+    }
+    lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
+}
+
+#[test]
+fn every_scenario_claim_holds_at_steady_state() {
+    let scenarios = presets::scenarios();
+    let mut models: Vec<String> = scenarios.iter().flat_map(|s| s.models.clone()).collect();
+    models.sort();
+    models.dedup();
+    let bases: BTreeMap<String, Result<Settled, String>> = models
+        .iter()
+        .cloned()
+        .zip(parallel(models.clone(), |m| presets::model(&m).map_err(|e| e.to_string()).and_then(settle)))
+        .collect();
+    let jobs: Vec<(Scenario, String)> =
+        scenarios.iter().flat_map(|s| s.models.iter().map(move |m| (s.clone(), m.clone()))).collect();
+    let results = parallel(jobs, |(s, m)| {
+        let r = presets::model_with_scenario(&m, Some(&s.name)).map_err(|e| e.to_string()).and_then(settle);
+        (s, m, r)
+    });
+
+    let mut failures = Vec::new();
+    let mut lines = Vec::new();
+    for (name, base) in &bases {
+        match base {
+            Ok(b) if !b.steady => failures.push(format!("base model {name} did not reach steady state")),
+            Ok(_) => {}
+            Err(e) => failures.push(format!("base model {name}: {e}")),
+        }
+    }
+    for (scenario, model, result) in &results {
+        let label = format!("{} on {model}", scenario.name);
+        let scen = match result {
+            Ok(r) => r,
+            Err(e) => {
+                failures.push(format!("{label}: {e}"));
+                continue;
+            }
+        };
+        let Some(Ok(base)) = bases.get(model) else { continue };
+        if !scen.steady {
+            failures.push(format!("{label}: no steady state within {MAX_BEATS} beats"));
+        }
+        for (k, v) in &scen.metrics {
+            if let Some(v) = v
+                && !v.is_finite()
+            {
+                failures.push(format!("{label}: {k} is not finite ({v})"));
+            }
+        }
+        for e in &scenario.expect {
+            check_claim(&mut failures, &mut lines, &label, &base.metrics, &scen.metrics, &e.metric, e.change);
+        }
+        for (_, _, metric, d) in MODEL_SPECIFIC.iter().filter(|(s, m, ..)| *s == scenario.name && *m == model) {
+            check_claim(&mut failures, &mut lines, &label, &base.metrics, &scen.metrics, metric, *d);
+        }
+        for (_, _, metric) in NOT_RISING.iter().filter(|(s, m, _)| *s == scenario.name && *m == model) {
+            let (b, v) = (get(&base.metrics, metric), get(&scen.metrics, metric));
+            let ok = matches!((b, v), (Some(b), Some(v)) if v <= b + 1e-3 * b.abs());
+            let line = format!("{label}: {metric} should not rise: {b:?} → {v:?}");
+            if !ok {
+                failures.push(line.clone());
+            }
+            lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
+        }
+        for (_, metric, lo, hi) in GRADES.iter().filter(|(s, ..)| *s == scenario.name) {
+            let v = get(&scen.metrics, metric);
+            let ok = v.is_some_and(|v| v >= *lo && v < *hi);
+            let line = format!("{label}: {metric} should be in [{lo:.2}, {hi:.2}): {v:?}");
+            if !ok {
+                failures.push(line.clone());
+            }
+            lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
+        }
+    }
+    println!("{}", lines.join("\n"));
+    assert!(failures.is_empty(), "{} scenario claim(s) failed:\n{}", failures.len(), failures.join("\n"));
+}
+
+#[test]
+fn library_scenarios_are_complete() {
+    let scenarios = presets::scenarios();
+    assert_eq!(scenarios.len(), presets::SCENARIO_FILES.len(), "a scenario file does not parse");
+    for name in LIBRARY {
+        let Some(s) = scenarios.iter().find(|s| s.name == *name) else {
+            panic!("scenario {name} is missing from SCENARIO_FILES");
+        };
+        assert!(!s.models.is_empty(), "{name}: no models");
+        assert!(!s.description.is_empty() && !s.title.is_empty(), "{name}: no title or description");
+        assert!(!s.look_for.is_empty(), "{name}: nothing to look for");
+        assert!(s.expect.len() >= s.look_for.len(), "{name}: fewer machine-checked claims than look-for lines");
+        for m in &s.models {
+            assert!(presets::model_names().contains(&m.as_str()), "{name}: unknown model {m}");
+        }
+    }
+    let specific = MODEL_SPECIFIC.iter().map(|(s, m, ..)| (s, m)).chain(NOT_RISING.iter().map(|(s, m, _)| (s, m)));
+    for (s, m) in specific {
+        let scenario = scenarios.iter().find(|x| x.name == *s);
+        assert!(scenario.is_some_and(|x| x.models.iter().any(|y| y == m)), "{s} does not apply to {m}");
+    }
+}
+
+#[test]
+fn aortic_regurgitation_grades_are_ordered() {
+    let fraction = |name: &str, model: &str| -> f64 {
+        let netlist = presets::model_with_scenario(model, Some(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let s = settle(netlist).unwrap_or_else(|e| panic!("{name} on {model}: {e}"));
+        get(&s.metrics, "outflow_regurgitant_fraction").unwrap_or(f64::NAN)
+    };
+    for model in ["three", "six"] {
+        let grades: Vec<f64> = ["mild", "moderate", "severe"]
+            .iter()
+            .map(|g| fraction(&format!("aortic-regurgitation-{g}"), model))
+            .collect();
+        assert!(
+            grades[0] < grades[1] && grades[1] < grades[2],
+            "{model}: regurgitant fractions {grades:?} not increasing"
+        );
+    }
+}
+
+fn settled(model: &str) -> Result<Simulation, String> {
+    let netlist = presets::model(model).map_err(|e| format!("{model}: {e}"))?;
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| format!("{model}: {e}"))?;
+    if !sim.settle(MAX_BEATS).map_err(|e| format!("{model}: {e}"))? {
+        return Err(format!("{model} did not settle"));
+    }
+    Ok(sim)
+}
+
+#[test]
+fn vena_cava_occlusion_recovers_ees() {
+    let fits = parallel(vec!["three", "six"], |model| {
+        let fit = settled(model).and_then(|mut sim| {
+            manoeuvre::vena_cava_occlusion(&mut sim, OcclusionParams::default()).map_err(|e| e.to_string())
+        });
+        (model, fit)
+    });
+    for (model, fit) in fits {
+        let fit = fit.unwrap_or_else(|e| panic!("{model}: {e}"));
+        let ees = fit.model_ees.unwrap_or(f64::NAN);
+        let error = fit.slope / ees - 1.0;
+        println!(
+            "{model}: ESPVR slope {:.4} vs Ees {ees:.4} mmHg/ml ({:+.3} %), Vd {:.3} ml, r² {:.6}",
+            fit.slope,
+            100.0 * error,
+            fit.intercept_ml,
+            fit.r_squared
+        );
+        assert!(error.abs() < 0.05, "{model}: fitted slope {:.4} is not within 5 % of Ees {ees:.4}", fit.slope);
+        assert!(fit.r_squared > 0.99, "{model}: r² {}", fit.r_squared);
+        assert_eq!(fit.beats.len(), 8);
+        // The family of loops: each smaller than the last, the ES points moving down and left.
+        for pair in fit.beats.windows(2) {
+            assert!(pair[1].es_volume < pair[0].es_volume && pair[1].es_pressure < pair[0].es_pressure, "{model}");
+            assert!(pair[1].stressed_volume_ml < pair[0].stressed_volume_ml, "{model}");
+        }
+        for b in &fit.beats {
+            assert!(
+                b.samples.len() > 500 && b.samples.len() < 1000,
+                "{model}: {} samples in a 0.75 s beat",
+                b.samples.len()
+            );
+        }
+        let last = fit.beats.last().map(|b| b.stressed_volume_ml).unwrap_or(f64::NAN);
+        let expected = 0.7 * fit.baseline_stressed_volume_ml;
+        assert!((last - expected).abs() < 0.01 * expected, "{model}: ramp ended at {last}, expected {expected}");
+    }
+}
+
+#[test]
+fn vena_cava_occlusion_finds_a_shifted_vd() {
+    let mut netlist = presets::model("three").unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(netlist.clone(), Scheme::GaussSeidel, DT).unwrap_or_else(|e| panic!("{e}"));
+    sim.set_param("lv.vd", 25.0).unwrap_or_else(|e| panic!("{e}"));
+    netlist = sim.network().netlist().clone();
+    sim.set_netlist(netlist).unwrap_or_else(|e| panic!("{e}"));
+    assert!(sim.settle(MAX_BEATS).unwrap_or(false));
+    let fit = manoeuvre::vena_cava_occlusion(&mut sim, OcclusionParams::default()).unwrap_or_else(|e| panic!("{e}"));
+    let ees = fit.model_ees.unwrap_or(f64::NAN);
+    assert!((fit.slope / ees - 1.0).abs() < 0.05, "slope {} vs Ees {ees}", fit.slope);
+    assert!((fit.intercept_ml - 25.0).abs() < 2.0, "Vd {} vs 25 ml", fit.intercept_ml);
+}
+
+#[test]
+fn valve_closure_points_give_a_line_too() {
+    let mut sim = settled("six").unwrap();
+    let params = OcclusionParams { end_systole: EndSystole::ValveClosure, ..Default::default() };
+    let fit = manoeuvre::vena_cava_occlusion(&mut sim, params).unwrap_or_else(|e| panic!("{e}"));
+    let ees = fit.model_ees.unwrap_or(f64::NAN);
+    println!(
+        "six, valve-closure ES points: slope {:.4} vs Ees {ees:.4} ({:+.2} %)",
+        fit.slope,
+        100.0 * (fit.slope / ees - 1.0)
+    );
+    assert!(fit.slope > 0.0 && fit.r_squared > 0.99);
+    assert!(
+        manoeuvre::vena_cava_occlusion(&mut sim, OcclusionParams { reduction: 1.5, ..Default::default() }).is_err()
+    );
+}
+
+#[test]
+fn afterload_step_and_inotrope() {
+    let mut sim = settled("six").unwrap();
+    let before = manoeuvre::record_beat(&mut sim, 1e-3).unwrap_or_else(|e| panic!("{e}"));
+    let b = before.summary.left.unwrap_or_default();
+    assert!(before.samples.len() > 500, "a pinned loop needs its samples");
+
+    let step = manoeuvre::afterload_step(&mut sim, 1.5).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(step.path, "sys.resistance");
+    assert!((step.after - 1.5 * step.before).abs() < 1e-12);
+    assert!(sim.settle(MAX_BEATS).unwrap_or(false));
+    let a = sim.last_beat().and_then(|s| s.left).unwrap_or_default();
+    assert!(a.mean_arterial > b.mean_arterial && a.esv > b.esv && a.sv < b.sv, "afterload up: {b:?} → {a:?}");
+    step.undo(&mut sim).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(sim.network().param("sys.resistance").ok(), Some(step.before));
+
+    let step = manoeuvre::inotrope(&mut sim, 1.5).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(step.path, "lv.ees");
+    assert!(sim.settle(MAX_BEATS).unwrap_or(false));
+    let i = sim.last_beat().and_then(|s| s.left).unwrap_or_default();
+    assert!(i.sv > b.sv && i.esv < b.esv && i.ef > b.ef, "inotrope: {b:?} → {i:?}");
+}
+
+/// Scenarios that change `stressed_volume` are only offered on `three`: on a
+/// model whose every compartment has an initial volume (`six`, `smith`),
+/// `Scenario::apply` returns a netlist whose initial state ignores the new
+/// stressed volume. When this passes, add `six` to `haemorrhage`,
+/// `volume-overload` and `hfref`.
+#[test]
+#[ignore = "core: Scenario::apply loses stressed_volume changes on models with all initial volumes given"]
+fn stressed_volume_scenarios_reach_six() {
+    let base = presets::model("six").unwrap_or_else(|e| panic!("{e}"));
+    let Some(s) = presets::scenarios().into_iter().find(|s| s.name == "haemorrhage") else { panic!("no haemorrhage") };
+    let netlist = s.apply(&base).unwrap_or_else(|e| panic!("{e}"));
+    let sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap_or_else(|e| panic!("{e}"));
+    let total = sim.network().stressed_volume(sim.state());
+    assert!((total - 1050.0).abs() < 1e-6, "haemorrhage on six starts with {total} ml, not 1050");
+}
