@@ -32,8 +32,14 @@ const CASES: &[(&str, Scheme, f64, bool)] = &[
 ];
 
 fn settled(scheme: Scheme, dt: f64) -> Simulation {
-    let netlist = presets::model("six").unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = Simulation::new(netlist, scheme, dt).unwrap_or_else(|e| panic!("{e}"));
+    let built = presets::model("six").and_then(|netlist| Simulation::new(netlist, scheme, dt));
+    let mut sim = match built {
+        Ok(sim) => sim,
+        Err(e) => {
+            eprintln!("benchmark setup failed: {e}");
+            std::process::exit(1);
+        }
+    };
     // Start from the periodic steady state so every valve opens and closes as in a real run.
     let _ = sim.settle(200);
     sim

@@ -274,7 +274,7 @@ impl Trace {
     }
 
     fn record(&mut self, sim: &Simulation) -> Result<(), CliError> {
-        if sim.steps() % self.stride != 0 {
+        if !sim.steps().is_multiple_of(self.stride) {
             return Ok(());
         }
         let s = sim.state();

@@ -14,9 +14,9 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+use crate::app::HaemoApp;
 use crate::app::clock::now_ms;
 use crate::app::core::{Core, DT, SharedCore};
-use crate::app::HaemoApp;
 use crate::sim::{Scheme, Simulation, presets};
 
 /// Id of the canvas eframe draws on.

@@ -1,5 +1,7 @@
 //! The `haemolab` command line: its JSON keys, its errors, its trace.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::process::Command;
 
 fn haemolab(args: &[&str]) -> std::process::Output {

@@ -79,11 +79,18 @@ fn native_matches_reference_file() {
             }
         }
     }
-    assert!(bad.is_empty(), "read-outs differ from tests/cases/parity.json at 1e-12 (UPDATE_PARITY=1 if intended):\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "read-outs differ from tests/cases/parity.json at 1e-12 (UPDATE_PARITY=1 if intended):\n{}",
+        bad.join("\n")
+    );
 }
 
 #[test]
 fn reference_covers_the_key_readouts() {
+    if std::env::var("UPDATE_PARITY").is_ok_and(|v| v == "1") {
+        return; // the other test is rewriting the file
+    }
     let text = std::fs::read_to_string(PATH).expect("tests/cases/parity.json");
     let reference: Value = serde_json::from_str(&text).expect("JSON");
     for model in MODELS {

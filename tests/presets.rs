@@ -2,6 +2,8 @@
 //! `assets/models/*.json` equals the SI value of the thesis's tables converted
 //! by `sim::units`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use haemolab::sim::elements::{CompartmentLaw, ConnectionLaw, Edpvr};
 use haemolab::sim::presets;
 use haemolab::sim::units::{compliance_from_si, elastance_from_si, inertance_from_si, resistance_from_si};

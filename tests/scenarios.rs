@@ -2,11 +2,14 @@
 //!
 //! Every scenario × each of its models is settled (Gauss–Seidel, dt 1e-4 s,
 //! up to 500 beats) next to its base model, and every `expect` claim of the
-//! scenario file is checked as a direction against the base; claims that
-//! need a model-specific read-out (the pressure upstream of the mitral valve
-//! is `bc` on `three` and `pu` on `six` and `smith`; what only `smith`'s
-//! exponential EDPVR shows) and the regurgitation grades are in
-//! tables here. The jobs run on all cores (`std::thread::scope`).
+//! scenario file is checked as a direction against the base. Claims of the
+//! `look_for` text that the `expect` format cannot carry are in tables here:
+//! read-outs named differently per model (the pressure upstream of the mitral
+//! valve is `bc` on `three`, `pu` on `six` and `smith`), what only `smith`'s
+//! exponential EDPVR shows, the regurgitation grades (ranges of regurgitant
+//! fraction), and the isovolumic phases the regurgitant valves abolish
+//! (volume change between valve events, from one extra beat traced step by
+//! step). The jobs run on all cores (`std::thread::scope`).
 
 use std::collections::BTreeMap;
 use std::sync::Mutex;
@@ -66,16 +69,101 @@ const GRADES: &[(&str, &str, f64, f64)] = &[
     ("aortic-regurgitation-severe", "outflow_regurgitant_fraction", 0.50, 1.0),
 ];
 
+/// Inflow-valve regurgitation, graded by regurgitant fraction = backflow / total
+/// stroke volume (`inflow_regurgitant_fraction` is backflow / forward stroke
+/// volume): (scenario, metric prefix, lo, hi), as the scenario text states.
+const INFLOW_GRADES: &[(&str, &str, f64, f64)] =
+    &[("mitral-regurgitation", "", 0.30, 0.50), ("tricuspid-regurgitation", "rv_", 0.30, 0.50)];
+
+/// Volume change [ml] during the two phases that are isovolumic with competent
+/// valves: `[left, right]` × (contraction, relaxation).
+type PhaseVolumes = [Option<(f64, f64)>; 2];
+
+/// Looks for the phases the regurgitation scenarios say are lost: the
+/// ventricle's volume must change by more than [`ISOVOLUMIC_LOSS_ML`] during
+/// the phase (and by less than [`ISOVOLUMIC_BASE_ML`] in the base model).
+const ISOVOLUMIC: &[(&str, Side, Phase, Direction)] = &[
+    ("aortic-insufficiency", Side::Left, Phase::Relaxation, Direction::Increase),
+    ("mitral-regurgitation", Side::Left, Phase::Contraction, Direction::Decrease),
+    ("aortic-regurgitation-mild", Side::Left, Phase::Relaxation, Direction::Increase),
+    ("aortic-regurgitation-moderate", Side::Left, Phase::Relaxation, Direction::Increase),
+    ("aortic-regurgitation-severe", Side::Left, Phase::Relaxation, Direction::Increase),
+    ("tricuspid-regurgitation", Side::Right, Phase::Contraction, Direction::Decrease),
+];
+const ISOVOLUMIC_LOSS_ML: f64 = 0.5;
+const ISOVOLUMIC_BASE_ML: f64 = 0.05;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Side {
+    Left,
+    Right,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Contraction,
+    Relaxation,
+}
+
 struct Settled {
     metrics: Metrics,
     steady: bool,
+    phases: PhaseVolumes,
 }
 
 fn settle(netlist: Netlist) -> Result<Settled, String> {
     let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
     let steady = sim.settle(MAX_BEATS).map_err(|e| e.to_string())?;
     let beat = sim.last_beat().ok_or("no beat completed")?;
-    Ok(Settled { metrics: beat.metrics(sim.network()), steady })
+    let metrics = beat.metrics(sim.network());
+    let phases = isovolumic_volume_changes(&mut sim)?;
+    Ok(Settled { metrics, steady, phases })
+}
+
+/// Runs one more beat, step by step, and measures each ventricle's volume
+/// change between its valve events (interpolated to the event times).
+fn isovolumic_volume_changes(sim: &mut Simulation) -> Result<PhaseVolumes, String> {
+    let roles = sim.network().roles();
+    let sides = [roles.left.map(|s| s.ventricle), roles.right.map(|s| s.ventricle)];
+    let mut trace: Vec<(f64, [f64; 2])> = Vec::new();
+    let volume = |sim: &Simulation, i: Option<usize>| i.map(|i| sim.state().volumes[i]).unwrap_or(f64::NAN);
+    let beat = loop {
+        trace.push((sim.state().time, [volume(sim, sides[0]), volume(sim, sides[1])]));
+        if let Some(beat) = sim.step().cloned() {
+            break beat;
+        }
+        if let Some(e) = sim.instability() {
+            return Err(e.to_string());
+        }
+    };
+    let at = |t_in_beat: f64, k: usize| -> Option<f64> {
+        let t = beat.start_time + t_in_beat;
+        let i = trace.iter().position(|(ti, _)| *ti >= t)?;
+        if i == 0 {
+            return Some(trace[0].1[k]);
+        }
+        let ((t0, v0), (t1, v1)) = ((trace[i - 1].0, trace[i - 1].1[k]), (trace[i].0, trace[i].1[k]));
+        Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
+    };
+    let mut out: PhaseVolumes = [None, None];
+    for (k, metrics) in [beat.left, beat.right].iter().enumerate() {
+        let Some(m) = metrics else { continue };
+        let times = m.times;
+        let (Some(ic), Some(oo), Some(oc), Some(io)) =
+            (times.inflow_close, times.outflow_open, times.outflow_close, times.inflow_open)
+        else {
+            continue;
+        };
+        if let (Some(a), Some(b), Some(c), Some(d)) = (at(ic, k), at(oo, k), at(oc, k), at(io, k)) {
+            out[k] = Some((b - a, d - c));
+        }
+    }
+    Ok(out)
+}
+
+fn phase_change(p: &PhaseVolumes, side: Side, phase: Phase) -> Option<f64> {
+    let pair = p[if side == Side::Left { 0 } else { 1 }]?;
+    Some(if phase == Phase::Contraction { pair.0 } else { pair.1 })
 }
 
 fn get(m: &Metrics, key: &str) -> Option<f64> {
@@ -197,6 +285,36 @@ fn every_scenario_claim_holds_at_steady_state() {
             let (b, v) = (get(&base.metrics, metric), get(&scen.metrics, metric));
             let ok = matches!((b, v), (Some(b), Some(v)) if v <= b + 1e-3 * b.abs());
             let line = format!("{label}: {metric} should not rise: {b:?} → {v:?}");
+            if !ok {
+                failures.push(line.clone());
+            }
+            lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
+        }
+        for (_, prefix, lo, hi) in INFLOW_GRADES.iter().filter(|(s, ..)| *s == scenario.name) {
+            let m = |k: &str| get(&scen.metrics, &format!("{prefix}{k}"));
+            let rf = match (m("inflow_regurgitant_fraction"), m("forward_sv_ml"), m("sv_ml")) {
+                (Some(f), Some(fwd), Some(sv)) if sv > 0.0 => Some(f * fwd / sv),
+                _ => None,
+            };
+            let ok = rf.is_some_and(|v| v >= *lo && v < *hi);
+            let line =
+                format!("{label}: regurgitant fraction (backflow / total SV) should be in [{lo:.2}, {hi:.2}): {rf:?}");
+            if !ok {
+                failures.push(line.clone());
+            }
+            lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
+        }
+        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name) {
+            let (b, v) = (phase_change(&base.phases, *side, *phase), phase_change(&scen.phases, *side, *phase));
+            let ok = match (b, v, d) {
+                (Some(b), Some(v), Direction::Decrease) => b.abs() < ISOVOLUMIC_BASE_ML && v < -ISOVOLUMIC_LOSS_ML,
+                (Some(b), Some(v), Direction::Increase) => b.abs() < ISOVOLUMIC_BASE_ML && v > ISOVOLUMIC_LOSS_ML,
+                _ => false,
+            };
+            let line = format!(
+                "{label}: {side:?} ventricular volume should {} during isovolumic {phase:?} (> {ISOVOLUMIC_LOSS_ML} ml): {b:?} → {v:?} ml",
+                direction_word(*d)
+            );
             if !ok {
                 failures.push(line.clone());
             }
@@ -361,18 +479,41 @@ fn afterload_step_and_inotrope() {
     assert!(i.sv > b.sv && i.esv < b.esv && i.ef > b.ef, "inotrope: {b:?} → {i:?}");
 }
 
-/// Scenarios that change `stressed_volume` are only offered on `three`: on a
-/// model whose every compartment has an initial volume (`six`, `smith`),
+/// Scenarios that change `stressed_volume` are not offered on `six` and
+/// `smith-2004`: on a model whose every compartment has an initial volume,
 /// `Scenario::apply` returns a netlist whose initial state ignores the new
-/// stressed volume. When this passes, add `six` to `haemorrhage`,
-/// `volume-overload` and `hfref`.
+/// stressed volume (the change is made to a throw-away state). When this
+/// passes, add `six` to `haemorrhage` and `volume-overload`, and `smith-2004`
+/// to those two and `hfref` (checked with the fix applied by hand: all their
+/// claims hold there; `hfref` on `six` does not — its very compliant LV turns
+/// the extra volume into more output).
 #[test]
 #[ignore = "core: Scenario::apply loses stressed_volume changes on models with all initial volumes given"]
 fn stressed_volume_scenarios_reach_six() {
-    let base = presets::model("six").unwrap_or_else(|e| panic!("{e}"));
     let Some(s) = presets::scenarios().into_iter().find(|s| s.name == "haemorrhage") else { panic!("no haemorrhage") };
-    let netlist = s.apply(&base).unwrap_or_else(|e| panic!("{e}"));
-    let sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap_or_else(|e| panic!("{e}"));
-    let total = sim.network().stressed_volume(sim.state());
-    assert!((total - 1050.0).abs() < 1e-6, "haemorrhage on six starts with {total} ml, not 1050");
+    for model in ["six", "smith-2004"] {
+        let base = presets::model(model).unwrap();
+        let before = Simulation::new(base.clone(), Scheme::GaussSeidel, DT).unwrap();
+        let expected = 0.7 * before.network().stressed_volume(before.state());
+        let sim = Simulation::new(s.apply(&base).unwrap(), Scheme::GaussSeidel, DT).unwrap();
+        let total = sim.network().stressed_volume(sim.state());
+        assert!((total - expected).abs() < 1e-6, "haemorrhage on {model} starts with {total} ml, not {expected}");
+    }
+}
+
+#[test]
+fn occlusion_in_slices_matches_one_shot() {
+    let sim = settled("three").unwrap();
+    let one_shot = manoeuvre::vena_cava_occlusion(&mut sim.clone(), OcclusionParams::default()).unwrap();
+    let mut sliced_sim = sim.clone();
+    let mut run = manoeuvre::Occlusion::start(&sliced_sim, OcclusionParams::default()).unwrap();
+    let mut slices = 0;
+    while !run.advance(&mut sliced_sim, 1000).unwrap() {
+        slices += 1;
+        assert!(run.beats().len() <= 8);
+    }
+    let sliced = run.fit().unwrap();
+    assert!(slices > 10, "{slices} slices");
+    assert_eq!(sliced.slope, one_shot.slope);
+    assert_eq!(sliced.beats.len(), one_shot.beats.len());
 }

@@ -11,7 +11,7 @@
 //! - a comparison table (ours vs Smith's Table 2.5 vs Wiggers targets),
 //!   printed and written to `target/smith-report.md`.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::needless_range_loop, missing_docs)]
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -9,7 +9,7 @@ use haemolab::app::commands::Command;
 use haemolab::app::readouts::readouts;
 use haemolab::app::settings::{PressureUnit, Settings};
 use haemolab::app::share::{base64_encode, fragment_for};
-use haemolab::app::ui::param_rows;
+use haemolab::app::ui::{ParamGroup, param_rows};
 use haemolab::app::{HaemoApp, core::CUSTOM};
 use haemolab::sim::presets;
 
@@ -207,13 +207,13 @@ fn extreme_slider_values_never_give_nan_or_panic() {
             run(&mut app, 4.0);
             no_nan_on_screen(&app);
             // Draw a frame with whatever state resulted: no panic.
-            let mut harness = Harness::builder().with_size([1400.0, 900.0]).build_ui_state(
-                |ui, app: &mut HaemoApp| app.draw(ui),
-                app,
-            );
+            let mut harness = Harness::builder()
+                .with_size([1400.0, 900.0])
+                .build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
             harness.run_steps(2);
             let app = harness.into_state();
             let core = app.core.borrow();
+            println!("{model} all {extreme}: {:?}", core.status.as_ref().map(|s| &s.text));
             if let Some(s) = &core.status {
                 assert!(!s.text.contains("NaN") || s.text.contains("restored"), "{model} {extreme}: {}", s.text);
             }
@@ -257,4 +257,67 @@ fn keyboard_shortcuts_queue_commands() {
     harness.key_press(egui::Key::U);
     harness.run_steps(1);
     assert_eq!(harness.state().settings.pressure_unit, PressureUnit::Kpa);
+}
+
+#[test]
+fn every_scenario_and_panel_draws_with_the_default_fonts() {
+    for model in presets::model_names() {
+        let mut app = app(model);
+        app.settings.show_help = true;
+        let mut harness = Harness::builder().with_size([1600.0, 1200.0]).build_ui_state(
+            |ui, app: &mut HaemoApp| {
+                app.draw(ui);
+                let ctx = ui.ctx().clone();
+                app.apply_queued(Some(&ctx));
+            },
+            app,
+        );
+        harness.run_steps(1);
+        for s in presets::scenarios_for(model) {
+            harness.state_mut().apply(None, Command::SetScenario(s.name.clone()));
+            harness.state_mut().tick(0.05);
+            harness.run_steps(1);
+            assert_eq!(harness.state().core.borrow().scenario, s.name);
+        }
+    }
+}
+
+#[test]
+fn real_time_frames_stay_within_budget() {
+    // `six` at 1× for one second of 60 Hz frames: each frame steps ~167 times.
+    let mut app = app("six");
+    app.settings.playing = true;
+    app.settings.speed = 1.0;
+    let mut worst: f64 = 0.0;
+    let mut total = 0.0;
+    for _ in 0..60 {
+        app.tick(1.0 / 60.0);
+        let f = app.core.borrow().frame;
+        worst = worst.max(f.sim_ms);
+        total += f.sim_ms;
+    }
+    println!("six, 1x: sim {:.3} ms/frame mean, {worst:.3} ms worst", total / 60.0);
+    let t = app.core.borrow().sim.state().time;
+    assert!((t - 1.0).abs() < 0.01, "one simulated second per wall second, got {t}");
+    // The mean, not the worst frame: a loaded test machine preempts single frames.
+    assert!(total / 60.0 < haemolab::app::FRAME_BUDGET_MS, "mean sim time per frame");
+}
+
+#[test]
+fn parameters_are_grouped_heart_valves_vessels_blood() {
+    let app = app("six");
+    let rows = param_rows(&app.core.borrow());
+    let group = |path: &str| rows.iter().find(|r| r.desc.path == path).map(|r| r.group);
+    assert_eq!(group("heart_rate"), Some(ParamGroup::Heart));
+    assert_eq!(group("lv.ees"), Some(ParamGroup::Heart));
+    assert_eq!(group("rv.ees"), Some(ParamGroup::Heart));
+    assert_eq!(group("av.resistance"), Some(ParamGroup::Valves));
+    assert_eq!(group("av.backflow_factor"), Some(ParamGroup::Valves));
+    assert_eq!(group("sys.resistance"), Some(ParamGroup::Vessels));
+    assert_eq!(group("ao.compliance"), Some(ParamGroup::Vessels));
+    assert_eq!(group("stressed_volume"), Some(ParamGroup::Blood));
+    let av = rows.iter().find(|r| r.desc.path == "av.backflow_factor").unwrap();
+    assert!(av.backflow && av.desc.value.is_infinite(), "competent by default");
+    let ees = rows.iter().find(|r| r.desc.path == "lv.ees").unwrap();
+    assert!(ees.log && (ees.max / ees.min - 100.0).abs() < 1e-9, "log, value/10..value*10");
 }

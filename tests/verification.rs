@@ -12,6 +12,11 @@
 //! the activation restarts. Its periodic steady state is found by Newton shooting
 //! on the beat map, not by running beats until they stop changing.
 
+// An integration-test crate: its helpers and the reference integrator fail
+// a test by panicking, like the #[test] functions themselves (which
+// .clippy.toml already allows).
+#![allow(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::sync::Mutex;
@@ -127,8 +132,7 @@ fn single_passive_converges_to_thesis_value_under_every_scheme() {
             s.run_for(3.0).expect("run");
             let p = s.state().pressures[c];
             let err = p - 12.8726;
-            writeln!(table, "| {} | {dt:e} | {start} | {p:.8} | {err:+.2e} | {:+.2e} |", scheme.name(), p - limit)
-                .ok();
+            writeln!(table, "| {} | {dt:e} | {start} | {p:.8} | {err:+.2e} | {:+.2e} |", scheme.name(), p - limit).ok();
             assert!(err.abs() < 1e-4, "{}: from {start} mmHg reached {p} (error {err:e})", scheme.name());
             assert!((p - limit).abs() < 1e-9, "{}: from {start} mmHg, {p} vs closed form {limit}", scheme.name());
         }
@@ -1132,15 +1136,14 @@ mod reference {
     fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
         let n = b.len();
         for col in 0..n {
-            let pivot = (col..n)
-                .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-                .unwrap_or(col);
+            let pivot = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs())).unwrap_or(col);
             a.swap(col, pivot);
             b.swap(col, pivot);
             for row in col + 1..n {
                 let f = a[row][col] / a[col][col];
-                for k in col..n {
-                    a[row][k] -= f * a[col][k];
+                let pivot_row = a[col].clone();
+                for (x, p) in a[row].iter_mut().zip(&pivot_row).skip(col) {
+                    *x -= f * p;
                 }
                 b[row] -= f * b[col];
             }

@@ -227,7 +227,7 @@ impl Core {
             self.on_unstable(&e);
             return false;
         }
-        if self.sim.steps() % self.steps_per_sample == 0 {
+        if self.sim.steps().is_multiple_of(self.steps_per_sample) {
             let state = self.sim.state();
             let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
             if bad {
@@ -259,7 +259,7 @@ impl Core {
         let dt = self.sim.dt();
         let mut n = (self.sim_time_debt / dt).floor() as u64;
         self.sim_time_debt -= n as f64 * dt;
-        let mut steps = 0;
+        let mut steps: u64 = 0;
         let mut ok = true;
         while n > 0 {
             if !self.step_once() {
@@ -268,7 +268,7 @@ impl Core {
             }
             n -= 1;
             steps += 1;
-            if steps % 256 == 0 && now_ms() - start > budget_ms {
+            if steps.is_multiple_of(256) && now_ms() - start > budget_ms {
                 self.sim_time_debt = 0.0;
                 break;
             }

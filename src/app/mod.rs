@@ -52,6 +52,8 @@ pub struct HaemoApp {
     pub last_link: Option<String>,
     queue: Vec<Command>,
     inbox: Inbox,
+    scenario_cache: Option<(String, Vec<presets::Scenario>)>,
+    last_logic_ms: Option<f64>,
     screenshot: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
     style_applied: Option<(bool, bool)>,
 }
@@ -78,6 +80,8 @@ impl HaemoApp {
             last_link: None,
             queue: Vec::new(),
             inbox: Inbox::default(),
+            scenario_cache: None,
+            last_logic_ms: None,
             screenshot: Arc::default(),
             style_applied: None,
         };
@@ -104,6 +108,14 @@ impl HaemoApp {
             c.frame = frame;
         }
         Self::with_core(core, settings)
+    }
+
+    /// The scenarios offered for a model (parsed once per model, not per frame).
+    pub fn scenarios(&mut self, model: &str) -> &[presets::Scenario] {
+        if self.scenario_cache.as_ref().is_none_or(|(m, _)| m != model) {
+            self.scenario_cache = Some((model.to_string(), presets::scenarios_for(model)));
+        }
+        self.scenario_cache.as_ref().map_or(&[], |(_, list)| list.as_slice())
     }
 
     /// Queues a command for after the frame.
@@ -182,10 +194,8 @@ impl HaemoApp {
             }
             Command::Settle => match core.settle() {
                 Ok(true) => core.info("steady state reached"),
-                Ok(false) => core.info(format!(
-                    "not yet periodic after {} beats; showing the latest beat",
-                    core::SETTLE_MAX_BEATS
-                )),
+                Ok(false) => core
+                    .info(format!("not yet periodic after {} beats; showing the latest beat", core::SETTLE_MAX_BEATS)),
                 Err(e) => core.error(e),
             },
             Command::PinBaseline => match Baseline::capture(&core) {
@@ -314,9 +324,8 @@ impl HaemoApp {
             return;
         }
         use egui::Key;
-        let pressed: Vec<Key> = ctx.input(|i| {
-            ui::SHORTCUTS.iter().map(|s| s.0).filter(|k| i.key_pressed(*k)).collect()
-        });
+        let pressed: Vec<Key> =
+            ctx.input(|i| ui::SHORTCUTS.iter().map(|s| s.0).filter(|k| i.key_pressed(*k)).collect());
         for key in pressed {
             let command = match key {
                 Key::Space => Command::TogglePlay,
@@ -410,14 +419,22 @@ impl eframe::App for HaemoApp {
     fn logic(&mut self, ctx: &egui::Context, frame: &mut eframe::Frame) {
         self.record_frame(frame);
         self.apply_style(ctx);
-        self.handle_shortcuts(ctx);
-        let dropped = ctx.input_mut(|i| std::mem::take(&mut i.raw.dropped_files));
-        if !dropped.is_empty() {
-            platform::read_dropped(dropped, &self.inbox);
+        // While the window is hidden eframe calls `logic` with the last shown frame's
+        // input: do not replay its key presses.
+        let hidden = ctx.input(|i| i.viewport().minimized == Some(true) || i.viewport().occluded == Some(true));
+        if !hidden {
+            self.handle_shortcuts(ctx);
+            let dropped = ctx.input_mut(|i| std::mem::take(&mut i.raw.dropped_files));
+            if !dropped.is_empty() {
+                platform::read_dropped(dropped, &self.inbox);
+            }
         }
         self.poll_screenshot();
         self.apply_queued(Some(ctx));
-        let dt = ctx.input(|i| f64::from(i.unstable_dt));
+        // Wall time since the last call, from our own clock (egui's dt is stale while hidden).
+        let now = clock::now_ms();
+        let dt = self.last_logic_ms.map_or(0.0, |t| (now - t) / 1000.0);
+        self.last_logic_ms = Some(now);
         self.tick(dt);
         if self.settings.playing {
             ctx.request_repaint();

@@ -110,8 +110,10 @@ fn web_pick(inbox: &Inbox) -> Result<(), String> {
             .and_then(|files| js_sys::Reflect::get(&files, &0.into()).ok())
             .filter(|f| !f.is_undefined());
         let Some(file) = file else { return };
-        let text_fn = js_sys::Reflect::get(&file, &"text".into()).ok().and_then(|f| f.dyn_into::<js_sys::Function>().ok());
-        let Some(promise) = text_fn.and_then(|f| f.call0(&file).ok()).and_then(|p| p.dyn_into::<js_sys::Promise>().ok())
+        let text_fn =
+            js_sys::Reflect::get(&file, &"text".into()).ok().and_then(|f| f.dyn_into::<js_sys::Function>().ok());
+        let Some(promise) =
+            text_fn.and_then(|f| f.call0(&file).ok()).and_then(|p| p.dyn_into::<js_sys::Promise>().ok())
         else {
             return;
         };

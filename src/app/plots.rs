@@ -55,8 +55,16 @@ impl HaemoApp {
                         if let Some(b) = baseline {
                             plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
                         }
-                        plot.line(Line::new("ESPVR", PlotPoints::from(espvr)).style(LineStyle::dashed_dense()).color(COLORS[4]));
-                        plot.line(Line::new("EDPVR", PlotPoints::from(edpvr)).style(LineStyle::dashed_dense()).color(COLORS[2]));
+                        plot.line(
+                            Line::new("ESPVR", PlotPoints::from(espvr))
+                                .style(LineStyle::dashed_dense())
+                                .color(COLORS[4]),
+                        );
+                        plot.line(
+                            Line::new("EDPVR", PlotPoints::from(edpvr))
+                                .style(LineStyle::dashed_dense())
+                                .color(COLORS[2]),
+                        );
                         plot.line(
                             Line::new(format!("{} loop", pv.label), PlotPoints::Borrowed(pv.ring.tail(loop_samples)))
                                 .color(COLORS[k % COLORS.len()])
@@ -89,6 +97,15 @@ impl HaemoApp {
             (Group::Volume, "volume [ml]".to_string()),
             (Group::Flow, "flow [ml/s]".to_string()),
         ];
+        ui.horizontal(|ui| {
+            ui.small("Phases:");
+            for (name, color) in PHASES {
+                let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
+                ui.painter().rect_filled(rect, 2.0, color.gamma_multiply(2.5));
+                ui.small(name);
+            }
+            ui.small("· dashed lines: valves open or close");
+        });
         let plot_height = ((ui.available_height() - 12.0) / 3.0).max(90.0);
         let marks = phase_marks(core, x0, now);
         for (g, (group, label)) in groups.into_iter().enumerate() {
@@ -107,6 +124,7 @@ impl HaemoApp {
                 .link_axis(link, [true, false])
                 .link_cursor(link, [true, false])
                 .y_axis_label(label)
+                .y_axis_min_width(56.0)
                 .x_axis_label(if last { "time [s]" } else { "" })
                 .show_x(true)
                 .legend(Legend::default())
@@ -115,15 +133,11 @@ impl HaemoApp {
                 .show(ui, |plot| {
                     plot.set_plot_bounds_x(x0..=now);
                     for (start, end, phase) in &marks {
-                        let (name, color) = PHASES[*phase];
-                        let name = if g == 0 { name } else { "" };
-                        plot.span(Span::new(name, *start..=*end).fill(color).border_width(0.0));
+                        let color = PHASES.get(*phase).map_or(Color32::TRANSPARENT, |p| p.1);
+                        plot.span(Span::new("", *start..=*end).fill(color).border_width(0.0));
                     }
-                    for (k, (start, _, phase)) in marks.iter().enumerate() {
-                        if k == 0 && *start <= x0 {
-                            continue;
-                        }
-                        let _ = phase;
+                    // Valve events: every phase boundary is a valve opening or closing.
+                    for (start, _, _) in marks.iter().filter(|m| m.0 > x0) {
                         plot.vline(VLine::new("", *start).color(Color32::from_gray(120)).style(LineStyle::dashed_loose()));
                     }
                     for b in &baseline {

@@ -128,7 +128,13 @@ pub fn csv_export(core: &Core, unit: PressureUnit) -> Result<String, String> {
         .traces
         .channels
         .iter()
-        .map(|c| if c.group == Group::Pressure { format!("{}_{}", c.key, unit.symbol().to_lowercase()) } else { c.key.clone() })
+        .map(|c| {
+            if c.group == Group::Pressure {
+                format!("{}_{}", c.key, unit.symbol().to_lowercase())
+            } else {
+                c.key.clone()
+            }
+        })
         .collect();
     let columns: Vec<&[egui_plot::PlotPoint]> =
         core.traces.channels.iter().map(|c| c.ring.as_slice().get(a..b).unwrap_or(&[])).collect();

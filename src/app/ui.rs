@@ -11,18 +11,19 @@ use super::settings::{PressureUnit, SPEED_RANGE};
 use crate::sim::elements::ParamScale;
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
+use crate::sim::units::{Unit, kpa_to_mmhg, mmhg_to_kpa};
 
 /// Keyboard shortcuts (key, description), listed in the help panel.
 pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
     (egui::Key::Space, "Space", "play / pause"),
-    (egui::Key::ArrowRight, "→", "step one beat"),
+    (egui::Key::ArrowRight, "Right arrow", "step one beat"),
     (egui::Key::S, "S", "jump to steady state"),
     (egui::Key::B, "B", "pin / clear the baseline"),
     (egui::Key::R, "R", "reset to the scenario"),
     (egui::Key::Plus, "+", "faster"),
     (egui::Key::Equals, "=", "faster"),
     (egui::Key::Minus, "−", "slower"),
-    (egui::Key::U, "U", "mmHg ↔ kPa"),
+    (egui::Key::U, "U", "mmHg / kPa"),
     (egui::Key::T, "T", "light / dark theme"),
     (egui::Key::F, "F", "presenter mode (large)"),
     (egui::Key::H, "H", "this help"),
@@ -138,8 +139,11 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
                 } else {
                     ParamGroup::Vessels
                 }
-            } else {
+            } else if netlist.external_pressures.iter().any(|x| x.name == element) {
                 ParamGroup::Vessels
+            } else {
+                // Coupling elements (septum, pericardium) belong to the heart.
+                ParamGroup::Heart
             };
             let default = core.default_of(&desc.path);
             let (min, max, log) = slider_range(&desc.path, desc.scale, default.unwrap_or(desc.value));
@@ -173,41 +177,39 @@ impl HaemoApp {
         ui.horizontal_wrapped(|ui| {
             ui.heading("HaemoLab");
             ui.separator();
-            ui.label("Model");
-            egui::ComboBox::from_id_salt("model").selected_text(&model).show_ui(ui, |ui| {
+            egui::ComboBox::new("model", "model").selected_text(&model).show_ui(ui, |ui| {
                 for name in presets::model_names() {
                     if ui.selectable_label(name == model, name).clicked() && name != model {
                         self.queue.push(Command::SetModel(name.to_string()));
                     }
                 }
             });
-            ui.label("Scenario");
             let titles: Vec<(String, String)> = std::iter::once((presets::HEALTHY.to_string(), "Healthy".to_string()))
-                .chain(presets::scenarios_for(&model).into_iter().map(|s| (s.name, s.title)))
+                .chain(self.scenarios(&model).iter().map(|s| (s.name.clone(), plain(&s.title))))
                 .collect();
-            let shown = titles
-                .iter()
-                .find(|(n, _)| *n == scenario)
-                .map_or_else(|| if scenario == CUSTOM { "Custom (file/link)".into() } else { scenario.clone() }, |(_, t)| t.clone());
-            egui::ComboBox::from_id_salt("scenario").selected_text(shown).show_ui(ui, |ui| {
+            let shown = titles.iter().find(|(n, _)| *n == scenario).map_or_else(
+                || if scenario == CUSTOM { "Custom (file/link)".into() } else { scenario.clone() },
+                |(_, t)| t.clone(),
+            );
+            egui::ComboBox::new("scenario", "scenario").selected_text(shown).show_ui(ui, |ui| {
                 for (name, title) in &titles {
                     if ui.selectable_label(*name == scenario, title).clicked() {
                         self.queue.push(Command::SetScenario(name.clone()));
                     }
                 }
             });
-            if ui.button("⟲ Reset").on_hover_text("back to the scenario's values (R)").clicked() {
+            if ui.button("Reset").on_hover_text("back to the scenario's values (R)").clicked() {
                 self.queue.push(Command::Reset);
             }
             ui.separator();
-            let play = if self.settings.playing { "⏸ Pause" } else { "▶ Play" };
+            let play = if self.settings.playing { "Pause" } else { "Play" };
             if ui.button(play).on_hover_text("Space").clicked() {
                 self.queue.push(Command::TogglePlay);
             }
-            if ui.button("⏭ Beat").on_hover_text("step one beat (→)").clicked() {
+            if ui.button("Step beat").on_hover_text("step one beat (→)").clicked() {
                 self.queue.push(Command::StepBeat);
             }
-            if ui.button("⏩ Steady state").on_hover_text("jump to the periodic steady state (S)").clicked() {
+            if ui.button("Steady state").on_hover_text("jump to the periodic steady state (S)").clicked() {
                 self.queue.push(Command::Settle);
             }
             let mut speed = self.settings.speed;
@@ -222,36 +224,40 @@ impl HaemoApp {
             }
             ui.separator();
             let pinned = self.baseline.is_some();
-            if ui.selectable_label(pinned, "📌 Baseline").on_hover_text("pin the current beat as a grey baseline (B)").clicked() {
+            if ui
+                .selectable_label(pinned, "Baseline")
+                .on_hover_text("pin the current beat as a grey baseline (B)")
+                .clicked()
+            {
                 self.queue.push(if pinned { Command::ClearBaseline } else { Command::PinBaseline });
             }
             ui.menu_button("Share / export", |ui| self.share_menu(ui));
             ui.menu_button("View", |ui| self.view_menu(ui));
-            if ui.selectable_label(self.settings.show_help, "？ Help").clicked() {
+            if ui.selectable_label(self.settings.show_help, "Help").clicked() {
                 self.queue.push(Command::ToggleHelp);
             }
         });
     }
 
     fn share_menu(&mut self, ui: &mut Ui) {
-        if ui.button("🔗 Copy link").clicked() {
+        if ui.button("Copy link").clicked() {
             self.queue.push(Command::CopyLink);
         }
-        if ui.button("💾 Save scenario (JSON)").clicked() {
+        if ui.button("Save scenario (JSON)").clicked() {
             self.queue.push(Command::SaveScenario);
         }
         let open = if cfg!(target_arch = "wasm32") {
-            "📂 Open scenario file…".to_string()
+            "Open scenario file…".to_string()
         } else {
-            format!("📂 Open {}", super::share::SCENARIO_FILE)
+            format!("Open {}", super::share::SCENARIO_FILE)
         };
         if ui.button(open).clicked() {
             self.queue.push(Command::OpenScenario);
         }
-        if ui.button("📄 Export last beat (CSV)").clicked() {
+        if ui.button("Export last beat (CSV)").clicked() {
             self.queue.push(Command::ExportCsv);
         }
-        if ui.button("🖼 Save plots (PNG)").clicked() {
+        if ui.button("Save plots (PNG)").clicked() {
             self.queue.push(Command::Screenshot);
         }
         ui.separator();
@@ -296,7 +302,10 @@ impl HaemoApp {
         ui.horizontal_wrapped(|ui| {
             match &core.status {
                 Some(s) if s.error => {
-                    ui.colored_label(Color32::from_rgb(0xd0, 0x30, 0x30), RichText::new(format!("⚠ {}", s.text)).strong());
+                    ui.colored_label(
+                        Color32::from_rgb(0xd0, 0x30, 0x30),
+                        RichText::new(format!("Error: {}", s.text)).strong(),
+                    );
                 }
                 Some(s) => {
                     ui.label(&s.text);
@@ -338,7 +347,11 @@ impl HaemoApp {
 
     fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
         let d = &row.desc;
-        let unit = d.unit.symbol();
+        // Pressure parameters follow the mmHg/kPa toggle; the core always gets mmHg.
+        let kpa = d.unit == Unit::Pressure && self.settings.pressure_unit == PressureUnit::Kpa;
+        let shown = |v: f64| if kpa { mmhg_to_kpa(v) } else { v };
+        let stored = |v: f64| if kpa { kpa_to_mmhg(v) } else { v };
+        let unit = if kpa { PressureUnit::Kpa.symbol() } else { d.unit.symbol() };
         let title = if unit.is_empty() {
             format!("{} · {}", d.element, d.label)
         } else {
@@ -349,7 +362,11 @@ impl HaemoApp {
             let mut competent = d.value.is_infinite();
             let r = ui.checkbox(&mut competent, "competent (no backflow)");
             if r.changed() {
-                let value = if competent { f64::INFINITY } else { row.default.filter(|v| v.is_finite()).unwrap_or(LEAKY_BACKFLOW_FACTOR) };
+                let value = if competent {
+                    f64::INFINITY
+                } else {
+                    row.default.filter(|v| v.is_finite()).unwrap_or(LEAKY_BACKFLOW_FACTOR)
+                };
                 self.queue.push(Command::SetParam { path: d.path.clone(), value });
             }
             if competent {
@@ -357,9 +374,10 @@ impl HaemoApp {
             }
         }
         ui.horizontal(|ui| {
-            let mut value = d.value;
+            let current = shown(d.value);
+            let mut value = current;
             let slider = ui.add(
-                egui::Slider::new(&mut value, row.min..=row.max)
+                egui::Slider::new(&mut value, shown(row.min)..=shown(row.max))
                     .logarithmic(row.log)
                     .show_value(false)
                     .clamping(egui::SliderClamping::Never),
@@ -368,22 +386,27 @@ impl HaemoApp {
             if let Some(def) = row.default.filter(|v| v.is_finite()) {
                 mark_default(ui, &slider, row, def);
             }
-            let mut typed = d.value;
-            let speed = (d.value.abs() * 0.005).max(1e-6);
+            let mut typed = current;
+            let speed = (current.abs() * 0.005).max(1e-6);
             let field = ui.add(egui::DragValue::new(&mut typed).speed(speed).max_decimals(6)).on_hover_text(format!(
                 "{} — type a value; scenario default {}",
                 d.path,
-                fmt(row.default)
+                fmt(row.default.map(shown))
             ));
-            if slider.changed() && value != d.value {
-                self.queue.push(Command::SetParam { path: d.path.clone(), value });
-            } else if field.changed() && typed != d.value {
-                self.queue.push(Command::SetParam { path: d.path.clone(), value: typed });
+            if slider.changed() && value != current {
+                self.queue.push(Command::SetParam { path: d.path.clone(), value: stored(value) });
+            } else if field.changed() && typed != current {
+                self.queue.push(Command::SetParam { path: d.path.clone(), value: stored(typed) });
             }
         });
     }
 
     fn side_panel(&mut self, ui: &mut Ui) {
+        let (model, scenario) = match self.core.try_borrow() {
+            Ok(c) => (c.model.clone(), c.scenario.clone()),
+            Err(_) => return,
+        };
+        let current = self.scenarios(&model).iter().find(|s| s.name == scenario).cloned();
         let Ok(core) = self.core.try_borrow() else { return };
         ui.heading("Read-outs");
         let rows = readouts(&core, self.baseline.as_ref(), self.settings.pressure_unit);
@@ -391,25 +414,24 @@ impl HaemoApp {
         let steady = core.is_steady();
         let err = core.sim.last_beat().map(|b| b.periodicity_error);
         let text = match (steady, err) {
-            (true, _) => RichText::new("● steady state").color(Color32::from_rgb(0x2a, 0x9d, 0x4a)),
-            (false, Some(e)) if e.is_finite() => {
-                RichText::new(format!("○ settling (beat-to-beat change {e:.1e})")).color(Color32::from_rgb(0xc0, 0x80, 0x00))
-            }
-            _ => RichText::new("○ first beat running…"),
+            (true, _) => RichText::new("steady state reached").color(Color32::from_rgb(0x2a, 0x9d, 0x4a)),
+            (false, Some(e)) if e.is_finite() => RichText::new(format!("settling (beat-to-beat change {e:.1e})"))
+                .color(Color32::from_rgb(0xc0, 0x80, 0x00)),
+            _ => RichText::new("first beat running…"),
         };
         ui.label(text);
         ui.separator();
-        if let Some(s) = presets::scenarios_for(&core.model).into_iter().find(|s| s.name == core.scenario) {
-            ui.heading(&s.title);
-            ui.label(&s.description);
+        if let Some(s) = current {
+            ui.heading(plain(&s.title));
+            ui.label(plain(&s.description));
             ui.label(RichText::new("Look for").strong());
             for item in &s.look_for {
-                ui.label(format!("• {item}"));
+                ui.label(format!("• {}", plain(item)));
             }
         } else {
             let netlist = core.sim.network().netlist();
             ui.heading(if core.scenario == CUSTOM { "Custom scenario" } else { "Healthy" });
-            ui.label(&netlist.description);
+            ui.label(plain(&netlist.description));
             if core.scenario != CUSTOM {
                 ui.label("Pick a scenario above to see a disease; drag the sliders to explore.");
             }
@@ -465,4 +487,30 @@ fn mark_default(ui: &Ui, slider: &egui::Response, row: &ParamRow, default: f64) 
     let x = rect.left() + inset + (rect.width() - 2.0 * inset) * t as f32;
     let color = ui.visuals().strong_text_color();
     ui.painter().line_segment([egui::pos2(x, rect.bottom() - 3.0), egui::pos2(x, rect.bottom() + 2.0)], (2.0, color));
+}
+
+/// Text from the model files made drawable with egui's default fonts (which
+/// lack arrows and some mathematical signs).
+pub fn plain(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '→' => out.push_str("->"),
+            '←' => out.push_str("<-"),
+            '↑' => out.push_str("up"),
+            '↓' => out.push_str("down"),
+            '⁻' | '−' => out.push('-'),
+            '⁺' => out.push('+'),
+            '′' => out.push('\''),
+            '∈' => out.push_str(" in "),
+            '∓' => out.push_str("-/+"),
+            '≡' => out.push('='),
+            '⁽' => out.push('('),
+            '⁾' => out.push(')'),
+            'ⁿ' => out.push('n'),
+            'ᵢ' => out.push('i'),
+            _ => out.push(c),
+        }
+    }
+    out
 }

@@ -287,7 +287,14 @@ fn drop(network: &Network, state: &State, j: usize) -> f64 {
 /// closes when its flow reaches zero, which the scheme itself decides: its
 /// event is the step where its mode flipped.
 #[inline]
-fn valve_event(network: &Network, j: usize, before: f64, now: f64, was_open: bool, is_open: bool) -> Option<(bool, f64)> {
+fn valve_event(
+    network: &Network,
+    j: usize,
+    before: f64,
+    now: f64,
+    was_open: bool,
+    is_open: bool,
+) -> Option<(bool, f64)> {
     let law = &network.connection_laws()[j];
     if !law.is_valve() {
         return None;

@@ -143,100 +143,174 @@ fn no_fit(reason: &str) -> SimError {
 /// Starts at the next beat boundary (the rest of the current beat is run
 /// first). The stressed volume is left reduced: set `stressed_volume` back
 /// to [`EspvrFit::baseline_stressed_volume_ml`] to release the occlusion.
+/// Runs to completion; [`Occlusion`] does the same a slice at a time.
 pub fn vena_cava_occlusion(sim: &mut Simulation, params: OcclusionParams) -> Result<EspvrFit, SimError> {
-    if !(params.reduction > 0.0 && params.reduction < 1.0) {
-        return Err(no_fit("the reduction must be a fraction in (0, 1)"));
-    }
-    if params.beats < 2 {
-        return Err(no_fit("at least two beats are needed for a line"));
-    }
-    if !(params.sample_interval_s > 0.0 && params.sample_interval_s.is_finite()) {
-        return Err(no_fit("the sample interval must be positive"));
-    }
-    let Some(lv) = sim.network().roles().left.map(|s| s.ventricle) else {
-        return Err(no_fit("the model has no ventricle"));
-    };
-    let model_espvr = left_ventricle_espvr(sim);
-    let baseline = sim.network().param("stressed_volume")?;
+    let mut run = Occlusion::start(sim, params)?;
+    while !run.advance(sim, usize::MAX)? {}
+    run.fit()
+}
 
-    // Align with a beat start.
-    sim.run_beats(1)?;
-    let ramp_duration = f64::from(params.beats) * 60.0 / sim.network().heart_rate_bpm();
-    let t0 = sim.state().time;
-    let mut beats: Vec<OcclusionBeat> = Vec::with_capacity(params.beats as usize);
-    let mut full: Vec<Vec<(f64, f64)>> = Vec::with_capacity(params.beats as usize);
-    let mut current_full: Vec<(f64, f64)> = Vec::new();
-    let mut current_kept: Vec<(f64, f64)> = Vec::new();
-    let mut next_keep = t0;
-    let sample = |sim: &Simulation| (sim.state().volumes[lv], sim.state().pressures[lv]);
-    current_full.push(sample(sim));
-    current_kept.push(sample(sim));
-    next_keep += params.sample_interval_s;
+/// A vena cava occlusion in progress, advanced a slice of steps at a time
+/// (an app can call [`Occlusion::advance`] once per frame and draw
+/// [`Occlusion::beats`] as the loops appear).
+#[derive(Clone, Debug)]
+pub struct Occlusion {
+    params: OcclusionParams,
+    lv: usize,
+    model_espvr: Option<(f64, f64)>,
+    baseline: f64,
+    /// Start of the ramp (None while waiting for a beat boundary).
+    t0: Option<f64>,
+    ramp_duration: f64,
+    next_keep: f64,
+    next_ramp: f64,
+    beats: Vec<OcclusionBeat>,
+    full: Vec<Vec<(f64, f64)>>,
+    current_full: Vec<(f64, f64)>,
+    current_kept: Vec<(f64, f64)>,
+}
 
-    let mut next_ramp = t0;
-    while beats.len() < params.beats as usize {
-        if sim.state().time >= next_ramp - 1e-12 {
-            let progress = ((sim.state().time - t0) / ramp_duration).clamp(0.0, 1.0);
-            sim.set_param("stressed_volume", baseline * (1.0 - params.reduction * progress))?;
-            next_ramp += RAMP_UPDATE_S;
+impl Occlusion {
+    /// Checks the settings and the model; takes no step.
+    pub fn start(sim: &Simulation, params: OcclusionParams) -> Result<Self, SimError> {
+        if !(params.reduction > 0.0 && params.reduction < 1.0) {
+            return Err(no_fit("the reduction must be a fraction in (0, 1)"));
         }
-        let finished = sim.step().cloned();
-        if let Some(e) = sim.instability().cloned() {
-            sim.clear_instability();
-            return Err(e);
+        if params.beats < 2 {
+            return Err(no_fit("at least two beats are needed for a line"));
         }
-        let point = sample(sim);
-        if let Some(summary) = finished {
-            full.push(std::mem::take(&mut current_full));
-            let samples = std::mem::take(&mut current_kept);
-            let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
-            let stressed_volume_ml = sim.network().param("stressed_volume")?;
-            beats.push(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
+        if !(params.sample_interval_s > 0.0 && params.sample_interval_s.is_finite()) {
+            return Err(no_fit("the sample interval must be positive"));
         }
-        current_full.push(point);
-        if sim.state().time >= next_keep - 1e-12 {
-            current_kept.push(point);
-            next_keep += params.sample_interval_s;
-        }
+        let Some(lv) = sim.network().roles().left.map(|s| s.ventricle) else {
+            return Err(no_fit("the model has no ventricle"));
+        };
+        let baseline = sim.network().param("stressed_volume")?;
+        Ok(Self {
+            params,
+            lv,
+            model_espvr: left_ventricle_espvr(sim),
+            baseline,
+            t0: None,
+            ramp_duration: f64::from(params.beats) * 60.0 / sim.network().heart_rate_bpm(),
+            next_keep: 0.0,
+            next_ramp: 0.0,
+            beats: Vec::with_capacity(params.beats as usize),
+            full: Vec::with_capacity(params.beats as usize),
+            current_full: Vec::new(),
+            current_kept: Vec::new(),
+        })
     }
 
-    let closure_points: Vec<(f64, f64)> = beats.iter().map(|b| (b.es_volume, b.es_pressure)).collect();
-    let (mut slope, mut p_intercept, mut r_squared) =
-        least_squares(&closure_points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
-    if params.end_systole == EndSystole::MaxElastance {
-        let mut vd = if slope.abs() > 0.0 { -p_intercept / slope } else { 0.0 };
-        for _ in 0..50 {
-            let points: Vec<(f64, f64)> = full.iter().filter_map(|loop_| max_elastance_point(loop_, vd)).collect();
-            if points.len() < 2 {
-                return Err(no_fit("no end-systolic points to the right of the volume intercept"));
-            }
-            (slope, p_intercept, r_squared) =
-                least_squares(&points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
-            let new_vd = -p_intercept / slope;
-            for (beat, point) in beats.iter_mut().zip(&points) {
-                (beat.es_volume, beat.es_pressure) = *point;
-            }
-            let converged = (new_vd - vd).abs() < 1e-9 * (1.0 + vd.abs());
-            vd = new_vd;
-            if converged {
+    /// The beats completed so far.
+    pub fn beats(&self) -> &[OcclusionBeat] {
+        &self.beats
+    }
+
+    /// Whether every beat of the ramp is done.
+    pub fn is_done(&self) -> bool {
+        self.beats.len() >= self.params.beats as usize
+    }
+
+    /// Takes up to `max_steps` steps; returns whether the ramp is done.
+    pub fn advance(&mut self, sim: &mut Simulation, max_steps: usize) -> Result<bool, SimError> {
+        let lv = self.lv;
+        let sample = |sim: &Simulation| (sim.state().volumes[lv], sim.state().pressures[lv]);
+        for _ in 0..max_steps {
+            if self.is_done() {
                 break;
             }
+            let Some(t0) = self.t0 else {
+                // Wait for a beat boundary.
+                let started = sim.step().is_some();
+                check(sim)?;
+                if started {
+                    let t0 = sim.state().time;
+                    self.t0 = Some(t0);
+                    self.current_full.push(sample(sim));
+                    self.current_kept.push(sample(sim));
+                    self.next_keep = t0 + self.params.sample_interval_s;
+                    self.next_ramp = t0;
+                }
+                continue;
+            };
+            if sim.state().time >= self.next_ramp - 1e-12 {
+                let progress = ((sim.state().time - t0) / self.ramp_duration).clamp(0.0, 1.0);
+                sim.set_param("stressed_volume", self.baseline * (1.0 - self.params.reduction * progress))?;
+                self.next_ramp += RAMP_UPDATE_S;
+            }
+            let finished = sim.step().cloned();
+            check(sim)?;
+            let point = sample(sim);
+            if let Some(summary) = finished {
+                self.full.push(std::mem::take(&mut self.current_full));
+                let samples = std::mem::take(&mut self.current_kept);
+                let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
+                let stressed_volume_ml = sim.network().param("stressed_volume")?;
+                self.beats.push(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
+            }
+            self.current_full.push(point);
+            if sim.state().time >= self.next_keep - 1e-12 {
+                self.current_kept.push(point);
+                self.next_keep += self.params.sample_interval_s;
+            }
         }
+        Ok(self.is_done())
     }
-    let intercept_ml = if slope != 0.0 { -p_intercept / slope } else { f64::NAN };
-    if !(slope.is_finite() && intercept_ml.is_finite()) {
-        return Err(no_fit("the fitted line is not finite"));
+
+    /// Fits the ESPVR through the completed beats (all of them once done).
+    pub fn fit(&self) -> Result<EspvrFit, SimError> {
+        let mut beats = self.beats.clone();
+        let closure_points: Vec<(f64, f64)> = beats.iter().map(|b| (b.es_volume, b.es_pressure)).collect();
+        let (mut slope, mut p_intercept, mut r_squared) =
+            least_squares(&closure_points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
+        if self.params.end_systole == EndSystole::MaxElastance {
+            let mut vd = if slope.abs() > 0.0 { -p_intercept / slope } else { 0.0 };
+            for _ in 0..50 {
+                let points: Option<Vec<(f64, f64)>> =
+                    self.full.iter().map(|loop_| max_elastance_point(loop_, vd)).collect();
+                let Some(points) = points else {
+                    return Err(no_fit("a beat has no point to the right of the volume intercept"));
+                };
+                (slope, p_intercept, r_squared) =
+                    least_squares(&points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
+                let new_vd = -p_intercept / slope;
+                for (beat, point) in beats.iter_mut().zip(&points) {
+                    (beat.es_volume, beat.es_pressure) = *point;
+                }
+                let converged = (new_vd - vd).abs() < 1e-9 * (1.0 + vd.abs());
+                vd = new_vd;
+                if converged {
+                    break;
+                }
+            }
+        }
+        let intercept_ml = if slope != 0.0 { -p_intercept / slope } else { f64::NAN };
+        if !(slope.is_finite() && intercept_ml.is_finite()) {
+            return Err(no_fit("the fitted line is not finite"));
+        }
+        Ok(EspvrFit {
+            slope,
+            intercept_ml,
+            r_squared,
+            model_ees: self.model_espvr.map(|(e, _)| e),
+            model_vd: self.model_espvr.map(|(_, v)| v),
+            baseline_stressed_volume_ml: self.baseline,
+            end_systole: self.params.end_systole,
+            beats,
+        })
     }
-    Ok(EspvrFit {
-        slope,
-        intercept_ml,
-        r_squared,
-        model_ees: model_espvr.map(|(e, _)| e),
-        model_vd: model_espvr.map(|(_, v)| v),
-        baseline_stressed_volume_ml: baseline,
-        end_systole: params.end_systole,
-        beats,
-    })
+}
+
+/// Returns (and clears) an instability the last step reported.
+fn check(sim: &mut Simulation) -> Result<(), SimError> {
+    match sim.instability().cloned() {
+        Some(e) => {
+            sim.clear_instability();
+            Err(e)
+        }
+        None => Ok(()),
+    }
 }
 
 /// The sample of a loop with the largest P/(V − vd), among samples with V > vd.
@@ -300,10 +374,7 @@ pub fn record_beat(sim: &mut Simulation, sample_interval_s: f64) -> Result<Occlu
     let mut next_keep = sim.state().time + sample_interval_s;
     loop {
         let finished = sim.step().cloned();
-        if let Some(e) = sim.instability().cloned() {
-            sim.clear_instability();
-            return Err(e);
-        }
+        check(sim)?;
         if let Some(summary) = finished {
             let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
             let stressed_volume_ml = sim.network().param("stressed_volume").unwrap_or(f64::NAN);

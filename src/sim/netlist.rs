@@ -318,7 +318,10 @@ impl Netlist {
                             other => {
                                 return Err(ModelError::new(
                                     element,
-                                    format!("\"{name}\" must be a chamber (its law is the free wall), not {}", other.kind_name()),
+                                    format!(
+                                        "\"{name}\" must be a chamber (its law is the free wall), not {}",
+                                        other.kind_name()
+                                    ),
                                 ));
                             }
                         }
@@ -330,7 +333,10 @@ impl Netlist {
                 CouplingLaw::Pericardium(p) => {
                     for name in &p.compartments {
                         if !in_sac.insert(name.clone()) {
-                            return Err(ModelError::new(element, format!("\"{name}\" is already inside a pericardium")));
+                            return Err(ModelError::new(
+                                element,
+                                format!("\"{name}\" is already inside a pericardium"),
+                            ));
                         }
                     }
                     if let Some(ext) = &p.external {

@@ -82,6 +82,7 @@ pub struct Network {
     external: Vec<(f64, Vec<usize>)>,
     roles: Roles,
     couplings: Vec<Coupling>,
+    septum_member: Vec<bool>,
 }
 
 impl Network {
@@ -99,7 +100,9 @@ impl Network {
             .map(|x| (x.law.pressure, x.law.compartments.iter().map(|n| index(n)).collect()))
             .collect();
         let couplings = Coupling::assemble(&netlist);
-        let mut network = Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings };
+        let septum_member = Coupling::septum_members(&couplings, netlist.compartments.len());
+        let mut network =
+            Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings, septum_member };
         network.roles = network.find_roles();
         Ok(network)
     }
@@ -192,14 +195,15 @@ impl Network {
     /// Evaluates every pressure from the volumes at activation `e`.
     #[inline]
     pub fn compute_pressures(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
+        // ---- Couplings (septum, pericardium): their own path, see `coupled_pressures` ----
+        if !self.couplings.is_empty() {
+            self.coupled_pressures(volumes, activation, pressures);
+            return;
+        }
+        // ---- end couplings ----
         for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
             *p = law.pressure(v, activation);
         }
-        // ---- Couplings (septum, pericardium): replace/add before external pressures ----
-        if !self.couplings.is_empty() {
-            self.apply_couplings(volumes, activation, pressures);
-        }
-        // ---- end couplings ----
         for (pressure, group) in &self.external {
             for &i in group {
                 if let Some(p) = pressures.get_mut(i) {
@@ -457,7 +461,7 @@ impl Network {
             })
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
-        if weights.is_empty() || !(sum > 0.0) {
+        if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
             if let Some(i) = self.laws.iter().position(|l| !l.is_boundary()) {
                 state.volumes[i] += delta;
             }
@@ -522,9 +526,39 @@ impl Coupling {
         out.sort_by_key(|c| !matches!(c.law, CouplingLaw::Septum(_)));
         out
     }
+
+    /// Which compartments' pressures a septum sets (their own law is evaluated by the septum).
+    fn septum_members(couplings: &[Coupling], n: usize) -> Vec<bool> {
+        let mut member = vec![false; n];
+        for c in couplings.iter().filter(|c| matches!(c.law, CouplingLaw::Septum(_))) {
+            for &i in &c.members {
+                member[i] = true;
+            }
+        }
+        member
+    }
 }
 
 impl Network {
+    /// [`Self::compute_pressures`] for a model with couplings: own laws (except
+    /// the septum's chambers, whose free walls the septum evaluates at the
+    /// solved V_spt), then the couplings, then the external pressures.
+    fn coupled_pressures(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
+        for (((p, law), &v), &skip) in pressures.iter_mut().zip(&self.laws).zip(volumes).zip(&self.septum_member) {
+            if !skip {
+                *p = law.pressure(v, activation);
+            }
+        }
+        self.apply_couplings(volumes, activation, pressures);
+        for (pressure, group) in &self.external {
+            for &i in group {
+                if let Some(p) = pressures.get_mut(i) {
+                    *p += *pressure;
+                }
+            }
+        }
+    }
+
     /// The couplings' pressures: a septum replaces its chambers' pressures by
     /// the free-wall pressures at the solved septal volume; a pericardium adds
     /// P_pcd + P_ext to its compartments.
@@ -533,12 +567,14 @@ impl Network {
             match &c.law {
                 CouplingLaw::Septum(s) => {
                     let (a, b) = (c.members[0], c.members[1]);
-                    let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) = (&self.laws[a], &self.laws[b])
+                    let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) =
+                        (&self.laws[a], &self.laws[b])
                     else {
                         continue;
                     };
-                    let sol = s.solve(left, right, volumes[a], volumes[b], activation, c.cache.last_root());
-                    c.cache.record(&sol);
+                    let (vl, vr) = (volumes[a], volumes[b]);
+                    let sol = s.solve(left, right, vl, vr, activation, c.cache.predict(vl, vr, activation));
+                    c.cache.record(&sol, vl, vr, activation);
                     pressures[a] = sol.p_left;
                     pressures[b] = sol.p_right;
                 }
@@ -569,10 +605,15 @@ impl Network {
             match &c.law {
                 CouplingLaw::Septum(s) if out.septum_volume.is_none() => {
                     let (a, b) = (c.members[0], c.members[1]);
-                    if let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) = (&self.laws[a], &self.laws[b]) {
-                        let sol = s.solve(left, right, volumes[a], volumes[b], activation, c.cache.last_root());
-                        c.cache.record(&sol);
-                        out.septum_volume = Some(sol.volume);
+                    if let (CompartmentLaw::Chamber(left), CompartmentLaw::Chamber(right)) =
+                        (&self.laws[a], &self.laws[b])
+                    {
+                        let (vl, vr) = (volumes[a], volumes[b]);
+                        out.septum_volume = c.cache.lookup(vl, vr, activation).or_else(|| {
+                            let sol = s.solve(left, right, vl, vr, activation, c.cache.predict(vl, vr, activation));
+                            c.cache.record(&sol, vl, vr, activation);
+                            Some(sol.volume)
+                        });
                     }
                 }
                 CouplingLaw::Pericardium(p) if out.pericardial_pressure.is_none() => {

@@ -157,6 +157,7 @@ impl Simulation {
 
     /// Sets a parameter (clinical units). On error nothing changes.
     pub fn set_param(&mut self, path: &str, value: f64) -> Result<(), ModelError> {
+        self.integrator.invalidate();
         self.network.set_param(path, value, &mut self.state)
     }
 
@@ -214,6 +215,7 @@ impl Simulation {
         };
         if let Some((network, state)) = self.good.clone() {
             self.network = network;
+            self.integrator.invalidate();
             self.state = state;
             self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         }

@@ -194,14 +194,23 @@ try {
       const base = healthy.ees_mmhg_per_ml ?? paramValue(await page.evaluate(() => window.haemolab.params()), "lv.ees") ?? 0.75;
       const drag = await page.evaluate(([ms, base]) => new Promise((resolve) => {
         let frames = 0, callMs = 0, t0 = null;
+        const cpu = [], sim = [];
         const tick = (t) => {
           if (t0 === null) t0 = t;
           const c0 = performance.now();
           window.haemolab.setParam("lv.ees", base * (1 + 0.3 * Math.sin((t - t0) / 400)));
           callMs += performance.now() - c0;
           frames++;
+          const fs = JSON.parse(window.haemolab.frameStats()); // the app's last frame
+          if (Number.isFinite(fs.frame_cpu_ms)) cpu.push(fs.frame_cpu_ms);
+          if (Number.isFinite(fs.sim_ms)) sim.push(fs.sim_ms);
           if (t - t0 < ms) requestAnimationFrame(tick);
-          else resolve({ frames, elapsed_ms: t - t0, set_param_ms_mean: callMs / frames });
+          else {
+            const mean = (a) => (a.length ? a.reduce((x, y) => x + y, 0) / a.length : null);
+            const max = (a) => (a.length ? Math.max(...a) : null);
+            resolve({ frames, elapsed_ms: t - t0, set_param_ms_mean: callMs / frames,
+              frame_cpu_ms_mean: mean(cpu), frame_cpu_ms_max: max(cpu), sim_ms_mean: mean(sim), sim_ms_max: max(sim) });
+          }
         };
         requestAnimationFrame(tick);
       }), [DRAG_MS, base]);
@@ -209,10 +218,11 @@ try {
       await page.evaluate((b) => window.haemolab.setParam("lv.ees", b), base);
       report.drag = { ...drag, raf_fps: (1000 * drag.frames) / drag.elapsed_ms, ees_base: base };
       report.frame_stats = fs;
-      report.frame_cpu_ms = num(fs.frame_cpu_ms);
-      report.sim_ms = num(fs.sim_ms);
+      report.frame_cpu_ms = num(drag.frame_cpu_ms_mean) ?? num(fs.frame_cpu_ms);
+      report.sim_ms = num(drag.sim_ms_mean) ?? num(fs.sim_ms);
       report.fps_software_rendered = num(fs.fps) ?? report.drag.raf_fps;
-      return `frame CPU ${fmt(report.frame_cpu_ms)} ms, sim ${fmt(report.sim_ms)} ms per frame, ` +
+      return `frame CPU ${fmt(report.frame_cpu_ms)} ms (max ${fmt(drag.frame_cpu_ms_max)}), ` +
+        `sim ${fmt(report.sim_ms)} ms (max ${fmt(drag.sim_ms_max)}) per frame, ` +
         `${fmt(report.fps_software_rendered)} fps (software-rendered; rAF ${fmt(report.drag.raf_fps)}), ` +
         `setParam ${fmt(drag.set_param_ms_mean, 3)} ms/call`;
     });
@@ -221,7 +231,7 @@ try {
       const ms = await page.evaluate(() => window.haemolab.benchmark(100));
       assert(Number.isFinite(ms) && ms > 0, `benchmark returned ${ms}`);
       const hr = healthy.hr_bpm ?? 80;
-      const steps = (100 * (60 / hr)) / DT_S;
+      const steps = Math.round((100 * (60 / hr)) / DT_S);
       report.benchmark = { beats: 100, ms, hr_bpm: hr, dt_s: DT_S, steps, ns_per_step: (ms * 1e6) / steps };
       return `${ms.toFixed(1)} ms → ${report.benchmark.ns_per_step.toFixed(1)} ns/step (${steps} steps)`;
     });
@@ -245,8 +255,9 @@ try {
       const n = consoleErrors.length;
       await page.reload({ waitUntil: "load" });
       await waitForHook(page);
-      const m = await parseMetrics(page);
-      assert(Number.isFinite(m.hr_bpm), "no metrics offline");
+      // Right after start-up no beat is complete yet: run to the steady state first.
+      const m = JSON.parse(await page.evaluate(() => window.haemolab.steadyState()));
+      assert(Number.isFinite(m.hr_bpm), `no metrics offline: ${JSON.stringify(m).slice(0, 200)}`);
       const offlineErrors = consoleErrors.slice(n);
       assert(offlineErrors.length === 0, `errors offline: ${offlineErrors.join("\n")}`);
       return "reloaded with the server stopped";

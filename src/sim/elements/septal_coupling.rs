@@ -24,9 +24,11 @@
 //! leaves the bracket (or is not finite) is replaced by a bisection, and while
 //! one side of the bracket is still open the search expands by doubling steps
 //! towards the root — so it can neither diverge nor loop. It stops when the
-//! Newton correction is below [`SEPTUM_TOLERANCE_ML`] (the accepted point's
-//! error is then ≈ that correction), or after [`SEPTUM_MAX_ITERATIONS`].
-//! Each residual evaluation counts as one iteration.
+//! Newton correction is below [`SEPTUM_TOLERANCE_ML`]: that correction is
+//! applied with the free-wall pressures linearised, which is exact to
+//! O(correction²) < 1e-10 ml (so a warm-started solve costs two residual
+//! evaluations), when the bracket is below 1e-12 ml, or after
+//! [`SEPTUM_MAX_ITERATIONS`]. Each residual evaluation counts as one iteration.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -35,8 +37,9 @@ use serde::{Deserialize, Serialize};
 use super::{Edpvr, ElastanceChamber, ParamInfo, ParamScale};
 use crate::sim::units::Unit;
 
-/// Newton stops once its correction is below this [ml].
-pub const SEPTUM_TOLERANCE_ML: f64 = 1e-10;
+/// Newton stops once its correction is below this [ml]; that last correction is
+/// applied (pressures linearised), leaving an error ≈ (r''/2r')·dx² < 1e-10 ml.
+pub const SEPTUM_TOLERANCE_ML: f64 = 1e-5;
 /// Hard cap on residual evaluations per solve.
 pub const SEPTUM_MAX_ITERATIONS: u32 = 200;
 
@@ -73,21 +76,25 @@ pub struct SeptumSolution {
     pub p_right: f64,
     /// Residual evaluations used.
     pub iterations: u32,
+    /// ∂V_spt/∂V_lv, ∂V_spt/∂V_rv, ∂V_spt/∂e at the root (implicit-function
+    /// theorem), for predicting the next root.
+    pub sensitivity: [f64; 3],
 }
 
-/// P and dP/dV of a chamber law with one exponential.
+/// P, dP/dV and dP/de of a chamber law, with one exponential.
 #[inline]
-fn chamber_eval(c: &ElastanceChamber, volume: f64, e: f64) -> (f64, f64) {
+fn chamber_eval(c: &ElastanceChamber, volume: f64, e: f64) -> (f64, f64, f64) {
+    let active = c.ees * (volume - c.vd);
     match c.edpvr {
         Edpvr::Exponential { p0, lambda, v0 } => {
             if e >= 1.0 {
-                return (c.ees * (volume - c.vd), c.ees); // no 0·∞ when the exponential overflows
+                return (active, c.ees, active); // no 0·∞ when the exponential overflows
             }
             let x = p0 * (lambda * (volume - v0)).exp();
-            (e * c.ees * (volume - c.vd) + (1.0 - e) * (x - p0), e * c.ees + (1.0 - e) * lambda * x)
+            (e * active + (1.0 - e) * (x - p0), e * c.ees + (1.0 - e) * lambda * x, active - (x - p0))
         }
         Edpvr::Linear { eed, v0 } => {
-            (e * c.ees * (volume - c.vd) + (1.0 - e) * eed * (volume - v0), e * c.ees + (1.0 - e) * eed)
+            (e * active + (1.0 - e) * eed * (volume - v0), e * c.ees + (1.0 - e) * eed, active - eed * (volume - v0))
         }
     }
 }
@@ -129,10 +136,10 @@ impl SeptalCoupling {
     ) -> SeptumSolution {
         let septum = self.as_chamber();
         let eval = |x: f64| {
-            let (ps, es) = chamber_eval(&septum, x, e);
-            let (pl, el) = chamber_eval(left, v_left - x, e);
-            let (pr, er) = chamber_eval(right, v_right + x, e);
-            (ps - pl + pr, es + el + er, pl, pr)
+            let (ps, es, ps_e) = chamber_eval(&septum, x, e);
+            let (pl, el, pl_e) = chamber_eval(left, v_left - x, e);
+            let (pr, er, pr_e) = chamber_eval(right, v_right + x, e);
+            (ps - pl + pr, es + el + er, (pl, el), (pr, er), ps_e - pl_e + pr_e)
         };
         let mut x = if guess.is_finite() { guess } else { self.vd };
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -141,8 +148,10 @@ impl SeptalCoupling {
         let mut iterations = 0;
         loop {
             iterations += 1;
-            let (r, dr, pl, pr) = eval(x);
-            let done = |x| SeptumSolution { volume: x, p_left: pl, p_right: pr, iterations };
+            let (r, dr, (pl, el), (pr, er), r_e) = eval(x);
+            let inv = 1.0 / dr;
+            let sensitivity = [el * inv, -er * inv, -r_e * inv];
+            let done = |x| SeptumSolution { volume: x, p_left: pl, p_right: pr, iterations, sensitivity };
             if r == 0.0 || r.is_nan() || iterations >= SEPTUM_MAX_ITERATIONS {
                 return done(x);
             }
@@ -151,17 +160,26 @@ impl SeptalCoupling {
             } else {
                 lo = x;
             }
-            let newton = x - r / dr;
-            if (newton - x).abs() <= SEPTUM_TOLERANCE_ML {
-                return done(x);
+            let newton = x - r * inv;
+            let dx = newton - x;
+            if dx.abs() <= SEPTUM_TOLERANCE_ML {
+                // Last Newton correction, applied with the free-wall pressures
+                // linearised: exact to O(dx²) ≈ 1e-11 ml, no further evaluation.
+                return SeptumSolution {
+                    volume: newton,
+                    p_left: pl - el * dx,
+                    p_right: pr + er * dx,
+                    iterations,
+                    sensitivity,
+                };
             }
             // Newton is taken while it stays inside the bracket and at least
             // halves the previous step; otherwise bisect (closed bracket) or
             // expand by doubling steps towards the root (open bracket).
-            let next = if newton.is_finite() && newton > lo && newton < hi && (newton - x).abs() <= 0.5 * last_step {
+            let next = if newton.is_finite() && newton > lo && newton < hi && dx.abs() <= 0.5 * last_step {
                 newton
             } else if lo.is_finite() && hi.is_finite() {
-                if hi - lo <= SEPTUM_TOLERANCE_ML {
+                if hi - lo <= 1e-12 * (1.0 + x.abs()) {
                     return done(x);
                 }
                 0.5 * (lo + hi)
@@ -193,45 +211,84 @@ impl SeptalCoupling {
 /// The warm start and iteration counters of one septum, shared by `&self`
 /// pressure evaluations (atomics keep the network `Sync`; results depend
 /// only on the sequence of evaluations, so runs are deterministic).
+///
+/// The warm start is a first-order prediction from the last root:
+/// V_spt ≈ V_spt,last + ∂V_spt/∂V_lv·ΔV_lv + ∂V_spt/∂V_rv·ΔV_rv + ∂V_spt/∂e·Δe,
+/// so a step of the explicit schemes usually needs a single evaluation.
 #[derive(Debug, Default)]
 pub struct SeptumCache {
-    last_root: AtomicU64,
+    /// Last root, its inputs (V_lv, V_rv, e) and sensitivities, as f64 bits.
+    last: [AtomicU64; 7],
     solves: AtomicU64,
     iterations: AtomicU64,
 }
 
 impl Clone for SeptumCache {
     fn clone(&self) -> Self {
+        let copy = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
         Self {
-            last_root: AtomicU64::new(self.last_root.load(Ordering::Relaxed)),
-            solves: AtomicU64::new(self.solves.load(Ordering::Relaxed)),
-            iterations: AtomicU64::new(self.iterations.load(Ordering::Relaxed)),
+            last: std::array::from_fn(|k| copy(&self.last[k])),
+            solves: copy(&self.solves),
+            iterations: copy(&self.iterations),
         }
     }
 }
 
 impl SeptumCache {
-    /// A cache starting from `guess` [ml].
+    /// A cache starting from `guess` [ml] (no prediction until the first solve).
     pub fn new(guess: f64) -> Self {
         let cache = Self::default();
-        cache.last_root.store(guess.to_bits(), Ordering::Relaxed);
+        cache.last[0].store(guess.to_bits(), Ordering::Relaxed);
+        for k in 1..4 {
+            cache.last[k].store(f64::NAN.to_bits(), Ordering::Relaxed);
+        }
         cache
+    }
+
+    #[inline]
+    fn get(&self, k: usize) -> f64 {
+        f64::from_bits(self.last[k].load(Ordering::Relaxed))
     }
 
     /// The last root [ml].
     #[inline]
     pub fn last_root(&self) -> f64 {
-        f64::from_bits(self.last_root.load(Ordering::Relaxed))
+        self.get(0)
     }
 
-    /// Stores a root and counts its solve.
+    /// The predicted root for new inputs (the last root if that is all there is).
     #[inline]
-    pub fn record(&self, solution: &SeptumSolution) {
-        if solution.volume.is_finite() {
-            self.last_root.store(solution.volume.to_bits(), Ordering::Relaxed);
+    pub fn predict(&self, v_left: f64, v_right: f64, e: f64) -> f64 {
+        let x = self.get(0);
+        let guess = x
+            + self.get(4) * (v_left - self.get(1))
+            + self.get(5) * (v_right - self.get(2))
+            + self.get(6) * (e - self.get(3));
+        if guess.is_finite() { guess } else { x }
+    }
+
+    /// Stores a root with its inputs and counts its solve.
+    #[inline]
+    pub fn record(&self, solution: &SeptumSolution, v_left: f64, v_right: f64, e: f64) {
+        let [a, b, c] = solution.sensitivity;
+        if [solution.volume, v_left, v_right, e, a, b, c].iter().all(|v| v.is_finite()) {
+            for (k, v) in [solution.volume, v_left, v_right, e, a, b, c].into_iter().enumerate() {
+                self.last[k].store(v.to_bits(), Ordering::Relaxed);
+            }
         }
-        self.solves.fetch_add(1, Ordering::Relaxed);
-        self.iterations.fetch_add(u64::from(solution.iterations), Ordering::Relaxed);
+        // Plain load + store, not a locked read-modify-write: the counters are
+        // statistics, and a network is stepped by one thread at a time.
+        let bump = |a: &AtomicU64, by: u64| a.store(a.load(Ordering::Relaxed).wrapping_add(by), Ordering::Relaxed);
+        bump(&self.solves, 1);
+        bump(&self.iterations, u64::from(solution.iterations));
+    }
+
+    /// The stored root if it was solved for exactly these inputs (the state
+    /// whose pressures were just computed), else `None`.
+    #[inline]
+    pub fn lookup(&self, v_left: f64, v_right: f64, e: f64) -> Option<f64> {
+        let same = |k: usize, v: f64| self.last[k].load(Ordering::Relaxed) == v.to_bits();
+        (same(1, v_left) && same(2, v_right) && same(3, e)).then(|| self.get(0))
     }
 
     /// (solves, residual evaluations) since the start or the last reset.

@@ -8,15 +8,15 @@
 //! ```
 //! Stable for the single passive compartment while δt < 2·C·R1R2/(R1+R2).
 
-use super::{StepReport, advance_clock, move_volumes, update_flows};
+use super::{Kernel, StepReport, advance_clock, move_volumes, update_flows};
 use crate::sim::network::{Network, State};
 
 /// One step.
 #[inline]
-pub fn step(network: &Network, state: &mut State, dt: f64) -> StepReport {
-    let report = advance_clock(network, state, dt);
+pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
+    let report = advance_clock(network, kernel, state, dt);
     move_volumes(network, state, dt);
-    network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
-    update_flows(network, state, dt);
+    kernel.compute_pressures(network, &state.volumes, state.activation, &mut state.pressures);
+    update_flows(network, kernel, state, dt);
     report
 }

@@ -8,16 +8,16 @@
 //! The flows lag one step behind the pressures, which halves the stable step:
 //! δt < C·R1R2/(R1+R2) for the single passive compartment.
 
-use super::{StepReport, advance_clock, move_volumes, update_flows};
+use super::{Kernel, StepReport, advance_clock, move_volumes, update_flows};
 use crate::sim::network::{Network, State};
 
 /// One step.
 #[inline]
-pub fn step(network: &Network, state: &mut State, dt: f64) -> StepReport {
+pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
     move_volumes(network, state, dt);
     // state.pressures still holds P⁽ⁿ⁾ here.
-    update_flows(network, state, dt);
-    let report = advance_clock(network, state, dt);
-    network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+    update_flows(network, kernel, state, dt);
+    let report = advance_clock(network, kernel, state, dt);
+    kernel.compute_pressures(network, &state.volumes, state.activation, &mut state.pressures);
     report
 }

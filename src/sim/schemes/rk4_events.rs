@@ -144,12 +144,11 @@ impl Rk4Workspace {
     fn fix_inconsistent_modes(&mut self, network: &Network, state: &mut State, tb: f64, period: f64) {
         let e = network.activation(tb, period);
         network.compute_pressures(&state.volumes, e, &mut self.pressures);
-        let laws = network.connection_laws();
-        for j in 0..laws.len() {
+        for (j, law) in network.connection_laws().iter().enumerate() {
             let dp = self.pressures[network.connection_from()[j]] - self.pressures[network.connection_to()[j]];
-            if laws[j].switching_function(dp, state.flows[j], state.open[j]) < -SWITCH_TOLERANCE {
+            if law.switching_function(dp, state.flows[j], state.open[j]) < -SWITCH_TOLERANCE {
                 state.open[j] = !state.open[j];
-                if laws[j].is_inertial() && !state.open[j] {
+                if law.is_inertial() && !state.open[j] {
                     state.flows[j] = 0.0;
                 }
             }
@@ -158,11 +157,10 @@ impl Rk4Workspace {
 
     fn refresh_keeping_modes(&mut self, network: &Network, state: &mut State) {
         network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
-        let laws = network.connection_laws();
-        for j in 0..laws.len() {
-            if !laws[j].is_inertial() {
+        for (j, law) in network.connection_laws().iter().enumerate() {
+            if !law.is_inertial() {
                 let dp = state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]];
-                state.flows[j] = laws[j].algebraic_flow(dp, state.open[j]);
+                state.flows[j] = law.algebraic_flow(dp, state.open[j]);
             }
         }
     }
