@@ -10,6 +10,8 @@
 //! steady state) prints the table and writes it to
 //! `$CARGO_TARGET_DIR/smith-bench-report.md` (else `target/`).
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::{Duration, Instant};

@@ -12,6 +12,8 @@
 //! The C baseline is `../shared/bench/six_gs.c`:
 //! `gcc -O3 -march=native -o /tmp/six_gs six_gs.c -lm && /tmp/six_gs 1e-4 1000`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::{Duration, Instant};

@@ -6,6 +6,8 @@
 //! Chromium and compares with the same file at 1e-9. After an intended change of the
 //! core's numbers, regenerate the file with `UPDATE_PARITY=1 cargo test --test parity`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 
 use haemolab::sim::{Scheme, Simulation, presets};

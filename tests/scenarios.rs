@@ -11,6 +11,8 @@
 //! (volume change between valve events, from one extra beat traced step by
 //! step). The jobs run on all cores (`std::thread::scope`).
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 

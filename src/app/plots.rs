@@ -35,7 +35,7 @@ impl HaemoApp {
         let unit = self.settings.pressure_unit.symbol();
         let height = ui.available_height();
         let width = ui.available_width();
-        let pv_height = (height * 0.42).max(160.0);
+        let pv_height = (height * 0.36).max(160.0);
         let n_pv = core.traces.pv.len().max(1);
         let period = core.sim.state().clock.beat_period;
         let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
@@ -138,7 +138,9 @@ impl HaemoApp {
                     }
                     // Valve events: every phase boundary is a valve opening or closing.
                     for (start, _, _) in marks.iter().filter(|m| m.0 > x0) {
-                        plot.vline(VLine::new("", *start).color(Color32::from_gray(120)).style(LineStyle::dashed_loose()));
+                        plot.vline(
+                            VLine::new("", *start).color(Color32::from_gray(120)).style(LineStyle::dashed_loose()),
+                        );
                     }
                     for b in &baseline {
                         plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(1.5));

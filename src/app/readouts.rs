@@ -64,9 +64,10 @@ impl Readout {
 
     /// `Δ +1.2 (+3.4 %)`, or empty without a baseline.
     pub fn delta_text(&self) -> String {
+        let signed = |d: f64| if d >= 0.0 { format!("+{}", fmt(Some(d))) } else { format!("-{}", fmt(Some(-d))) };
         match (self.delta, self.percent) {
-            (Some(d), Some(p)) => format!("Δ {d:+.3} ({p:+.1} %)"),
-            (Some(d), None) => format!("Δ {d:+.3}"),
+            (Some(d), Some(p)) => format!("Δ {} ({p:+.1} %)", signed(d)),
+            (Some(d), None) => format!("Δ {}", signed(d)),
             _ => String::new(),
         }
     }
@@ -121,7 +122,9 @@ pub fn csv_export(core: &Core, unit: PressureUnit) -> Result<String, String> {
     let (a, b) = core.last_beat_range().ok_or("no complete beat recorded yet")?;
     let mut out = String::from("readout,value,unit\n");
     for r in readouts(core, None, unit) {
-        let _ = writeln!(out, "{},{},{}", r.key, r.value.map_or(String::new(), |v| v.to_string()), r.unit);
+        // Keys name their unit: a kPa export says so (`sbp_kpa`).
+        let key = if r.unit == PressureUnit::Kpa.symbol() { r.key.replace("_mmhg", "_kpa") } else { r.key.to_string() };
+        let _ = writeln!(out, "{key},{},{}", r.value.map_or(String::new(), |v| v.to_string()), r.unit);
     }
     out.push('\n');
     let header: Vec<String> = core
