@@ -481,16 +481,11 @@ fn afterload_step_and_inotrope() {
     assert!(i.sv > b.sv && i.esv < b.esv && i.ef > b.ef, "inotrope: {b:?} → {i:?}");
 }
 
-/// Scenarios that change `stressed_volume` are not offered on `six` and
-/// `smith-2004`: on a model whose every compartment has an initial volume,
-/// `Scenario::apply` returns a netlist whose initial state ignores the new
-/// stressed volume (the change is made to a throw-away state). When this
-/// passes, add `six` to `haemorrhage` and `volume-overload`, and `smith-2004`
-/// to those two and `hfref` (checked with the fix applied by hand: all their
-/// claims hold there; `hfref` on `six` does not — its very compliant LV turns
-/// the extra volume into more output).
+/// A stressed-volume scenario starts with the changed volume also on models
+/// whose every compartment has an initial volume (`six`, `smith-2004`).
+/// (`hfref` is not offered on `six`: its very compliant LV turns the extra
+/// volume into more output.)
 #[test]
-#[ignore = "core: Scenario::apply loses stressed_volume changes on models with all initial volumes given"]
 fn stressed_volume_scenarios_reach_six() {
     let Some(s) = presets::scenarios().into_iter().find(|s| s.name == "haemorrhage") else { panic!("no haemorrhage") };
     for model in ["six", "smith-2004"] {

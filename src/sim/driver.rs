@@ -240,27 +240,49 @@ impl BeatClock {
         (1.0 - self.phase) * 60.0 / heart_rate_bpm
     }
 
+    /// The phase increment of a step: dφ = dt·HR/60.
+    #[inline]
+    pub fn phase_step(dt: f64, heart_rate_bpm: f64) -> f64 {
+        dt * heart_rate_bpm / 60.0
+    }
+
     /// Advances by `dt`; returns the fraction of `dt` at which a new beat
     /// started, if one did.
     #[inline]
     pub fn advance(&mut self, dt: f64, heart_rate_bpm: f64) -> Option<f64> {
-        let dphase = dt * heart_rate_bpm / 60.0;
+        self.advance_with(dt, Self::phase_step(dt, heart_rate_bpm), heart_rate_bpm)
+    }
+
+    /// [`Self::advance`] with the step's phase increment `dphase` =
+    /// [`Self::phase_step`]`(dt, heart_rate_bpm)` computed by the caller
+    /// (once per (dt, HR), not once per step). Same results, bit for bit.
+    #[inline]
+    pub fn advance_with(&mut self, dt: f64, dphase: f64, heart_rate_bpm: f64) -> Option<f64> {
         let next = self.phase + dphase;
         // A crossing within rounding of the step's end counts as on it, so a
         // period that is a whole number of steps gives beats of exactly that
         // many steps (the phase is a sum of thousands of increments).
         if next >= 1.0 - 1e-9 * dphase {
-            let fraction = ((1.0 - self.phase) / dphase).min(1.0);
-            self.phase = (next - 1.0).max(0.0);
-            self.beats += 1;
-            self.beat_period = 60.0 / heart_rate_bpm;
-            self.time_in_beat = self.phase * self.beat_period;
-            Some(fraction)
+            Some(self.start_beat(next, dphase, heart_rate_bpm))
         } else {
             self.phase = next;
             self.time_in_beat += dt;
             None
         }
+    }
+
+    /// The rare branch of [`Self::advance_with`]: a beat starts during the
+    /// step that takes the phase to `next`; returns the fraction of the step
+    /// at which it did.
+    #[cold]
+    #[inline(never)]
+    fn start_beat(&mut self, next: f64, dphase: f64, heart_rate_bpm: f64) -> f64 {
+        let fraction = ((1.0 - self.phase) / dphase).min(1.0);
+        self.phase = (next - 1.0).max(0.0);
+        self.beats += 1;
+        self.beat_period = 60.0 / heart_rate_bpm;
+        self.time_in_beat = self.phase * self.beat_period;
+        fraction
     }
 
     /// Ends the current beat exactly (used by schemes that step to beat ends).

@@ -155,6 +155,13 @@ impl Scenario {
             }
         }
         let mut netlist = network.netlist().clone();
+        // A stressed-volume change moved blood in `state`; compartments that
+        // start from a given volume must start from the moved one.
+        for (spec, &volume) in netlist.compartments.iter_mut().zip(&state.volumes) {
+            if spec.initial_volume_ml.is_some() {
+                spec.initial_volume_ml = Some(volume);
+            }
+        }
         if let Some(driver) = netlist_driver {
             netlist.driver = driver;
         }

@@ -15,7 +15,7 @@ use crate::sim::network::{Network, State};
 #[inline]
 pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
     let report = advance_clock(network, kernel, state, dt);
-    move_volumes(network, state, dt);
+    move_volumes(kernel, state, dt);
     kernel.compute_pressures(network, &state.volumes, state.activation, &mut state.pressures);
     update_flows(network, kernel, state, dt);
     report

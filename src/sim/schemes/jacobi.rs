@@ -14,7 +14,7 @@ use crate::sim::network::{Network, State};
 /// One step.
 #[inline]
 pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
-    move_volumes(network, state, dt);
+    move_volumes(kernel, state, dt);
     // state.pressures still holds P⁽ⁿ⁾ here.
     update_flows(network, kernel, state, dt);
     let report = advance_clock(network, kernel, state, dt);

@@ -15,7 +15,7 @@ mod rk4_events;
 
 use serde::{Deserialize, Serialize};
 
-use super::driver::{DriverShape, REFERENCE_PERIOD_S, Timing};
+use super::driver::{BeatClock, DriverShape, REFERENCE_PERIOD_S, Timing};
 use super::elements::{CompartmentLaw, ConnectionLaw, Edpvr};
 use super::network::{Network, State};
 
@@ -107,87 +107,173 @@ impl Integrator {
     }
 }
 
-/// The explicit schemes' hot-loop form of a network: each law reduced to the
+/// The explicit schemes' hot-loop form of a network, built once per
+/// parameter change ([`Integrator::invalidate`]): each law reduced to the
 /// numbers its update needs, divisions turned into multiplications
-/// (elastance E = 1/C, conductance G = 1/R). Results differ from evaluating
-/// the element laws only by rounding. Laws without a reduced form (inertial
-/// connections, nonlinear compartments) and models with couplings or external
-/// pressures use the element code, so every model runs; none is special-cased.
+/// (elastance E = 1/C, conductance G = 1/R), laid out as flat homogeneous
+/// lists (struct of arrays per kind, `u32` indices) so the hot loops have no
+/// `match` and few bounds checks. Results are those of the element laws up to
+/// rounding (and bit for bit those of the previous enum-based kernel).
+///
+/// Laws without a reduced form (inertial connections, nonlinear
+/// compartments) and models with couplings or external pressures use the
+/// element code, so every model runs; none is special-cased.
 #[derive(Clone, Debug, Default)]
 struct Kernel {
     built: bool,
+    /// Compartment count the kernel was built for.
+    compartments: usize,
     /// Compartment pressure laws; `None`: use [`Network::compute_pressures`].
-    pressures: Option<Vec<PressureOp>>,
-    /// Connection flow laws.
-    flows: Vec<FlowOp>,
+    pressures: Option<PressureLists>,
+    /// One entry per connection, in connection order.
+    links: Vec<Link>,
+    /// Connections whose flow the element code updates (inertial ones).
+    fallback: Vec<u32>,
+    /// Their new (flow, mode), computed before the links overwrite the flows.
+    fallback_scratch: Vec<(f64, bool)>,
     /// The Gaussian driver's terms scaled to the current beat's period.
     gaussian: Option<GaussianCache>,
+    /// The beat clock's phase increment per step, for (dt, heart rate).
+    phase_step: PhaseStepCache,
+}
+
+/// dφ = dt·HR/60, computed once per (dt, HR) instead of every step.
+#[derive(Clone, Copy, Debug)]
+struct PhaseStepCache {
+    dt: f64,
+    heart_rate_bpm: f64,
+    dphase: f64,
+}
+
+impl Default for PhaseStepCache {
+    fn default() -> Self {
+        Self { dt: f64::NAN, heart_rate_bpm: f64::NAN, dphase: f64::NAN }
+    }
+}
+
+impl PhaseStepCache {
+    #[inline]
+    fn get(&mut self, dt: f64, heart_rate_bpm: f64) -> f64 {
+        if dt != self.dt || heart_rate_bpm != self.heart_rate_bpm {
+            *self = Self { dt, heart_rate_bpm, dphase: BeatClock::phase_step(dt, heart_rate_bpm) };
+        }
+        self.dphase
+    }
 }
 
 /// A Gaussian driver e = Σ A·exp(−B′(t_b − C′)²) with B′, C′ already scaled
 /// to one beat period by the driver's timing rule (src/sim/driver.rs), so a
 /// step costs one `exp` per term instead of also a square root and two
-/// divisions. Evaluated in exactly the driver's order: the same bits.
+/// divisions. The first term (usually the only one) is kept inline, the rest
+/// in `more`. Evaluated in exactly the driver's order: the same bits.
 #[derive(Clone, Debug, Default)]
 struct GaussianCache {
     /// The period the scaled terms are for (NaN: none yet).
     period: f64,
     timing: Timing,
-    /// (A, B, C) as given.
+    /// (A, B, C) as given; never empty (the driver validates it).
     terms: Vec<(f64, f64, f64)>,
-    /// (A, −B′, C′) at `period`.
-    scaled: Vec<(f64, f64, f64)>,
+    /// First term's (A, −B′, C′) at `period`.
+    first: (f64, f64, f64),
+    /// The other terms' (A, −B′, C′) at `period`.
+    more: Vec<(f64, f64, f64)>,
 }
 
 impl GaussianCache {
+    fn new(terms: Vec<(f64, f64, f64)>, timing: Timing) -> Self {
+        Self { period: f64::NAN, timing, terms, first: (0.0, 0.0, 0.0), more: Vec::new() }
+    }
+
     #[inline]
     fn activation(&mut self, time_in_beat: f64, period_s: f64) -> f64 {
         if period_s != self.period {
-            let s = match self.timing {
-                Timing::Bazett => (period_s / REFERENCE_PERIOD_S).sqrt(),
-                Timing::Fixed => 1.0,
-            };
-            self.scaled.clear();
-            self.scaled.extend(self.terms.iter().map(|&(a, b, c)| (a, -(b / (s * s)), c * s)));
-            self.period = period_s;
+            self.rescale(period_s);
         }
-        let mut e = 0.0;
-        for &(a, minus_b, c) in &self.scaled {
+        let term = |&(a, minus_b, c): &(f64, f64, f64)| {
             let d = time_in_beat - c;
-            e += a * (minus_b * d * d).exp();
+            a * (minus_b * d * d).exp()
+        };
+        // The driver starts from 0.0; 0.0 + x = x for the x ≥ 0 a validated
+        // term gives, so starting from the first term is bit-identical.
+        let mut e = term(&self.first);
+        for t in &self.more {
+            e += term(t);
         }
         e
     }
+
+    #[cold]
+    fn rescale(&mut self, period_s: f64) {
+        let s = match self.timing {
+            Timing::Bazett => (period_s / REFERENCE_PERIOD_S).sqrt(),
+            Timing::Fixed => 1.0,
+        };
+        let scaled = |&(a, b, c): &(f64, f64, f64)| (a, -(b / (s * s)), c * s);
+        let mut all = self.terms.iter().map(scaled);
+        self.first = all.next().unwrap_or((0.0, 0.0, 0.0));
+        self.more.clear();
+        self.more.extend(all);
+        self.period = period_s;
+    }
 }
 
-/// A compartment's pressure law in hot-loop form.
-#[derive(Clone, Copy, Debug)]
-enum PressureOp {
+/// The reduced compartment laws, one list per kind.
+#[derive(Clone, Debug, Default)]
+struct PressureLists {
     /// P = E·(V − V0).
-    Linear { elastance: f64, v0: f64 },
+    linear: Vec<LinearLaw>,
     /// P = e·Ees·(V − Vd) + (1 − e)·Eed·(V − V0).
-    Chamber { ees: f64, vd: f64, eed: f64, v0: f64 },
+    chambers: Vec<ChamberLaw>,
     /// A fixed pressure.
-    Fixed(f64),
+    fixed: Vec<(u32, f64)>,
 }
 
-/// A connection's explicit update in hot-loop form.
+/// A linear compartment in hot-loop form.
 #[derive(Clone, Copy, Debug)]
-enum FlowOp {
-    /// Q = G·ΔP.
-    Resistor { g: f64 },
-    /// Q = G·ΔP while ΔP > 0, else 0.
-    Valve { g: f64 },
-    /// Q = G·ΔP while ΔP > 0, else G_back·ΔP.
-    Leaky { g: f64, g_back: f64 },
-    /// The element's own [`ConnectionLaw::explicit_step`].
-    Law,
+struct LinearLaw {
+    index: u32,
+    elastance: f64,
+    v0: f64,
+}
+
+/// A time-varying elastance chamber with a linear EDPVR in hot-loop form.
+#[derive(Clone, Copy, Debug)]
+struct ChamberLaw {
+    index: u32,
+    ees: f64,
+    vd: f64,
+    eed: f64,
+    v0: f64,
+}
+
+/// A connection in hot-loop form. Every algebraic connection is
+/// Q = G(ΔP)·ΔP with G = `g_forward` while ΔP > 0, else `g_back`:
+///
+/// | law | `g_forward` | `g_back` | `always_open` |
+/// |---|---|---|---|
+/// | resistor | 1/R | 1/R | true |
+/// | valve | 1/R | 0 | false |
+/// | leaky valve | 1/R | 1/(k·R) | false |
+/// | other (element code) | 0 | 0 | true |
+///
+/// so one branch-free loop updates them all; the ends also drive
+/// [`move_volumes`].
+#[derive(Clone, Copy, Debug)]
+struct Link {
+    from: u32,
+    to: u32,
+    g_forward: f64,
+    g_back: f64,
+    always_open: bool,
 }
 
 impl Kernel {
     #[inline]
     fn prepare(&mut self, network: &Network) -> &mut Kernel {
-        if !self.built || self.flows.len() != network.connection_count() {
+        if !self.built
+            || self.links.len() != network.connection_count()
+            || self.compartments != network.compartment_count()
+        {
             self.build(network);
         }
         self
@@ -204,109 +290,157 @@ impl Kernel {
         e
     }
 
+    #[cold]
     fn build(&mut self, network: &Network) {
-        let reduced: Option<Vec<PressureOp>> =
-            if network.has_couplings() || !network.netlist().external_pressures.is_empty() {
-                None
-            } else {
-                network
-                    .compartment_laws()
-                    .iter()
-                    .map(|law| match law {
-                        CompartmentLaw::Linear(c) => {
-                            Some(PressureOp::Linear { elastance: 1.0 / c.compliance, v0: c.unstressed_volume })
+        let index = |i: usize| u32::try_from(i).expect("model too large for u32 indices");
+        self.compartments = network.compartment_count();
+        self.pressures = if network.has_couplings() || !network.netlist().external_pressures.is_empty() {
+            None
+        } else {
+            let mut lists = PressureLists::default();
+            let reducible = network.compartment_laws().iter().enumerate().all(|(i, law)| {
+                let index = index(i);
+                match law {
+                    CompartmentLaw::Linear(c) => {
+                        let law = LinearLaw { index, elastance: 1.0 / c.compliance, v0: c.unstressed_volume };
+                        lists.linear.push(law);
+                    }
+                    CompartmentLaw::Chamber(c) => match c.edpvr {
+                        Edpvr::Linear { eed, v0 } => {
+                            lists.chambers.push(ChamberLaw { index, ees: c.ees, vd: c.vd, eed, v0 })
                         }
-                        CompartmentLaw::Chamber(c) => match c.edpvr {
-                            Edpvr::Linear { eed, v0 } => Some(PressureOp::Chamber { ees: c.ees, vd: c.vd, eed, v0 }),
-                            Edpvr::Exponential { .. } => None,
-                        },
-                        CompartmentLaw::Boundary(b) => Some(PressureOp::Fixed(b.pressure)),
-                        CompartmentLaw::Exponential(_) => None,
-                    })
-                    .collect()
-            };
-        self.pressures = reduced;
+                        Edpvr::Exponential { .. } => return false,
+                    },
+                    CompartmentLaw::Boundary(b) => lists.fixed.push((index, b.pressure)),
+                    CompartmentLaw::Exponential(_) => return false,
+                }
+                true
+            });
+            reducible.then_some(lists)
+        };
         self.gaussian = match &network.netlist().driver {
-            DriverShape::Gaussian { terms, timing } => Some(GaussianCache {
-                period: f64::NAN,
-                timing: *timing,
-                terms: terms.iter().map(|t| (t.a, t.b, t.c)).collect(),
-                scaled: Vec::new(),
-            }),
+            DriverShape::Gaussian { terms, timing } if !terms.is_empty() => {
+                Some(GaussianCache::new(terms.iter().map(|t| (t.a, t.b, t.c)).collect(), *timing))
+            }
             _ => None,
         };
-        self.flows = network
+        self.fallback.clear();
+        self.links = network
             .connection_laws()
             .iter()
-            .map(|law| match law {
-                ConnectionLaw::Resistor(c) => FlowOp::Resistor { g: 1.0 / c.resistance },
-                ConnectionLaw::Valve(c) => FlowOp::Valve { g: 1.0 / c.resistance },
-                ConnectionLaw::LeakyValve(c) => {
-                    FlowOp::Leaky { g: 1.0 / c.resistance, g_back: 1.0 / (c.backflow_factor * c.resistance) }
-                }
-                ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_) => FlowOp::Law,
+            .zip(network.connection_from().iter().zip(network.connection_to()))
+            .enumerate()
+            .map(|(j, (law, (&from, &to)))| {
+                let (g_forward, g_back, always_open) = match law {
+                    ConnectionLaw::Resistor(c) => (1.0 / c.resistance, 1.0 / c.resistance, true),
+                    ConnectionLaw::Valve(c) => (1.0 / c.resistance, 0.0, false),
+                    ConnectionLaw::LeakyValve(c) => {
+                        (1.0 / c.resistance, 1.0 / (c.backflow_factor * c.resistance), false)
+                    }
+                    ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_) => {
+                        self.fallback.push(index(j));
+                        (0.0, 0.0, true)
+                    }
+                };
+                Link { from: index(from), to: index(to), g_forward, g_back, always_open }
             })
             .collect();
+        self.fallback_scratch = vec![(0.0, true); self.fallback.len()];
         self.built = true;
     }
 
     /// Every pressure from the volumes at activation `e`.
-    #[inline]
+    #[inline(always)]
     fn compute_pressures(&self, network: &Network, volumes: &[f64], e: f64, pressures: &mut [f64]) {
-        let Some(ops) = &self.pressures else {
-            network.compute_pressures(volumes, e, pressures);
+        let Some(lists) = &self.pressures else {
+            element_pressures(network, volumes, e, pressures);
             return;
         };
-        for ((p, op), &v) in pressures.iter_mut().zip(ops).zip(volumes) {
-            *p = match *op {
-                PressureOp::Linear { elastance, v0 } => elastance * (v - v0),
-                PressureOp::Chamber { ees, vd, eed, v0 } => e * ees * (v - vd) + (1.0 - e) * (eed * (v - v0)),
-                PressureOp::Fixed(pressure) => pressure,
-            };
+        // One length for both slices, so one bounds check per compartment.
+        let n = volumes.len().min(pressures.len());
+        let (volumes, pressures) = (&volumes[..n], &mut pressures[..n]);
+        for c in &lists.linear {
+            let i = c.index as usize;
+            pressures[i] = c.elastance * (volumes[i] - c.v0);
+        }
+        for c in &lists.chambers {
+            let i = c.index as usize;
+            let v = volumes[i];
+            pressures[i] = e * c.ees * (v - c.vd) + (1.0 - e) * (c.eed * (v - c.v0));
+        }
+        for &(i, p) in &lists.fixed {
+            pressures[i as usize] = p;
         }
     }
 }
 
+/// [`Kernel::compute_pressures`] for models without a reduced form, kept out
+/// of line so the hot path stays small.
+#[inline(never)]
+fn element_pressures(network: &Network, volumes: &[f64], e: f64, pressures: &mut [f64]) {
+    network.compute_pressures(volumes, e, pressures);
+}
+
 /// Shared by the two explicit schemes: advance the beat clock and activation.
-#[inline]
+#[inline(always)]
 fn advance_clock(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
-    let fired = state.clock.advance(dt, network.heart_rate_bpm());
+    let heart_rate = network.heart_rate_bpm();
+    let dphase = kernel.phase_step.get(dt, heart_rate);
+    let fired = state.clock.advance_with(dt, dphase, heart_rate);
     state.time += dt;
     state.activation = kernel.activation(network, state.clock.time_in_beat, state.clock.beat_period);
     StepReport { dt, beat_started: fired.is_some(), beat_fraction: fired.unwrap_or(1.0) }
 }
 
-/// Shared by the two explicit schemes: V⁽ⁿ⁺¹⁾ = V⁽ⁿ⁾ + δt·(Q_in − Q_out).
-#[inline]
-fn move_volumes(network: &Network, state: &mut State, dt: f64) {
-    let volumes = &mut state.volumes;
-    for ((&q, &from), &to) in state.flows.iter().zip(network.connection_from()).zip(network.connection_to()) {
+/// Shared by the two explicit schemes: V⁽ⁿ⁺¹⁾ = V⁽ⁿ⁾ + δt·(Q_in − Q_out),
+/// connection by connection in connection order.
+#[inline(always)]
+fn move_volumes(kernel: &Kernel, state: &mut State, dt: f64) {
+    let volumes = &mut state.volumes[..];
+    for (&q, link) in state.flows.iter().zip(&kernel.links) {
         let moved = dt * q;
-        volumes[from] -= moved;
-        volumes[to] += moved;
+        volumes[link.from as usize] -= moved;
+        volumes[link.to as usize] += moved;
     }
 }
 
 /// Shared by the two explicit schemes: each connection's new flow from the
 /// pressures currently in `state.pressures`.
-#[inline]
-fn update_flows(network: &Network, kernel: &Kernel, state: &mut State, dt: f64) {
+#[inline(always)]
+fn update_flows(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) {
+    if !kernel.fallback.is_empty() {
+        // They need their old flow, which the branch-free loop below overwrites.
+        fallback_flows(network, kernel, state, dt);
+    }
+    let n = kernel.links.len();
+    assert!(state.flows.len() == n && state.open.len() == n, "state does not match the model");
+    let pressures = &state.pressures[..];
+    for ((q, open), link) in state.flows.iter_mut().zip(state.open.iter_mut()).zip(&kernel.links) {
+        let drop = pressures[link.from as usize] - pressures[link.to as usize];
+        let forward = drop > 0.0;
+        *open = forward | link.always_open;
+        let g = if forward { link.g_forward } else { link.g_back };
+        // + 0.0 turns the −0 of a closed valve (0·ΔP, ΔP < 0) into the +0 the
+        // valve law gives; it leaves every other value unchanged.
+        *q = g * drop + 0.0;
+    }
+    for (&(q, open), &j) in kernel.fallback_scratch.iter().zip(&kernel.fallback) {
+        state.flows[j as usize] = q;
+        state.open[j as usize] = open;
+    }
+}
+
+/// The new (flow, mode) of the connections the element code updates, into
+/// `kernel.fallback_scratch`, from the old flows and the current pressures.
+#[inline(never)]
+fn fallback_flows(network: &Network, kernel: &mut Kernel, state: &State, dt: f64) {
     let pressures = &state.pressures;
-    let ends = network.connection_from().iter().zip(network.connection_to());
-    let flows = state.flows.iter_mut().zip(state.open.iter_mut());
-    for (j, (((q, open), op), (&from, &to))) in flows.zip(&kernel.flows).zip(ends).enumerate() {
-        let drop = pressures[from] - pressures[to];
-        *q = match *op {
-            FlowOp::Resistor { g } => g * drop,
-            FlowOp::Valve { g } => {
-                *open = drop > 0.0;
-                if *open { g * drop } else { 0.0 }
-            }
-            FlowOp::Leaky { g, g_back } => {
-                *open = drop > 0.0;
-                if *open { g * drop } else { g_back * drop }
-            }
-            FlowOp::Law => network.connection_laws()[j].explicit_step(drop, *q, open, dt),
-        };
+    for (new, &j) in kernel.fallback_scratch.iter_mut().zip(&kernel.fallback) {
+        let j = j as usize;
+        let link = &kernel.links[j];
+        let drop = pressures[link.from as usize] - pressures[link.to as usize];
+        let mut open = state.open[j];
+        let q = network.connection_laws()[j].explicit_step(drop, state.flows[j], &mut open, dt);
+        *new = (q, open);
     }
 }
