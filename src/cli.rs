@@ -23,7 +23,7 @@ use crate::sim::{Network, Scheme, Simulation};
 
 /// Beats run at most when waiting for the steady state.
 pub const MAX_SETTLE_BEATS: u64 = 2000;
-/// Trace rows are written at most this often [s].
+/// Trace rows are written at most this often \[s\].
 pub const TRACE_INTERVAL_S: f64 = 1e-3;
 
 /// A CLI failure: the message and the exit code.

@@ -37,17 +37,9 @@ fn simulate_prints_the_documented_keys() {
     assert_eq!(v["scheme"], "gauss-seidel");
     assert_eq!(v["steps"], 3 * 7500);
     let metrics = &v["metrics"];
-    for key in [
-        "hr_bpm",
-        "sv_ml",
-        "ef",
-        "co_l_min",
-        "edv_ml",
-        "esv_ml",
-        "edp_mmhg",
-        "stroke_work_mmhg_ml",
-        "ea_mmhg_per_ml",
-    ] {
+    for key in
+        ["hr_bpm", "sv_ml", "ef", "co_l_min", "edv_ml", "esv_ml", "edp_mmhg", "stroke_work_mmhg_ml", "ea_mmhg_per_ml"]
+    {
         assert!(metrics[key].is_number(), "metrics.{key} = {}", metrics[key]);
     }
     for site in ["lv", "ao", "bc"] {

@@ -37,24 +37,24 @@ fn close(a: Option<f64>, b: Option<f64>, rel: f64) -> bool {
     }
 }
 
-fn current() -> Value {
+fn current() -> Result<Value, String> {
     let mut cases = serde_json::Map::new();
     for model in MODELS {
-        let (steps, metrics) = run(model).expect("model runs");
+        let (steps, metrics) = run(model)?;
         cases.insert(model.to_string(), json!({ "steps": steps, "metrics": metrics }));
     }
-    json!({
+    Ok(json!({
         "about": "Native read-outs for the wasm parity test (tests/web.rs). Regenerate: UPDATE_PARITY=1 cargo test --test parity",
         "scheme": Scheme::GaussSeidel.name(),
         "dt_s": DT,
         "beats": BEATS,
         "cases": cases,
-    })
+    }))
 }
 
 #[test]
 fn native_matches_reference_file() {
-    let now = current();
+    let now = current().expect("models run");
     if std::env::var("UPDATE_PARITY").is_ok_and(|v| v == "1") {
         let text = serde_json::to_string_pretty(&now).expect("serialise") + "\n";
         std::fs::write(PATH, text).expect("write tests/cases/parity.json");

@@ -15,7 +15,7 @@ use super::clock::now_ms;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
 
-/// Step size of the live simulation [s].
+/// Step size of the live simulation \[s\].
 pub const DT: f64 = 1e-4;
 /// Scenario name of a netlist loaded from a file or link.
 pub const CUSTOM: &str = "custom";
@@ -34,9 +34,9 @@ pub type SharedCore = Rc<RefCell<Core>>;
 /// Valve timing of one finished beat (left side), for the phase shading.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeatMark {
-    /// Simulated time at the beat's start [s].
+    /// Simulated time at the beat's start \[s\].
     pub start: f64,
-    /// Its duration [s].
+    /// Its duration \[s\].
     pub duration: f64,
     /// Valve events, seconds from the start.
     pub times: Option<ValveTimes>,
@@ -54,9 +54,9 @@ pub struct Status {
 /// Timing of the last frame, for the read-out and `frameStats()`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FrameStats {
-    /// CPU time eframe reports for the previous frame [ms].
+    /// CPU time eframe reports for the previous frame \[ms\].
     pub frame_cpu_ms: f64,
-    /// Time spent stepping the simulation in the last frame [ms].
+    /// Time spent stepping the simulation in the last frame \[ms\].
     pub sim_ms: f64,
     /// Steps taken in the last frame.
     pub steps: u64,
@@ -64,7 +64,7 @@ pub struct FrameStats {
     pub frames: u64,
     /// Frames per second (smoothed).
     pub fps: f64,
-    /// Wall time of the previous frame [ms].
+    /// Wall time of the previous frame \[ms\].
     pub last_frame_at_ms: f64,
 }
 

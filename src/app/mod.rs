@@ -32,10 +32,10 @@ use compare::Baseline;
 use platform::Inbox;
 use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
 
-/// Longest wall-clock interval one frame simulates [s] (a hidden tab must not
+/// Longest wall-clock interval one frame simulates \[s\] (a hidden tab must not
 /// come back to a minute of catching up).
 pub const MAX_FRAME_WALL_S: f64 = 0.1;
-/// Wall-time budget for stepping in one frame [ms].
+/// Wall-time budget for stepping in one frame \[ms\].
 pub const FRAME_BUDGET_MS: f64 = 8.0;
 
 /// The HaemoLab app.

@@ -12,7 +12,7 @@ use egui_plot::PlotPoint;
 use crate::sim::network::{Network, State};
 use crate::sim::units::mmhg_to_kpa;
 
-/// Simulated time between two recorded samples [s].
+/// Simulated time between two recorded samples \[s\].
 pub const SAMPLE_INTERVAL_S: f64 = 1e-3;
 /// Samples each ring holds (12 s of simulated time: three beats down to 15 bpm).
 pub const RING_CAPACITY: usize = 12_000;
@@ -111,9 +111,9 @@ pub enum Source {
 pub enum Group {
     /// Pressures [mmHg or kPa].
     Pressure,
-    /// Volumes [ml].
+    /// Volumes \[ml\].
     Volume,
-    /// Flows [ml/s].
+    /// Flows \[ml/s\].
     Flow,
 }
 

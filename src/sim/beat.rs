@@ -6,11 +6,11 @@
 //! EDV, ESV   largest and smallest ventricular volume in the beat
 //! SV         EDV − ESV;   EF = SV / EDV
 //! forward SV net volume through the outflow valve (forward − backflow)
-//! CO         forward SV × HR                         [L/min]
+//! CO         forward SV × HR                         \[L/min\]
 //! EDP        ventricular pressure when the inflow valve closes (else at EDV)
 //! Pes        ventricular pressure when the outflow valve closes (else at ESV)
 //! SBP/DBP/MAP max, min, time-mean pressure of the artery downstream
-//! stroke work  −∮ P dV, the PV-loop area             [mmHg·ml]
+//! stroke work  −∮ P dV, the PV-loop area             \[mmHg·ml\]
 //! Ea         Pes / SV;   coupling Ees / Ea
 //! phases     isovolumic contraction  inflow closes → outflow opens
 //!            ejection                outflow opens → outflow closes
@@ -32,30 +32,30 @@ pub const STEADY_STATE_TOLERANCE: f64 = 1e-6;
 /// Pressure and volume statistics of one compartment over a beat.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SiteStats {
-    /// min P [mmHg].
+    /// min P \[mmHg\].
     pub p_min: f64,
-    /// max P [mmHg].
+    /// max P \[mmHg\].
     pub p_max: f64,
-    /// time-mean P [mmHg].
+    /// time-mean P \[mmHg\].
     pub p_mean: f64,
-    /// min V [ml].
+    /// min V \[ml\].
     pub v_min: f64,
-    /// max V [ml].
+    /// max V \[ml\].
     pub v_max: f64,
-    /// time-mean V [ml].
+    /// time-mean V \[ml\].
     pub v_mean: f64,
 }
 
 /// Flow statistics of one connection over a beat.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FlowStats {
-    /// Volume carried forward [ml].
+    /// Volume carried forward \[ml\].
     pub forward_ml: f64,
-    /// Volume carried backward [ml] (≥ 0).
+    /// Volume carried backward \[ml\] (≥ 0).
     pub backward_ml: f64,
-    /// Peak forward flow [ml/s].
+    /// Peak forward flow \[ml/s\].
     pub q_max: f64,
-    /// Time-mean flow [ml/s].
+    /// Time-mean flow \[ml/s\].
     pub q_mean: f64,
 }
 
@@ -75,35 +75,35 @@ pub struct ValveTimes {
 /// Read-outs of one ventricle over a beat.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SideMetrics {
-    /// EDV [ml].
+    /// EDV \[ml\].
     pub edv: f64,
-    /// ESV [ml].
+    /// ESV \[ml\].
     pub esv: f64,
-    /// SV = EDV − ESV [ml].
+    /// SV = EDV − ESV \[ml\].
     pub sv: f64,
-    /// Net forward volume through the outflow valve [ml].
+    /// Net forward volume through the outflow valve \[ml\].
     pub forward_sv: f64,
     /// EF (fraction).
     pub ef: f64,
-    /// CO [L/min], net of backflow.
+    /// CO \[L/min\], net of backflow.
     pub co_l_min: f64,
-    /// EDP [mmHg].
+    /// EDP \[mmHg\].
     pub edp: f64,
-    /// End-systolic pressure [mmHg].
+    /// End-systolic pressure \[mmHg\].
     pub esp: f64,
-    /// Stroke work [mmHg·ml].
+    /// Stroke work \[mmHg·ml\].
     pub stroke_work: f64,
-    /// Ea = Pes/SV [mmHg/ml].
+    /// Ea = Pes/SV \[mmHg/ml\].
     pub ea: f64,
     /// Ees/Ea.
     pub ees_over_ea: f64,
-    /// Artery systolic pressure [mmHg].
+    /// Artery systolic pressure \[mmHg\].
     pub systolic: f64,
-    /// Artery diastolic pressure [mmHg].
+    /// Artery diastolic pressure \[mmHg\].
     pub diastolic: f64,
-    /// Artery mean pressure [mmHg].
+    /// Artery mean pressure \[mmHg\].
     pub mean_arterial: f64,
-    /// Peak ventricular minus peak arterial pressure [mmHg].
+    /// Peak ventricular minus peak arterial pressure \[mmHg\].
     pub peak_gradient: f64,
     /// Backflow through the outflow valve / its forward volume.
     pub outflow_regurgitant_fraction: f64,
@@ -114,7 +114,7 @@ pub struct SideMetrics {
 }
 
 impl SideMetrics {
-    /// The four phase durations [s]: (isovolumic contraction, ejection,
+    /// The four phase durations \[s\]: (isovolumic contraction, ejection,
     /// isovolumic relaxation, filling), where the valve events exist.
     pub fn phases(&self, beat_duration: f64) -> [Option<f64>; 4] {
         let ValveTimes { inflow_close, outflow_open, outflow_close, inflow_open } = self.times;
@@ -136,9 +136,9 @@ impl SideMetrics {
 pub struct BeatSummary {
     /// Beat number (0 = the first).
     pub index: u64,
-    /// Simulated time at its start [s].
+    /// Simulated time at its start \[s\].
     pub start_time: f64,
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration: f64,
     /// Per compartment.
     pub sites: Vec<SiteStats>,
@@ -148,9 +148,9 @@ pub struct BeatSummary {
     pub left: Option<SideMetrics>,
     /// Right ventricle read-outs.
     pub right: Option<SideMetrics>,
-    /// Compartment volumes at the beat's start [ml].
+    /// Compartment volumes at the beat's start \[ml\].
     pub start_volumes: Vec<f64>,
-    /// Compartment volumes at its end [ml].
+    /// Compartment volumes at its end \[ml\].
     pub end_volumes: Vec<f64>,
     /// Largest |V_end − V_start| relative to the loop volume.
     pub periodicity_error: f64,
@@ -159,7 +159,7 @@ pub struct BeatSummary {
 }
 
 impl BeatSummary {
-    /// Heart rate of this beat [bpm].
+    /// Heart rate of this beat \[bpm\].
     pub fn heart_rate_bpm(&self) -> f64 {
         if self.duration > 0.0 { 60.0 / self.duration } else { 0.0 }
     }
@@ -270,7 +270,7 @@ struct SideTracker {
     times: ValveTimes,
 }
 
-/// Pressure drop across connection `j` [mmHg].
+/// Pressure drop across connection `j` \[mmHg\].
 #[inline]
 fn drop(network: &Network, state: &State, j: usize) -> f64 {
     state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]]
@@ -574,9 +574,9 @@ impl BeatAnalyzer {
 /// Septal volume and pericardial pressure over a beat.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CouplingStats {
-    /// min / max V_spt [ml] (None without a septum).
+    /// min / max V_spt \[ml\] (None without a septum).
     pub septum_volume: Option<(f64, f64)>,
-    /// time-mean P_peri = P_pcd + P_th [mmHg] (None without a pericardium).
+    /// time-mean P_peri = P_pcd + P_th \[mmHg\] (None without a pericardium).
     pub pericardial_pressure_mean: Option<f64>,
 }
 

@@ -18,14 +18,14 @@
 //! inside its beat up to ≈ 200 bpm. `timing: "fixed"` keeps them as given.
 //!
 //! **Beat phase.** The phase φ ∈ [0, 1) integrates dφ/dt = HR/60 ("integrate
-//! and fire", Ursino [2.28]); a beat starts when φ reaches 1. A heart-rate
+//! and fire", Ursino \[2.28\]); a beat starts when φ reaches 1. A heart-rate
 //! change therefore never makes the phase jump: the current beat simply ends
 //! sooner or later. The beat's shape is latched at its start (its period T_b),
 //! so e(t) is continuous within a beat whatever the rate does.
 
 use serde::{Deserialize, Serialize};
 
-/// Reference beat period [s] at which shape times are given (80 bpm).
+/// Reference beat period \[s\] at which shape times are given (80 bpm).
 pub const REFERENCE_PERIOD_S: f64 = 0.75;
 
 /// How a shape's times follow the heart rate.
@@ -45,9 +45,9 @@ pub enum Timing {
 pub struct GaussianTerm {
     /// Amplitude A (dimensionless).
     pub a: f64,
-    /// Width B [s⁻²].
+    /// Width B \[s⁻²\].
     pub b: f64,
-    /// Peak time C [s].
+    /// Peak time C \[s\].
     pub c: f64,
 }
 
@@ -69,7 +69,7 @@ pub enum DriverShape {
     },
     /// sin² over systole.
     SinSquared {
-        /// Systole duration Ts [s] at the reference period.
+        /// Systole duration Ts \[s\] at the reference period.
         systole_s: f64,
         /// Heart-rate scaling of the times.
         #[serde(default)]
@@ -77,7 +77,7 @@ pub enum DriverShape {
     },
     /// sin over systole.
     Sine {
-        /// Systole duration Ts [s] at the reference period.
+        /// Systole duration Ts \[s\] at the reference period.
         systole_s: f64,
         /// Heart-rate scaling of the times.
         #[serde(default)]
@@ -221,9 +221,9 @@ impl DriverShape {
 pub struct BeatClock {
     /// φ ∈ [0, 1).
     pub phase: f64,
-    /// Time since the current beat started [s].
+    /// Time since the current beat started \[s\].
     pub time_in_beat: f64,
-    /// The current beat's latched period T_b [s].
+    /// The current beat's latched period T_b \[s\].
     pub beat_period: f64,
     /// Completed beats.
     pub beats: u64,
@@ -235,7 +235,7 @@ impl BeatClock {
         Self { phase: 0.0, time_in_beat: 0.0, beat_period: 60.0 / heart_rate_bpm, beats: 0 }
     }
 
-    /// Time until the current beat ends at a heart rate [s].
+    /// Time until the current beat ends at a heart rate \[s\].
     pub fn time_to_next_beat(&self, heart_rate_bpm: f64) -> f64 {
         (1.0 - self.phase) * 60.0 / heart_rate_bpm
     }

@@ -48,7 +48,7 @@ pub struct OcclusionParams {
     pub reduction: f64,
     /// Beats over which the ramp runs; one loop is kept per beat.
     pub beats: u32,
-    /// Spacing of the kept loop samples [s] (the fit uses every step).
+    /// Spacing of the kept loop samples \[s\] (the fit uses every step).
     pub sample_interval_s: f64,
     /// Definition of each beat's end-systolic point.
     pub end_systole: EndSystole,
@@ -63,13 +63,13 @@ impl Default for OcclusionParams {
 /// One beat of the occlusion: its loop and its end-systolic point.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OcclusionBeat {
-    /// Left-ventricular (volume [ml], pressure [mmHg]) samples, every `sample_interval_s`.
+    /// Left-ventricular (volume \[ml\], pressure \[mmHg\]) samples, every `sample_interval_s`.
     pub samples: Vec<(f64, f64)>,
-    /// End-systolic volume [ml] by the chosen definition.
+    /// End-systolic volume \[ml\] by the chosen definition.
     pub es_volume: f64,
-    /// End-systolic pressure [mmHg] by the chosen definition.
+    /// End-systolic pressure \[mmHg\] by the chosen definition.
     pub es_pressure: f64,
-    /// Stressed volume at the beat's end [ml].
+    /// Stressed volume at the beat's end \[ml\].
     pub stressed_volume_ml: f64,
     /// The beat's read-outs.
     pub summary: BeatSummary,
@@ -78,17 +78,17 @@ pub struct OcclusionBeat {
 /// A least-squares ESPVR through the end-systolic points of an occlusion.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EspvrFit {
-    /// Slope [mmHg/ml] (≈ Ees).
+    /// Slope \[mmHg/ml\] (≈ Ees).
     pub slope: f64,
-    /// Volume-axis intercept [ml] (≈ Vd).
+    /// Volume-axis intercept \[ml\] (≈ Vd).
     pub intercept_ml: f64,
     /// Coefficient of determination of the line.
     pub r_squared: f64,
-    /// The model's Ees [mmHg/ml] at the start, for comparison (None if the left ventricle is not a chamber).
+    /// The model's Ees \[mmHg/ml\] at the start, for comparison (None if the left ventricle is not a chamber).
     pub model_ees: Option<f64>,
-    /// The model's Vd [ml] at the start.
+    /// The model's Vd \[ml\] at the start.
     pub model_vd: Option<f64>,
-    /// Stressed volume before the occlusion [ml]: set it back to release the occlusion.
+    /// Stressed volume before the occlusion \[ml\]: set it back to release the occlusion.
     pub baseline_stressed_volume_ml: f64,
     /// The definition used.
     pub end_systole: EndSystole,
@@ -128,7 +128,7 @@ pub fn left_ventricle_espvr(sim: &Simulation) -> Option<(f64, f64)> {
     }
 }
 
-/// How often the occlusion ramp updates the stressed volume [s]: a staircase
+/// How often the occlusion ramp updates the stressed volume \[s\]: a staircase
 /// of 0.1 ms–1 ms treads is indistinguishable from a linear ramp, and setting a
 /// parameter every 0.1 ms step would cost more than the step itself.
 pub const RAMP_UPDATE_S: f64 = 1e-3;

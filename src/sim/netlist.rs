@@ -38,7 +38,7 @@ pub struct CompartmentSpec {
     pub label: String,
     /// Pressure–volume law.
     pub law: CompartmentLaw,
-    /// Starting volume [ml]; when absent the engine fills the compartment
+    /// Starting volume \[ml\]; when absent the engine fills the compartment
     /// at the common resting pressure (see [`Netlist::stressed_volume_ml`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_volume_ml: Option<f64>,
@@ -98,11 +98,11 @@ pub struct Netlist {
     /// One line on what it is.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
-    /// Heart rate [bpm].
+    /// Heart rate \[bpm\].
     pub heart_rate_bpm: f64,
     /// Cardiac activation shape.
     pub driver: DriverShape,
-    /// Stressed blood volume [ml]: the blood in the loop above the vessels'
+    /// Stressed blood volume \[ml\]: the blood in the loop above the vessels'
     /// unstressed volumes. Compartments without an `initial_volume_ml` share
     /// what the others leave at one common resting pressure (the mean
     /// filling pressure with the heart relaxed). Without it, those

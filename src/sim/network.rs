@@ -38,17 +38,17 @@ pub struct Roles {
 /// Everything that changes during a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State {
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
     /// Beat phase.
     pub clock: BeatClock,
     /// Activation e(t) at `time`.
     pub activation: f64,
-    /// Compartment volumes [ml].
+    /// Compartment volumes \[ml\].
     pub volumes: Vec<f64>,
-    /// Compartment pressures [mmHg] (external pressures included).
+    /// Compartment pressures \[mmHg\] (external pressures included).
     pub pressures: Vec<f64>,
-    /// Connection flows [ml/s], positive from `from` to `to`.
+    /// Connection flows \[ml/s\], positive from `from` to `to`.
     pub flows: Vec<f64>,
     /// Valve modes: true = open (forward). Always true for non-valves.
     pub open: Vec<bool>,
@@ -181,7 +181,7 @@ impl Network {
         self.netlist.connections.get(j).map(|c| c.name.as_str()).unwrap_or("?")
     }
 
-    /// Heart rate [bpm].
+    /// Heart rate \[bpm\].
     pub fn heart_rate_bpm(&self) -> f64 {
         self.netlist.heart_rate_bpm
     }
@@ -213,12 +213,12 @@ impl Network {
         }
     }
 
-    /// Volume in the loop [ml] (boundaries excluded).
+    /// Volume in the loop \[ml\] (boundaries excluded).
     pub fn total_volume(&self, state: &State) -> f64 {
         self.laws.iter().zip(&state.volumes).filter(|(l, _)| !l.is_boundary()).map(|(_, v)| v).sum()
     }
 
-    /// Stressed volume [ml]: total minus the vessels' unstressed volumes.
+    /// Stressed volume \[ml\]: total minus the vessels' unstressed volumes.
     pub fn stressed_volume(&self, state: &State) -> f64 {
         self.total_volume(state) - self.laws.iter().map(|l| l.unstressed_volume()).sum::<f64>()
     }
@@ -492,9 +492,9 @@ struct Coupling {
 /// What the couplings show at one state, for the read-outs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CouplingReadout {
-    /// Septal volume V_spt [ml] (first septum), if the model has one.
+    /// Septal volume V_spt \[ml\] (first septum), if the model has one.
     pub septum_volume: Option<f64>,
-    /// Pericardial pressure P_peri = P_pcd + P_ext [mmHg] (first pericardium), if any.
+    /// Pericardial pressure P_peri = P_pcd + P_ext \[mmHg\] (first pericardium), if any.
     pub pericardial_pressure: Option<f64>,
 }
 

@@ -13,7 +13,7 @@ use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, Scheme, StepReport};
 
-/// Largest |pressure| [mmHg] a healthy state may hold.
+/// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
 
 /// Why a simulation refused to go on.
@@ -23,7 +23,7 @@ pub enum SimError {
     Model(ModelError),
     /// The state stopped being finite or physical; the last good state was restored.
     Unstable {
-        /// Simulated time at which it was detected [s].
+        /// Simulated time at which it was detected \[s\].
         time: f64,
         /// What was wrong.
         reason: String,
@@ -118,12 +118,12 @@ impl Simulation {
         self.integrator = Integrator::new(scheme);
     }
 
-    /// The step size [s].
+    /// The step size \[s\].
     pub fn dt(&self) -> f64 {
         self.dt
     }
 
-    /// Changes the step size [s].
+    /// Changes the step size \[s\].
     pub fn set_dt(&mut self, dt: f64) -> Result<(), ModelError> {
         check_dt(dt)?;
         self.dt = dt;
@@ -234,7 +234,7 @@ impl Simulation {
         Ok(())
     }
 
-    /// Runs for a simulated duration [s].
+    /// Runs for a simulated duration \[s\].
     pub fn run_for(&mut self, seconds: f64) -> Result<(), SimError> {
         let end = self.state.time + seconds;
         while self.state.time < end - 1e-12 {

@@ -6,8 +6,8 @@
 //!         | P0 · (exp(λ (V − V0)) − 1)           (exponential EDPVR, Smith)
 //! dV/dt   = Q_in − Q_out
 //! ```
-//! Ees [mmHg/ml] is the end-systolic elastance (contractility, the ESPVR slope),
-//! Vd [ml] its volume intercept; e(t) ∈ [0, 1] comes from the cardiac driver.
+//! Ees \[mmHg/ml\] is the end-systolic elastance (contractility, the ESPVR slope),
+//! Vd \[ml\] its volume intercept; e(t) ∈ [0, 1] comes from the cardiac driver.
 //! With Vd = V0 = 0 and a linear EDPVR this is the thesis's C(t)·P = V with
 //! C(t) = 1/(e·Ees + (1 − e)·Eed), and the thesis's update
 //! P⁽ⁿ⁺¹⁾ = (C⁽ⁿ⁾P⁽ⁿ⁾ + δt(Q_in − Q_out)) / C⁽ⁿ⁺¹⁾ is exactly "advance V,
@@ -24,26 +24,26 @@ use crate::sim::units::Unit;
 pub enum Edpvr {
     /// Ped = Eed·(V − V0).
     Linear {
-        /// Eed [mmHg/ml].
+        /// Eed \[mmHg/ml\].
         eed: f64,
-        /// V0 [ml].
+        /// V0 \[ml\].
         #[serde(default)]
         v0: f64,
     },
     /// Ped = P0·(exp(λ(V − V0)) − 1).
     Exponential {
-        /// P0 [mmHg].
+        /// P0 \[mmHg\].
         p0: f64,
-        /// λ [1/ml].
+        /// λ \[1/ml\].
         lambda: f64,
-        /// V0 [ml].
+        /// V0 \[ml\].
         #[serde(default)]
         v0: f64,
     },
 }
 
 impl Edpvr {
-    /// Ped(V) [mmHg].
+    /// Ped(V) \[mmHg\].
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
         match *self {
@@ -52,7 +52,7 @@ impl Edpvr {
         }
     }
 
-    /// dPed/dV [mmHg/ml].
+    /// dPed/dV \[mmHg/ml\].
     pub fn slope(&self, volume: f64) -> f64 {
         match *self {
             Edpvr::Linear { eed, .. } => eed,
@@ -60,7 +60,7 @@ impl Edpvr {
         }
     }
 
-    /// V(Ped) [ml], the relaxed chamber's volume at a pressure.
+    /// V(Ped) \[ml\], the relaxed chamber's volume at a pressure.
     pub fn volume_at(&self, pressure: f64) -> f64 {
         match *self {
             Edpvr::Linear { eed, v0 } => v0 + pressure / eed,
@@ -73,9 +73,9 @@ impl Edpvr {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ElastanceChamber {
-    /// Ees [mmHg/ml].
+    /// Ees \[mmHg/ml\].
     pub ees: f64,
-    /// Vd [ml].
+    /// Vd \[ml\].
     #[serde(default)]
     pub vd: f64,
     /// End-diastolic relation.
@@ -107,13 +107,13 @@ impl ElastanceChamber {
         }
     }
 
-    /// P(V, e) [mmHg].
+    /// P(V, e) \[mmHg\].
     #[inline]
     pub fn pressure(&self, volume: f64, activation: f64) -> f64 {
         activation * self.ees * (volume - self.vd) + (1.0 - activation) * self.edpvr.pressure(volume)
     }
 
-    /// ∂P/∂V [mmHg/ml] at a volume and activation.
+    /// ∂P/∂V \[mmHg/ml\] at a volume and activation.
     pub fn elastance_at(&self, volume: f64, activation: f64) -> f64 {
         activation * self.ees + (1.0 - activation) * self.edpvr.slope(volume)
     }

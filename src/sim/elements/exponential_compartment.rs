@@ -4,7 +4,7 @@
 //! P = P0 · (exp(λ (V − V0)) − 1)
 //! dV/dt = Σ Q_in − Σ Q_out
 //! ```
-//! P0 [mmHg] scales the curve, λ [1/ml] sets how fast it stiffens, V0 [ml] is
+//! P0 \[mmHg\] scales the curve, λ \[1/ml\] sets how fast it stiffens, V0 \[ml\] is
 //! the volume at zero pressure. Its local compliance is
 //! dV/dP = 1 / (λ (P + P0)).
 
@@ -17,11 +17,11 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExponentialCompartment {
-    /// P0 [mmHg].
+    /// P0 \[mmHg\].
     pub p0: f64,
-    /// λ [1/ml].
+    /// λ \[1/ml\].
     pub lambda: f64,
-    /// V0 [ml].
+    /// V0 \[ml\].
     #[serde(default)]
     pub unstressed_volume: f64,
 }
@@ -34,19 +34,19 @@ impl ExponentialCompartment {
         ParamInfo::new("unstressed_volume", "Unstressed volume", Unit::Volume, ParamScale::NonNegative),
     ];
 
-    /// P(V) [mmHg].
+    /// P(V) \[mmHg\].
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
         self.p0 * ((self.lambda * (volume - self.unstressed_volume)).exp() - 1.0)
     }
 
-    /// V(P) [ml]; pressures at or below −P0 map to the asymptote's edge.
+    /// V(P) \[ml\]; pressures at or below −P0 map to the asymptote's edge.
     pub fn volume_at(&self, pressure: f64) -> f64 {
         let ratio = (1.0 + pressure / self.p0).max(1e-12);
         self.unstressed_volume + ratio.ln() / self.lambda
     }
 
-    /// dV/dP [ml/mmHg] at a volume.
+    /// dV/dP \[ml/mmHg\] at a volume.
     pub fn compliance_at(&self, volume: f64) -> f64 {
         1.0 / (self.lambda * (self.pressure(volume) + self.p0))
     }

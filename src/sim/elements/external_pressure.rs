@@ -17,7 +17,7 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExternalPressure {
-    /// P_ext [mmHg].
+    /// P_ext \[mmHg\].
     pub pressure: f64,
     /// Names of the compartments it surrounds.
     pub compartments: Vec<String>,

@@ -1,7 +1,7 @@
 //! Resistor with inertance — the blood column's mass delays the flow.
 //!
 //! ```text
-//! L · dQ/dt = P_from − P_to − R · Q      L [mmHg·s²/ml], R [mmHg·s/ml]
+//! L · dQ/dt = P_from − P_to − R · Q      L \[mmHg·s²/ml\], R \[mmHg·s/ml\]
 //! ```
 //! The flow Q is a state variable. Gauss–Seidel-like update [thesis 4.10]:
 //! Q⁽ⁿ⁺¹⁾ = Q⁽ⁿ⁾ + δt/L · (ΔP⁽ⁿ⁺¹⁾ − R·Q⁽ⁿ⁾).
@@ -15,9 +15,9 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InertialResistor {
-    /// R [mmHg·s/ml].
+    /// R \[mmHg·s/ml\].
     pub resistance: f64,
-    /// L [mmHg·s²/ml].
+    /// L \[mmHg·s²/ml\].
     pub inertance: f64,
 }
 
@@ -28,7 +28,7 @@ impl InertialResistor {
         ParamInfo::new("inertance", "Inertance", Unit::Inertance, ParamScale::Positive),
     ];
 
-    /// dQ/dt [ml/s²].
+    /// dQ/dt \[ml/s²\].
     #[inline]
     pub fn flow_rate_of_change(&self, pressure_drop: f64, flow: f64) -> f64 {
         (pressure_drop - self.resistance * flow) / self.inertance

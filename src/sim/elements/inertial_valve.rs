@@ -19,9 +19,9 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InertialValve {
-    /// R [mmHg·s/ml].
+    /// R \[mmHg·s/ml\].
     pub resistance: f64,
-    /// L [mmHg·s²/ml].
+    /// L \[mmHg·s²/ml\].
     pub inertance: f64,
 }
 
@@ -32,7 +32,7 @@ impl InertialValve {
         ParamInfo::new("inertance", "Inertance", Unit::Inertance, ParamScale::Positive),
     ];
 
-    /// dQ/dt [ml/s²] while open (0 while shut).
+    /// dQ/dt \[ml/s²\] while open (0 while shut).
     #[inline]
     pub fn flow_rate_of_change(&self, pressure_drop: f64, flow: f64, open: bool) -> f64 {
         if open { (pressure_drop - self.resistance * flow) / self.inertance } else { 0.0 }

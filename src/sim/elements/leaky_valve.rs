@@ -5,7 +5,7 @@
 //!   = (P_from − P_to) / (k · R)  otherwise          (regurgitant backflow)
 //! ```
 //! k is the backflow factor: the thesis models aortic insufficiency with
-//! k = 20 [5.2.1]. The flow is continuous at ΔP = 0; only its slope jumps.
+//! k = 20 \[5.2.1\]. The flow is continuous at ΔP = 0; only its slope jumps.
 
 use serde::{Deserialize, Serialize};
 
@@ -16,7 +16,7 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LeakyValve {
-    /// Forward resistance R [mmHg·s/ml].
+    /// Forward resistance R \[mmHg·s/ml\].
     pub resistance: f64,
     /// Backflow factor k (backflow resistance k·R), > 0.
     pub backflow_factor: f64,
@@ -29,7 +29,7 @@ impl LeakyValve {
         ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive),
     ];
 
-    /// Q [ml/s]; `open` means forward (ΔP > 0).
+    /// Q \[ml/s\]; `open` means forward (ΔP > 0).
     #[inline]
     pub fn flow(&self, pressure_drop: f64, open: bool) -> f64 {
         if open { pressure_drop / self.resistance } else { pressure_drop / (self.backflow_factor * self.resistance) }

@@ -1,8 +1,8 @@
 //! Linear passive compartment — a vessel segment with constant compliance.
 //!
 //! ```text
-//! P = (V − V0) / C          C = 1/E, compliance [ml/mmHg]
-//! dV/dt = Σ Q_in − Σ Q_out   V0: unstressed volume [ml]
+//! P = (V − V0) / C          C = 1/E, compliance \[ml/mmHg\]
+//! dV/dt = Σ Q_in − Σ Q_out   V0: unstressed volume \[ml\]
 //! ```
 //! The thesis uses V0 = 0 and gives E = 1/C in Pa/m³ (e.g. aorta 98e6 Pa/m³ =
 //! 1.360 ml/mmHg).
@@ -16,9 +16,9 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinearCompartment {
-    /// C [ml/mmHg].
+    /// C \[ml/mmHg\].
     pub compliance: f64,
-    /// V0 [ml].
+    /// V0 \[ml\].
     #[serde(default)]
     pub unstressed_volume: f64,
 }
@@ -30,18 +30,18 @@ impl LinearCompartment {
         ParamInfo::new("unstressed_volume", "Unstressed volume", Unit::Volume, ParamScale::NonNegative),
     ];
 
-    /// P(V) [mmHg].
+    /// P(V) \[mmHg\].
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
         (volume - self.unstressed_volume) / self.compliance
     }
 
-    /// V(P) [ml], the inverse of [`Self::pressure`].
+    /// V(P) \[ml\], the inverse of [`Self::pressure`].
     pub fn volume_at(&self, pressure: f64) -> f64 {
         self.unstressed_volume + self.compliance * pressure
     }
 
-    /// dV/dP [ml/mmHg].
+    /// dV/dP \[ml/mmHg\].
     pub fn compliance_at(&self, _volume: f64) -> f64 {
         self.compliance
     }

@@ -99,7 +99,7 @@ pub enum CompartmentLaw {
 }
 
 impl CompartmentLaw {
-    /// P(V, e) [mmHg] before any external pressure.
+    /// P(V, e) \[mmHg\] before any external pressure.
     #[inline]
     pub fn pressure(&self, volume: f64, activation: f64) -> f64 {
         match self {
@@ -214,7 +214,7 @@ impl ConnectionLaw {
         }
     }
 
-    /// The forward resistance every connection has [mmHg·s/ml].
+    /// The forward resistance every connection has \[mmHg·s/ml\].
     pub fn resistance(&self) -> f64 {
         match self {
             ConnectionLaw::Resistor(c) => c.resistance,
@@ -278,7 +278,7 @@ impl ConnectionLaw {
         }
     }
 
-    /// Algebraic flow [ml/s] for a non-inertial connection in a given valve mode.
+    /// Algebraic flow \[ml/s\] for a non-inertial connection in a given valve mode.
     #[inline]
     pub fn algebraic_flow(&self, pressure_drop: f64, open: bool) -> f64 {
         match self {
@@ -289,7 +289,7 @@ impl ConnectionLaw {
         }
     }
 
-    /// dQ/dt [ml/s²] for an inertial connection in a given mode (0 otherwise).
+    /// dQ/dt \[ml/s²\] for an inertial connection in a given mode (0 otherwise).
     #[inline]
     pub fn flow_rate_of_change(&self, pressure_drop: f64, flow: f64, open: bool) -> f64 {
         match self {

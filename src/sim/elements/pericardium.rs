@@ -6,7 +6,7 @@
 //! P_peri = P_pcd + P_ext                  P_ext: the named external pressure (thorax), if any
 //! P_i   += P_peri                         for every enclosed compartment
 //! ```
-//! Parameters: `p0` [mmHg], `lambda` [1/ml], `v0` [ml]. Smith's thesis set
+//! Parameters: `p0` \[mmHg\], `lambda` \[1/ml\], `v0` \[ml\]. Smith's thesis set
 //! (Table 2.2): P0 66.7 Pa (0.500 mmHg), λ 30000 m⁻³ (0.030 /ml), V0 200 ml
 //! — the published CellML set has P0 0.5003 mmHg, λ 0.03 /ml, V0 200 ml.
 //!
@@ -27,11 +27,11 @@ use crate::sim::units::Unit;
 pub struct Pericardium {
     /// Names of the enclosed compartments.
     pub compartments: Vec<String>,
-    /// P0 [mmHg].
+    /// P0 \[mmHg\].
     pub p0: f64,
-    /// λ [1/ml].
+    /// λ \[1/ml\].
     pub lambda: f64,
-    /// V0 [ml].
+    /// V0 \[ml\].
     #[serde(default)]
     pub v0: f64,
     /// The external pressure surrounding the sac (`thorax`), if any.
@@ -47,7 +47,7 @@ impl Pericardium {
         ParamInfo::new("v0", "Pericardium V0", Unit::Volume, ParamScale::Any),
     ];
 
-    /// P_pcd [mmHg] for the enclosed volume `volume` [ml] (the surrounding pressure excluded).
+    /// P_pcd \[mmHg\] for the enclosed volume `volume` \[ml\] (the surrounding pressure excluded).
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
         self.p0 * ((self.lambda * (volume - self.v0)).exp() - 1.0)

@@ -15,7 +15,7 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PressureBoundary {
-    /// P [mmHg].
+    /// P \[mmHg\].
     pub pressure: f64,
 }
 

@@ -1,7 +1,7 @@
 //! Resistor — Poiseuille flow through a vessel segment, no inertia.
 //!
 //! ```text
-//! Q = (P_from − P_to) / R        R [mmHg·s/ml]
+//! Q = (P_from − P_to) / R        R \[mmHg·s/ml\]
 //! ```
 //! Flow may run either way. [thesis 3.63]
 
@@ -14,7 +14,7 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Resistor {
-    /// R [mmHg·s/ml].
+    /// R \[mmHg·s/ml\].
     pub resistance: f64,
 }
 
@@ -23,7 +23,7 @@ impl Resistor {
     pub const PARAMS: &'static [ParamInfo] =
         &[ParamInfo::new("resistance", "Resistance", Unit::Resistance, ParamScale::Positive)];
 
-    /// Q [ml/s] for a pressure difference P_from − P_to [mmHg].
+    /// Q \[ml/s\] for a pressure difference P_from − P_to \[mmHg\].
     #[inline]
     pub fn flow(&self, pressure_drop: f64) -> f64 {
         pressure_drop / self.resistance

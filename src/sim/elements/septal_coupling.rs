@@ -12,8 +12,8 @@
 //! V_spt solves  r(V_spt) = P_spt(V_spt) − P_lvf(V_lv − V_spt) + P_rvf(V_rv + V_spt) = 0
 //! P_lv  = P_lvf (+ pericardium, + external)   P_rv = P_rvf (+ pericardium, + external)
 //! ```
-//! Parameters (this element): septum `ees` [mmHg/ml], `vd` [ml], `p0`
-//! [mmHg], `lambda` [1/ml], `v0` [ml]. Smith's thesis set: Ees 6500e6 Pa/m³
+//! Parameters (this element): septum `ees` \[mmHg/ml\], `vd` \[ml\], `p0`
+//! \[mmHg\], `lambda` \[1/ml\], `v0` \[ml\]. Smith's thesis set: Ees 6500e6 Pa/m³
 //! (48.75 mmHg/ml), Vd = V0 = 2 ml, λ 435000 m⁻³ (0.435 /ml), P0 148 Pa
 //! (1.110 mmHg) — the published CellML set has the same numbers.
 //!
@@ -37,7 +37,7 @@ use serde::{Deserialize, Serialize};
 use super::{Edpvr, ElastanceChamber, ParamInfo, ParamScale};
 use crate::sim::units::Unit;
 
-/// Newton stops once its correction is below this [ml]; that last correction is
+/// Newton stops once its correction is below this \[ml\]; that last correction is
 /// applied (pressures linearised), leaving an error ≈ (r''/2r')·dx² < 1e-10 ml.
 pub const SEPTUM_TOLERANCE_ML: f64 = 1e-5;
 /// Hard cap on residual evaluations per solve.
@@ -51,16 +51,16 @@ pub struct SeptalCoupling {
     pub left: String,
     /// The right ventricle compartment (its law is the RV free wall).
     pub right: String,
-    /// Septum Ees [mmHg/ml].
+    /// Septum Ees \[mmHg/ml\].
     pub ees: f64,
-    /// Septum Vd [ml].
+    /// Septum Vd \[ml\].
     #[serde(default)]
     pub vd: f64,
-    /// Septum P0 [mmHg].
+    /// Septum P0 \[mmHg\].
     pub p0: f64,
-    /// Septum λ [1/ml].
+    /// Septum λ \[1/ml\].
     pub lambda: f64,
-    /// Septum V0 [ml].
+    /// Septum V0 \[ml\].
     #[serde(default)]
     pub v0: f64,
 }
@@ -68,11 +68,11 @@ pub struct SeptalCoupling {
 /// The septum's root and the free-wall pressures there.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SeptumSolution {
-    /// V_spt [ml].
+    /// V_spt \[ml\].
     pub volume: f64,
-    /// P_lvf(V_lv − V_spt) [mmHg].
+    /// P_lvf(V_lv − V_spt) \[mmHg\].
     pub p_left: f64,
-    /// P_rvf(V_rv + V_spt) [mmHg].
+    /// P_rvf(V_rv + V_spt) \[mmHg\].
     pub p_right: f64,
     /// Residual evaluations used.
     pub iterations: u32,
@@ -118,7 +118,7 @@ impl SeptalCoupling {
         }
     }
 
-    /// P_spt(V_spt, e) [mmHg].
+    /// P_spt(V_spt, e) \[mmHg\].
     pub fn pressure(&self, volume: f64, activation: f64) -> f64 {
         chamber_eval(&self.as_chamber(), volume, activation).0
     }
@@ -235,7 +235,7 @@ impl Clone for SeptumCache {
 }
 
 impl SeptumCache {
-    /// A cache starting from `guess` [ml] (no prediction until the first solve).
+    /// A cache starting from `guess` \[ml\] (no prediction until the first solve).
     pub fn new(guess: f64) -> Self {
         let cache = Self::default();
         cache.last[0].store(guess.to_bits(), Ordering::Relaxed);
@@ -250,7 +250,7 @@ impl SeptumCache {
         f64::from_bits(self.last[k].load(Ordering::Relaxed))
     }
 
-    /// The last root [ml].
+    /// The last root \[ml\].
     #[inline]
     pub fn last_root(&self) -> f64 {
         self.get(0)

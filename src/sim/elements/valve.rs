@@ -16,7 +16,7 @@ use crate::sim::units::Unit;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Valve {
-    /// Forward resistance R [mmHg·s/ml].
+    /// Forward resistance R \[mmHg·s/ml\].
     pub resistance: f64,
 }
 
@@ -28,7 +28,7 @@ impl Valve {
         ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive),
     ];
 
-    /// Q [ml/s] with the valve open or shut.
+    /// Q \[ml/s\] with the valve open or shut.
     #[inline]
     pub fn flow(&self, pressure_drop: f64, open: bool) -> f64 {
         if open { pressure_drop / self.resistance } else { 0.0 }

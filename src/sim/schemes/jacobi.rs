@@ -1,4 +1,4 @@
-//! The thesis's Jacobi-like scheme [4.2].
+//! The thesis's Jacobi-like scheme \[4.2\].
 //!
 //! ```text
 //! V⁽ⁿ⁺¹⁾ = V⁽ⁿ⁾ + δt (Q_in⁽ⁿ⁾ − Q_out⁽ⁿ⁾)

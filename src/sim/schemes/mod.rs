@@ -3,7 +3,7 @@
 //! | name | order | what it does |
 //! |---|---|---|
 //! | `gauss-seidel` (default) | 1 | the thesis's scheme: volumes from the old flows, pressures from the new volumes, flows from the **new** pressures [4.4, 4.13] |
-//! | `jacobi` | 1 | the same with flows from the **old** pressures [4.2]; half the stable step |
+//! | `jacobi` | 1 | the same with flows from the **old** pressures \[4.2\]; half the stable step |
 //! | `rk4` | 4 | classical Runge–Kutta with valve switching located as events and steps ending on beat boundaries, so its order survives the valves |
 //!
 //! Every scheme moves each connection's flow out of one compartment and into
@@ -52,7 +52,7 @@ impl Scheme {
         Self::ALL.into_iter().find(|s| s.name() == name)
     }
 
-    /// A step size that is accurate and stable for everyday use [s].
+    /// A step size that is accurate and stable for everyday use \[s\].
     pub fn default_dt(self) -> f64 {
         match self {
             Scheme::GaussSeidel | Scheme::Jacobi => 1e-4,
@@ -64,7 +64,7 @@ impl Scheme {
 /// What one step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StepReport {
-    /// Time actually advanced [s] (≤ dt: the RK4 scheme stops on beat ends).
+    /// Time actually advanced \[s\] (≤ dt: the RK4 scheme stops on beat ends).
     pub dt: f64,
     /// A new beat started during (or at the end of) this step.
     pub beat_started: bool,
@@ -74,7 +74,7 @@ pub struct StepReport {
 
 /// A scheme with the scratch memory it needs, reused across steps.
 ///
-/// The explicit schemes keep a [`Kernel`] derived from the network's
+/// The explicit schemes keep a `Kernel` derived from the network's
 /// parameters; after changing the parameters of the network passed to
 /// [`Self::step`], call [`Self::invalidate`] ([`crate::sim::Simulation`] does).
 #[derive(Clone, Debug, Default)]
@@ -124,7 +124,7 @@ struct Kernel {
     /// Compartment count the kernel was built for.
     compartments: usize,
     /// Compartment pressure laws; `None`: use [`Network::compute_pressures`].
-    pressures: Option<PressureLists>,
+    pressures: Option<Vec<PressureRow>>,
     /// One entry per connection, in connection order.
     links: Vec<Link>,
     /// Connections whose flow the element code updates (inertial ones).
@@ -217,33 +217,33 @@ impl GaussianCache {
     }
 }
 
-/// The reduced compartment laws, one list per kind.
-#[derive(Clone, Debug, Default)]
-struct PressureLists {
-    /// P = E·(V − V0).
-    linear: Vec<LinearLaw>,
-    /// P = e·Ees·(V − Vd) + (1 − e)·Eed·(V − V0).
-    chambers: Vec<ChamberLaw>,
-    /// A fixed pressure.
-    fixed: Vec<(u32, f64)>,
-}
-
-/// A linear compartment in hot-loop form.
+/// The reduced compartment laws, one entry per compartment in compartment
+/// order. Every reducible law is
+///
+/// ```text
+/// P = (e·Ees)·(V − Vd) + (1 − e·s)·(E·(V − V0)) + P_fixed
+/// ```
+///
+/// | law | Ees | Vd | s | E | V0 | P_fixed |
+/// |---|---|---|---|---|---|---|
+/// | linear | 0 | 0 | 0 | 1/C | V0 | 0 |
+/// | chamber, linear EDPVR | Ees | Vd | 1 | Eed | V0 | 0 |
+/// | boundary | 0 | 0 | 0 | 0 | 0 | P |
+///
+/// The zero terms are exact (0 + x = x, 1·x = x, x + 0 = x), so each law
+/// gives the same bits as its own formula for finite volumes, and one scalar
+/// loop with no branches, no indices and no bounds checks does them all.
+/// (Rows rather than columns: LLVM vectorises a column loop, whose 16-byte
+/// loads of volumes just written by 8-byte stores can miss store-to-load
+/// forwarding; it was no faster here.)
 #[derive(Clone, Copy, Debug)]
-struct LinearLaw {
-    index: u32,
-    elastance: f64,
-    v0: f64,
-}
-
-/// A time-varying elastance chamber with a linear EDPVR in hot-loop form.
-#[derive(Clone, Copy, Debug)]
-struct ChamberLaw {
-    index: u32,
+struct PressureRow {
     ees: f64,
     vd: f64,
-    eed: f64,
+    active: f64,
+    elastance: f64,
     v0: f64,
+    fixed: f64,
 }
 
 /// A connection in hot-loop form. Every algebraic connection is
@@ -292,31 +292,30 @@ impl Kernel {
 
     #[cold]
     fn build(&mut self, network: &Network) {
-        let index = |i: usize| u32::try_from(i).expect("model too large for u32 indices");
+        // Models have a handful of elements; an index past u32 (never) would
+        // saturate and fail the hot loops' bounds checks rather than alias.
+        let index = |i: usize| u32::try_from(i).unwrap_or(u32::MAX);
         self.compartments = network.compartment_count();
         self.pressures = if network.has_couplings() || !network.netlist().external_pressures.is_empty() {
             None
         } else {
-            let mut lists = PressureLists::default();
-            let reducible = network.compartment_laws().iter().enumerate().all(|(i, law)| {
-                let index = index(i);
+            let mut rows = Vec::new();
+            let mut push = |ees, vd, active, elastance, v0, fixed| {
+                rows.push(PressureRow { ees, vd, active, elastance, v0, fixed });
+            };
+            let reducible = network.compartment_laws().iter().all(|law| {
                 match law {
-                    CompartmentLaw::Linear(c) => {
-                        let law = LinearLaw { index, elastance: 1.0 / c.compliance, v0: c.unstressed_volume };
-                        lists.linear.push(law);
-                    }
+                    CompartmentLaw::Linear(c) => push(0.0, 0.0, 0.0, 1.0 / c.compliance, c.unstressed_volume, 0.0),
                     CompartmentLaw::Chamber(c) => match c.edpvr {
-                        Edpvr::Linear { eed, v0 } => {
-                            lists.chambers.push(ChamberLaw { index, ees: c.ees, vd: c.vd, eed, v0 })
-                        }
+                        Edpvr::Linear { eed, v0 } => push(c.ees, c.vd, 1.0, eed, v0, 0.0),
                         Edpvr::Exponential { .. } => return false,
                     },
-                    CompartmentLaw::Boundary(b) => lists.fixed.push((index, b.pressure)),
+                    CompartmentLaw::Boundary(b) => push(0.0, 0.0, 0.0, 0.0, 0.0, b.pressure),
                     CompartmentLaw::Exponential(_) => return false,
                 }
                 true
             });
-            reducible.then_some(lists)
+            reducible.then_some(rows)
         };
         self.gaussian = match &network.netlist().driver {
             DriverShape::Gaussian { terms, timing } if !terms.is_empty() => {
@@ -352,24 +351,12 @@ impl Kernel {
     /// Every pressure from the volumes at activation `e`.
     #[inline(always)]
     fn compute_pressures(&self, network: &Network, volumes: &[f64], e: f64, pressures: &mut [f64]) {
-        let Some(lists) = &self.pressures else {
+        let Some(c) = &self.pressures else {
             element_pressures(network, volumes, e, pressures);
             return;
         };
-        // One length for both slices, so one bounds check per compartment.
-        let n = volumes.len().min(pressures.len());
-        let (volumes, pressures) = (&volumes[..n], &mut pressures[..n]);
-        for c in &lists.linear {
-            let i = c.index as usize;
-            pressures[i] = c.elastance * (volumes[i] - c.v0);
-        }
-        for c in &lists.chambers {
-            let i = c.index as usize;
-            let v = volumes[i];
-            pressures[i] = e * c.ees * (v - c.vd) + (1.0 - e) * (c.eed * (v - c.v0));
-        }
-        for &(i, p) in &lists.fixed {
-            pressures[i as usize] = p;
+        for ((p, &v), c) in pressures.iter_mut().zip(volumes).zip(c) {
+            *p = e * c.ees * (v - c.vd) + (1.0 - e * c.active) * (c.elastance * (v - c.v0)) + c.fixed;
         }
     }
 }
