@@ -160,7 +160,6 @@ pub fn install_hook(core: SharedCore) -> Result<(), JsValue> {
 /// Shows a message in place of the canvas.
 pub fn show_error(message: &str) {
     let Some(document) = web_sys::window().and_then(|w| w.document()) else { return };
-    if let Some(canvas) = document.get_element_by_id(CANVAS_ID) {}
     if let Some(loading) = document.get_element_by_id(LOADING_ID) {
         loading.remove();
     }
