@@ -12,6 +12,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+mod common;
+
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -114,11 +116,7 @@ fn summary() {
             per_step.0, per_step.1
         );
     }
-    let dir = std::env::var("CARGO_TARGET_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"));
-    let _ = std::fs::create_dir_all(&dir);
-    let _ = std::fs::write(dir.join("smith-bench-report.md"), text);
+    common::write_report("smith-bench-report.md", &text);
 }
 
 fn main() {

@@ -14,6 +14,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+mod common;
+
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -102,11 +104,7 @@ fn summary() {
         println!("{name:50} dt {dt:e}: {ns:8.2} ns/step, {beats_per_s:10.1} simulated beats/s");
         let _ = writeln!(text, "| {name} | {dt:e} | {ns:.2} | {beats_per_s:.1} |");
     }
-    let dir = std::env::var("CARGO_TARGET_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"));
-    let _ = std::fs::create_dir_all(&dir);
-    let _ = std::fs::write(dir.join("bench-report.md"), text);
+    common::write_report("bench-report.md", &text);
 }
 
 fn main() {
