@@ -9,8 +9,20 @@
 //! ns per step and beats per second for each case and writes them to
 //! `target/bench-report.md` (or `$CARGO_TARGET_DIR/bench-report.md`).
 //!
-//! The C baseline is `../shared/bench/six_gs.c`:
-//! `gcc -O3 -march=native -o /tmp/six_gs six_gs.c -lm && /tmp/six_gs 1e-4 1000`.
+//! The C baseline is `../shared/bench/six_gs.c` (override the path with
+//! `SIX_GS_C`): the summary builds it with `gcc -O3 -march=native` into the
+//! target directory, runs `six_gs 1e-4 200` five times back to back with our
+//! cases and reports its best ns/step and our ratio to it, in the same table.
+//!
+//! Instruction counts (stable on a loaded machine): `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`
+//! runs only case number CASE (0-based, table order) for STEPS steps inside
+//! `measured_run`, after a short settle, and exits:
+//! ```text
+//! valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*measured_run*' \
+//!     target/release/deps/step-* --bench   # with HAEMOLAB_BENCH_MEASURE=0:1000000
+//! ```
+//! (the difference between two STEPS values, divided by their difference, is
+//! the per-step count without the fixed costs).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -26,16 +38,28 @@ use haemolab::sim::{Scheme, Simulation, presets};
 const DT: f64 = 1e-4;
 const PERIOD_S: f64 = 0.75;
 
-/// The benchmarked cases: (name, scheme, dt, with analysis).
-const CASES: &[(&str, Scheme, f64, bool)] = &[
-    ("gauss-seidel bare step (step_unobserved)", Scheme::GaussSeidel, DT, false),
-    ("gauss-seidel with beat analysis (step)", Scheme::GaussSeidel, DT, true),
-    ("jacobi bare step", Scheme::Jacobi, DT, false),
-    ("rk4 with beat analysis, dt 1e-4", Scheme::Rk4, DT, true),
-    ("rk4 with beat analysis, dt 1e-3 (its default)", Scheme::Rk4, 1e-3, true),
+/// How a case steps.
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    /// `run_steps_unobserved(n)`: the batch kernel.
+    Batch,
+    /// `step_unobserved()` in a loop.
+    Bare,
+    /// `step()` (beat analysis, health checks) in a loop.
+    Analysed,
+}
+
+/// The benchmarked cases: (name, scheme, dt, mode).
+const CASES: &[(&str, Scheme, f64, Mode)] = &[
+    ("gauss-seidel bare, batched (run_steps_unobserved)", Scheme::GaussSeidel, DT, Mode::Batch),
+    ("gauss-seidel bare step (step_unobserved)", Scheme::GaussSeidel, DT, Mode::Bare),
+    ("gauss-seidel with beat analysis (step)", Scheme::GaussSeidel, DT, Mode::Analysed),
+    ("jacobi bare, batched", Scheme::Jacobi, DT, Mode::Batch),
+    ("rk4 with beat analysis, dt 1e-4", Scheme::Rk4, DT, Mode::Analysed),
+    ("rk4 with beat analysis, dt 1e-3 (its default)", Scheme::Rk4, 1e-3, Mode::Analysed),
 ];
 
-fn settled(scheme: Scheme, dt: f64) -> Simulation {
+fn settled(scheme: Scheme, dt: f64, beats: u64) -> Simulation {
     let built = presets::model("six").and_then(|netlist| Simulation::new(netlist, scheme, dt));
     let mut sim = match built {
         Ok(sim) => sim,
@@ -45,7 +69,7 @@ fn settled(scheme: Scheme, dt: f64) -> Simulation {
         }
     };
     // Start from the periodic steady state so every valve opens and closes as in a real run.
-    let _ = sim.settle(200);
+    let _ = sim.settle(beats);
     sim
 }
 
@@ -55,59 +79,136 @@ fn steps_per_beat(dt: f64) -> u64 {
 
 /// Runs `steps` steps.
 #[inline]
-fn run(sim: &mut Simulation, steps: u64, analysed: bool) {
-    if analysed {
-        for _ in 0..steps {
-            black_box(sim.step());
+fn run(sim: &mut Simulation, steps: u64, mode: Mode) {
+    match mode {
+        Mode::Batch => {
+            black_box(sim.run_steps_unobserved(black_box(steps)));
         }
-    } else {
-        for _ in 0..steps {
-            black_box(sim.step_unobserved());
+        Mode::Bare => {
+            for _ in 0..steps {
+                black_box(sim.step_unobserved());
+            }
+        }
+        Mode::Analysed => {
+            for _ in 0..steps {
+                black_box(sim.step());
+            }
         }
     }
+}
+
+/// [`run`] under a name callgrind can toggle on.
+#[inline(never)]
+fn measured_run(sim: &mut Simulation, steps: u64, mode: Mode) {
+    run(sim, steps, mode);
 }
 
 fn bench_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("six");
     group.measurement_time(Duration::from_secs(4)).sample_size(20);
-    for &(name, scheme, dt, analysed) in CASES {
+    for &(name, scheme, dt, mode) in CASES {
         let n = steps_per_beat(dt);
-        let mut sim = settled(scheme, dt);
+        let mut sim = settled(scheme, dt, 200);
         group.throughput(Throughput::Elements(n));
-        group.bench_function(format!("one beat: {name}"), |b| b.iter(|| run(&mut sim, n, analysed)));
+        group.bench_function(format!("one beat: {name}"), |b| b.iter(|| run(&mut sim, n, mode)));
     }
     group.finish();
 }
 
 criterion_group!(benches, bench_step);
 
-/// A plain timed run: best of five runs of 200 beats, in ns per step.
+/// The C baseline, built into the target directory; `None` (with a note on
+/// stderr) if it cannot be built.
+fn c_baseline() -> Option<std::path::PathBuf> {
+    let source = std::env::var("SIX_GS_C")
+        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/six_gs.c").to_string());
+    let out = common::target_dir().join("six_gs");
+    let built = std::process::Command::new("gcc")
+        .args(["-O3", "-march=native", "-o"])
+        .arg(&out)
+        .arg(&source)
+        .arg("-lm")
+        .status();
+    match built {
+        Ok(status) if status.success() => Some(out),
+        other => {
+            eprintln!("C baseline {source} not built ({other:?}); the table has no C row");
+            None
+        }
+    }
+}
+
+/// One run of the C baseline over `beats` beats: its ns/step.
+fn c_ns_per_step(binary: &std::path::Path, beats: u64) -> Option<f64> {
+    let out = std::process::Command::new(binary).args([format!("{DT:e}"), beats.to_string()]).output().ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value = serde_json::from_str(text.trim()).ok()?;
+    json.get("ns_per_step")?.as_f64()
+}
+
+/// A plain timed run: best of five runs of 200 beats, in ns per step, with
+/// the C baseline's five runs interleaved.
 fn summary() {
+    let c = c_baseline();
+    let mut c_best = f64::INFINITY;
     let mut text = String::from(
         "# Step benchmark (`cargo bench --no-default-features --bench step`)\n\n\
-         `six` model, 80 bpm; best of 5 runs of 200 simulated beats each.\n\n\
-         | case | dt [s] | ns/step | simulated beats/s |\n|---|---|---|---|\n",
+         `six` model, 80 bpm; best of 5 runs of 200 simulated beats each; the C baseline\n\
+         (`six_gs.c`, gcc -O3 -march=native) runs 5 × 200 beats interleaved with ours.\n\n\
+         | case | dt [s] | ns/step | simulated beats/s | × C |\n|---|---|---|---|---|\n",
     );
-    for &(name, scheme, dt, analysed) in CASES {
-        let mut sim = settled(scheme, dt);
+    let mut rows = Vec::new();
+    for &(name, scheme, dt, mode) in CASES {
+        let mut sim = settled(scheme, dt, 200);
         let n = steps_per_beat(dt) * 200;
         let mut best = f64::INFINITY;
         for _ in 0..5 {
+            if let Some(ns) = c.as_deref().and_then(|b| c_ns_per_step(b, 200)) {
+                c_best = c_best.min(ns);
+            }
             let start = Instant::now();
             let before = sim.steps();
-            run(&mut sim, n, analysed);
+            run(&mut sim, n, mode);
             let taken = (sim.steps() - before) as f64;
             best = best.min(start.elapsed().as_secs_f64() / taken);
         }
-        let ns = best * 1e9;
-        let beats_per_s = 1.0 / (best * steps_per_beat(dt) as f64);
-        println!("{name:50} dt {dt:e}: {ns:8.2} ns/step, {beats_per_s:10.1} simulated beats/s");
-        let _ = writeln!(text, "| {name} | {dt:e} | {ns:.2} | {beats_per_s:.1} |");
+        rows.push((name, dt, best * 1e9));
     }
+    let mut line = |name: &str, dt: f64, ns: f64| {
+        let beats_per_s = 1e9 / (ns * steps_per_beat(dt) as f64);
+        let ratio = ns / c_best;
+        println!("{name:50} dt {dt:e}: {ns:8.2} ns/step, {beats_per_s:10.1} simulated beats/s, ×{ratio:5.2} C");
+        let _ = writeln!(text, "| {name} | {dt:e} | {ns:.2} | {beats_per_s:.1} | {ratio:.2} |");
+    };
+    if c_best.is_finite() {
+        line("C six_gs.c (gcc -O3 -march=native)", DT, c_best);
+    }
+    for (name, dt, ns) in rows {
+        line(name, dt, ns);
+    }
+    let _ = writeln!(text, "\nLoad while measuring (`uptime`): {}", common::load_average());
+    println!("load average: {}", common::load_average());
     common::write_report("bench-report.md", &text);
 }
 
+/// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`: runs one case for callgrind and exits.
+fn measure_only() -> bool {
+    let Ok(spec) = std::env::var("HAEMOLAB_BENCH_MEASURE") else { return false };
+    let (case, steps) = spec.split_once(':').expect("HAEMOLAB_BENCH_MEASURE=CASE:STEPS");
+    let &(name, scheme, dt, mode) = &CASES[case.parse::<usize>().expect("case number")];
+    let mut sim = settled(scheme, dt, 20);
+    let steps: u64 = steps.parse().expect("step count");
+    let start = Instant::now();
+    measured_run(&mut sim, steps, mode);
+    let ns = start.elapsed().as_secs_f64() * 1e9 / steps as f64;
+    println!("{name}: {ns:.2} ns/step over {steps} steps (t = {:.6} s)", sim.state().time);
+    true
+}
+
 fn main() {
+    if measure_only() {
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();

@@ -1,10 +1,24 @@
 //! Shared by the benchmarks: where their plain-text reports go.
 
+/// `$CARGO_TARGET_DIR` (else `target/`).
+#[allow(dead_code)] // not every benchmark uses every helper
+pub fn target_dir() -> std::path::PathBuf {
+    std::env::var("CARGO_TARGET_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"))
+}
+
 /// Writes a benchmark report to `$CARGO_TARGET_DIR/NAME` (else `target/NAME`).
 pub fn write_report(name: &str, text: &str) {
-    let dir = std::env::var("CARGO_TARGET_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"));
+    let dir = target_dir();
     let _ = std::fs::create_dir_all(&dir);
     let _ = std::fs::write(dir.join(name), text);
+}
+
+/// The 1-, 5- and 15-minute load averages (`/proc/loadavg`), "?" if unknown.
+#[allow(dead_code)]
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
 }

@@ -11,7 +11,7 @@ use std::fmt;
 use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
-use super::schemes::{Integrator, Scheme, StepReport};
+use super::schemes::{Integrator, RunReport, Scheme, StepReport};
 
 /// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
@@ -181,6 +181,16 @@ impl Simulation {
     pub fn step_unobserved(&mut self) -> StepReport {
         self.steps += 1;
         self.integrator.step(&self.network, &mut self.state, self.dt)
+    }
+
+    /// `steps` steps without beat analysis or health checks, as one batch
+    /// ([`Integrator::run`]: the same numbers as as many
+    /// [`Self::step_unobserved`] calls, with the per-step overhead hoisted
+    /// out of the loop). Check [`Self::check_health`] afterwards if the
+    /// parameters may be unstable.
+    pub fn run_steps_unobserved(&mut self, steps: u64) -> RunReport {
+        self.steps += steps;
+        self.integrator.run(&self.network, &mut self.state, self.dt, steps)
     }
 
     fn after_step(&mut self, report: StepReport) -> Option<&BeatSummary> {

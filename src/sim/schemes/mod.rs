@@ -105,6 +105,42 @@ impl Integrator {
             Scheme::Rk4 => self.rk4.step(network, state, dt),
         }
     }
+
+    /// Advances the state by `steps` steps of `dt` seconds, with the same
+    /// results as `steps` calls of [`Self::step`], bit for bit (a zero
+    /// pressure's sign aside). For the explicit schemes on a model the batch
+    /// kernel takes, the set-up (cache checks, dφ, the state's layout) is done
+    /// once per call and the steps run on fixed-size local arrays (no bounds
+    /// checks, no loads and stores through the state's vectors); otherwise it
+    /// loops over [`Self::step`].
+    pub fn run(&mut self, network: &Network, state: &mut State, dt: f64, steps: u64) -> RunReport {
+        let batch = match self.scheme {
+            Scheme::GaussSeidel => run_fixed_dispatch::<false>(network, self.kernel.prepare(network), state, dt, steps),
+            Scheme::Jacobi => run_fixed_dispatch::<true>(network, self.kernel.prepare(network), state, dt, steps),
+            Scheme::Rk4 => None,
+        };
+        match batch {
+            Some((report, _)) => report,
+            None => {
+                let mut report = RunReport::default();
+                for _ in 0..steps {
+                    let step = self.step(network, state, dt);
+                    report.time += step.dt;
+                    report.beats_started += u64::from(step.beat_started);
+                }
+                report
+            }
+        }
+    }
+}
+
+/// What [`Integrator::run`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunReport {
+    /// Time advanced \[s\] (summed step by step).
+    pub time: f64,
+    /// Beats that started during the run.
+    pub beats_started: u64,
 }
 
 /// The explicit schemes' hot-loop form of a network, built once per
@@ -135,6 +171,9 @@ struct Kernel {
     gaussian: Option<GaussianCache>,
     /// The beat clock's phase increment per step, for (dt, heart rate).
     phase_step: PhaseStepCache,
+    /// The batch form ([`Integrator::run`]), for reducible models of at most
+    /// [`LANES`] compartments and connections.
+    fixed: Option<FixedKernel>,
 }
 
 /// dφ = dt·HR/60, computed once per (dt, HR) instead of every step.
@@ -195,9 +234,17 @@ impl GaussianCache {
         };
         // The driver starts from 0.0; 0.0 + x = x for the x ≥ 0 a validated
         // term gives, so starting from the first term is bit-identical.
-        let mut e = term(&self.first);
-        for t in &self.more {
-            e += term(t);
+        let e = term(&self.first);
+        if self.more.is_empty() { e } else { self.add_more(e, time_in_beat) }
+    }
+
+    /// `e` plus the terms after the first, in order (out of line: most
+    /// drivers have one term).
+    #[inline(never)]
+    fn add_more(&self, mut e: f64, time_in_beat: f64) -> f64 {
+        for &(a, minus_b, c) in &self.more {
+            let d = time_in_beat - c;
+            e += a * (minus_b * d * d).exp();
         }
         e
     }
@@ -282,12 +329,7 @@ impl Kernel {
     /// e(t_b) of the network's driver.
     #[inline]
     fn activation(&mut self, network: &Network, time_in_beat: f64, period_s: f64) -> f64 {
-        let e = match &mut self.gaussian {
-            Some(g) => g.activation(time_in_beat, period_s),
-            None => network.activation(time_in_beat, period_s),
-        };
-        debug_assert!(e.to_bits() == network.activation(time_in_beat, period_s).to_bits() || e.is_nan());
-        e
+        activation(&mut self.gaussian, network, time_in_beat, period_s)
     }
 
     #[cold]
@@ -345,6 +387,7 @@ impl Kernel {
             })
             .collect();
         self.fallback_scratch = vec![(0.0, true); self.fallback.len()];
+        self.fixed = if self.fallback.is_empty() { FixedKernel::build(network, &self.links) } else { None };
         self.built = true;
     }
 
@@ -359,6 +402,17 @@ impl Kernel {
             *p = e * c.ees * (v - c.vd) + (1.0 - e * c.active) * (c.elastance * (v - c.v0)) + c.fixed;
         }
     }
+}
+
+/// e(t_b) of the network's driver, through the Gaussian cache if it has one.
+#[inline]
+fn activation(gaussian: &mut Option<GaussianCache>, network: &Network, time_in_beat: f64, period_s: f64) -> f64 {
+    let e = match gaussian {
+        Some(g) => g.activation(time_in_beat, period_s),
+        None => network.activation(time_in_beat, period_s),
+    };
+    debug_assert!(e.to_bits() == network.activation(time_in_beat, period_s).to_bits() || e.is_nan());
+    e
 }
 
 /// [`Kernel::compute_pressures`] for models without a reduced form, kept out
@@ -429,5 +483,345 @@ fn fallback_flows(network: &Network, kernel: &mut Kernel, state: &State, dt: f64
         let mut open = state.open[j];
         let q = network.connection_laws()[j].explicit_step(drop, state.flows[j], &mut open, dt);
         *new = (q, open);
+    }
+}
+
+/// Largest compartment and connection count the batch kernel takes.
+const LANES: usize = 8;
+
+/// The batch kernel's form of a reducible model of at most [`LANES`]
+/// compartments and connections (no couplings, no external pressures, no
+/// inertial connections, no exponential laws): each compartment kind in its
+/// own list, so a step evaluates only the terms its law has,
+///
+/// ```text
+/// chamber  P = (e·Ees)·(V − Vd) + (1 − e)·(Eed·(V − V0))
+/// vessel   P = E·(V − V0)
+/// boundary P = P_fixed                       (constant: set once per run)
+/// ```
+///
+/// — the [`PressureRow`] formula with its zero terms left out, which are
+/// exact, so the values are the same. Indices are `u8` masked with
+/// `LANES − 1` into fixed-size arrays, so the hot loop has no bounds checks.
+#[derive(Clone, Copy, Debug, Default)]
+struct FixedKernel {
+    compartments: usize,
+    connections: usize,
+    chambers: usize,
+    chamber_at: [u8; LANES],
+    chamber_ees: [f64; LANES],
+    chamber_vd: [f64; LANES],
+    chamber_eed: [f64; LANES],
+    chamber_v0: [f64; LANES],
+    vessels: usize,
+    vessel_at: [u8; LANES],
+    vessel_elastance: [f64; LANES],
+    vessel_v0: [f64; LANES],
+    boundaries: usize,
+    boundary_at: [u8; LANES],
+    boundary_pressure: [f64; LANES],
+    from: [u8; LANES],
+    to: [u8; LANES],
+    g_forward: [f64; LANES],
+    g_back: [f64; LANES],
+    always_open: [bool; LANES],
+}
+
+impl FixedKernel {
+    /// The batch form, if the model has one (see the type's doc).
+    fn build(network: &Network, links: &[Link]) -> Option<FixedKernel> {
+        let n = network.compartment_count();
+        if n > LANES
+            || links.len() > LANES
+            || network.has_couplings()
+            || !network.netlist().external_pressures.is_empty()
+        {
+            return None;
+        }
+        let mut k = FixedKernel { compartments: n, connections: links.len(), ..FixedKernel::default() };
+        for (i, law) in network.compartment_laws().iter().enumerate() {
+            let at = u8::try_from(i).ok()?;
+            match law {
+                CompartmentLaw::Linear(c) => {
+                    let s = k.vessels;
+                    k.vessel_at[s] = at;
+                    k.vessel_elastance[s] = 1.0 / c.compliance;
+                    k.vessel_v0[s] = c.unstressed_volume;
+                    k.vessels += 1;
+                }
+                CompartmentLaw::Chamber(c) => {
+                    let Edpvr::Linear { eed, v0 } = c.edpvr else { return None };
+                    let s = k.chambers;
+                    k.chamber_at[s] = at;
+                    k.chamber_ees[s] = c.ees;
+                    k.chamber_vd[s] = c.vd;
+                    k.chamber_eed[s] = eed;
+                    k.chamber_v0[s] = v0;
+                    k.chambers += 1;
+                }
+                CompartmentLaw::Boundary(b) => {
+                    let s = k.boundaries;
+                    k.boundary_at[s] = at;
+                    k.boundary_pressure[s] = b.pressure;
+                    k.boundaries += 1;
+                }
+                CompartmentLaw::Exponential(_) => return None,
+            }
+        }
+        for (j, link) in links.iter().enumerate() {
+            k.from[j] = u8::try_from(link.from).ok()?;
+            k.to[j] = u8::try_from(link.to).ok()?;
+            k.g_forward[j] = link.g_forward;
+            k.g_back[j] = link.g_back;
+            k.always_open[j] = link.always_open;
+        }
+        Some(k)
+    }
+}
+
+/// Masks an index into the batch kernel's arrays (a no-op for valid indices).
+#[inline(always)]
+fn lane(i: u8) -> usize {
+    usize::from(i) & (LANES - 1)
+}
+
+/// `steps` Gauss–Seidel (`JACOBI = false`) or Jacobi steps of a model with
+/// `L` connections (`L = 0`: any number, counted at run time) on local copies
+/// of the state: the same operations in the same order as
+/// [`gauss_seidel::step`] / [`jacobi::step`], so the same numbers. Two
+/// things are done once at the end instead of every step, with the same
+/// result: the Gauss–Seidel valve modes (a function of the last pressures
+/// only) and the `+ 0.0` that turns a closed valve's −0 flow into +0 (a −0
+/// flow moves no volume either way). Returns the report and, if a beat
+/// started in the last step, the fraction of that step at which it did.
+#[inline(never)]
+fn run_fixed<const JACOBI: bool, const L: usize>(
+    network: &Network,
+    f: &FixedKernel,
+    caches: (&mut PhaseStepCache, &mut Option<GaussianCache>),
+    state: &mut State,
+    dt: f64,
+    steps: u64,
+) -> (RunReport, Option<f64>) {
+    let n = f.compartments.min(LANES);
+    let m = if L == 0 { f.connections.min(LANES) } else { L.min(LANES) };
+    let mut report = RunReport::default();
+    if steps == 0 {
+        return (report, None);
+    }
+    let mut v = [0.0; LANES];
+    let mut p = [0.0; LANES];
+    let mut q = [0.0; LANES];
+    let mut open = [true; LANES];
+    for (x, &y) in v[..n].iter_mut().zip(&state.volumes) {
+        *x = y;
+    }
+    if JACOBI {
+        // Gauss–Seidel recomputes every pressure before using one.
+        for (x, &y) in p[..n].iter_mut().zip(&state.pressures) {
+            *x = y;
+        }
+    }
+    for (x, &y) in q[..m].iter_mut().zip(&state.flows) {
+        *x = y;
+    }
+    for b in 0..f.boundaries.min(LANES) {
+        p[lane(f.boundary_at[b])] = f.boundary_pressure[b];
+    }
+    let (chambers, vessels) = (f.chambers.min(LANES), f.vessels.min(LANES));
+    let heart_rate = network.heart_rate_bpm();
+    let (phase_step, gaussian) = caches;
+    let dphase = phase_step.get(dt, heart_rate);
+    let mut clock = state.clock;
+    let mut time = state.time;
+    let mut e = state.activation;
+    let mut fired = None;
+    if !JACOBI {
+        // Gauss–Seidel: the volume update of step k + 1 (from the flows of
+        // step k, connection by connection) is fused into step k's flow loop
+        // below; the first one uses the state's flows. The beat clock moves
+        // no volume, so the order of operations on every number is kept.
+        move_fixed(f, m, dt, &q, &mut v);
+    }
+    for step in 0..steps {
+        fired = clock.advance_with(dt, dphase, heart_rate);
+        time += dt;
+        e = activation(gaussian, network, clock.time_in_beat, clock.beat_period);
+        if JACOBI {
+            move_fixed(f, m, dt, &q, &mut v);
+            // Flows from the old pressures, then the new pressures.
+            flows_fixed::<true>(f, m, &p, &mut q, &mut open);
+        }
+        let relaxed = 1.0 - e;
+        for c in 0..chambers {
+            let at = lane(f.chamber_at[c]);
+            let vol = v[at];
+            p[at] =
+                e * f.chamber_ees[c] * (vol - f.chamber_vd[c]) + relaxed * (f.chamber_eed[c] * (vol - f.chamber_v0[c]));
+        }
+        for c in 0..vessels {
+            let at = lane(f.vessel_at[c]);
+            p[at] = f.vessel_elastance[c] * (v[at] - f.vessel_v0[c]);
+        }
+        if !JACOBI {
+            if step + 1 < steps {
+                flows_and_move_fixed(f, m, dt, &p, &mut q, &mut v);
+            } else {
+                flows_fixed::<false>(f, m, &p, &mut q, &mut open);
+            }
+        }
+    }
+    report.beats_started = clock.beats.wrapping_sub(state.clock.beats);
+    if !JACOBI {
+        for j in 0..m {
+            open[j] = p[lane(f.from[j])] - p[lane(f.to[j])] > 0.0 || f.always_open[j];
+        }
+    }
+    state.clock = clock;
+    state.time = time;
+    state.activation = e;
+    for (x, &y) in state.volumes.iter_mut().zip(&v[..n]) {
+        *x = y;
+    }
+    for (x, &y) in state.pressures.iter_mut().zip(&p[..n]) {
+        *x = y;
+    }
+    for (x, &y) in state.flows.iter_mut().zip(&q[..m]) {
+        *x = y + 0.0;
+    }
+    for (x, &y) in state.open.iter_mut().zip(&open[..m]) {
+        *x = y;
+    }
+    report.time = steps as f64 * dt;
+    (report, fired)
+}
+
+/// The batch kernel's [`move_volumes`].
+#[inline(always)]
+fn move_fixed(f: &FixedKernel, m: usize, dt: f64, q: &[f64; LANES], v: &mut [f64; LANES]) {
+    for j in 0..m.min(LANES) {
+        let moved = dt * q[j];
+        v[lane(f.from[j])] -= moved;
+        v[lane(f.to[j])] += moved;
+    }
+}
+
+/// [`flows_fixed`] (without the modes) fused with the next step's
+/// [`move_fixed`]: each connection's new flow, then the volume it moves.
+#[inline(always)]
+fn flows_and_move_fixed(
+    f: &FixedKernel,
+    m: usize,
+    dt: f64,
+    p: &[f64; LANES],
+    q: &mut [f64; LANES],
+    v: &mut [f64; LANES],
+) {
+    for j in 0..m.min(LANES) {
+        let (from, to) = (lane(f.from[j]), lane(f.to[j]));
+        let drop = p[from] - p[to];
+        let g = if drop > 0.0 { f.g_forward[j] } else { f.g_back[j] };
+        let flow = g * drop;
+        q[j] = flow;
+        let moved = dt * flow;
+        v[from] -= moved;
+        v[to] += moved;
+    }
+}
+
+/// The batch kernel's [`update_flows`] (the valve modes only if `MODES`).
+#[inline(always)]
+fn flows_fixed<const MODES: bool>(
+    f: &FixedKernel,
+    m: usize,
+    p: &[f64; LANES],
+    q: &mut [f64; LANES],
+    open: &mut [bool; LANES],
+) {
+    for j in 0..m.min(LANES) {
+        let drop = p[lane(f.from[j])] - p[lane(f.to[j])];
+        let forward = drop > 0.0;
+        if MODES {
+            open[j] = forward | f.always_open[j];
+        }
+        let g = if forward { f.g_forward[j] } else { f.g_back[j] };
+        q[j] = g * drop;
+    }
+}
+
+/// Dispatches [`run_fixed`] on the connection count, so the loops over the
+/// connections have constant trip counts (fully unrolled, no exit tests).
+/// `None` if the kernel has no batch form.
+#[inline]
+fn run_fixed_dispatch<const JACOBI: bool>(
+    network: &Network,
+    kernel: &mut Kernel,
+    state: &mut State,
+    dt: f64,
+    steps: u64,
+) -> Option<(RunReport, Option<f64>)> {
+    let Kernel { fixed: Some(f), phase_step, gaussian, .. } = kernel else { return None };
+    let caches = (phase_step, gaussian);
+    macro_rules! with_count {
+        ($($l:literal)*) => {
+            match f.connections {
+                $($l => run_fixed::<JACOBI, $l>(network, f, caches, state, dt, steps),)*
+                _ => run_fixed::<JACOBI, 0>(network, f, caches, state, dt, steps),
+            }
+        };
+    }
+    Some(if JACOBI {
+        run_fixed::<JACOBI, 0>(network, f, caches, state, dt, steps)
+    } else {
+        with_count!(1 2 3 4 5 6 7 8)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+    use super::*;
+    use crate::sim::presets;
+
+    /// Every number of two states, as bits (so −0 and +0 differ, NaN equals NaN).
+    fn bits(state: &State) -> Vec<u64> {
+        let mut out = vec![state.time.to_bits(), state.activation.to_bits(), state.clock.phase.to_bits()];
+        out.extend([state.clock.time_in_beat.to_bits(), state.clock.beat_period.to_bits(), state.clock.beats]);
+        out.extend(state.volumes.iter().chain(&state.pressures).chain(&state.flows).map(|x| x.to_bits()));
+        out.extend(state.open.iter().map(|&o| u64::from(o)));
+        out
+    }
+
+    #[test]
+    fn batch_run_matches_single_steps_bit_for_bit() {
+        for model in ["single-passive", "single-active", "three", "six", "smith"] {
+            for scheme in [Scheme::GaussSeidel, Scheme::Jacobi] {
+                // Two networks: Smith's septum keeps its warm start in the network.
+                let mut network = Network::new(presets::model(model).unwrap()).unwrap();
+                let mut network_b = network.clone();
+                let (mut one, mut batch) = (network.initial_state(), network_b.initial_state());
+                let (mut by_step, mut by_run) = (Integrator::new(scheme), Integrator::new(scheme));
+                let mut beats = 0;
+                // 2.3 beats in uneven chunks (across beat starts), then a heart-rate change.
+                for (chunk, steps) in [1u64, 0, 7, 5000, 12345].into_iter().enumerate() {
+                    if chunk == 4 {
+                        network.set_param("heart_rate", 95.0, &mut one).unwrap();
+                        network_b.set_param("heart_rate", 95.0, &mut batch).unwrap();
+                        by_step.invalidate();
+                        by_run.invalidate();
+                    }
+                    for _ in 0..steps {
+                        beats += u64::from(by_step.step(&network, &mut one, 1e-4).beat_started);
+                    }
+                    let report = by_run.run(&network_b, &mut batch, 1e-4, steps);
+                    assert_eq!(bits(&one), bits(&batch), "{model} {scheme:?} after chunk {chunk}");
+                    assert_eq!(report.beats_started, batch.clock.beats - (beats - report.beats_started));
+                }
+                assert!(beats >= 2, "{model}: the run crosses beat starts ({beats})");
+                let fixed = by_run.kernel.fixed.is_some();
+                assert_eq!(fixed, model != "smith", "{model}: batch kernel used where it applies");
+            }
+        }
     }
 }
