@@ -61,4 +61,17 @@ pub enum Command {
     Screenshot,
     /// Show an error in the status line.
     ShowError(String),
+    // Manoeuvres (H3)
+    /// Start a vena cava occlusion (stressed volume −30 % over 8 beats, loops kept, ESPVR fitted).
+    StartOcclusion,
+    /// Stop the occlusion in progress and restore the stressed volume.
+    CancelOcclusion,
+    /// Remove the occlusion's family of loops from the PV plot.
+    ClearLoopFamily,
+    /// Pin the current loop, then multiply the systemic resistance by the factor.
+    AfterloadStep(f64),
+    /// Pin the current loop, then multiply Ees of every ventricle by the factor.
+    Inotrope(f64),
+    /// Undo the last afterload or inotrope step.
+    UndoStep,
 }

@@ -12,6 +12,7 @@ use crate::sim::presets;
 use crate::sim::{Netlist, Scheme, SimError, Simulation};
 
 use super::clock::now_ms;
+use super::manoeuvres::ManoeuvreState;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
 
@@ -87,6 +88,8 @@ pub struct Core {
     pub status: Option<Status>,
     /// Frame timing.
     pub frame: FrameStats,
+    /// The vena cava occlusion in progress and the afterload/inotrope steps taken.
+    pub manoeuvre: ManoeuvreState,
     steps_per_sample: u64,
     sim_time_debt: f64,
 }
@@ -112,10 +115,11 @@ impl Core {
             beats: VecDeque::new(),
             status: None,
             frame: FrameStats::default(),
+            manoeuvre: ManoeuvreState::default(),
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
             sim_time_debt: 0.0,
         };
-        core.traces.record(core.sim.state());
+        core.traces.record(core.sim.network(), core.sim.state());
         Ok(core)
     }
 
@@ -169,6 +173,9 @@ impl Core {
         if value.is_nan() {
             return Err(format!("parameter \"{path}\": not a number"));
         }
+        if path == "stressed_volume" && self.cancel_occlusion() {
+            self.info("vena cava occlusion cancelled: the stressed volume was set by hand");
+        }
         self.sim.set_param(path, value).map_err(|e| e.to_string())
     }
 
@@ -211,10 +218,17 @@ impl Core {
     /// One step of the simulation with recording and health checks.
     /// Returns false when the run stopped on an instability.
     fn step_once(&mut self) -> bool {
-        let ended = self.sim.step().map(|b| BeatMark {
-            start: b.start_time,
-            duration: b.duration,
-            times: b.left.as_ref().map(|s| s.times),
+        // A running occlusion observes every step (and needs the finished beat's summary).
+        let occluding = self.manoeuvre.occlusion.is_some();
+        if occluding {
+            self.occlusion_before_step();
+        }
+        let mut finished = None;
+        let ended = self.sim.step().map(|b| {
+            if occluding {
+                finished = Some(b.clone());
+            }
+            BeatMark { start: b.start_time, duration: b.duration, times: b.left.as_ref().map(|s| s.times) }
         });
         if let Some(mark) = ended {
             self.beats.push_back(mark);
@@ -227,6 +241,9 @@ impl Core {
             self.on_unstable(&e);
             return false;
         }
+        if occluding {
+            self.occlusion_after_step(finished.as_ref());
+        }
         if self.sim.steps().is_multiple_of(self.steps_per_sample) {
             let state = self.sim.state();
             let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
@@ -237,17 +254,18 @@ impl Core {
                     return false;
                 }
             }
-            self.traces.record(self.sim.state());
+            self.traces.record(self.sim.network(), self.sim.state());
         }
         true
     }
 
     fn on_unstable(&mut self, e: &SimError) {
+        self.cancel_occlusion();
         self.status = Some(Status { text: e.to_string(), error: true });
         self.traces.clear();
         self.beats.clear();
         self.sim_time_debt = 0.0;
-        self.traces.record(self.sim.state());
+        self.traces.record(self.sim.network(), self.sim.state());
     }
 
     /// Advances by `sim_seconds` of simulated time, but stops after `budget_ms`
@@ -293,6 +311,8 @@ impl Core {
     /// Runs to the periodic steady state (at most [`SETTLE_MAX_BEATS`] beats),
     /// then one recorded beat so the plots show it.
     pub fn settle(&mut self) -> Result<bool, String> {
+        // The steady state of the unoccluded circulation.
+        self.cancel_occlusion();
         let converged = match self.sim.settle(SETTLE_MAX_BEATS) {
             Ok(c) => c,
             Err(e) => {
@@ -303,7 +323,7 @@ impl Core {
         };
         self.traces.clear();
         self.beats.clear();
-        self.traces.record(self.sim.state());
+        self.traces.record(self.sim.network(), self.sim.state());
         self.step_beat()?;
         self.step_beat()?;
         Ok(converged)

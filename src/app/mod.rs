@@ -13,6 +13,7 @@ pub mod clock;
 pub mod commands;
 pub mod compare;
 pub mod core;
+pub mod manoeuvres;
 pub mod platform;
 pub mod plots;
 pub mod readouts;
@@ -268,6 +269,16 @@ impl HaemoApp {
                 None => core.error("screenshots need a running window"),
             },
             Command::ShowError(e) => core.error(e),
+            // Manoeuvres (H3)
+            c @ (Command::StartOcclusion
+            | Command::CancelOcclusion
+            | Command::ClearLoopFamily
+            | Command::AfterloadStep(_)
+            | Command::Inotrope(_)
+            | Command::UndoStep) => {
+                drop(core);
+                self.apply_manoeuvre(c);
+            }
         }
     }
 

@@ -39,10 +39,13 @@ impl HaemoApp {
         let n_pv = core.traces.pv.len().max(1);
         let period = core.sim.state().clock.beat_period;
         let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
+        let ui_dark = ui.visuals().dark_mode;
         ui.horizontal(|ui| {
             for (k, pv) in core.traces.pv.iter().enumerate() {
                 let (espvr, edpvr) = pv_lines(&core, pv.chamber, pv.ring.tail(loop_samples), core.traces.kpa);
                 let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
+                // The occlusion's loops belong to the left ventricle (the first PV plot).
+                let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
                 Plot::new(("pv", k))
                     .width(width / n_pv as f32 - 8.0)
                     .height(pv_height)
@@ -65,6 +68,9 @@ impl HaemoApp {
                                 .style(LineStyle::dashed_dense())
                                 .color(COLORS[2]),
                         );
+                        if let Some(family) = family {
+                            draw_family(plot, family, ui_dark);
+                        }
                         plot.line(
                             Line::new(format!("{} loop", pv.label), PlotPoints::Borrowed(pv.ring.tail(loop_samples)))
                                 .color(COLORS[k % COLORS.len()])
@@ -92,11 +98,15 @@ impl HaemoApp {
         let samples = (window / SAMPLE_INTERVAL_S).ceil() as usize + 1;
         let link = egui::Id::unique("wiggers_time");
         let unit = self.settings.pressure_unit.symbol();
-        let groups = [
+        let groups: Vec<(Group, String)> = [
             (Group::Pressure, format!("pressure [{unit}]")),
             (Group::Volume, "volume [ml]".to_string()),
             (Group::Flow, "flow [ml/s]".to_string()),
-        ];
+            (Group::Septum, "septal volume [ml]".to_string()),
+        ]
+        .into_iter()
+        .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group))
+        .collect();
         ui.horizontal(|ui| {
             ui.small("Phases:");
             for (name, color) in PHASES {
@@ -106,7 +116,8 @@ impl HaemoApp {
             }
             ui.small("· dashed lines: valves open or close");
         });
-        let plot_height = ((ui.available_height() - 12.0) / 3.0).max(90.0);
+        let n_plots = groups.len().max(1);
+        let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(80.0);
         let marks = phase_marks(core, x0, now);
         for (g, (group, label)) in groups.into_iter().enumerate() {
             let channels: Vec<_> = core.traces.channels.iter().filter(|c| c.group == group).collect();
@@ -118,7 +129,7 @@ impl HaemoApp {
                 .as_ref()
                 .map(|b| b.shifted.iter().filter(|(gr, _)| *gr == group).map(|(_, p)| p.as_slice()).collect())
                 .unwrap_or_default();
-            let last = g == 2;
+            let last = g + 1 == n_plots;
             Plot::new(("wiggers", g))
                 .height(plot_height)
                 .link_axis(link, [true, false])
@@ -154,6 +165,37 @@ impl HaemoApp {
                     }
                 });
         }
+    }
+}
+
+/// Colour of loop `i` of `n` of an occlusion: from violet (first, full
+/// preload) to teal (last, most reduced).
+fn ramp_color(i: usize, n: usize) -> Color32 {
+    let t = if n > 1 { i as f32 / (n - 1) as f32 } else { 0.0 };
+    let (a, b): ([u8; 3], [u8; 3]) = ([0x7b, 0x3f, 0xb0], [0x12, 0xa4, 0x9c]);
+    let mix = |k: usize| (f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * t).round() as u8;
+    Color32::from_rgb(mix(0), mix(1), mix(2))
+}
+
+/// The occlusion's loops in a colour ramp, their end-systolic points and the fitted ESPVR.
+fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::LoopFamily, dark: bool) {
+    let n = family.planned.max(family.loops.len());
+    for (i, loop_) in family.loops.iter().enumerate() {
+        plot.line(Line::new("occlusion loops", PlotPoints::Borrowed(loop_)).color(ramp_color(i, n)).width(1.5));
+    }
+    let ink = if dark { Color32::WHITE } else { Color32::BLACK };
+    if let Some(fit) = &family.fit {
+        let name = format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml);
+        plot.line(Line::new(name, PlotPoints::Borrowed(&fit.line)).color(ink).width(2.5));
+    }
+    if !family.es_points.is_empty() {
+        plot.points(
+            Points::new("end-systole", PlotPoints::Borrowed(&family.es_points))
+                .radius(5.0)
+                .shape(egui_plot::MarkerShape::Diamond)
+                .filled(true)
+                .color(ink),
+        );
     }
 }
 

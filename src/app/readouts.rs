@@ -1,5 +1,6 @@
 //! The read-outs table: which metrics, in which units, with the baseline's Δ.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use super::compare::Baseline;
@@ -32,9 +33,17 @@ pub const READOUTS: &[(&str, &str, Kind)] = &[
     ("EDV", "edv_ml", Kind::Fixed(Unit::Volume)),
     ("ESV", "esv_ml", Kind::Fixed(Unit::Volume)),
     ("EDP", "edp_mmhg", Kind::Pressure),
+    ("ESP", "esp_mmhg", Kind::Pressure),
     ("Stroke work", "stroke_work_mmhg_ml", Kind::Fixed(Unit::StrokeWork)),
     ("Ea", "ea_mmhg_per_ml", Kind::Fixed(Unit::Elastance)),
     ("Ees/Ea", "ees_ea", Kind::Fixed(Unit::Ratio)),
+];
+
+/// Read-outs shown only for models that have them (Smith's septum and pericardium).
+pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
+    ("Pericardial pressure (mean)", "peri_p_mean_mmhg", Kind::Pressure),
+    ("V_spt min", "spt_v_min_ml", Kind::Fixed(Unit::Volume)),
+    ("V_spt max", "spt_v_max_ml", Kind::Fixed(Unit::Volume)),
 ];
 
 /// One row of the table, in display units.
@@ -103,12 +112,23 @@ fn symbol(kind: Kind, unit: PressureUnit) -> &'static str {
 
 /// The table's rows for the current beat (and baseline).
 pub fn readouts(core: &Core, baseline: Option<&Baseline>, unit: PressureUnit) -> Vec<Readout> {
-    let metrics = core.metrics();
+    readouts_of(&core.metrics(), baseline.map(|b| &b.metrics), unit)
+}
+
+/// The table's rows for any beat's metrics, with Δ against `base` (the
+/// baseline; in the compare view, side A).
+pub fn readouts_of(
+    metrics: &BTreeMap<String, Option<f64>>,
+    base: Option<&BTreeMap<String, Option<f64>>>,
+    unit: PressureUnit,
+) -> Vec<Readout> {
+    let present = OPTIONAL_READOUTS.iter().filter(|(_, key, _)| metrics.contains_key(*key));
     READOUTS
         .iter()
+        .chain(present)
         .map(|&(label, key, kind)| {
             let value = convert(kind, unit, metrics.get(key).copied().flatten());
-            let base = baseline.and_then(|b| convert(kind, unit, b.metrics.get(key).copied().flatten()));
+            let base = base.and_then(|b| convert(kind, unit, b.get(key).copied().flatten()));
             let delta = value.zip(base).map(|(v, b)| v - b);
             let percent = delta.zip(base).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()));
             Readout { label, key, value, unit: symbol(kind, unit), baseline: base, delta, percent }

@@ -9,6 +9,7 @@
 
 use egui_plot::PlotPoint;
 
+use crate::sim::elements::CouplingLaw;
 use crate::sim::network::{Network, State};
 use crate::sim::units::mmhg_to_kpa;
 
@@ -104,6 +105,10 @@ pub enum Source {
     Volume(usize),
     /// A connection's flow.
     Flow(usize),
+    /// The septal volume V_spt (Smith models).
+    SeptalVolume,
+    /// The pericardial pressure P_peri = P_pcd + P_th (Smith models).
+    PericardialPressure,
 }
 
 /// Which stacked Wiggers plot a trace belongs to.
@@ -115,6 +120,8 @@ pub enum Group {
     Volume,
     /// Flows \[ml/s\].
     Flow,
+    /// Septal volume \[ml\] (models with a septum).
+    Septum,
 }
 
 /// One time trace (x = simulated time).
@@ -152,6 +159,103 @@ pub struct Traces {
     pub pv: Vec<PvChannel>,
     /// True when pressures are stored in kPa (else mmHg).
     pub kpa: bool,
+    /// The loops of the last vena cava occlusion (kept until cleared, not by [`Self::clear`]).
+    pub family: LoopFamily,
+    /// True when a channel needs the couplings' read-out (septum, pericardium).
+    needs_couplings: bool,
+}
+
+/// The family of loops of a vena cava occlusion, in display units, with the
+/// end-systolic points and, when the run is done, the fitted ESPVR.
+#[derive(Clone, Debug, Default)]
+pub struct LoopFamily {
+    /// One left-ventricular loop per beat of the ramp (x = volume \[ml\], y = pressure), oldest first.
+    pub loops: Vec<Vec<PlotPoint>>,
+    /// Each beat's end-systolic point (from the fit through the beats so far).
+    pub es_points: Vec<PlotPoint>,
+    /// The fitted ESPVR, once the occlusion is done.
+    pub fit: Option<FamilyFit>,
+    /// Beats the ramp runs (for the colour ramp and "beat k of n").
+    pub planned: usize,
+    kpa: bool,
+}
+
+/// The fitted ESPVR of a finished occlusion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FamilyFit {
+    /// Slope \[mmHg/ml\].
+    pub slope_mmhg_per_ml: f64,
+    /// Volume-axis intercept \[ml\].
+    pub intercept_ml: f64,
+    /// Coefficient of determination.
+    pub r_squared: f64,
+    /// The model's Ees \[mmHg/ml\], if its left ventricle is an elastance chamber.
+    pub model_ees_mmhg_per_ml: Option<f64>,
+    /// The line to draw, two points in display units.
+    pub line: Vec<PlotPoint>,
+}
+
+impl LoopFamily {
+    /// True when no loop is kept.
+    pub fn is_empty(&self) -> bool {
+        self.loops.is_empty()
+    }
+
+    /// Forgets the loops, points and fit.
+    pub fn clear(&mut self) {
+        let kpa = self.kpa;
+        *self = Self { kpa, ..Self::default() };
+    }
+
+    /// Starts a new family of `planned` beats.
+    pub fn begin(&mut self, planned: usize) {
+        self.clear();
+        self.planned = planned;
+    }
+
+    /// Adds one beat's loop, (volume \[ml\], pressure \[mmHg\]) samples.
+    pub fn push_loop(&mut self, samples: &[(f64, f64)]) {
+        let conv = self.pressure_conversion();
+        self.loops.push(samples.iter().map(|&(v, p)| PlotPoint::new(v, conv(p))).collect());
+    }
+
+    /// Replaces the end-systolic points, (volume \[ml\], pressure \[mmHg\]).
+    pub fn set_es_points(&mut self, points: impl IntoIterator<Item = (f64, f64)>) {
+        let conv = self.pressure_conversion();
+        self.es_points = points.into_iter().map(|(v, p)| PlotPoint::new(v, conv(p))).collect();
+    }
+
+    /// Sets the fitted line P = slope·(V − intercept), drawn from the intercept
+    /// to 15 % beyond the largest end-systolic volume.
+    pub fn set_fit(&mut self, slope: f64, intercept_ml: f64, r_squared: f64, model_ees: Option<f64>) {
+        let conv = self.pressure_conversion();
+        let v_end = self.es_points.iter().map(|p| p.x).fold(intercept_ml, f64::max);
+        let v_end = intercept_ml + 1.15 * (v_end - intercept_ml);
+        let line = [intercept_ml, v_end].iter().map(|&v| PlotPoint::new(v, conv(slope * (v - intercept_ml)))).collect();
+        self.fit = Some(FamilyFit {
+            slope_mmhg_per_ml: slope,
+            intercept_ml,
+            r_squared,
+            model_ees_mmhg_per_ml: model_ees,
+            line,
+        });
+    }
+
+    fn pressure_conversion(&self) -> fn(f64) -> f64 {
+        if self.kpa { mmhg_to_kpa } else { std::convert::identity }
+    }
+
+    fn set_kpa(&mut self, kpa: bool) {
+        if kpa == self.kpa {
+            return;
+        }
+        let f = |p: f64| if kpa { mmhg_to_kpa(p) } else { crate::sim::units::kpa_to_mmhg(p) };
+        let fit_line = self.fit.iter_mut().flat_map(|fit| fit.line.iter_mut());
+        for p in self.loops.iter_mut().flatten().chain(self.es_points.iter_mut()).chain(fit_line) {
+            p.y = f(p.y);
+        }
+        self.kpa = kpa;
+    }
 }
 
 impl Traces {
@@ -174,6 +278,8 @@ impl Traces {
                 Source::Pressure(i) => (comp(i), format!("{}_p", network.compartment_name(i))),
                 Source::Volume(i) => (comp(i), format!("{}_v_ml", network.compartment_name(i))),
                 Source::Flow(j) => (conn(j), format!("{}_q_ml_s", network.connection_name(j))),
+                Source::SeptalVolume => ("Septum (V_spt)".to_string(), "spt_v_ml".to_string()),
+                Source::PericardialPressure => ("Pericardium".to_string(), "peri_p".to_string()),
             };
             channels.push(Channel { label, key, source, group, ring: Ring::new(RING_CAPACITY) });
         };
@@ -192,6 +298,14 @@ impl Traces {
                 }
                 if let Some(j) = left.outflow {
                     add(Source::Flow(j), Group::Flow);
+                }
+                // Smith's interaction: what the septum and the pericardium do over the beat.
+                let couplings = &network.netlist().couplings;
+                if couplings.iter().any(|c| matches!(c.law, CouplingLaw::Pericardium(_))) {
+                    add(Source::PericardialPressure, Group::Pressure);
+                }
+                if couplings.iter().any(|c| matches!(c.law, CouplingLaw::Septum(_))) {
+                    add(Source::SeptalVolume, Group::Septum);
                 }
             }
             None => {
@@ -212,13 +326,21 @@ impl Traces {
                 pv.push(PvChannel { label: label.into(), chamber: side.ventricle, ring: Ring::new(RING_CAPACITY) });
             }
         }
-        Self { channels, pv, kpa }
+        let needs_couplings =
+            channels.iter().any(|c| matches!(c.source, Source::SeptalVolume | Source::PericardialPressure));
+        let family = LoopFamily { kpa, ..LoopFamily::default() };
+        Self { channels, pv, kpa, family, needs_couplings }
     }
 
-    /// Records the state as one sample.
-    pub fn record(&mut self, state: &State) {
+    /// Records the state of `network` as one sample.
+    pub fn record(&mut self, network: &Network, state: &State) {
         let t = state.time;
         let kpa = self.kpa;
+        let couplings = if self.needs_couplings {
+            network.coupling_readout(&state.volumes, state.activation)
+        } else {
+            Default::default()
+        };
         let pressure = |i: usize| {
             let p = state.pressures.get(i).copied().unwrap_or(f64::NAN);
             if kpa { mmhg_to_kpa(p) } else { p }
@@ -228,6 +350,11 @@ impl Traces {
                 Source::Pressure(i) => pressure(i),
                 Source::Volume(i) => state.volumes.get(i).copied().unwrap_or(f64::NAN),
                 Source::Flow(j) => state.flows.get(j).copied().unwrap_or(f64::NAN),
+                Source::SeptalVolume => couplings.septum_volume.unwrap_or(f64::NAN),
+                Source::PericardialPressure => {
+                    let p = couplings.pericardial_pressure.unwrap_or(f64::NAN);
+                    if kpa { mmhg_to_kpa(p) } else { p }
+                }
             };
             c.ring.push(t, y);
         }
@@ -266,6 +393,7 @@ impl Traces {
         for c in &mut self.pv {
             c.ring.map_y(f);
         }
+        self.family.set_kpa(kpa);
         self.kpa = kpa;
     }
 }

@@ -421,6 +421,11 @@ impl HaemoApp {
         };
         ui.label(text);
         ui.separator();
+        // Manoeuvres (H3)
+        drop(core);
+        self.manoeuvre_panel(ui);
+        ui.separator();
+        let Ok(core) = self.core.try_borrow() else { return };
         if let Some(s) = current {
             ui.heading(plain(&s.title));
             ui.label(plain(&s.description));

@@ -213,49 +213,104 @@ impl Occlusion {
     }
 
     /// Takes up to `max_steps` steps; returns whether the ramp is done.
+    ///
+    /// The same as calling [`Self::before_step`], [`Simulation::step`] and
+    /// [`Self::after_step`] in a loop: a caller that steps the simulation
+    /// itself (the app, which records traces after every step) uses those two.
     pub fn advance(&mut self, sim: &mut Simulation, max_steps: usize) -> Result<bool, SimError> {
-        let lv = self.lv;
-        let sample = |sim: &Simulation| (sim.state().volumes[lv], sim.state().pressures[lv]);
         for _ in 0..max_steps {
             if self.is_done() {
                 break;
             }
-            let Some(t0) = self.t0 else {
-                // Wait for a beat boundary.
-                let started = sim.step().is_some();
-                check(sim)?;
-                if started {
-                    let t0 = sim.state().time;
-                    self.t0 = Some(t0);
-                    self.current_full.push(sample(sim));
-                    self.current_kept.push(sample(sim));
-                    self.next_keep = t0 + self.params.sample_interval_s;
-                    self.next_ramp = t0;
-                }
-                continue;
-            };
-            if sim.state().time >= self.next_ramp - 1e-12 {
-                let progress = ((sim.state().time - t0) / self.ramp_duration).clamp(0.0, 1.0);
-                sim.set_param("stressed_volume", self.baseline * (1.0 - self.params.reduction * progress))?;
-                self.next_ramp += RAMP_UPDATE_S;
-            }
+            self.before_step(sim)?;
             let finished = sim.step().cloned();
             check(sim)?;
-            let point = sample(sim);
-            if let Some(summary) = finished {
-                self.full.push(std::mem::take(&mut self.current_full));
-                let samples = std::mem::take(&mut self.current_kept);
-                let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
-                let stressed_volume_ml = sim.network().param("stressed_volume")?;
-                self.beats.push(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
-            }
-            self.current_full.push(point);
-            if sim.state().time >= self.next_keep - 1e-12 {
-                self.current_kept.push(point);
-                self.next_keep += self.params.sample_interval_s;
-            }
+            self.after_step(sim, finished.as_ref())?;
         }
         Ok(self.is_done())
+    }
+
+    /// Call before each step of the simulation: moves the ramp on when due.
+    /// Does nothing before the ramp's first beat or after its last.
+    pub fn before_step(&mut self, sim: &mut Simulation) -> Result<(), SimError> {
+        let Some(t0) = self.t0 else { return Ok(()) };
+        if self.is_done() {
+            return Ok(());
+        }
+        if sim.state().time >= self.next_ramp - 1e-12 {
+            let progress = ((sim.state().time - t0) / self.ramp_duration).clamp(0.0, 1.0);
+            sim.set_param("stressed_volume", self.baseline * (1.0 - self.params.reduction * progress))?;
+            self.next_ramp += RAMP_UPDATE_S;
+        }
+        Ok(())
+    }
+
+    /// Call after each step with the beat that step finished (if any): keeps
+    /// the loop samples and, at a beat's end, the beat. Returns whether the
+    /// ramp is done. The caller handles instabilities before calling this.
+    pub fn after_step(&mut self, sim: &Simulation, finished: Option<&BeatSummary>) -> Result<bool, SimError> {
+        if self.is_done() {
+            return Ok(true);
+        }
+        let lv = self.lv;
+        let (Some(&v), Some(&p)) = (sim.state().volumes.get(lv), sim.state().pressures.get(lv)) else {
+            return Err(no_fit("the left ventricle is not in the state"));
+        };
+        let point = (v, p);
+        if self.t0.is_none() {
+            // Wait for a beat boundary.
+            if finished.is_some() {
+                let t0 = sim.state().time;
+                self.t0 = Some(t0);
+                self.current_full.push(point);
+                self.current_kept.push(point);
+                self.next_keep = t0 + self.params.sample_interval_s;
+                self.next_ramp = t0;
+            }
+            return Ok(false);
+        }
+        if let Some(summary) = finished {
+            self.full.push(std::mem::take(&mut self.current_full));
+            let samples = std::mem::take(&mut self.current_kept);
+            let (es_volume, es_pressure) =
+                summary.left.as_ref().map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
+            let stressed_volume_ml = sim.network().param("stressed_volume")?;
+            self.beats.push(OcclusionBeat {
+                samples,
+                es_volume,
+                es_pressure,
+                stressed_volume_ml,
+                summary: summary.clone(),
+            });
+        }
+        self.current_full.push(point);
+        if sim.state().time >= self.next_keep - 1e-12 {
+            self.current_kept.push(point);
+            self.next_keep += self.params.sample_interval_s;
+        }
+        Ok(self.is_done())
+    }
+
+    /// Whether the ramp has begun (the first beat boundary after the start was reached).
+    pub fn is_ramping(&self) -> bool {
+        self.t0.is_some()
+    }
+
+    /// Beats the ramp runs.
+    pub fn planned_beats(&self) -> u32 {
+        self.params.beats
+    }
+
+    /// Stressed volume before the occlusion \[ml\].
+    pub fn baseline_stressed_volume_ml(&self) -> f64 {
+        self.baseline
+    }
+
+    /// Deflates the balloon: sets the stressed volume back to its value
+    /// before the occlusion (at once, spread over the vessels as any change).
+    pub fn release(&self, sim: &mut Simulation) -> Result<(), SimError> {
+        sim.set_param("stressed_volume", self.baseline)?;
+        Ok(())
     }
 
     /// Fits the ESPVR through the completed beats (all of them once done).
@@ -359,6 +414,25 @@ pub fn inotrope(sim: &mut Simulation, factor: f64) -> Result<ParamStep, SimError
     scale_param(sim, "lv.ees", factor)
 }
 
+/// Inotrope on every ventricle: `lv.ees` and, where the model has a right
+/// ventricle, `rv.ees` × `factor` (a systemic inotrope acts on both). Returns
+/// the steps in order; on error nothing changes.
+pub fn inotrope_ventricles(sim: &mut Simulation, factor: f64) -> Result<Vec<ParamStep>, SimError> {
+    let mut steps = vec![inotrope(sim, factor)?];
+    if sim.network().param("rv.ees").is_ok() {
+        match scale_param(sim, "rv.ees", factor) {
+            Ok(step) => steps.push(step),
+            Err(e) => {
+                for step in &steps {
+                    step.undo(sim)?;
+                }
+                return Err(e);
+            }
+        }
+    }
+    Ok(steps)
+}
+
 /// Runs one whole beat from the next beat start and returns its left
 /// ventricular (V, P) loop, sampled every `sample_interval_s`, with its
 /// read-outs: the loop to pin before a step.
@@ -390,6 +464,49 @@ pub fn record_beat(sim: &mut Simulation, sample_interval_s: f64) -> Result<Occlu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sim(model: &str) -> Simulation {
+        let netlist = super::super::presets::model(model).unwrap_or_else(|e| panic!("{e}"));
+        Simulation::new(netlist, super::super::Scheme::GaussSeidel, 1e-4).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn inotrope_acts_on_every_ventricle() {
+        let mut six = sim("six");
+        let (lv, rv) = (six.network().param("lv.ees").unwrap_or(0.0), six.network().param("rv.ees").unwrap_or(0.0));
+        let steps = inotrope_ventricles(&mut six, 1.5).unwrap_or_default();
+        let paths: Vec<&str> = steps.iter().map(|s| s.path.as_str()).collect();
+        assert_eq!(paths, ["lv.ees", "rv.ees"]);
+        assert!((six.network().param("lv.ees").unwrap_or(0.0) - 1.5 * lv).abs() < 1e-12);
+        assert!((six.network().param("rv.ees").unwrap_or(0.0) - 1.5 * rv).abs() < 1e-12);
+        let mut three = sim("three");
+        let steps = inotrope_ventricles(&mut three, 1.5).unwrap_or_default();
+        assert_eq!(steps.len(), 1, "three has one ventricle");
+        assert!(inotrope_ventricles(&mut sim("single-active"), 1.5).is_err(), "no ventricle");
+    }
+
+    #[test]
+    fn stepwise_occlusion_ramps_and_release_restores() {
+        let mut s = sim("three");
+        let mut run =
+            Occlusion::start(&s, OcclusionParams { beats: 2, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
+        let before = run.baseline_stressed_volume_ml();
+        let mut steps = 0;
+        while !run.is_done() && steps < 100_000 {
+            run.before_step(&mut s).unwrap_or_else(|e| panic!("{e}"));
+            let finished = s.step().cloned();
+            run.after_step(&s, finished.as_ref()).unwrap_or_else(|e| panic!("{e}"));
+            steps += 1;
+        }
+        assert!(run.is_done() && run.is_ramping());
+        assert_eq!(run.beats().len(), 2);
+        let reduced = s.network().param("stressed_volume").unwrap_or(f64::NAN);
+        assert!((reduced - 0.7 * before).abs() < 0.01 * before, "ramp ended at {reduced} of {before} ml");
+        // Further calls change nothing once done.
+        assert!(run.after_step(&s, None).unwrap_or(false));
+        run.release(&mut s).unwrap_or_else(|e| panic!("{e}"));
+        assert!((s.network().param("stressed_volume").unwrap_or(f64::NAN) - before).abs() < 1e-9);
+    }
 
     #[test]
     fn least_squares_recovers_a_line() {
