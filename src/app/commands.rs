@@ -2,6 +2,7 @@
 //! and applied after it by [`super::HaemoApp::apply`], so drawing never
 //! mutates the simulation.
 
+use super::scenario_compare::{Choice, Side};
 use super::settings::PressureUnit;
 
 /// One user action.
@@ -74,4 +75,22 @@ pub enum Command {
     Inotrope(f64),
     /// Undo the last afterload or inotrope step.
     UndoStep,
+    // Compare (H4)
+    /// Open the two-scenario comparison (A = the current settings, B = another scenario).
+    OpenCompare,
+    /// Close the comparison.
+    CloseCompare,
+    /// Choose what one side of the comparison shows (that side is recomputed).
+    SetCompareChoice {
+        /// A or B.
+        side: Side,
+        /// What it shows.
+        choice: Choice,
+    },
+    /// Swap the comparison's sides (Δ is B − A).
+    SwapCompare,
+    /// Export the comparison table and loops as CSV.
+    ExportCompareCsv,
+    /// Save a picture of the comparison as PNG.
+    ExportComparePng,
 }

@@ -17,6 +17,7 @@ pub mod manoeuvres;
 pub mod platform;
 pub mod plots;
 pub mod readouts;
+pub mod scenario_compare;
 pub mod settings;
 pub mod share;
 pub mod traces;
@@ -47,6 +48,8 @@ pub struct HaemoApp {
     pub settings: Settings,
     /// The pinned baseline.
     pub baseline: Option<Baseline>,
+    /// The open two-scenario comparison (Compare (H4)).
+    pub compare: Option<scenario_compare::Comparison>,
     /// The text of the "load link / JSON" box.
     pub paste_text: String,
     /// The last link made by "copy link".
@@ -77,6 +80,7 @@ impl HaemoApp {
             core,
             settings,
             baseline: None,
+            compare: None,
             paste_text: String::new(),
             last_link: None,
             queue: Vec::new(),
@@ -150,6 +154,8 @@ impl HaemoApp {
         if let Some(b) = &mut self.baseline {
             b.align(&core);
         }
+        drop(core);
+        self.advance_compare(); // Compare (H4)
     }
 
     /// Applies one command.
@@ -213,6 +219,9 @@ impl HaemoApp {
                 core.traces.set_kpa(kpa);
                 if let Some(b) = &mut self.baseline {
                     b.set_kpa(kpa);
+                }
+                if let Some(c) = &mut self.compare {
+                    c.set_kpa(kpa); // Compare (H4)
                 }
             }
             Command::SetDark(dark) => self.settings.dark = dark,
@@ -278,6 +287,16 @@ impl HaemoApp {
             | Command::UndoStep) => {
                 drop(core);
                 self.apply_manoeuvre(c);
+            }
+            // Compare (H4)
+            c @ (Command::OpenCompare
+            | Command::CloseCompare
+            | Command::SetCompareChoice { .. }
+            | Command::SwapCompare
+            | Command::ExportCompareCsv
+            | Command::ExportComparePng) => {
+                drop(core);
+                self.apply_compare(ctx, c);
             }
         }
     }
@@ -384,7 +403,7 @@ impl HaemoApp {
         let [w, h] = image.size;
         let rgba: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
         let png = share::encode_png(w as u32, h as u32, &rgba);
-        match platform::save_file("haemolab-plots.png", "image/png", &png) {
+        match png.and_then(|png| platform::save_file("haemolab-plots.png", "image/png", &png)) {
             Ok(path) => core.info(format!("screenshot saved: {path}")),
             Err(e) => core.error(e),
         }
@@ -447,7 +466,7 @@ impl eframe::App for HaemoApp {
         let dt = self.last_logic_ms.map_or(0.0, |t| (now - t) / 1000.0);
         self.last_logic_ms = Some(now);
         self.tick(dt);
-        if self.settings.playing {
+        if self.settings.playing || self.compare_busy() {
             ctx.request_repaint();
         }
     }

@@ -1,6 +1,6 @@
 //! Sharing and export: URL-safe base64 for `#scenario=` links, netlist
-//! parsing with readable errors, CSV of the last beat, and a minimal PNG
-//! encoder for screenshots (stored deflate blocks: no compression crate).
+//! parsing with readable errors, CSV of the last beat, and PNG encoding of
+//! screenshots (the `png` crate, deflate-compressed).
 
 use std::fmt::Write as _;
 
@@ -113,66 +113,40 @@ pub fn traces_csv(header: &[String], columns: &[&[PlotPoint]]) -> String {
     out
 }
 
-/// A PNG of an RGBA image (8 bits per channel), uncompressed deflate.
-pub fn encode_png(width: u32, height: u32, rgba: &[u8]) -> Vec<u8> {
-    let row = width as usize * 4;
-    let mut raw = Vec::with_capacity((row + 1) * height as usize);
-    for y in 0..height as usize {
-        raw.push(0); // filter: none
-        raw.extend_from_slice(rgba.get(y * row..(y + 1) * row).unwrap_or(&[]));
+/// A PNG of an RGBA image (8 bits per channel, `width × height × 4` bytes,
+/// rows top to bottom), deflate-compressed with the `png` crate's fast mode
+/// (a 1400×900 screenshot of flat plots: a few hundred kB instead of 5 MB).
+pub fn encode_png(width: u32, height: u32, rgba: &[u8]) -> Result<Vec<u8>, String> {
+    let expected = width as usize * height as usize * 4;
+    if width == 0 || height == 0 || rgba.len() != expected {
+        return Err(format!("cannot encode a {width}×{height} PNG from {} bytes (expected {expected})", rgba.len()));
     }
-    let mut z = vec![0x78, 0x01];
-    let mut blocks = raw.chunks(65_535).peekable();
-    if blocks.peek().is_none() {
-        z.extend_from_slice(&[1, 0, 0, 0xff, 0xff]);
-    }
-    while let Some(block) = blocks.next() {
-        let last = blocks.peek().is_none();
-        let len = block.len() as u16;
-        z.push(u8::from(last));
-        z.extend_from_slice(&len.to_le_bytes());
-        z.extend_from_slice(&(!len).to_le_bytes());
-        z.extend_from_slice(block);
-    }
-    z.extend_from_slice(&adler32(&raw).to_be_bytes());
-    let mut ihdr = Vec::with_capacity(13);
-    ihdr.extend_from_slice(&width.to_be_bytes());
-    ihdr.extend_from_slice(&height.to_be_bytes());
-    ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
-    let mut png = vec![0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
-    for (kind, data) in [(b"IHDR", &ihdr[..]), (b"IDAT", &z[..]), (b"IEND", &[][..])] {
-        png.extend_from_slice(&(data.len() as u32).to_be_bytes());
-        let start = png.len();
-        png.extend_from_slice(kind);
-        png.extend_from_slice(data);
-        let crc = crc32(png.get(start..).unwrap_or(&[]));
-        png.extend_from_slice(&crc.to_be_bytes());
-    }
-    png
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    let fail = |e: png::EncodingError| format!("could not encode the PNG: {e}");
+    let mut writer = encoder.write_header().map_err(fail)?;
+    writer.write_image_data(rgba).map_err(fail)?;
+    writer.finish().map_err(fail)?;
+    Ok(out)
 }
 
-fn adler32(data: &[u8]) -> u32 {
-    let (mut a, mut b) = (1u32, 0u32);
-    for chunk in data.chunks(5552) {
-        for &x in chunk {
-            a += u32::from(x);
-            b += a;
-        }
-        a %= 65_521;
-        b %= 65_521;
+/// The pixels of `image` inside `[x0, x1) × [y0, y1)` (in pixels, clamped to
+/// the image) as RGBA bytes with their width and height; `None` if empty.
+pub fn crop_rgba(image: &egui::ColorImage, x0: usize, y0: usize, x1: usize, y1: usize) -> Option<(u32, u32, Vec<u8>)> {
+    let [w, h] = image.size;
+    let (x1, y1) = (x1.min(w), y1.min(h));
+    if x0 >= x1 || y0 >= y1 {
+        return None;
     }
-    (b << 16) | a
-}
-
-fn crc32(data: &[u8]) -> u32 {
-    let mut crc = 0xffff_ffffu32;
-    for &x in data {
-        crc ^= u32::from(x);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xedb8_8320 } else { crc >> 1 };
-        }
+    let mut rgba = Vec::with_capacity((x1 - x0) * (y1 - y0) * 4);
+    for y in y0..y1 {
+        let row = image.pixels.get(y * w + x0..y * w + x1)?;
+        rgba.extend(row.iter().flat_map(|c| c.to_array()));
     }
-    !crc
+    Some(((x1 - x0) as u32, (y1 - y0) as u32, rgba))
 }
 
 #[cfg(test)]
@@ -191,8 +165,49 @@ mod tests {
     }
 
     #[test]
-    fn crc_and_adler_known_values() {
-        assert_eq!(crc32(b"123456789"), 0xcbf4_3926);
-        assert_eq!(adler32(b"Wikipedia"), 0x11e6_0398);
+    fn png_round_trips_and_compresses() {
+        // A plot-like picture: flat background, a few lines, one noisy corner.
+        let (w, h) = (300u32, 200u32);
+        let mut rgba = Vec::with_capacity((w * h * 4) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let on_line = (x + 2 * y) % 97 < 2 || y == 150;
+                let noisy = x < 20 && y < 20;
+                let v = if noisy {
+                    ((x * 31 + y * 17) % 251) as u8
+                } else if on_line {
+                    30
+                } else {
+                    245
+                };
+                rgba.extend_from_slice(&[v, v, if on_line { 200 } else { v }, 255]);
+            }
+        }
+        let png = encode_png(w, h, &rgba).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
+        assert!(png.len() < rgba.len() / 10, "compressed: {} bytes of {}", png.len(), rgba.len());
+        let decoder = png::Decoder::new(std::io::Cursor::new(&png));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (w, h));
+        assert_eq!(info.color_type, png::ColorType::Rgba);
+        assert_eq!(&buf[..info.buffer_size()], &rgba[..], "pixels round-trip exactly");
+    }
+
+    #[test]
+    fn png_rejects_a_wrong_buffer_size() {
+        assert!(encode_png(10, 10, &[0; 399]).unwrap_err().contains("expected 400"));
+        assert!(encode_png(0, 10, &[]).is_err());
+    }
+
+    #[test]
+    fn crop_clamps_to_the_image() {
+        let mut image = egui::ColorImage::filled([4, 3], egui::Color32::WHITE);
+        image.pixels[4 + 1] = egui::Color32::RED; // (x 1, y 1)
+        let (w, h, rgba) = crop_rgba(&image, 1, 1, 99, 99).unwrap();
+        assert_eq!((w, h), (3, 2));
+        assert_eq!(&rgba[..4], &[255, 0, 0, 255]);
+        assert!(crop_rgba(&image, 4, 0, 9, 9).is_none());
     }
 }

@@ -163,6 +163,11 @@ impl HaemoApp {
         egui::Panel::left("params").default_size(330.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.param_panel(ui));
         });
+        // Compare (H4): its table replaces the read-outs, its plots the live ones.
+        if self.compare.is_some() {
+            egui::CentralPanel::default().show(ui, |ui| self.compare_view(ui));
+            return;
+        }
         egui::Panel::right("readouts").default_size(330.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
@@ -231,6 +236,7 @@ impl HaemoApp {
             {
                 self.queue.push(if pinned { Command::ClearBaseline } else { Command::PinBaseline });
             }
+            self.compare_button(ui); // Compare (H4)
             ui.menu_button("Share / export", |ui| self.share_menu(ui));
             ui.menu_button("View", |ui| self.view_menu(ui));
             if ui.selectable_label(self.settings.show_help, "Help").clicked() {
