@@ -264,6 +264,46 @@ impl GaussianCache {
     }
 }
 
+/// A one-term [`GaussianCache`] copied into locals for the batch loop: the
+/// same arithmetic on the same numbers, so the same bits.
+#[derive(Clone, Copy, Debug)]
+struct SingleGaussian {
+    period: f64,
+    timing: Timing,
+    term: (f64, f64, f64),
+    scaled: (f64, f64, f64),
+}
+
+impl SingleGaussian {
+    fn new(g: &GaussianCache) -> Self {
+        let term = g.terms.first().copied().unwrap_or((0.0, 0.0, 0.0));
+        Self { period: g.period, timing: g.timing, term, scaled: g.first }
+    }
+
+    #[inline(always)]
+    fn activation(&mut self, time_in_beat: f64, period_s: f64) -> f64 {
+        if period_s != self.period {
+            self.rescale(period_s);
+        }
+        let (a, minus_b, c) = self.scaled;
+        let d = time_in_beat - c;
+        a * (minus_b * d * d).exp()
+    }
+
+    #[cold]
+    fn rescale(&mut self, period_s: f64) {
+        let mut g = GaussianCache::new(vec![self.term], self.timing);
+        g.rescale(period_s);
+        self.scaled = g.first;
+        self.period = period_s;
+    }
+
+    fn write_back(self, g: &mut GaussianCache) {
+        g.first = self.scaled;
+        g.period = self.period;
+    }
+}
+
 /// The reduced compartment laws, one entry per compartment in compartment
 /// order. Every reducible law is
 ///
@@ -525,6 +565,8 @@ struct FixedKernel {
     g_forward: [f64; LANES],
     g_back: [f64; LANES],
     always_open: [bool; LANES],
+    /// No backflow (`g_back` = 0): an ideal valve.
+    ideal_valve: [bool; LANES],
 }
 
 impl FixedKernel {
@@ -574,6 +616,7 @@ impl FixedKernel {
             k.g_forward[j] = link.g_forward;
             k.g_back[j] = link.g_back;
             k.always_open[j] = link.always_open;
+            k.ideal_valve[j] = link.g_back == 0.0;
         }
         Some(k)
     }
@@ -586,7 +629,8 @@ fn lane(i: u8) -> usize {
 }
 
 /// `steps` Gauss–Seidel (`JACOBI = false`) or Jacobi steps of a model with
-/// `L` connections (`L = 0`: any number, counted at run time) on local copies
+/// `L` connections, `NC` chambers and `NV` vessels (0: any number, counted
+/// at run time; otherwise the loops are unrolled without exit tests) on local copies
 /// of the state: the same operations in the same order as
 /// [`gauss_seidel::step`] / [`jacobi::step`], so the same numbers. Two
 /// things are done once at the end instead of every step, with the same
@@ -595,7 +639,7 @@ fn lane(i: u8) -> usize {
 /// flow moves no volume either way). Returns the report and, if a beat
 /// started in the last step, the fraction of that step at which it did.
 #[inline(never)]
-fn run_fixed<const JACOBI: bool, const L: usize>(
+fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usize>(
     network: &Network,
     f: &FixedKernel,
     caches: (&mut PhaseStepCache, &mut Option<GaussianCache>),
@@ -628,7 +672,8 @@ fn run_fixed<const JACOBI: bool, const L: usize>(
     for b in 0..f.boundaries.min(LANES) {
         p[lane(f.boundary_at[b])] = f.boundary_pressure[b];
     }
-    let (chambers, vessels) = (f.chambers.min(LANES), f.vessels.min(LANES));
+    let chambers = if NC == 0 { f.chambers.min(LANES) } else { NC.min(LANES) };
+    let vessels = if NV == 0 { f.vessels.min(LANES) } else { NV.min(LANES) };
     let heart_rate = network.heart_rate_bpm();
     let (phase_step, gaussian) = caches;
     let dphase = phase_step.get(dt, heart_rate);
@@ -636,6 +681,9 @@ fn run_fixed<const JACOBI: bool, const L: usize>(
     let mut time = state.time;
     let mut e = state.activation;
     let mut fired = None;
+    // A one-term Gaussian (the usual driver) evaluated from local copies of
+    // its scaled terms, written back after the loop.
+    let mut single = gaussian.as_ref().filter(|g| g.more.is_empty()).map(SingleGaussian::new);
     if !JACOBI {
         // Gauss–Seidel: the volume update of step k + 1 (from the flows of
         // step k, connection by connection) is fused into step k's flow loop
@@ -643,10 +691,16 @@ fn run_fixed<const JACOBI: bool, const L: usize>(
         // no volume, so the order of operations on every number is kept.
         move_fixed(f, m, dt, &q, &mut v);
     }
+    // `fuse`: Gauss–Seidel with the next step's volume update fused into
+    // the flow loop (every step but the last).
     for step in 0..steps {
+        let fuse = !JACOBI && step + 1 < steps;
         fired = clock.advance_with(dt, dphase, heart_rate);
         time += dt;
-        e = activation(gaussian, network, clock.time_in_beat, clock.beat_period);
+        e = match single.as_mut() {
+            Some(g) => g.activation(clock.time_in_beat, clock.beat_period),
+            None => activation(gaussian, network, clock.time_in_beat, clock.beat_period),
+        };
         if JACOBI {
             move_fixed(f, m, dt, &q, &mut v);
             // Flows from the old pressures, then the new pressures.
@@ -664,12 +718,15 @@ fn run_fixed<const JACOBI: bool, const L: usize>(
             p[at] = f.vessel_elastance[c] * (v[at] - f.vessel_v0[c]);
         }
         if !JACOBI {
-            if step + 1 < steps {
+            if fuse {
                 flows_and_move_fixed(f, m, dt, &p, &mut q, &mut v);
             } else {
                 flows_fixed::<false>(f, m, &p, &mut q, &mut open);
             }
         }
+    }
+    if let (Some(local), Some(g)) = (single, gaussian.as_mut()) {
+        local.write_back(g);
     }
     report.beats_started = clock.beats.wrapping_sub(state.clock.beats);
     if !JACOBI {
@@ -720,13 +777,31 @@ fn flows_and_move_fixed(
     for j in 0..m.min(LANES) {
         let (from, to) = (lane(f.from[j]), lane(f.to[j]));
         let drop = p[from] - p[to];
-        let g = if drop > 0.0 { f.g_forward[j] } else { f.g_back[j] };
-        let flow = g * drop;
+        let flow = if drop > 0.0 {
+            f.g_forward[j] * drop
+        } else if !f.ideal_valve[j] {
+            backward_flow(f.g_back[j], drop)
+        } else {
+            // A shut ideal valve: its ±0 flow would move ±0 ml, which leaves
+            // every volume as it is — skip it (a branch that changes only
+            // when the valve does, so it is predicted).
+            q[j] = 0.0;
+            continue;
+        };
         q[j] = flow;
         let moved = dt * flow;
         v[from] -= moved;
         v[to] += moved;
     }
+}
+
+/// g·ΔP for a connection with backflow (a leaky valve, a resistor with ΔP ≤ 0):
+/// rare, and kept out of line so the forward case stays a single multiply
+/// (inlined, LLVM merges the two cases into a select and a multiply).
+#[cold]
+#[inline(never)]
+fn backward_flow(g: f64, drop: f64) -> f64 {
+    g * drop
 }
 
 /// The batch kernel's [`update_flows`] (the valve modes only if `MODES`).
@@ -749,8 +824,7 @@ fn flows_fixed<const MODES: bool>(
     }
 }
 
-/// Dispatches [`run_fixed`] on the connection count, so the loops over the
-/// connections have constant trip counts (fully unrolled, no exit tests).
+/// Dispatches [`run_fixed`] on the model's shape.
 /// `None` if the kernel has no batch form.
 #[inline]
 fn run_fixed_dispatch<const JACOBI: bool>(
@@ -762,18 +836,13 @@ fn run_fixed_dispatch<const JACOBI: bool>(
 ) -> Option<(RunReport, Option<f64>)> {
     let Kernel { fixed: Some(f), phase_step, gaussian, .. } = kernel else { return None };
     let caches = (phase_step, gaussian);
-    macro_rules! with_count {
-        ($($l:literal)*) => {
-            match f.connections {
-                $($l => run_fixed::<JACOBI, $l>(network, f, caches, state, dt, steps),)*
-                _ => run_fixed::<JACOBI, 0>(network, f, caches, state, dt, steps),
-            }
-        };
-    }
-    Some(if JACOBI {
-        run_fixed::<JACOBI, 0>(network, f, caches, state, dt, steps)
-    } else {
-        with_count!(1 2 3 4 5 6 7 8)
+    // Constant trip counts for the shapes of the shipped reducible models
+    // (six: 6 connections, 2 chambers, 4 vessels; three: 3, 1, 2), counted
+    // at run time for any other shape.
+    Some(match (JACOBI, f.connections, f.chambers, f.vessels) {
+        (false, 6, 2, 4) => run_fixed::<false, 6, 2, 4>(network, f, caches, state, dt, steps),
+        (false, 3, 1, 2) => run_fixed::<false, 3, 1, 2>(network, f, caches, state, dt, steps),
+        _ => run_fixed::<JACOBI, 0, 0, 0>(network, f, caches, state, dt, steps),
     })
 }
 
