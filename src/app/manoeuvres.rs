@@ -154,7 +154,8 @@ impl HaemoApp {
                 }
             }
             Command::CancelOcclusion => {
-                if core.cancel_occlusion() {
+                let was_running = core.cancel_occlusion();
+                if was_running {
                     core.info("vena cava occlusion cancelled; stressed volume restored");
                 }
             }
