@@ -647,7 +647,8 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
     dt: f64,
     steps: u64,
 ) -> (RunReport, Option<f64>) {
-    let n = f.compartments.min(LANES);
+    // The dispatcher checked that the state's lengths are the model's.
+    let n = if NC == 0 { f.compartments.min(LANES) } else { (NC + NV).min(LANES) };
     let m = if L == 0 { f.connections.min(LANES) } else { L.min(LANES) };
     let mut report = RunReport::default();
     if steps == 0 {
@@ -657,18 +658,12 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
     let mut p = [0.0; LANES];
     let mut q = [0.0; LANES];
     let mut open = [true; LANES];
-    for (x, &y) in v[..n].iter_mut().zip(&state.volumes) {
-        *x = y;
-    }
+    v[..n].copy_from_slice(&state.volumes[..n]);
     if JACOBI {
         // Gauss–Seidel recomputes every pressure before using one.
-        for (x, &y) in p[..n].iter_mut().zip(&state.pressures) {
-            *x = y;
-        }
+        p[..n].copy_from_slice(&state.pressures[..n]);
     }
-    for (x, &y) in q[..m].iter_mut().zip(&state.flows) {
-        *x = y;
-    }
+    q[..m].copy_from_slice(&state.flows[..m]);
     for b in 0..f.boundaries.min(LANES) {
         p[lane(f.boundary_at[b])] = f.boundary_pressure[b];
     }
@@ -737,18 +732,12 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
     state.clock = clock;
     state.time = time;
     state.activation = e;
-    for (x, &y) in state.volumes.iter_mut().zip(&v[..n]) {
-        *x = y;
-    }
-    for (x, &y) in state.pressures.iter_mut().zip(&p[..n]) {
-        *x = y;
-    }
-    for (x, &y) in state.flows.iter_mut().zip(&q[..m]) {
+    state.volumes[..n].copy_from_slice(&v[..n]);
+    state.pressures[..n].copy_from_slice(&p[..n]);
+    for (x, &y) in state.flows[..m].iter_mut().zip(&q[..m]) {
         *x = y + 0.0;
     }
-    for (x, &y) in state.open.iter_mut().zip(&open[..m]) {
-        *x = y;
-    }
+    state.open[..m].copy_from_slice(&open[..m]);
     report.time = steps as f64 * dt;
     (report, fired)
 }
@@ -835,13 +824,17 @@ fn run_fixed_dispatch<const JACOBI: bool>(
     steps: u64,
 ) -> Option<(RunReport, Option<f64>)> {
     let Kernel { fixed: Some(f), phase_step, gaussian, .. } = kernel else { return None };
+    let (n, m) = (f.compartments, f.connections);
+    if state.volumes.len() != n || state.pressures.len() != n || state.flows.len() != m || state.open.len() != m {
+        return None; // the general path reports the mismatch
+    }
     let caches = (phase_step, gaussian);
     // Constant trip counts for the shapes of the shipped reducible models
     // (six: 6 connections, 2 chambers, 4 vessels; three: 3, 1, 2), counted
     // at run time for any other shape.
-    Some(match (JACOBI, f.connections, f.chambers, f.vessels) {
-        (false, 6, 2, 4) => run_fixed::<false, 6, 2, 4>(network, f, caches, state, dt, steps),
-        (false, 3, 1, 2) => run_fixed::<false, 3, 1, 2>(network, f, caches, state, dt, steps),
+    Some(match (JACOBI, f.connections, f.chambers, f.vessels, f.boundaries) {
+        (false, 6, 2, 4, 0) => run_fixed::<false, 6, 2, 4>(network, f, caches, state, dt, steps),
+        (false, 3, 1, 2, 0) => run_fixed::<false, 3, 1, 2>(network, f, caches, state, dt, steps),
         _ => run_fixed::<JACOBI, 0, 0, 0>(network, f, caches, state, dt, steps),
     })
 }
@@ -862,9 +855,26 @@ mod tests {
         out
     }
 
+    fn one_step_batches_match(model: &str) {
+        let network = Network::new(presets::model(model).unwrap()).unwrap();
+        let network_b = network.clone();
+        let (mut a, mut b) = (network.initial_state(), network_b.initial_state());
+        let (mut ia, mut ib) = (Integrator::new(Scheme::GaussSeidel), Integrator::new(Scheme::GaussSeidel));
+        for _ in 0..9000 {
+            let ra = ia.step(&network, &mut a, 1e-4);
+            ib.run(&network_b, &mut b, 1e-4, 1);
+            assert_eq!(bits(&a), bits(&b), "{model}: one-step batch");
+            if ra.beat_started {
+                assert!(ra.beat_fraction > 0.0 && ra.beat_fraction <= 1.0);
+            }
+        }
+    }
+
     #[test]
     fn batch_run_matches_single_steps_bit_for_bit() {
         for model in ["single-passive", "single-active", "three", "six", "smith"] {
+            // Also one-step batches against single steps.
+            one_step_batches_match(model);
             for scheme in [Scheme::GaussSeidel, Scheme::Jacobi] {
                 // Two networks: Smith's septum keeps its warm start in the network.
                 let mut network = Network::new(presets::model(model).unwrap()).unwrap();
@@ -881,7 +891,13 @@ mod tests {
                         by_run.invalidate();
                     }
                     for _ in 0..steps {
-                        beats += u64::from(by_step.step(&network, &mut one, 1e-4).beat_started);
+                        // The general kernel path.
+                        let kernel = by_step.kernel.prepare(&network);
+                        let report = match scheme {
+                            Scheme::Jacobi => jacobi::step(&network, kernel, &mut one, 1e-4),
+                            _ => gauss_seidel::step(&network, kernel, &mut one, 1e-4),
+                        };
+                        beats += u64::from(report.beat_started);
                     }
                     let report = by_run.run(&network_b, &mut batch, 1e-4, steps);
                     assert_eq!(bits(&one), bits(&batch), "{model} {scheme:?} after chunk {chunk}");
