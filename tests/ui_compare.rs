@@ -68,7 +68,7 @@ fn healthy_vs_aortic_stenosis_matches_direct_simulations() {
     assert!(c.b.title.to_lowercase().contains("stenosis"), "{}", c.b.title);
     assert!(!c.b.description.is_empty(), "B shows its scenario's description");
     let rows = c.rows(PressureUnit::Mmhg);
-    assert!(rows.len() >= 13, "the main panel's read-outs: {}", rows.len());
+    assert!(rows.len() >= 14, "the main panel's read-outs and LV peak: {}", rows.len());
 
     let healthy = steady_metrics("three", presets::HEALTHY);
     let stenosis = steady_metrics("three", "aortic-stenosis");
@@ -118,13 +118,22 @@ fn healthy_vs_aortic_stenosis_matches_direct_simulations() {
 
 #[test]
 fn systolic_pressure_delta_in_the_table_is_positive() {
-    // The brief's case, read off the table rows shown: SBP (aortic) and LV systolic.
+    // The brief's case, read off the table rows shown: LV systolic (peak) pressure rises.
     let mut app = app("three");
     compare(&mut app, scenario(presets::HEALTHY), scenario("aortic-stenosis"));
     let c = app.compare.as_ref().unwrap();
-    let lv_sys = c.b.result().unwrap().metrics["lv_p_max_mmhg"].unwrap()
+    let rows = c.rows(PressureUnit::Mmhg);
+    let lv = row(&rows, "lv_p_max_mmhg");
+    assert_eq!((lv.label, lv.unit), ("LV systolic (peak)", "mmHg"));
+    assert!(lv.delta.unwrap() > 5.0, "{lv:?}");
+    let want = c.b.result().unwrap().metrics["lv_p_max_mmhg"].unwrap()
         - c.a.result().unwrap().metrics["lv_p_max_mmhg"].unwrap();
-    assert!(lv_sys > 0.0);
+    assert!(close(lv.delta.unwrap(), want));
+    // Right after MAP; `three` has no RV row, `six` would.
+    let keys: Vec<&str> = rows.iter().map(|r| r.key).collect();
+    let map = keys.iter().position(|k| *k == "map_mmhg").unwrap();
+    assert_eq!(keys[map + 1], "lv_p_max_mmhg");
+    assert!(!keys.contains(&"rv_p_max_mmhg"));
     // kPa: the pressure rows convert, the others do not.
     let mmhg = c.rows(PressureUnit::Mmhg);
     let kpa = c.rows(PressureUnit::Kpa);
@@ -270,7 +279,9 @@ fn switching_model_resets_the_comparison_to_the_new_model() {
     c.finish();
     let a = c.a.result().unwrap();
     assert_eq!(a.pv.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["LV", "RV"], "six has two ventricles");
-    assert!(c.rows(PressureUnit::Mmhg).iter().all(|r| r.value.is_none_or(f64::is_finite)));
+    let rows = c.rows(PressureUnit::Mmhg);
+    assert!(rows.iter().all(|r| r.value.is_none_or(f64::is_finite)));
+    assert!(rows.iter().any(|r| r.key == "rv_p_max_mmhg"), "six: RV systolic row");
     // Closing forgets it.
     app.apply(None, Command::CloseCompare);
     assert!(app.compare.is_none());

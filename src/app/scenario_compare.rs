@@ -38,6 +38,9 @@ pub const COLOR_B: Color32 = Color32::from_rgb(0xe8, 0x6a, 0x00);
 pub const COMPARE_BUDGET_MS: f64 = 25.0;
 /// Beats a side runs at most looking for the steady state.
 pub const MAX_COMPARE_BEATS: u64 = SETTLE_MAX_BEATS;
+/// Extra table rows: the ventricles' peak (systolic) pressures (label, metric key in mmHg).
+pub const PEAK_ROWS: &[(&str, &str)] =
+    &[("LV systolic (peak)", "lv_p_max_mmhg"), ("RV systolic (peak)", "rv_p_max_mmhg")];
 /// File name of the exported table.
 pub const CSV_FILE: &str = "haemolab-compare.csv";
 /// File name of the exported picture.
@@ -423,11 +426,26 @@ impl Comparison {
     }
 
     /// The table rows: value = B, baseline = A, Δ = B − A, Δ % of A; empty until both are computed.
+    /// The main panel's read-outs plus the ventricles' peak (systolic) pressures.
     pub fn rows(&self, unit: PressureUnit) -> Vec<Readout> {
-        match (self.a.result(), self.b.result()) {
-            (Some(a), Some(b)) => readouts_of(&b.metrics, Some(&a.metrics), unit),
-            _ => Vec::new(),
-        }
+        let (Some(a), Some(b)) = (self.a.result(), self.b.result()) else { return Vec::new() };
+        let mut rows = readouts_of(&b.metrics, Some(&a.metrics), unit);
+        // After MAP: what a stenosis or a hypertensive afterload does to the ventricle.
+        let at = rows.iter().position(|r| r.key == "map_mmhg").map_or(rows.len(), |i| i + 1);
+        let conv = |v: Option<f64>| {
+            v.filter(|v| v.is_finite()).map(|v| if unit == PressureUnit::Kpa { mmhg_to_kpa(v) } else { v })
+        };
+        let peaks = PEAK_ROWS.iter().filter(|(_, key)| b.metrics.contains_key(*key)).map(|&(label, key)| {
+            let value = conv(b.metrics.get(key).copied().flatten());
+            let baseline = conv(a.metrics.get(key).copied().flatten());
+            let delta = value.zip(baseline).map(|(v, b)| v - b);
+            let percent = delta.zip(baseline).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()));
+            Readout { label, key, value, unit: unit.symbol(), baseline, delta, percent }
+        });
+        let tail = rows.split_off(at);
+        rows.extend(peaks);
+        rows.extend(tail);
+        rows
     }
 
     /// The comparison as CSV: a `field,value` header (model, scenarios, unit),
@@ -813,7 +831,11 @@ impl HaemoApp {
                                 let style = if k == 0 { LineStyle::Solid } else { LineStyle::dashed_loose() };
                                 plot.line(
                                     Line::new(
-                                        format!("{}: {}", side.letter(), curve.label),
+                                        if k == 0 {
+                                            format!("{}: {}", side.letter(), curve.label)
+                                        } else {
+                                            format!("{}: {} (dashed)", side.letter(), curve.label)
+                                        },
                                         PlotPoints::Borrowed(&curve.points),
                                     )
                                     .color(side.color())
