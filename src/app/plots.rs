@@ -51,7 +51,9 @@ impl HaemoApp {
                     .height(pv_height)
                     .x_axis_label("volume [ml]")
                     .y_axis_label(format!("{} pressure [{unit}]", pv.label))
-                    .legend(Legend::default())
+                    // Top left is empty in a PV plot (the loops sit right of the ESPVR):
+                    // the legend never hides the loops.
+                    .legend(Legend::default().position(egui_plot::Corner::LeftTop).background_alpha(0.6))
                     .include_x(0.0)
                     .include_y(0.0)
                     .show(ui, |plot| {
@@ -78,7 +80,7 @@ impl HaemoApp {
                         );
                         if let Some(p) = pv.ring.last() {
                             plot.points(
-                                Points::new("now", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(COLORS[0]),
+                                Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(COLORS[0]),
                             );
                         }
                     });
@@ -190,7 +192,8 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
     }
     if !family.es_points.is_empty() {
         plot.points(
-            Points::new("end-systole", PlotPoints::Borrowed(&family.es_points))
+            // No legend entry: the diamonds sit on the fitted line.
+            Points::new("", PlotPoints::Borrowed(&family.es_points))
                 .radius(5.0)
                 .shape(egui_plot::MarkerShape::Diamond)
                 .filled(true)
