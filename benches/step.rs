@@ -5,14 +5,16 @@
 //! ```
 //! Each iteration runs one whole beat (7500 steps at 80 bpm), so criterion's
 //! time per iteration is the wall time per simulated beat and its throughput
-//! (elements/s) is steps per second. After criterion, a plain timed run prints
-//! ns per step and beats per second for each case and writes them to
+//! (elements/s) is steps per second. After criterion, plain timed runs print
+//! ns per step and beats per second for each case and write them to
 //! `target/bench-report.md` (or `$CARGO_TARGET_DIR/bench-report.md`).
+//! `cargo bench --no-default-features --bench step -- NONE` skips criterion
+//! (no benchmark matches) and runs only the table.
 //!
 //! The C baseline is `../shared/bench/six_gs.c` (override the path with
 //! `SIX_GS_C`): the summary builds it with `gcc -O3 -march=native` into the
-//! target directory, runs `six_gs 1e-4 200` five times back to back with our
-//! cases and reports its best ns/step and our ratio to it, in the same table.
+//! target directory and runs it (same dt and beats) right before each of our
+//! timed runs, so every row has its own back-to-back C figure and ratio.
 //!
 //! Instruction counts (stable on a loaded machine): `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`
 //! runs only case number CASE (0-based, table order) for STEPS steps inside
@@ -146,24 +148,31 @@ fn c_ns_per_step(binary: &std::path::Path, beats: u64) -> Option<f64> {
     json.get("ns_per_step")?.as_f64()
 }
 
-/// A plain timed run: best of five runs of 200 beats, in ns per step, with
-/// the C baseline's five runs interleaved.
+/// Timed runs per case (best of).
+const RUNS: usize = 9;
+/// Simulated beats per timed run.
+const RUN_BEATS: u64 = 100;
+
+/// A plain timed run: best of [`RUNS`] runs of [`RUN_BEATS`] beats, in ns
+/// per step, each run right after a run of the C baseline, so every case has
+/// its own back-to-back C figure (the ratio uses that one: on a shared machine
+/// the load changes between cases).
 fn summary() {
     let c = c_baseline();
-    let mut c_best = f64::INFINITY;
-    let mut text = String::from(
+    let mut c_best_overall = f64::INFINITY;
+    let mut text = format!(
         "# Step benchmark (`cargo bench --no-default-features --bench step`)\n\n\
-         `six` model, 80 bpm; best of 5 runs of 200 simulated beats each; the C baseline\n\
-         (`six_gs.c`, gcc -O3 -march=native) runs 5 × 200 beats interleaved with ours.\n\n\
-         | case | dt [s] | ns/step | simulated beats/s | × C |\n|---|---|---|---|---|\n",
+         `six` model, 80 bpm; best of {RUNS} runs of {RUN_BEATS} simulated beats each, every run right\n\
+         after a run of the C baseline (`six_gs.c`, gcc -O3 -march=native, same dt and beats);\n\
+         × C = our best / the C best of the same interleaved runs.\n\n\
+         | case | dt [s] | ns/step | simulated beats/s | C ns/step (same runs) | × C |\n|---|---|---|---|---|---|\n",
     );
-    let mut rows = Vec::new();
     for &(name, scheme, dt, mode) in CASES {
         let mut sim = settled(scheme, dt, 200);
-        let n = steps_per_beat(dt) * 200;
-        let mut best = f64::INFINITY;
-        for _ in 0..5 {
-            if let Some(ns) = c.as_deref().and_then(|b| c_ns_per_step(b, 200)) {
+        let n = steps_per_beat(dt) * RUN_BEATS;
+        let (mut best, mut c_best) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..RUNS {
+            if let Some(ns) = c.as_deref().and_then(|b| c_ns_per_step(b, RUN_BEATS)) {
                 c_best = c_best.min(ns);
             }
             let start = Instant::now();
@@ -172,19 +181,22 @@ fn summary() {
             let taken = (sim.steps() - before) as f64;
             best = best.min(start.elapsed().as_secs_f64() / taken);
         }
-        rows.push((name, dt, best * 1e9));
-    }
-    let mut line = |name: &str, dt: f64, ns: f64| {
+        c_best_overall = c_best_overall.min(c_best);
+        let ns = best * 1e9;
         let beats_per_s = 1e9 / (ns * steps_per_beat(dt) as f64);
         let ratio = ns / c_best;
-        println!("{name:50} dt {dt:e}: {ns:8.2} ns/step, {beats_per_s:10.1} simulated beats/s, ×{ratio:5.2} C");
-        let _ = writeln!(text, "| {name} | {dt:e} | {ns:.2} | {beats_per_s:.1} | {ratio:.2} |");
-    };
-    if c_best.is_finite() {
-        line("C six_gs.c (gcc -O3 -march=native)", DT, c_best);
+        println!(
+            "{name:50} dt {dt:e}: {ns:8.2} ns/step, {beats_per_s:10.1} simulated beats/s; C {c_best:6.2} ns/step: ×{ratio:5.2}"
+        );
+        let _ = writeln!(text, "| {name} | {dt:e} | {ns:.2} | {beats_per_s:.1} | {c_best:.2} | {ratio:.2} |");
     }
-    for (name, dt, ns) in rows {
-        line(name, dt, ns);
+    if c_best_overall.is_finite() {
+        let beats_per_s = 1e9 / (c_best_overall * steps_per_beat(DT) as f64);
+        println!("C six_gs.c best of all runs: {c_best_overall:.2} ns/step, {beats_per_s:.1} simulated beats/s");
+        let _ = writeln!(
+            text,
+            "\nC `six_gs.c`, best of all its runs: {c_best_overall:.2} ns/step ({beats_per_s:.1} simulated beats/s)."
+        );
     }
     let _ = writeln!(text, "\nLoad while measuring (`uptime`): {}", common::load_average());
     println!("load average: {}", common::load_average());
