@@ -1,7 +1,7 @@
 //! The `haemolab` command-line runner (native only).
 //!
 //! ```text
-//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six>
+//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004>
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
 //! haemolab models
@@ -325,6 +325,26 @@ pub fn models_text() -> String {
             );
         }
     }
+    let _ = writeln!(out, "\nRead-outs (the `metrics` of simulate; `rv_` + key for the right ventricle):");
+    for (key, what) in METRIC_KEYS {
+        let _ = writeln!(out, "    {key:<28} {what}");
+    }
     let _ = writeln!(out, "\nSchemes (--scheme): gauss-seidel (default), jacobi, rk4");
     out
 }
+
+/// The clinical read-outs `haemolab models` explains (per-site and timing keys are listed in the README).
+const METRIC_KEYS: &[(&str, &str)] = &[
+    ("sv_ml", "stroke volume EDV − ESV [ml]"),
+    ("forward_sv_ml", "net volume through the outflow valve [ml]"),
+    ("ef", "ejection fraction"),
+    ("co_l_min", "cardiac output, net of regurgitation [L/min]"),
+    ("edv_ml, esv_ml", "end-diastolic, end-systolic volume [ml]"),
+    ("edp_mmhg, esp_mmhg", "end-diastolic, end-systolic pressure [mmHg]"),
+    ("sbp_mmhg, dbp_mmhg, map_mmhg", "systolic, diastolic, mean arterial pressure [mmHg]"),
+    ("pp_mmhg", "pulse pressure SBP − DBP [mmHg]"),
+    ("stroke_work_mmhg_ml", "PV-loop area [mmHg·ml]"),
+    ("ea_mmhg_per_ml, ees_ea", "arterial elastance Pes/SV [mmHg/ml], coupling Ees/Ea"),
+    ("mr_rf, tr_rf", "mitral / tricuspid regurgitant fraction: backflow / total ventricular SV"),
+    ("ar_rf, pr_rf", "aortic / pulmonary regurgitant fraction: backflow / forward flow through the valve"),
+];

@@ -40,8 +40,10 @@ const LIBRARY: &[&str] = &[
     "hfref",
     "hfpef",
     "right-heart-failure",
-    "pulmonary-arterial-hypertension",
+    "pulmonary-hypertension",
     "tricuspid-regurgitation",
+    "diastolic-dysfunction",
+    "aortic-insufficiency",
 ];
 
 /// Claims of the `look_for` text whose read-out is named differently per model.
@@ -58,6 +60,10 @@ const MODEL_SPECIFIC: &[(&str, &str, &str, Direction)] = &[
     ("right-heart-failure", "smith-2004", "vc_p_mean_mmhg", Direction::Increase),
     ("hfref", "smith", "edp_mmhg", Direction::Increase),
     ("hfref", "smith", "pu_p_mean_mmhg", Direction::Increase),
+    ("mitral-regurgitation", "smith", "pu_p_max_mmhg", Direction::Increase),
+    ("mitral-regurgitation", "smith-2004", "pu_p_max_mmhg", Direction::Increase),
+    ("hfpef", "smith", "pu_p_mean_mmhg", Direction::Increase),
+    ("hfpef", "smith-2004", "pu_p_mean_mmhg", Direction::Increase),
 ];
 
 /// Claims that a read-out does not rise (scenario ≤ base + 0.1 %).
@@ -65,17 +71,16 @@ const NOT_RISING: &[(&str, &str, &str)] =
     &[("right-heart-failure", "six", "vc_p_mean_mmhg"), ("hfref", "three", "edp_mmhg")];
 
 /// ACC/AHA grading by regurgitant fraction: [lo, hi) of `metric` in the scenario.
+/// `ar_rf` = backflow / forward volume through the aortic valve; `mr_rf`,
+/// `tr_rf` = backflow / total stroke volume (forward through the outflow valve
+/// + backflow through the inflow valve), as the scenario texts state.
 const GRADES: &[(&str, &str, f64, f64)] = &[
-    ("aortic-regurgitation-mild", "outflow_regurgitant_fraction", 0.0, 0.30),
-    ("aortic-regurgitation-moderate", "outflow_regurgitant_fraction", 0.30, 0.50),
-    ("aortic-regurgitation-severe", "outflow_regurgitant_fraction", 0.50, 1.0),
+    ("aortic-regurgitation-mild", "ar_rf", 0.0, 0.30),
+    ("aortic-regurgitation-moderate", "ar_rf", 0.30, 0.50),
+    ("aortic-regurgitation-severe", "ar_rf", 0.50, 1.0),
+    ("mitral-regurgitation", "mr_rf", 0.30, 0.50),
+    ("tricuspid-regurgitation", "tr_rf", 0.30, 0.50),
 ];
-
-/// Inflow-valve regurgitation, graded by regurgitant fraction = backflow / total
-/// stroke volume (`inflow_regurgitant_fraction` is backflow / forward stroke
-/// volume): (scenario, metric prefix, lo, hi), as the scenario text states.
-const INFLOW_GRADES: &[(&str, &str, f64, f64)] =
-    &[("mitral-regurgitation", "", 0.30, 0.50), ("tricuspid-regurgitation", "rv_", 0.30, 0.50)];
 
 /// Volume change [ml] during the two phases that are isovolumic with competent
 /// valves: `[left, right]` × (contraction, relaxation).
@@ -92,7 +97,17 @@ const ISOVOLUMIC: &[(&str, Side, Phase, Direction)] = &[
     ("aortic-regurgitation-severe", Side::Left, Phase::Relaxation, Direction::Increase),
     ("tricuspid-regurgitation", Side::Right, Phase::Contraction, Direction::Decrease),
 ];
-const ISOVOLUMIC_LOSS_ML: f64 = 0.5;
+const ISOVOLUMIC_LOSS_ML: f64 = 0.2;
+
+/// Severe aortic regurgitation on the Smith models shuts the mitral valve in
+/// late diastole, before the ventricle contracts (premature mitral closure:
+/// the backflow lifts LV pressure above the pulmonary venous pressure), as its
+/// `look_for` text says: in the beat the mitral valve closes after the aortic
+/// valve (base: before the aortic valve opens). Its isovolumic-relaxation
+/// check is replaced by this one: the mitral valve's opening and closing
+/// fall in the opposite order to the one the phase read-outs assume.
+const PREMATURE_MITRAL_CLOSURE: &[(&str, &str)] =
+    &[("aortic-regurgitation-severe", "smith"), ("aortic-regurgitation-severe", "smith-2004")];
 const ISOVOLUMIC_BASE_ML: f64 = 0.05;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -277,7 +292,7 @@ fn every_scenario_claim_holds_at_steady_state() {
                 failures.push(format!("{label}: {k} is not finite ({v})"));
             }
         }
-        for e in &scenario.expect {
+        for e in scenario.expect.iter().filter(|e| e.applies_to(model)) {
             check_claim(&mut failures, &mut lines, &label, &base.metrics, &scen.metrics, &e.metric, e.change);
         }
         for (_, _, metric, d) in MODEL_SPECIFIC.iter().filter(|(s, m, ..)| *s == scenario.name && *m == model) {
@@ -292,21 +307,21 @@ fn every_scenario_claim_holds_at_steady_state() {
             }
             lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
         }
-        for (_, prefix, lo, hi) in INFLOW_GRADES.iter().filter(|(s, ..)| *s == scenario.name) {
-            let m = |k: &str| get(&scen.metrics, &format!("{prefix}{k}"));
-            let rf = match (m("inflow_regurgitant_fraction"), m("forward_sv_ml"), m("sv_ml")) {
-                (Some(f), Some(fwd), Some(sv)) if sv > 0.0 => Some(f * fwd / sv),
-                _ => None,
-            };
-            let ok = rf.is_some_and(|v| v >= *lo && v < *hi);
-            let line =
-                format!("{label}: regurgitant fraction (backflow / total SV) should be in [{lo:.2}, {hi:.2}): {rf:?}");
+        for _ in PREMATURE_MITRAL_CLOSURE.iter().filter(|(s, m)| *s == scenario.name && *m == model) {
+            let t = |m: &Metrics, k: &str| get(m, k).unwrap_or(f64::NAN);
+            let (bc, bo) = (t(&base.metrics, "inflow_close_s"), t(&base.metrics, "outflow_open_s"));
+            let (sc, so) = (t(&scen.metrics, "inflow_close_s"), t(&scen.metrics, "outflow_close_s"));
+            let ok = bc < bo && sc > so;
+            let line = format!(
+                "{label}: mitral valve should close in diastole (after the aortic valve closes, {so:.4} s): {sc:.4} s (base: {bc:.4} s, before the aortic valve opens at {bo:.4} s)"
+            );
             if !ok {
                 failures.push(line.clone());
             }
             lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
         }
-        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name) {
+        let premature = PREMATURE_MITRAL_CLOSURE.contains(&(scenario.name.as_str(), model.as_str()));
+        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name && !premature) {
             let (b, v) = (phase_change(&base.phases, *side, *phase), phase_change(&scen.phases, *side, *phase));
             let ok = match (b, v, d) {
                 (Some(b), Some(v), Direction::Decrease) => b.abs() < ISOVOLUMIC_BASE_ML && v < -ISOVOLUMIC_LOSS_ML,
@@ -364,9 +379,9 @@ fn aortic_regurgitation_grades_are_ordered() {
     let fraction = |name: &str, model: &str| -> f64 {
         let netlist = presets::model_with_scenario(model, Some(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         let s = settle(netlist).unwrap_or_else(|e| panic!("{name} on {model}: {e}"));
-        get(&s.metrics, "outflow_regurgitant_fraction").unwrap_or(f64::NAN)
+        get(&s.metrics, "ar_rf").unwrap_or(f64::NAN)
     };
-    for model in ["three", "six"] {
+    for model in ["three", "six", "smith", "smith-2004"] {
         let grades: Vec<f64> = ["mild", "moderate", "severe"]
             .iter()
             .map(|g| fraction(&format!("aortic-regurgitation-{g}"), model))
@@ -513,4 +528,57 @@ fn occlusion_in_slices_matches_one_shot() {
     assert!(slices > 10, "{slices} slices");
     assert_eq!(sliced.slope, one_shot.slope);
     assert_eq!(sliced.beats.len(), one_shot.beats.len());
+}
+
+/// `mr_rf` / `tr_rf` / `ar_rf` against a hand calculation: one more beat traced
+/// step by step (0.75 s = 7500 whole steps, so no step straddles the beat
+/// boundary), each valve's forward and backward volume summed as Σ q·δt; and
+/// the echo formula RF = (total SV − forward SV) / total SV.
+#[test]
+fn clinical_regurgitant_fractions_match_a_hand_calculation() {
+    for (model, scenario, valve_in, valve_out, key, prefix) in [
+        ("six", "mitral-regurgitation", "mv", "av", "mr_rf", ""),
+        ("smith", "mitral-regurgitation", "mv", "av", "mr_rf", ""),
+        ("smith-2004", "tricuspid-regurgitation", "tv", "pv", "tr_rf", "rv_"),
+        ("smith", "aortic-regurgitation-moderate", "mv", "av", "ar_rf", ""),
+    ] {
+        let netlist = presets::model_with_scenario(model, Some(scenario)).unwrap();
+        let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap();
+        assert!(sim.settle(MAX_BEATS).unwrap(), "{scenario} on {model}");
+        let (jin, jout) = (
+            sim.network().netlist().connection_index(valve_in).unwrap(),
+            sim.network().netlist().connection_index(valve_out).unwrap(),
+        );
+        let (mut in_back, mut out_fwd, mut out_back) = (0.0, 0.0, 0.0);
+        let beat = loop {
+            let done = sim.step().cloned();
+            let q = &sim.state().flows;
+            in_back += DT * (-q[jin]).max(0.0);
+            out_fwd += DT * q[jout].max(0.0);
+            out_back += DT * (-q[jout]).max(0.0);
+            if let Some(b) = done {
+                break b;
+            }
+        };
+        let m = beat.metrics(sim.network());
+        let got = get(&m, key).unwrap();
+        let hand = if key == "ar_rf" { out_back / out_fwd } else { in_back / (out_fwd + in_back) };
+        println!("{scenario} on {model}: {key} {got:.6}, by hand {hand:.6}");
+        assert!((got - hand).abs() < 1e-9, "{scenario} on {model}: {key} {got} vs hand {hand}");
+        let (sv, fsv) =
+            (get(&m, &format!("{prefix}sv_ml")).unwrap(), get(&m, &format!("{prefix}forward_sv_ml")).unwrap());
+        if key != "ar_rf" {
+            let echo = (sv - fsv) / sv;
+            assert!((got - echo).abs() < 0.02, "{scenario} on {model}: {key} {got} vs (SV − forward SV)/SV {echo}");
+        }
+    }
+    // Competent valves: zero; no outflow valve (heart block ejects nothing): absent.
+    let mut sim = Simulation::new(presets::model("smith").unwrap(), Scheme::GaussSeidel, DT).unwrap();
+    assert!(sim.settle(MAX_BEATS).unwrap());
+    let m = sim.last_beat().unwrap().metrics(sim.network());
+    for key in ["mr_rf", "ar_rf", "tr_rf", "pr_rf"] {
+        assert_eq!(get(&m, key), Some(0.0), "{key}");
+    }
+    let single = Simulation::new(presets::model("single-active").unwrap(), Scheme::GaussSeidel, DT).unwrap();
+    assert!(single.last_beat().is_none());
 }

@@ -619,14 +619,29 @@ fn scenarios_keep_their_claims_on_smith_models() {
     for name in ["smith", "smith-2004"] {
         let scenarios = presets::scenarios_for(name);
         let names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
-        for want in ["systolic-dysfunction", "aortic-stenosis", "heart-block", "tamponade", "pulmonary-hypertension"] {
+        for want in [
+            "systolic-dysfunction",
+            "aortic-stenosis",
+            "heart-block",
+            "tamponade",
+            "pulmonary-hypertension",
+            "diastolic-dysfunction",
+            "aortic-insufficiency",
+            "aortic-regurgitation-mild",
+            "aortic-regurgitation-moderate",
+            "aortic-regurgitation-severe",
+            "mitral-regurgitation",
+            "tricuspid-regurgitation",
+            "hfpef",
+            "tachycardia",
+        ] {
             assert!(names.contains(&want), "{name} lacks {want}");
         }
         let base = steady_metrics(name, &[]);
         for s in &scenarios {
             let netlist = presets::model_with_scenario(name, Some(&s.name)).unwrap();
             let m = metrics(&settled(netlist, Scheme::GaussSeidel, 1e-4));
-            for e in &s.expect {
+            for e in s.expect.iter().filter(|e| e.applies_to(name)) {
                 let (b, x) = (base[&e.metric], m[&e.metric]);
                 let ok = match e.change {
                     presets::Direction::Increase => x > b,
@@ -752,5 +767,122 @@ fn smith_report_table() {
     std::fs::write(dir.join("smith-report.md"), &t).unwrap();
     for v in a.iter().chain(&b) {
         assert!(v.is_finite());
+    }
+}
+
+// ---------------------------------------------------------------------------
+// The leaking inertial valve (regurgitation on the Smith models).
+// ---------------------------------------------------------------------------
+
+/// Two fixed pressures joined by a leaking inertial valve: ΔP = 10 − 90 mmHg.
+fn valve_between_boundaries(k: f64) -> Netlist {
+    Netlist::from_json(&valve_between_boundaries_json(k)).unwrap()
+}
+
+fn valve_between_boundaries_json(k: f64) -> String {
+    let json = serde_json::json!({
+        "name": "valve-test", "heart_rate_bpm": 80.0, "driver": { "kind": "off" },
+        "compartments": [
+            { "name": "up", "law": { "kind": "boundary", "pressure": 10.0 } },
+            { "name": "down", "law": { "kind": "boundary", "pressure": 90.0 } }
+        ],
+        "connections": [
+            { "name": "v", "from": "up", "to": "down",
+              "law": { "kind": "inertial_valve", "resistance": 0.04, "inertance": 4e-4, "backflow_factor": k } }
+        ]
+    });
+    json.to_string()
+}
+
+#[test]
+fn leaking_inertial_valve_backflow_relaxes_to_dp_over_kr() {
+    // L dQ/dt = ΔP − kR·Q from Q = 0: Q(t) = Q∞(1 − e^{−t/τ}), Q∞ = ΔP/(kR) = −80/0.8
+    // = −100 ml/s, τ = L/(kR) = 0.5 ms.
+    let (dp, k, r, l) = (-80.0, 20.0, 0.04, 4e-4);
+    let (q_inf, tau) = (dp / (k * r), l / (k * r));
+    let exact = |t: f64| q_inf * (1.0 - (-t / tau).exp());
+    let flow_at = |scheme: Scheme, dt: f64, t_end: f64| {
+        let mut sim = Simulation::new(valve_between_boundaries(k), scheme, dt).unwrap();
+        assert!(!sim.state().open[0], "starts shut (backflow mode)");
+        while sim.state().time < t_end - 1e-12 {
+            sim.step();
+        }
+        (sim.state().flows[0], sim.state().time)
+    };
+    // Every scheme reaches the leaky valve's backflow ΔP/(kR).
+    for scheme in Scheme::ALL {
+        let (q, _) = flow_at(scheme, 1e-4, 0.05);
+        assert!((q - q_inf).abs() < 1e-9, "{}: {q} vs {q_inf}", scheme.name());
+    }
+    // The transient: RK4 to its order, Gauss–Seidel to first order.
+    let mut errors = Vec::new();
+    for dt in [2e-4, 1e-4, 5e-5] {
+        let (q, t) = flow_at(Scheme::Rk4, dt, 1e-3);
+        errors.push((q - exact(t)).abs());
+    }
+    let orders: Vec<f64> = errors.windows(2).map(|e| (e[0] / e[1]).log2()).collect();
+    eprintln!("leaky inertial valve transient, rk4 errors {errors:?}, orders {orders:.2?}");
+    assert!(errors[2] < 1e-3 && orders.iter().all(|&p| p > 3.5 && p < 5.0), "{errors:?} {orders:?}");
+    let (q, t) = flow_at(Scheme::GaussSeidel, 1e-5, 1e-3);
+    assert!((q - exact(t)).abs() < 0.02 * q_inf.abs(), "gauss-seidel {q} vs {}", exact(t));
+}
+
+#[test]
+fn backflow_factor_is_validated_and_infinity_makes_the_valve_competent() {
+    let e = Netlist::from_json(&valve_between_boundaries_json(0.0)).unwrap_err();
+    assert!(e.element.contains("\"v\"") && e.message.contains("backflow_factor"), "{e}");
+    let mut sim = Simulation::new(presets::model("smith").unwrap(), Scheme::GaussSeidel, 1e-4).unwrap();
+    assert_eq!(sim.network().param("av.backflow_factor").unwrap(), f64::INFINITY);
+    for bad in [0.0, -3.0, f64::NAN] {
+        assert!(sim.set_param("av.backflow_factor", bad).is_err(), "{bad}");
+    }
+    sim.set_param("av.backflow_factor", 20.0).unwrap();
+    assert_eq!(sim.network().param("av.backflow_factor").unwrap(), 20.0);
+    assert!(sim.network().netlist().to_json().contains("\"backflow_factor\": 20.0"));
+    sim.set_param("av.backflow_factor", f64::INFINITY).unwrap();
+    assert!(!sim.network().netlist().to_json().contains("backflow_factor"), "competent again: no factor saved");
+}
+
+/// Volumes after one beat from the preset's start, `smith` with leaking
+/// aortic and mitral valves, at `steps` RK4 steps per beat.
+fn leaky_smith_volumes(steps: usize) -> Vec<f64> {
+    let netlist = model_with("smith", &[("av.backflow_factor", 5.0), ("mv.backflow_factor", 5.0)]);
+    let mut sim = Simulation::new(netlist, Scheme::Rk4, PERIOD / steps as f64).unwrap();
+    while sim.state().time < PERIOD - 1e-9 {
+        sim.step_unobserved();
+    }
+    assert!((sim.state().time - PERIOD).abs() < 1e-9);
+    sim.state().volumes.clone()
+}
+
+#[test]
+fn rk4_keeps_fourth_order_with_leaking_inertial_valves() {
+    // Below the stiffness cap at every step tried (2·L/(k·R) = 2.2 ms for the mitral backflow).
+    let reference = leaky_smith_volumes(12800);
+    let total: f64 = reference.iter().sum();
+    assert!((total - 1500.0).abs() < 1e-9 * 1500.0, "volume {total}");
+    let mut points = Vec::new();
+    for steps in [400usize, 800, 1600, 3200] {
+        let v = leaky_smith_volumes(steps);
+        let err = v.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        points.push((PERIOD / steps as f64, err));
+    }
+    let orders: Vec<f64> = points.windows(2).map(|p| (p[0].1 / p[1].1).ln() / (p[0].0 / p[1].0).ln()).collect();
+    eprintln!("leaky smith, rk4 (dt, max volume error ml): {points:?}, orders {orders:.2?}");
+    let fitted = orders.iter().sum::<f64>() / orders.len() as f64;
+    assert!(fitted > 3.5 && fitted < 5.0, "fitted order {fitted}: {points:?}");
+}
+
+#[test]
+fn leaking_inertial_valves_conserve_volume_under_every_scheme() {
+    let netlist = model_with("smith-2004", &[("av.backflow_factor", 15.0), ("tv.backflow_factor", 4.0)]);
+    for scheme in Scheme::ALL {
+        let mut sim = Simulation::new(netlist.clone(), scheme, scheme.default_dt()).unwrap();
+        let v0 = sim.network().total_volume(sim.state());
+        sim.run_beats(200).unwrap();
+        let drift = (sim.network().total_volume(sim.state()) - v0) / v0;
+        assert!(drift.abs() < 1e-10, "{}: drift {drift:e}", scheme.name());
+        let q = sim.last_beat().unwrap().flows[sim.network().netlist().connection_index("av").unwrap()];
+        assert!(q.backward_ml > 10.0, "{}: aortic backflow {} ml", scheme.name(), q.backward_ml);
     }
 }

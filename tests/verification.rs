@@ -438,7 +438,7 @@ fn scenarios_move_readouts_in_the_stated_directions() {
                 .or_insert_with(|| steady_metrics(presets::model(model).expect("preset")))
                 .clone();
             let changed = steady_metrics(presets::model_with_scenario(model, Some(&scenario.name)).expect("scenario"));
-            for e in &scenario.expect {
+            for e in scenario.expect.iter().filter(|e| e.applies_to(model)) {
                 let b = base.get(&e.metric).copied().flatten();
                 let c = changed.get(&e.metric).copied().flatten();
                 let (Some(b), Some(c)) = (b, c) else {

@@ -12,6 +12,10 @@
 //! SBP/DBP/MAP max, min, time-mean pressure of the artery downstream
 //! stroke work  −∮ P dV, the PV-loop area             \[mmHg·ml\]
 //! Ea         Pes / SV;   coupling Ees / Ea
+//! PP         SBP − DBP (pulse pressure)
+//! RF         clinical regurgitant fractions (`mr_rf`, `ar_rf`, `tr_rf`, `pr_rf`):
+//!            inflow valve  backflow / (forward through the outflow + backflow through the inflow)
+//!            outflow valve backflow / forward through the valve
 //! phases     isovolumic contraction  inflow closes → outflow opens
 //!            ejection                outflow opens → outflow closes
 //!            isovolumic relaxation   outflow closes → inflow opens
@@ -109,6 +113,11 @@ pub struct SideMetrics {
     pub outflow_regurgitant_fraction: f64,
     /// Backflow through the inflow valve / forward SV through the outflow.
     pub inflow_regurgitant_fraction: f64,
+    /// Clinical inflow-valve (mitral / tricuspid) regurgitant fraction:
+    /// regurgitant volume / total ventricular stroke volume, the total being
+    /// the forward volume through the outflow valve plus the backflow through
+    /// the inflow valve.
+    pub inflow_regurgitant_fraction_clinical: f64,
     /// Valve events.
     pub times: ValveTimes,
 }
@@ -171,7 +180,7 @@ impl BeatSummary {
         let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
         m.insert("hr_bpm".to_string(), finite(self.heart_rate_bpm()));
         let mut side = |prefix: &str, s: &Option<SideMetrics>| {
-            let keys: [(&str, Option<f64>); 17] = match s {
+            let keys: [(&str, Option<f64>); 18] = match s {
                 Some(s) => [
                     ("sv_ml", Some(s.sv)),
                     ("forward_sv_ml", Some(s.forward_sv)),
@@ -187,6 +196,7 @@ impl BeatSummary {
                     ("sbp_mmhg", Some(s.systolic)),
                     ("dbp_mmhg", Some(s.diastolic)),
                     ("map_mmhg", Some(s.mean_arterial)),
+                    ("pp_mmhg", Some(s.systolic - s.diastolic)),
                     ("peak_gradient_mmhg", Some(s.peak_gradient)),
                     ("outflow_regurgitant_fraction", finite(s.outflow_regurgitant_fraction)),
                     ("inflow_regurgitant_fraction", finite(s.inflow_regurgitant_fraction)),
@@ -212,6 +222,7 @@ impl BeatSummary {
         };
         side("", &self.left);
         side("rv_", &self.right);
+        self.insert_regurgitant_fractions(network, &mut m);
         for (i, s) in self.sites.iter().enumerate() {
             if network.compartment_laws()[i].is_boundary() {
                 continue;
@@ -232,6 +243,31 @@ impl BeatSummary {
             c.insert_metrics(&mut m);
         }
         m
+    }
+}
+
+impl BeatSummary {
+    /// The clinical regurgitant fractions by valve, where the side's inflow
+    /// and outflow connections are valves: `mr_rf`, `ar_rf` (left),
+    /// `tr_rf`, `pr_rf` (right). Inflow (mitral, tricuspid): regurgitant
+    /// volume / total stroke volume (forward through the outflow valve +
+    /// backflow through the inflow valve). Outflow (aortic, pulmonary):
+    /// backflow / forward volume through the valve.
+    fn insert_regurgitant_fractions(&self, network: &Network, m: &mut BTreeMap<String, Option<f64>>) {
+        let roles = network.roles();
+        let is_valve = |j: Option<usize>| j.is_some_and(|j| network.connection_laws()[j].is_valve());
+        let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
+        for (side, metrics, (inflow_key, outflow_key)) in
+            [(roles.left, &self.left, ("mr_rf", "ar_rf")), (roles.right, &self.right, ("tr_rf", "pr_rf"))]
+        {
+            let (Some(side), Some(s)) = (side, metrics) else { continue };
+            if is_valve(side.inflow) {
+                m.insert(inflow_key.to_string(), finite(s.inflow_regurgitant_fraction_clinical));
+            }
+            if is_valve(side.outflow) {
+                m.insert(outflow_key.to_string(), finite(s.outflow_regurgitant_fraction));
+            }
+        }
     }
 }
 
@@ -531,6 +567,11 @@ impl BeatAnalyzer {
                 },
                 inflow_regurgitant_fraction: if outflow.forward_ml > 0.0 {
                     inflow.backward_ml / outflow.forward_ml
+                } else {
+                    f64::NAN
+                },
+                inflow_regurgitant_fraction_clinical: if outflow.forward_ml + inflow.backward_ml > 0.0 {
+                    inflow.backward_ml / (outflow.forward_ml + inflow.backward_ml)
                 } else {
                     f64::NAN
                 },

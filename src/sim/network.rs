@@ -302,7 +302,7 @@ impl Network {
             state.open[j] = law.consistent_mode(dp, state.flows[j], state.open[j]);
             if !law.is_inertial() {
                 state.flows[j] = law.algebraic_flow(dp, state.open[j]);
-            } else if !state.open[j] {
+            } else if !state.open[j] && law.seals_when_shut() {
                 state.flows[j] = 0.0;
             }
         }

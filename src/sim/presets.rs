@@ -44,7 +44,6 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("hfref", include_str!("../../assets/scenarios/hfref.json")),
     ("hfpef", include_str!("../../assets/scenarios/hfpef.json")),
     ("right-heart-failure", include_str!("../../assets/scenarios/right-heart-failure.json")),
-    ("pulmonary-arterial-hypertension", include_str!("../../assets/scenarios/pulmonary-arterial-hypertension.json")),
     ("tricuspid-regurgitation", include_str!("../../assets/scenarios/tricuspid-regurgitation.json")),
     ("tamponade", include_str!("../../assets/scenarios/tamponade.json")),
     ("pulmonary-hypertension", include_str!("../../assets/scenarios/pulmonary-hypertension.json")),
@@ -85,6 +84,19 @@ pub struct Change {
     /// Replace the cardiac driver.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub driver: Option<DriverShape>,
+    /// Apply this change only on these base models (empty: on every model
+    /// the scenario lists). Lets one scenario reach a lesion through each
+    /// model's own parameters (`lv.eed` on a linear EDPVR, `lv.p0` on an
+    /// exponential one) or grade it on each model's scale.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub models: Vec<String>,
+}
+
+impl Change {
+    /// True if the change applies to the base model named `model`.
+    pub fn applies_to(&self, model: &str) -> bool {
+        self.models.is_empty() || self.models.iter().any(|m| m == model)
+    }
 }
 
 /// Which way a read-out moves.
@@ -105,6 +117,16 @@ pub struct Expectation {
     pub metric: String,
     /// The direction against the base model at steady state.
     pub change: Direction,
+    /// The base models the claim is made for (empty: every model the scenario lists).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub models: Vec<String>,
+}
+
+impl Expectation {
+    /// True if the claim is made for the base model named `model`.
+    pub fn applies_to(&self, model: &str) -> bool {
+        self.models.is_empty() || self.models.iter().any(|m| m == model)
+    }
 }
 
 /// A disease or teaching scenario.
@@ -134,7 +156,7 @@ impl Scenario {
         let mut network = Network::new(base.clone())?;
         let mut state: State = network.initial_state();
         let mut netlist_driver = None;
-        for change in &self.changes {
+        for change in self.changes.iter().filter(|c| c.applies_to(&base.name)) {
             let element = format!("scenario \"{}\"", self.name);
             match (change.param.as_deref(), change.scale, change.set, &change.driver) {
                 (None, None, None, Some(driver)) => {
@@ -218,6 +240,10 @@ mod tests {
             for m in &s.models {
                 assert!(model_with_scenario(m, Some(&s.name)).is_ok(), "{} on {m}", s.name);
             }
+            // A model-specific change or claim names a model the scenario lists.
+            let listed = |models: &[String]| models.iter().all(|m| s.models.contains(m));
+            assert!(s.changes.iter().all(|c| listed(&c.models)), "{}: change for an unlisted model", s.name);
+            assert!(s.expect.iter().all(|e| listed(&e.models)), "{}: claim for an unlisted model", s.name);
         }
     }
 }

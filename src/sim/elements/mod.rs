@@ -188,7 +188,7 @@ pub enum ConnectionLaw {
     Valve(Valve),
     /// Valve with regurgitant backflow.
     LeakyValve(LeakyValve),
-    /// Valve with inertia, closing on zero flow.
+    /// Valve with inertia, closing on zero flow (optionally regurgitant).
     InertialValve(InertialValve),
 }
 
@@ -236,12 +236,13 @@ impl ConnectionLaw {
         }
     }
 
-    /// Current value of a parameter; an ideal valve's backflow factor is +∞.
+    /// Current value of a parameter; a competent valve's backflow factor is +∞.
     pub fn param(&self, key: &str) -> Option<f64> {
-        if let (ConnectionLaw::Valve(_), "backflow_factor") = (self, key) {
-            return Some(f64::INFINITY);
+        match (self, key) {
+            (ConnectionLaw::Valve(_), "backflow_factor") => Some(f64::INFINITY),
+            (ConnectionLaw::InertialValve(v), "backflow_factor") => Some(v.backflow_factor_or_infinity()),
+            _ => self.clone().param_mut(key).map(|v| *v),
         }
-        self.clone().param_mut(key).map(|v| *v)
     }
 
     /// Sets a parameter. Setting a finite `backflow_factor` on an ideal valve
@@ -256,6 +257,12 @@ impl ConnectionLaw {
             }
             (ConnectionLaw::LeakyValve(v), "backflow_factor") if value.is_infinite() => {
                 *self = ConnectionLaw::Valve(Valve { resistance: v.resistance });
+                Ok(())
+            }
+            (ConnectionLaw::InertialValve(_), "backflow_factor") => {
+                if let ConnectionLaw::InertialValve(v) = self {
+                    v.set_backflow_factor(value);
+                }
                 Ok(())
             }
             _ => match self.param_mut(key) {
@@ -323,14 +330,15 @@ impl ConnectionLaw {
         match self {
             ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => true,
             ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => pressure_drop > 0.0,
-            ConnectionLaw::InertialValve(_) => {
-                if open {
-                    flow > 0.0 || pressure_drop > 0.0
-                } else {
-                    pressure_drop > 0.0
-                }
-            }
+            ConnectionLaw::InertialValve(v) => v.consistent_mode(pressure_drop, flow, open),
         }
+    }
+
+    /// True if the flow state is held at zero while shut (a competent inertial
+    /// valve); a leaking inertial valve carries its backflow while shut.
+    #[inline]
+    pub fn seals_when_shut(&self) -> bool {
+        matches!(self, ConnectionLaw::InertialValve(v) if !v.leaks())
     }
 
     /// Switching function for event location: its sign change ends the mode.
@@ -346,13 +354,7 @@ impl ConnectionLaw {
                     -pressure_drop
                 }
             }
-            ConnectionLaw::InertialValve(_) => {
-                if open {
-                    flow
-                } else {
-                    -pressure_drop
-                }
-            }
+            ConnectionLaw::InertialValve(v) => v.switching_function(pressure_drop, flow, open),
         }
     }
 }

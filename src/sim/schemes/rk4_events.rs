@@ -5,20 +5,32 @@
 //! ```text
 //! dV_i/dt = Σ_in Q − Σ_out Q
 //! Q_j     = law_j(ΔP_j; mode_j)                  (resistors, valves)
-//! dQ_j/dt = (ΔP_j − R_j Q_j)/L_j  or 0 when shut   (inertial connections)
+//! dQ_j/dt = (ΔP_j − R_j Q_j)/L_j  or 0 when shut   (inertial connections;
+//!           a leaking inertial valve's backflow: (ΔP_j − k_j R_j Q_j)/L_j)
 //! ```
 //! After each trial step the valves' switching functions are checked
-//! (ΔP for valves, Q for an open inertial valve). If one changed sign, the
+//! (ΔP for valves, Q for an open inertial valve and for a leaking one's
+//! backflow). If one changed sign, the
 //! crossing is found by the Illinois method on the step length — each trial
 //! is a full RK4 step from the step's start, so the located time is accurate
 //! to the scheme's order — the step is cut there, the mode flipped, and the
 //! step ends there (so every valve event is a step end the beat analysis
 //! sees, and its read-outs are exact). Steps also end exactly on beat
-//! boundaries, where the activation restarts. Every stage moves each flow out
+//! boundaries, where the activation restarts, and are no longer than
+//! [`STIFF_STEP_FACTOR`] × the fastest inertial time constant L/R (a leaking
+//! inertial valve's backflow relaxes in L/(k·R)). Every stage moves each flow out
 //! of one compartment and into another, so volume is conserved to rounding.
 
 use super::StepReport;
+use crate::sim::elements::ConnectionLaw;
 use crate::sim::network::{Network, State};
+
+/// Longest step as a multiple of the fastest inertial time constant L/R_eff
+/// (R_eff = k·R in a leaking valve's backflow): RK4 is stable for
+/// h·R/L < 2.78 on the relaxation term, and a large backflow factor makes
+/// L/(k·R) shorter than the default step. No preset's competent valves are
+/// limited at the default step (their L/R ≥ 3.4 ms).
+pub const STIFF_STEP_FACTOR: f64 = 2.0;
 
 /// Most events handled inside one step before the rest is accepted as is.
 const MAX_EVENTS_PER_STEP: usize = 16;
@@ -72,6 +84,7 @@ impl Rk4Workspace {
         self.events.clear();
         let hr = network.heart_rate_bpm();
         let to_beat_end = state.clock.time_to_next_beat(hr);
+        let dt = dt.min(STIFF_STEP_FACTOR * fastest_inertial_time_constant(network));
         let ends_beat = to_beat_end <= dt * (1.0 + 1e-9);
         let step = if ends_beat { to_beat_end } else { dt };
         let period = state.clock.beat_period;
@@ -97,7 +110,9 @@ impl Rk4Workspace {
                     state.volumes.copy_from_slice(&self.v_trial);
                     state.flows.copy_from_slice(&self.q_trial);
                     state.open[j] = !state.open[j];
-                    if network.connection_laws()[j].is_inertial() && !state.open[j] {
+                    // An inertial valve switches where its flow is zero (a
+                    // competent one opening has zero flow already).
+                    if network.connection_laws()[j].is_inertial() {
                         state.flows[j] = 0.0;
                     }
                     tb += s;
@@ -148,7 +163,7 @@ impl Rk4Workspace {
             let dp = self.pressures[network.connection_from()[j]] - self.pressures[network.connection_to()[j]];
             if law.switching_function(dp, state.flows[j], state.open[j]) < -SWITCH_TOLERANCE {
                 state.open[j] = !state.open[j];
-                if law.is_inertial() && !state.open[j] {
+                if !state.open[j] && law.seals_when_shut() {
                     state.flows[j] = 0.0;
                 }
             }
@@ -278,6 +293,23 @@ impl Rk4Workspace {
             }
         }
     }
+}
+
+/// min L/R_eff \[s\] over the inertial connections (+∞ without any): R_eff
+/// is R, or k·R for a leaking inertial valve with k > 1 (its backflow branch).
+fn fastest_inertial_time_constant(network: &Network) -> f64 {
+    network
+        .connection_laws()
+        .iter()
+        .map(|law| match law {
+            ConnectionLaw::InertialResistor(c) => c.inertance / c.resistance,
+            ConnectionLaw::InertialValve(v) => {
+                let k = if v.leaks() { v.backflow_factor_or_infinity().max(1.0) } else { 1.0 };
+                v.inertance / (v.resistance * k)
+            }
+            _ => f64::INFINITY,
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The right-hand side with valve modes fixed: dV/dt and dQ/dt (inertial only).
