@@ -260,3 +260,22 @@ fn single_compartment_models_disable_the_manoeuvres_without_panicking() {
         let _ = harness(app);
     }
 }
+
+#[test]
+fn scripted_occlusion_runs_to_the_end_and_returns_the_fit() {
+    let mut app = app("three");
+    app.apply(None, Command::Settle);
+    let stressed = param(&app, "stressed_volume");
+    let json = app.core.borrow_mut().run_manoeuvre_json("occlusion").unwrap();
+    let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let (slope, ees) = (fit["slope_mmhg_per_ml"].as_f64().unwrap(), fit["model_ees_mmhg_per_ml"].as_f64().unwrap());
+    assert!((slope / ees - 1.0).abs() < 0.05, "{json}");
+    assert_eq!(fit["beats"], 8, "{json}");
+    assert_eq!(param(&app, "stressed_volume"), stressed, "balloon deflated");
+    assert!(app.core.borrow_mut().run_manoeuvre_json("no-such").unwrap_err().contains("unknown manoeuvre"));
+    assert_eq!(app.core.borrow_mut().run_manoeuvre_json("clear").unwrap(), "{}");
+    assert!(app.core.borrow().traces.family.is_empty());
+    // A model without a ventricle: an error, not a panic.
+    let single = self::app("single-active");
+    assert!(single.core.borrow_mut().run_manoeuvre_json("occlusion").is_err());
+}

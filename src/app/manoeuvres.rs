@@ -72,6 +72,49 @@ impl Core {
         Ok(())
     }
 
+    /// Runs a manoeuvre to its end at once (the scripting hook): `occlusion`
+    /// returns the fit as JSON (`slope_mmhg_per_ml`, `model_ees_mmhg_per_ml`,
+    /// `r_squared`, `intercept_ml`, `beats`); `cancel` and `clear` return `{}`.
+    pub fn run_manoeuvre_json(&mut self, name: &str) -> Result<String, String> {
+        match name {
+            "occlusion" => {
+                self.start_occlusion()?;
+                let planned = self.manoeuvre.occlusion.as_ref().map_or(0, |o| o.planned_beats());
+                // One beat to reach the ramp's start, then one per beat of the ramp.
+                for _ in 0..planned + 2 {
+                    if self.manoeuvre.occlusion.is_none() {
+                        break;
+                    }
+                    self.step_beat()?;
+                }
+                if self.cancel_occlusion() {
+                    return Err("vena cava occlusion did not finish".into());
+                }
+                let family = &self.traces.family;
+                let Some(fit) = &family.fit else {
+                    return Err(self.status.as_ref().map_or_else(|| "no ESPVR fit".into(), |s| s.text.clone()));
+                };
+                Ok(serde_json::json!({
+                    "slope_mmhg_per_ml": fit.slope_mmhg_per_ml,
+                    "model_ees_mmhg_per_ml": fit.model_ees_mmhg_per_ml,
+                    "r_squared": fit.r_squared,
+                    "intercept_ml": fit.intercept_ml,
+                    "beats": family.loops.len(),
+                })
+                .to_string())
+            }
+            "cancel" => {
+                self.cancel_occlusion();
+                Ok("{}".into())
+            }
+            "clear" => {
+                self.traces.family.clear();
+                Ok("{}".into())
+            }
+            other => Err(format!("unknown manoeuvre \"{other}\" (occlusion, cancel or clear)")),
+        }
+    }
+
     /// Stops an occlusion in progress, deflates the balloon and forgets its
     /// loops; returns whether one was running.
     pub fn cancel_occlusion(&mut self) -> bool {
