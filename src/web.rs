@@ -9,6 +9,7 @@
 //! JSON.parse(haemolab.metrics()).sbp_mmhg;
 //! haemolab.setParam("lv.ees", 1.2);        // applies at once; metrics() updates after the next beat
 //! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation
+//! JSON.parse(haemolab.manoeuvre("occlusion")).slope_mmhg_per_ml; // ESPVR fit ≈ Ees
 //! ```
 
 use wasm_bindgen::JsCast;
@@ -146,6 +147,14 @@ impl HaemoLabHook {
     /// The current scenario's name (`healthy`, a scenario, or `custom`).
     pub fn scenario(&self) -> String {
         self.with(|c| c.scenario.clone()).unwrap_or_default()
+    }
+
+    /// Runs a manoeuvre at once (Manoeuvres (H3)): `"occlusion"` runs a vena cava
+    /// occlusion to its end and returns the ESPVR fit as JSON (`slope_mmhg_per_ml`,
+    /// `model_ees_mmhg_per_ml`, `r_squared`, `intercept_ml`, `beats`); the loops
+    /// stay on screen. `"clear"` forgets them, `"cancel"` stops a running one.
+    pub fn manoeuvre(&self, name: &str) -> Result<String, JsValue> {
+        self.with(|c| c.run_manoeuvre_json(name))?.map_err(js_err)
     }
 }
 

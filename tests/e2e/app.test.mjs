@@ -189,6 +189,16 @@ try {
       return r.slice(0, 100);
     });
 
+    await check("manoeuvre('occlusion') on six: the ESPVR fit recovers Ees within 5 %", async () => {
+      await page.evaluate(() => { window.haemolab.setModel("six"); });
+      const fit = JSON.parse(await page.evaluate(() => window.haemolab.manoeuvre("occlusion")));
+      report.six_occlusion = fit;
+      const error = fit.slope_mmhg_per_ml / fit.model_ees_mmhg_per_ml - 1;
+      assert(Math.abs(error) < 0.05 && fit.beats === 8, `fit ${JSON.stringify(fit)}`);
+      await page.evaluate(() => window.haemolab.manoeuvre("clear"));
+      return `slope ${fit.slope_mmhg_per_ml.toFixed(4)} vs Ees ${fit.model_ees_mmhg_per_ml.toFixed(4)} mmHg/ml, r² ${fit.r_squared.toFixed(6)}`;
+    });
+
     await check(`speed: setParam('lv.ees') every frame for ${DRAG_MS / 1000} s, model six`, async () => {
       await page.evaluate(() => { window.haemolab.setModel("six"); window.haemolab.setScenario("healthy"); });
       const base = healthy.ees_mmhg_per_ml ?? paramValue(await page.evaluate(() => window.haemolab.params()), "lv.ees") ?? 0.75;
