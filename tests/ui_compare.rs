@@ -124,7 +124,7 @@ fn systolic_pressure_delta_in_the_table_is_positive() {
     let c = app.compare.as_ref().unwrap();
     let rows = c.rows(PressureUnit::Mmhg);
     let lv = row(&rows, "lv_p_max_mmhg");
-    assert_eq!((lv.label, lv.unit), ("LV systolic (peak)", "mmHg"));
+    assert_eq!((lv.label, lv.unit), ("LV peak", "mmHg"));
     assert!(lv.delta.unwrap() > 5.0, "{lv:?}");
     let want = c.b.result().unwrap().metrics["lv_p_max_mmhg"].unwrap()
         - c.a.result().unwrap().metrics["lv_p_max_mmhg"].unwrap();

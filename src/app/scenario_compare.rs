@@ -39,8 +39,7 @@ pub const COMPARE_BUDGET_MS: f64 = 25.0;
 /// Beats a side runs at most looking for the steady state.
 pub const MAX_COMPARE_BEATS: u64 = SETTLE_MAX_BEATS;
 /// Extra table rows: the ventricles' peak (systolic) pressures (label, metric key in mmHg).
-pub const PEAK_ROWS: &[(&str, &str)] =
-    &[("LV systolic (peak)", "lv_p_max_mmhg"), ("RV systolic (peak)", "rv_p_max_mmhg")];
+pub const PEAK_ROWS: &[(&str, &str)] = &[("LV peak", "lv_p_max_mmhg"), ("RV peak", "rv_p_max_mmhg")];
 /// File name of the exported table.
 pub const CSV_FILE: &str = "haemolab-compare.csv";
 /// File name of the exported picture.
@@ -528,8 +527,12 @@ impl Comparison {
         let image = self.screenshot.lock().ok()?.take()?;
         let s = self.screenshot_scale;
         let px = |v: f32| (v * s).round().max(0.0) as usize;
+        // The view fills the window right of the parameter panel: crop from its
+        // left edge to the window's right edge, with a margin (its laid-out
+        // rect can end short of wide table columns).
+        let margin = 8.0;
         let (x0, y0, x1, y1) = match self.shown_rect {
-            Some(r) => (px(r.min.x), px(r.min.y), px(r.max.x), px(r.max.y)),
+            Some(r) => (px(r.min.x - margin), px(r.min.y - margin), image.size[0], px(r.max.y + margin)),
             None => (0, 0, image.size[0], image.size[1]),
         };
         Some(
@@ -783,7 +786,7 @@ impl HaemoApp {
         let p_unit = unit.symbol();
         let width = ui.available_width();
         let height = ui.available_height();
-        let table_width = (width * 0.42).clamp(300.0, 520.0);
+        let table_width = (width * 0.48).clamp(320.0, 600.0);
         let plots_width = (width - table_width - 16.0).max(200.0);
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
@@ -848,7 +851,7 @@ impl HaemoApp {
             });
             ui.vertical(|ui| {
                 ui.set_width(table_width);
-                egui::ScrollArea::vertical().id_salt("compare_table").show(ui, |ui| {
+                egui::ScrollArea::both().id_salt("compare_table").show(ui, |ui| {
                     compare_table(ui, &c.rows(unit), c.busy());
                 });
             });
@@ -867,7 +870,7 @@ fn compare_table(ui: &mut Ui, rows: &[Readout], busy: bool) {
         ui.label(if busy { "computing both steady states…" } else { "no table: a side could not be computed" });
         return;
     }
-    egui::Grid::new("compare_table_grid").striped(true).num_columns(6).spacing([14.0, 6.0]).show(ui, |ui| {
+    egui::Grid::new("compare_table_grid").striped(true).num_columns(6).spacing([10.0, 6.0]).show(ui, |ui| {
         for (text, color) in [
             ("read-out", None),
             ("unit", None),
