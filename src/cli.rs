@@ -325,7 +325,10 @@ pub fn models_text() -> String {
             );
         }
     }
-    let _ = writeln!(out, "\nRead-outs (the `metrics` of simulate; `rv_` + key for the right ventricle):");
+    let _ = writeln!(
+        out,
+        "\nRead-outs (the `metrics` of simulate; `rv_` + key for the right ventricle, except the regurgitant fractions):"
+    );
     for (key, what) in METRIC_KEYS {
         let _ = writeln!(out, "    {key:<28} {what}");
     }
