@@ -755,6 +755,7 @@ fn move_fixed(f: &FixedKernel, m: usize, dt: f64, q: &[f64; LANES], v: &mut [f64
 /// [`flows_fixed`] (without the modes) fused with the next step's
 /// [`move_fixed`]: each connection's new flow, then the volume it moves.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // `j` indexes six parallel arrays
 fn flows_and_move_fixed(
     f: &FixedKernel,
     m: usize,
