@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 
 use egui::{Color32, RichText, Ui};
-use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints};
+use egui_plot::{Corner, Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints};
 
 use super::HaemoApp;
 use super::clock::now_ms;
@@ -801,7 +801,8 @@ impl HaemoApp {
                             .height(pv_height)
                             .x_axis_label("volume [ml]")
                             .y_axis_label(format!("{chamber} pressure [{p_unit}]"))
-                            .legend(Legend::default())
+                            // Top left: the loops sit at the right, their peaks at the top.
+                            .legend(Legend::default().position(Corner::LeftTop))
                             .include_x(0.0)
                             .include_y(0.0)
                             .show(ui, |plot| {
