@@ -145,12 +145,13 @@ impl HaemoApp {
                 .allow_zoom([false, true])
                 .show(ui, |plot| {
                     plot.set_plot_bounds_x(x0..=now);
-                    for (start, end, phase) in &marks {
+                    for (start, end, phase, _) in &marks {
                         let color = PHASES.get(*phase).map_or(Color32::TRANSPARENT, |p| p.1);
                         plot.span(Span::new("", *start..=*end).fill(color).border_width(0.0));
                     }
-                    // Valve events: every phase boundary is a valve opening or closing.
-                    for (start, _, _) in marks.iter().filter(|m| m.0 > x0) {
+                    // Valve events: every phase boundary but the beat's start (inside filling)
+                    // is a valve opening or closing.
+                    for (start, _, _, _) in marks.iter().filter(|m| m.0 > x0 && m.3) {
                         plot.vline(
                             VLine::new("", *start).color(Color32::from_gray(120)).style(LineStyle::dashed_loose()),
                         );
@@ -202,9 +203,11 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
     }
 }
 
-/// Phase intervals `(start, end, phase index)` inside `[x0, now]`, from the
-/// recorded beats' valve events; the beat in progress repeats the last beat's timing.
-fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize)> {
+/// Phase intervals `(start, end, phase index, starts at a valve event)` inside
+/// `[x0, now]`, from the recorded beats' valve events; the beat in progress
+/// repeats the last beat's timing. A beat starts during filling, so its first
+/// interval begins at the beat boundary, not at a valve event.
+fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize, bool)> {
     let mut beats: Vec<BeatMark> = core.beats.iter().copied().collect();
     if let Some(last) = beats.last().copied() {
         beats.push(BeatMark { start: last.start + last.duration, ..last });
@@ -218,10 +221,10 @@ fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize)> {
         };
         let s = b.start;
         let pieces = [(0.0, ic, 3), (ic, oo, 0), (oo, oc, 1), (oc, io, 2), (io, b.duration, 3)];
-        for (a, z, phase) in pieces {
+        for (k, (a, z, phase)) in pieces.into_iter().enumerate() {
             let (a, z) = ((s + a).max(x0), (s + z).min(now));
             if z > a {
-                out.push((a, z, phase));
+                out.push((a, z, phase, k > 0));
             }
         }
     }
