@@ -321,3 +321,24 @@ fn parameters_are_grouped_heart_valves_vessels_blood() {
     let ees = rows.iter().find(|r| r.desc.path == "lv.ees").unwrap();
     assert!(ees.log && (ees.max / ees.min - 100.0).abs() < 1e-9, "log, value/10..value*10");
 }
+
+#[test]
+fn regurgitant_fraction_rows_appear_only_while_a_valve_leaks() {
+    let mut app = app("six");
+    settle(&mut app);
+    let labels = |app: &HaemoApp| -> Vec<(&'static str, Option<f64>)> {
+        readouts(&app.core.borrow(), app.baseline.as_ref(), PressureUnit::Mmhg)
+            .into_iter()
+            .map(|r| (r.label, r.value))
+            .collect()
+    };
+    assert!(labels(&app).iter().all(|(l, _)| !l.ends_with("RF")), "healthy: no RF rows");
+    app.apply(None, Command::SetScenario("aortic-regurgitation-severe".into()));
+    settle(&mut app);
+    let rows = labels(&app);
+    let ar = rows.iter().find(|(l, _)| *l == "Aortic RF").and_then(|r| r.1).unwrap();
+    // Severe AR: RF ≥ 50 % (ACC/AHA), shown in percent.
+    assert!((50.0..100.0).contains(&ar), "aortic RF {ar} %");
+    assert!(rows.iter().all(|(l, _)| *l != "Mitral RF"), "the mitral valve does not leak");
+    assert!((ar / 100.0 - metric(&app, "ar_rf")).abs() < 1e-12);
+}

@@ -3,7 +3,7 @@
 //! computed per frame.
 
 use egui::{Color32, Ui};
-use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
+use egui_plot::{GridInput, GridMark, Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
 
 use super::HaemoApp;
 use super::core::{BeatMark, Core};
@@ -47,6 +47,8 @@ impl HaemoApp {
                 // The occlusion's loops belong to the left ventricle (the first PV plot).
                 let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
                 Plot::new(("pv", k))
+                    .x_grid_spacer(nice_grid_x)
+                    .y_grid_spacer(nice_grid_y)
                     .width(width / n_pv as f32 - 8.0)
                     .height(pv_height)
                     .x_axis_label("volume [ml]")
@@ -133,6 +135,8 @@ impl HaemoApp {
                 .unwrap_or_default();
             let last = g + 1 == n_plots;
             Plot::new(("wiggers", g))
+                .x_grid_spacer(nice_grid_x)
+                .y_grid_spacer(nice_grid_y)
                 .height(plot_height)
                 .link_axis(link, [true, false])
                 .link_cursor(link, [true, false])
@@ -203,6 +207,59 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
     }
 }
 
+/// Grid for a horizontal axis: see [`nice_grid`]; labels ≥ 80 points apart.
+pub fn nice_grid_x(input: GridInput) -> Vec<GridMark> {
+    nice_grid(input, 10.0)
+}
+
+/// Grid for a vertical axis: see [`nice_grid`]; labels ≥ 32 points apart.
+pub fn nice_grid_y(input: GridInput) -> Vec<GridMark> {
+    nice_grid(input, 4.0)
+}
+
+/// Grid lines whose labelled step is a 1–2–5 value (…, 0.1, 0.2, 0.5, 1, 2, 5, …):
+/// egui_plot's default powers of ten can jump from 0.1 s to 1 s on a narrow plot and
+/// leave an axis with one number. The labelled (thickest) step L is the smallest
+/// 1–2–5 value at least `label_factor` × the minimum line spacing
+/// (`input.base_step_size`, 8 points), so labels are evenly spaced and readable; the
+/// two thinner levels divide it (L/10, L/2 for L = 1·10ⁿ or 2·10ⁿ; L/10, L/5 for 5·10ⁿ)
+/// and stay too close for egui_plot to label, so labels never mix two steps.
+pub fn nice_grid(input: GridInput, label_factor: f64) -> Vec<GridMark> {
+    let base = input.base_step_size.abs() * label_factor;
+    let (lo, hi) = input.bounds;
+    if !(base > 0.0 && base.is_finite() && lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let magnitude = 10f64.powf(base.log10().floor());
+    let Some((mantissa, labelled)) =
+        [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| (m, m * magnitude)).find(|(_, s)| *s >= base * (1.0 - 1e-9))
+    else {
+        return Vec::new();
+    };
+    let medium = labelled / if mantissa == 5.0 { 5.0 } else { 2.0 };
+    let fine = labelled / 10.0;
+    let (first, last) = ((lo.min(hi) / fine).ceil(), (lo.max(hi) / fine).floor());
+    // A few hundred marks at most on any real plot; refuse absurd ranges.
+    if last - first >= 10_000.0 {
+        return Vec::new();
+    }
+    let multiple = |v: f64, step: f64| ((v / step).round() * step - v).abs() < step * 1e-6;
+    let count = (last - first).max(-1.0) as i64 + 1;
+    (0..count)
+        .map(|i| {
+            let value = (first + i as f64) * fine;
+            let step_size = if multiple(value, labelled) {
+                labelled
+            } else if multiple(value, medium) {
+                medium
+            } else {
+                fine
+            };
+            GridMark { value, step_size }
+        })
+        .collect()
+}
+
 /// Phase intervals `(start, end, phase index, starts at a valve event)` inside
 /// `[x0, now]`, from the recorded beats' valve events; the beat in progress
 /// repeats the last beat's timing. A beat starts during filling, so its first
@@ -255,4 +312,44 @@ fn pv_lines(core: &Core, chamber: usize, loop_: &[PlotPoint], kpa: bool) -> (Vec
         .filter(|p| p[1].is_finite() && p[1] <= 1.5 * p_max.max(1.0))
         .collect();
     (espvr, edpvr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn marks(bounds: (f64, f64), base_step_size: f64, factor: f64) -> Vec<GridMark> {
+        nice_grid(GridInput { bounds, base_step_size }, factor)
+    }
+
+    fn labelled(m: &[GridMark]) -> Vec<f64> {
+        let top = m.iter().map(|g| g.step_size).fold(0.0, f64::max);
+        m.iter().filter(|g| g.step_size == top).map(|g| g.value).collect()
+    }
+
+    #[test]
+    fn nice_grid_labels_one_even_one_two_five_step() {
+        // A 0.75 s beat over 650 points: base 8 pt = 0.0092 s; labels ≥ 0.092 s → every 0.1 s.
+        let m = marks((0.0, 0.75), 0.75 / 650.0 * 8.0, 10.0);
+        let l = labelled(&m);
+        assert_eq!(l.len(), 8);
+        assert!(l.iter().enumerate().all(|(i, v)| (v - 0.1 * i as f64).abs() < 1e-12));
+        // 0..170 mmHg over 250 points with the vertical factor: base 5.44 → 4 × = 21.8 → every 50.
+        let l = labelled(&marks((0.0, 170.0), 170.0 / 250.0 * 8.0, 4.0));
+        assert_eq!(l, vec![0.0, 50.0, 100.0, 150.0]);
+        // 0..500 ml/s over 100 points: base 40 → 160 → every 200.
+        let l = labelled(&marks((0.0, 500.0), 40.0, 4.0));
+        assert_eq!(l, vec![0.0, 200.0, 400.0]);
+        // The thinner levels divide the labelled step.
+        let m = marks((0.0, 170.0), 5.44, 4.0);
+        assert!(m.iter().all(|g| [5.0, 10.0, 50.0].contains(&g.step_size)));
+    }
+
+    #[test]
+    fn nice_grid_refuses_degenerate_input() {
+        assert!(marks((0.0, 1.0), 0.0, 4.0).is_empty());
+        assert!(marks((0.0, f64::NAN), 0.1, 4.0).is_empty());
+        assert!(marks((0.0, 1e12), 1e-9, 4.0).is_empty());
+        assert!(marks((1.0, 1.0), 0.5, 4.0).len() <= 1);
+    }
 }

@@ -44,7 +44,20 @@ pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
     ("Pericardial pressure (mean)", "peri_p_mean_mmhg", Kind::Pressure),
     ("V_spt min", "spt_v_min_ml", Kind::Fixed(Unit::Volume)),
     ("V_spt max", "spt_v_max_ml", Kind::Fixed(Unit::Volume)),
+    // Regurgitant fractions (clinical definitions, src/sim/beat.rs): shown only
+    // while a valve leaks, in this beat or the baseline.
+    ("Aortic RF", "ar_rf", Kind::Percent),
+    ("Mitral RF", "mr_rf", Kind::Percent),
+    ("Tricuspid RF", "tr_rf", Kind::Percent),
+    ("Pulmonary RF", "pr_rf", Kind::Percent),
 ];
+
+/// Whether an optional read-out applies: the model has it and, for a
+/// regurgitant fraction, a valve actually leaks (here or in the baseline).
+fn applies(key: &str, metrics: &BTreeMap<String, Option<f64>>, base: Option<&BTreeMap<String, Option<f64>>>) -> bool {
+    let leaks = |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > 1e-4);
+    if key.ends_with("_rf") { leaks(metrics) || base.is_some_and(leaks) } else { metrics.contains_key(key) }
+}
 
 /// One row of the table, in display units.
 #[derive(Clone, Debug, PartialEq)]
@@ -122,7 +135,7 @@ pub fn readouts_of(
     base: Option<&BTreeMap<String, Option<f64>>>,
     unit: PressureUnit,
 ) -> Vec<Readout> {
-    let present = OPTIONAL_READOUTS.iter().filter(|(_, key, _)| metrics.contains_key(*key));
+    let present = OPTIONAL_READOUTS.iter().filter(|(_, key, _)| applies(key, metrics, base));
     READOUTS
         .iter()
         .chain(present)

@@ -13,13 +13,14 @@ use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 
 use egui::{Color32, RichText, Ui};
-use egui_plot::{Corner, Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints};
+use egui_plot::{Line, LineStyle, Plot, PlotPoint, PlotPoints};
 
 use super::HaemoApp;
 use super::clock::now_ms;
 use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
 use super::platform;
+use super::plots::{nice_grid_x, nice_grid_y};
 use super::readouts::{Readout, fmt, readouts_of};
 use super::settings::PressureUnit;
 use super::share;
@@ -786,7 +787,7 @@ impl HaemoApp {
         let p_unit = unit.symbol();
         let width = ui.available_width();
         let height = ui.available_height();
-        let table_width = (width * 0.48).clamp(320.0, 600.0);
+        let table_width = (width * 0.5).clamp(340.0, 640.0);
         let plots_width = (width - table_width - 16.0).max(200.0);
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
@@ -797,12 +798,14 @@ impl HaemoApp {
                     for k in 0..n_pv {
                         let chamber = a.or(b).and_then(|r| r.pv.get(k)).map_or("LV".to_string(), |c| c.label.clone());
                         Plot::new(("compare_pv", k))
+                            .x_grid_spacer(nice_grid_x)
+                            .y_grid_spacer(nice_grid_y)
                             .width(plots_width / n_pv as f32 - 6.0)
                             .height(pv_height)
                             .x_axis_label("volume [ml]")
                             .y_axis_label(format!("{chamber} pressure [{p_unit}]"))
-                            // Top left: the loops sit at the right, their peaks at the top.
-                            .legend(Legend::default().position(Corner::LeftTop))
+                            // No legend: it would cover the loops; the coloured A/B
+                            // headings above name the scenarios.
                             .include_x(0.0)
                             .include_y(0.0)
                             .show(ui, |plot| {
@@ -821,11 +824,27 @@ impl HaemoApp {
                 if n_pv == 0 && a.is_some() {
                     ui.label("This model has no ventricle: no pressure–volume loop.");
                 }
+                // A caption instead of a legend (which would cover the curves).
+                let traces = a.or(b).map(|r| r.pressures.as_slice()).unwrap_or(&[]);
+                ui.horizontal_wrapped(|ui| {
+                    ui.label("Over one beat:");
+                    if let Some((first, rest)) = traces.split_first() {
+                        ui.label(RichText::new(format!("solid = {}", first.label)).strong());
+                        if !rest.is_empty() {
+                            let names: Vec<&str> = rest.iter().map(|c| c.label.as_str()).collect();
+                            ui.label(RichText::new(format!("dashed = {}", names.join(", "))).strong());
+                        }
+                    }
+                    ui.label("·");
+                    ui.label(RichText::new("A").strong().color(Side::A.color()));
+                    ui.label(RichText::new("B").strong().color(Side::B.color()));
+                });
                 Plot::new("compare_pressure")
+                    .x_grid_spacer(nice_grid_x)
+                    .y_grid_spacer(nice_grid_y)
                     .height((ui.available_height() - 8.0).max(140.0))
                     .x_axis_label("time from the beat's start [s]")
                     .y_axis_label(format!("pressure [{p_unit}]"))
-                    .legend(Legend::default())
                     .include_x(0.0)
                     .include_y(0.0)
                     .show(ui, |plot| {
@@ -852,7 +871,7 @@ impl HaemoApp {
             });
             ui.vertical(|ui| {
                 ui.set_width(table_width);
-                egui::ScrollArea::both().id_salt("compare_table").show(ui, |ui| {
+                egui::ScrollArea::both().id_salt("compare_table").auto_shrink([false, false]).show(ui, |ui| {
                     compare_table(ui, &c.rows(unit), c.busy());
                 });
             });
@@ -871,7 +890,7 @@ fn compare_table(ui: &mut Ui, rows: &[Readout], busy: bool) {
         ui.label(if busy { "computing both steady states…" } else { "no table: a side could not be computed" });
         return;
     }
-    egui::Grid::new("compare_table_grid").striped(true).num_columns(6).spacing([10.0, 6.0]).show(ui, |ui| {
+    egui::Grid::new("compare_table_grid").striped(true).num_columns(6).spacing([8.0, 6.0]).show(ui, |ui| {
         for (text, color) in [
             ("read-out", None),
             ("unit", None),
