@@ -9,6 +9,12 @@
 //! criterion, a plain timed run (best of 5 × 200 beats, from the periodic
 //! steady state) prints the table and writes it to
 //! `$CARGO_TARGET_DIR/smith-bench-report.md` (else `target/`).
+//! `-- NONE` skips criterion and runs only the table.
+//!
+//! Instruction counts (`bash .ci/bench`, stable on a loaded machine):
+//! `HAEMOLAB_BENCH_MEASURE=CASE:STEPS` runs only case number CASE (0-based,
+//! [`CASES`] order) for STEPS steps inside `measured_run`, after a settle,
+//! prints the mean septum iterations per step and exits.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -36,10 +42,10 @@ const CASES: &[(&str, Scheme, bool)] = &[
     ("smith", Scheme::Rk4, false),
 ];
 
-fn settled(model: &str, scheme: Scheme) -> Simulation {
+fn settled(model: &str, scheme: Scheme, beats: u64) -> Simulation {
     let netlist = presets::model(model).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = Simulation::new(netlist, scheme, DT).unwrap_or_else(|e| panic!("{e}"));
-    let _ = sim.settle(300);
+    let _ = sim.settle(beats);
     sim
 }
 
@@ -56,6 +62,12 @@ fn run(sim: &mut Simulation, steps: u64, analysed: bool) {
     }
 }
 
+/// [`run`] under a name callgrind can toggle on.
+#[inline(never)]
+fn measured_run(sim: &mut Simulation, steps: u64, analysed: bool) {
+    run(sim, steps, analysed);
+}
+
 fn label(model: &str, scheme: Scheme, analysed: bool) -> String {
     format!("{model} {} {}", scheme.name(), if analysed { "with analysis" } else { "bare step" })
 }
@@ -64,7 +76,7 @@ fn bench_smith(c: &mut Criterion) {
     let mut group = c.benchmark_group("smith");
     group.measurement_time(Duration::from_secs(3)).sample_size(15);
     for &(model, scheme, analysed) in CASES {
-        let mut sim = settled(model, scheme);
+        let mut sim = settled(model, scheme, 300);
         group.throughput(Throughput::Elements(STEPS_PER_BEAT));
         group.bench_function(format!("one beat: {}", label(model, scheme, analysed)), |b| {
             b.iter(|| run(&mut sim, STEPS_PER_BEAT, analysed))
@@ -86,7 +98,7 @@ fn summary() {
     );
     let mut six_ns = std::collections::BTreeMap::new();
     for &(model, scheme, analysed) in CASES {
-        let mut sim = settled(model, scheme);
+        let mut sim = settled(model, scheme, 300);
         let n = STEPS_PER_BEAT * 200;
         let mut best = f64::INFINITY;
         let mut per_step = (0.0, 0.0);
@@ -119,7 +131,38 @@ fn summary() {
     common::write_report("smith-bench-report.md", &text);
 }
 
+/// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`: runs one case for callgrind and exits.
+fn measure_only() -> bool {
+    let Ok(spec) = std::env::var("HAEMOLAB_BENCH_MEASURE") else { return false };
+    let (case, steps) = spec.split_once(':').expect("HAEMOLAB_BENCH_MEASURE=CASE:STEPS");
+    let &(model, scheme, analysed) = &CASES[case.parse::<usize>().expect("case number")];
+    let mut sim = settled(model, scheme, 20);
+    let steps: u64 = steps.parse().expect("step count");
+    sim.network().reset_septum_counts();
+    let start = Instant::now();
+    measured_run(&mut sim, steps, analysed);
+    let ns = start.elapsed().as_secs_f64() * 1e9 / steps as f64;
+    let (_, iterations) = sim.network().septum_counts();
+    // A digest of the final state's bits, to check that a speed-up left the results unchanged.
+    let state = sim.state();
+    let digest = state
+        .volumes
+        .iter()
+        .chain(&state.flows)
+        .chain(&state.pressures)
+        .fold(0_u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3));
+    println!(
+        "{}: {ns:.2} ns/step over {steps} steps, state digest {digest:016x}, septum iterations/step {:.3}",
+        label(model, scheme, analysed),
+        iterations as f64 / steps as f64
+    );
+    true
+}
+
 fn main() {
+    if measure_only() {
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();

@@ -82,7 +82,9 @@ pub struct Network {
     external: Vec<(f64, Vec<usize>)>,
     roles: Roles,
     couplings: Vec<Coupling>,
-    septum_member: Vec<bool>,
+    /// With couplings: the compartments whose own law sets their pressure
+    /// (all but a septum's chambers), so the hot loop visits only those.
+    own_law: Vec<usize>,
 }
 
 impl Network {
@@ -101,8 +103,9 @@ impl Network {
             .collect();
         let couplings = Coupling::assemble(&netlist);
         let septum_member = Coupling::septum_members(&couplings, netlist.compartments.len());
+        let own_law = (0..septum_member.len()).filter(|&i| !septum_member[i]).collect();
         let mut network =
-            Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings, septum_member };
+            Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings, own_law };
         network.roles = network.find_roles();
         Ok(network)
     }
@@ -543,9 +546,10 @@ impl Network {
     /// [`Self::compute_pressures`] for a model with couplings: own laws (except
     /// the septum's chambers, whose free walls the septum evaluates at the
     /// solved V_spt), then the couplings, then the external pressures.
+    #[inline(always)]
     fn coupled_pressures(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
-        for (((p, law), &v), &skip) in pressures.iter_mut().zip(&self.laws).zip(volumes).zip(&self.septum_member) {
-            if !skip {
+        for &i in &self.own_law {
+            if let (Some(p), Some(law), Some(&v)) = (pressures.get_mut(i), self.laws.get(i), volumes.get(i)) {
                 *p = law.pressure(v, activation);
             }
         }
@@ -562,6 +566,7 @@ impl Network {
     /// The couplings' pressures: a septum replaces its chambers' pressures by
     /// the free-wall pressures at the solved septal volume; a pericardium adds
     /// P_pcd + P_ext to its compartments.
+    #[inline(always)]
     fn apply_couplings(&self, volumes: &[f64], activation: f64, pressures: &mut [f64]) {
         for c in &self.couplings {
             match &c.law {

@@ -125,6 +125,7 @@ impl SeptalCoupling {
 
     /// Solves r(V_spt) = 0 for ventricle volumes `v_left`, `v_right`, free
     /// walls `left`, `right` and activation `e`, starting from `guess`.
+    #[inline]
     pub fn solve(
         &self,
         left: &ElastanceChamber,
@@ -271,9 +272,13 @@ impl SeptumCache {
     #[inline]
     pub fn record(&self, solution: &SeptumSolution, v_left: f64, v_right: f64, e: f64) {
         let [a, b, c] = solution.sensitivity;
-        if [solution.volume, v_left, v_right, e, a, b, c].iter().all(|v| v.is_finite()) {
-            for (k, v) in [solution.volume, v_left, v_right, e, a, b, c].into_iter().enumerate() {
-                self.last[k].store(v.to_bits(), Ordering::Relaxed);
+        let values = [solution.volume, v_left, v_right, e, a, b, c];
+        // One test for all seven: their sum is finite only if each is (a sum
+        // of finite values overflows only past 1e308, and then the old warm
+        // start is kept, which is harmless).
+        if values.iter().sum::<f64>().is_finite() {
+            for (slot, v) in self.last.iter().zip(values) {
+                slot.store(v.to_bits(), Ordering::Relaxed);
             }
         }
         // Plain load + store, not a locked read-modify-write: the counters are

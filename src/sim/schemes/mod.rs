@@ -16,7 +16,7 @@ mod rk4_events;
 use serde::{Deserialize, Serialize};
 
 use super::driver::{BeatClock, DriverShape, REFERENCE_PERIOD_S, Timing};
-use super::elements::{CompartmentLaw, ConnectionLaw, Edpvr};
+use super::elements::{CompartmentLaw, ConnectionLaw, Edpvr, InertialResistor, InertialValve};
 use super::network::{Network, State};
 
 pub use rk4_events::Rk4Workspace;
@@ -165,6 +165,9 @@ struct Kernel {
     links: Vec<Link>,
     /// Connections whose flow the element code updates (inertial ones).
     fallback: Vec<u32>,
+    /// Their ends and laws, in `fallback` order, copied out of the network
+    /// so a step reaches them without going through the connection list.
+    inertial: Vec<InertialLink>,
     /// Their new (flow, mode), computed before the links overwrite the flows.
     fallback_scratch: Vec<(f64, bool)>,
     /// The Gaussian driver's terms scaled to the current beat's period.
@@ -354,6 +357,22 @@ struct Link {
     always_open: bool,
 }
 
+/// An inertial connection for [`fallback_flows`]: its index, its ends and its law.
+#[derive(Clone, Debug)]
+struct InertialLink {
+    at: u32,
+    from: u32,
+    to: u32,
+    law: InertialLaw,
+}
+
+/// The inertial connection laws (those [`Link`] cannot reduce).
+#[derive(Clone, Debug)]
+enum InertialLaw {
+    Resistor(InertialResistor),
+    Valve(InertialValve),
+}
+
 impl Kernel {
     #[inline]
     fn prepare(&mut self, network: &Network) -> &mut Kernel {
@@ -406,6 +425,7 @@ impl Kernel {
             _ => None,
         };
         self.fallback.clear();
+        self.inertial.clear();
         self.links = network
             .connection_laws()
             .iter()
@@ -418,8 +438,16 @@ impl Kernel {
                     ConnectionLaw::LeakyValve(c) => {
                         (1.0 / c.resistance, 1.0 / (c.backflow_factor * c.resistance), false)
                     }
-                    ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_) => {
+                    ConnectionLaw::InertialResistor(c) => {
+                        let law = InertialLaw::Resistor(c.clone());
                         self.fallback.push(index(j));
+                        self.inertial.push(InertialLink { at: index(j), from: index(from), to: index(to), law });
+                        (0.0, 0.0, true)
+                    }
+                    ConnectionLaw::InertialValve(c) => {
+                        let law = InertialLaw::Valve(c.clone());
+                        self.fallback.push(index(j));
+                        self.inertial.push(InertialLink { at: index(j), from: index(from), to: index(to), law });
                         (0.0, 0.0, true)
                     }
                 };
@@ -488,10 +516,10 @@ fn move_volumes(kernel: &Kernel, state: &mut State, dt: f64) {
 /// Shared by the two explicit schemes: each connection's new flow from the
 /// pressures currently in `state.pressures`.
 #[inline(always)]
-fn update_flows(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) {
+fn update_flows(_network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) {
     if !kernel.fallback.is_empty() {
         // They need their old flow, which the branch-free loop below overwrites.
-        fallback_flows(network, kernel, state, dt);
+        fallback_flows(kernel, state, dt);
     }
     let n = kernel.links.len();
     assert!(state.flows.len() == n && state.open.len() == n, "state does not match the model");
@@ -513,15 +541,19 @@ fn update_flows(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f
 
 /// The new (flow, mode) of the connections the element code updates, into
 /// `kernel.fallback_scratch`, from the old flows and the current pressures.
+/// The same arithmetic as [`ConnectionLaw::explicit_step`] (the same bits),
+/// on the laws copied into `kernel.inertial`.
 #[inline(never)]
-fn fallback_flows(network: &Network, kernel: &mut Kernel, state: &State, dt: f64) {
-    let pressures = &state.pressures;
-    for (new, &j) in kernel.fallback_scratch.iter_mut().zip(&kernel.fallback) {
-        let j = j as usize;
-        let link = &kernel.links[j];
+fn fallback_flows(kernel: &mut Kernel, state: &State, dt: f64) {
+    let (pressures, flows, modes) = (&state.pressures[..], &state.flows[..], &state.open[..]);
+    for (new, link) in kernel.fallback_scratch.iter_mut().zip(&kernel.inertial) {
         let drop = pressures[link.from as usize] - pressures[link.to as usize];
-        let mut open = state.open[j];
-        let q = network.connection_laws()[j].explicit_step(drop, state.flows[j], &mut open, dt);
+        let j = link.at as usize;
+        let (flow, mut open) = (flows[j], modes[j]);
+        let q = match &link.law {
+            InertialLaw::Valve(c) => c.step(drop, flow, &mut open, dt),
+            InertialLaw::Resistor(c) => flow + dt * c.flow_rate_of_change(drop, flow),
+        };
         *new = (q, open);
     }
 }
