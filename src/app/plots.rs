@@ -46,18 +46,10 @@ impl HaemoApp {
                 let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
                 // The occlusion's loops belong to the left ventricle (the first PV plot).
                 let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
-                Plot::new(("pv", k))
-                    .x_grid_spacer(nice_grid_x)
-                    .y_grid_spacer(nice_grid_y)
-                    .width(width / n_pv as f32 - 8.0)
-                    .height(pv_height)
-                    .x_axis_label("volume [ml]")
-                    .y_axis_label(format!("{} pressure [{unit}]", pv.label))
+                pv_plot(("pv", k), width / n_pv as f32 - 8.0, pv_height, format!("{} pressure [{unit}]", pv.label))
                     // Top left is empty in a PV plot (the loops sit right of the ESPVR):
                     // the legend never hides the loops.
                     .legend(Legend::default().position(egui_plot::Corner::LeftTop).background_alpha(0.6))
-                    .include_x(0.0)
-                    .include_y(0.0)
                     .show(ui, |plot| {
                         if let Some(b) = baseline {
                             plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
@@ -205,6 +197,20 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
                 .color(ink),
         );
     }
+}
+
+/// A pressure–volume plot: volume \[ml\] across, `pressure_label` up, both axes
+/// from 0 and 1–2–5 grids (the live loops and the compare view share it).
+pub fn pv_plot<'a>(id: impl egui::AsIdSalt, width: f32, height: f32, pressure_label: String) -> Plot<'a> {
+    Plot::new(id)
+        .x_grid_spacer(nice_grid_x)
+        .y_grid_spacer(nice_grid_y)
+        .width(width)
+        .height(height)
+        .x_axis_label("volume [ml]")
+        .y_axis_label(pressure_label)
+        .include_x(0.0)
+        .include_y(0.0)
 }
 
 /// Grid for a horizontal axis: see [`nice_grid`]; labels ≥ 80 points apart.

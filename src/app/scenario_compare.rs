@@ -20,7 +20,7 @@ use super::clock::now_ms;
 use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
 use super::platform;
-use super::plots::{nice_grid_x, nice_grid_y};
+use super::plots::{nice_grid_x, nice_grid_y, pv_plot};
 use super::readouts::{Readout, fmt, readouts_of};
 use super::settings::PressureUnit;
 use super::share;
@@ -797,18 +797,12 @@ impl HaemoApp {
                 ui.horizontal(|ui| {
                     for k in 0..n_pv {
                         let chamber = a.or(b).and_then(|r| r.pv.get(k)).map_or("LV".to_string(), |c| c.label.clone());
-                        Plot::new(("compare_pv", k))
-                            .x_grid_spacer(nice_grid_x)
-                            .y_grid_spacer(nice_grid_y)
-                            .width(plots_width / n_pv as f32 - 6.0)
-                            .height(pv_height)
-                            .x_axis_label("volume [ml]")
-                            .y_axis_label(format!("{chamber} pressure [{p_unit}]"))
-                            // No legend: it would cover the loops; the coloured A/B
-                            // headings above name the scenarios.
-                            .include_x(0.0)
-                            .include_y(0.0)
-                            .show(ui, |plot| {
+                        // No legend: it would cover the loops; the coloured A/B
+                        // headings above name the scenarios.
+                        let width = plots_width / n_pv as f32 - 6.0;
+                        pv_plot(("compare_pv", k), width, pv_height, format!("{chamber} pressure [{p_unit}]")).show(
+                            ui,
+                            |plot| {
                                 for (side, r) in [(Side::A, a), (Side::B, b)] {
                                     let Some(curve) = r.and_then(|r| r.pv.get(k)) else { continue };
                                     let name = format!("{}: {}", side.letter(), c.side(side).title);
@@ -818,7 +812,8 @@ impl HaemoApp {
                                             .width(3.0),
                                     );
                                 }
-                            });
+                            },
+                        );
                     }
                 });
                 if n_pv == 0 && a.is_some() {
