@@ -290,6 +290,8 @@ fn real_time_frames_stay_within_budget() {
     app.settings.speed = 1.0;
     let mut worst: f64 = 0.0;
     let mut total = 0.0;
+    // The app opens on the steady state, so the clock does not start at 0.
+    let t0 = app.core.borrow().sim.state().time;
     for _ in 0..60 {
         app.tick(1.0 / 60.0);
         let f = app.core.borrow().frame;
@@ -297,7 +299,7 @@ fn real_time_frames_stay_within_budget() {
         total += f.sim_ms;
     }
     println!("six, 1x: sim {:.3} ms/frame mean, {worst:.3} ms worst", total / 60.0);
-    let t = app.core.borrow().sim.state().time;
+    let t = app.core.borrow().sim.state().time - t0;
     assert!((t - 1.0).abs() < 0.01, "one simulated second per wall second, got {t}");
     // The mean, not the worst frame: a loaded test machine preempts single frames.
     assert!(total / 60.0 < haemolab::app::FRAME_BUDGET_MS, "mean sim time per frame");
@@ -341,4 +343,16 @@ fn regurgitant_fraction_rows_appear_only_while_a_valve_leaks() {
     assert!((50.0..100.0).contains(&ar), "aortic RF {ar} %");
     assert!(rows.iter().all(|(l, _)| *l != "Mitral RF"), "the mitral valve does not leak");
     assert!((ar / 100.0 - metric(&app, "ar_rf")).abs() < 1e-12);
+}
+
+#[test]
+fn the_app_opens_on_the_periodic_steady_state() {
+    for model in ["three", "six", "smith"] {
+        let app = app(model);
+        let core = app.core.borrow();
+        assert!(core.is_steady(), "{model}: steady on opening");
+        let sv = core.metrics().get("sv_ml").copied().flatten();
+        assert!(sv.is_some_and(|v| v > 10.0), "{model}: read-outs from the first frame ({sv:?})");
+        assert!(core.last_beat_range().is_some(), "{model}: a whole beat of traces to draw");
+    }
 }

@@ -130,7 +130,12 @@ fn occlusion_shows_progress_and_cancel_restores_the_volume() {
     app.apply(None, Command::StartOcclusion);
     play_until(&mut app, 2000, |app| app.core.borrow().traces.family.loops.len() >= 3);
     assert!(param(&app, "stressed_volume") < 0.95 * stressed, "the ramp is running");
-    assert!(status(&app).contains("beat 3 of 8"), "{}", status(&app));
+    // One 10× frame can finish more than one beat (and a loaded machine fewer steps
+    // per frame), so the count shown is 3 or a little more.
+    let shown = status(&app);
+    let beat: Option<u32> =
+        shown.split("beat ").nth(1).and_then(|r| r.split(" of 8").next()).and_then(|n| n.trim().parse().ok());
+    assert!(beat.is_some_and(|b| (3..=5).contains(&b)), "{shown}");
     // The panel shows the progress and a Cancel button.
     let mut h = harness(app);
     assert!(h.query_all_by_label_contains("occlusion: beat").count() >= 2, "panel and status line");

@@ -430,8 +430,9 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
     let kpa = settings.pressure_unit == PressureUnit::Kpa;
     if let Some(json) = &settings.custom_netlist
         && let Ok(netlist) = share::parse_netlist(json)
-        && let Ok(core) = Core::from_netlist(netlist, &settings.model, core::CUSTOM, kpa)
+        && let Ok(mut core) = Core::from_netlist(netlist, &settings.model, core::CUSTOM, kpa)
     {
+        open_settled(&mut core);
         return Ok(core);
     }
     let mut core = Core::new(&settings.model, &settings.scenario, kpa)
@@ -442,7 +443,17 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
             core.error(format!("a saved value for {} no longer applies; it was skipped", o.path));
         }
     }
+    open_settled(&mut core);
     Ok(core)
+}
+
+/// The app opens on the periodic steady state (loops, traces and read-outs from
+/// the first frame, not an empty plot and a settling first beat in front of a
+/// lecture hall); if it cannot settle, it opens as it is and says why.
+fn open_settled(core: &mut Core) {
+    if let Err(e) = core.settle() {
+        core.error(format!("could not reach a steady state: {e}"));
+    }
 }
 
 impl eframe::App for HaemoApp {
