@@ -13,10 +13,8 @@ use haemolab::app::ui::{ParamGroup, param_rows};
 use haemolab::app::{HaemoApp, core::CUSTOM};
 use haemolab::sim::presets;
 
-fn app(model: &str) -> HaemoApp {
-    let settings = Settings { model: model.into(), ..Settings::default() };
-    HaemoApp::new(settings).unwrap()
-}
+mod common;
+use common::{app, frame_harness};
 
 /// Runs `seconds` of simulated time (real-time path, one "frame" per 0.1 s at 10×).
 fn run(app: &mut HaemoApp, seconds: f64) {
@@ -264,14 +262,7 @@ fn every_scenario_and_panel_draws_with_the_default_fonts() {
     for model in presets::model_names() {
         let mut app = app(model);
         app.settings.show_help = true;
-        let mut harness = Harness::builder().with_size([1600.0, 1200.0]).build_ui_state(
-            |ui, app: &mut HaemoApp| {
-                app.draw(ui);
-                let ctx = ui.ctx().clone();
-                app.apply_queued(Some(&ctx));
-            },
-            app,
-        );
+        let mut harness = frame_harness(app, [1600.0, 1200.0]);
         harness.run_steps(1);
         for s in presets::scenarios_for(model) {
             harness.state_mut().apply(None, Command::SetScenario(s.name.clone()));

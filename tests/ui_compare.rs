@@ -13,15 +13,13 @@ use haemolab::app::commands::Command;
 use haemolab::app::core::DT;
 use haemolab::app::readouts::{Readout, fmt};
 use haemolab::app::scenario_compare::{Choice, Side};
-use haemolab::app::settings::{PressureUnit, Settings};
+use haemolab::app::settings::PressureUnit;
 use haemolab::app::share::encode_png;
 use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
 use haemolab::sim::{Scheme, Simulation, presets};
 
-fn app(model: &str) -> HaemoApp {
-    let settings = Settings { model: model.into(), ..Settings::default() };
-    HaemoApp::new(settings).unwrap()
-}
+mod common;
+use common::app;
 
 /// Opens the comparison and sets A and B, then computes both to the end.
 fn compare(app: &mut HaemoApp, a: Choice, b: Choice) {

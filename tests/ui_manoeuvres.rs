@@ -9,13 +9,11 @@ use egui_kittest::kittest::{NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
 use haemolab::app::readouts::{Readout, readouts};
-use haemolab::app::settings::{PressureUnit, Settings};
+use haemolab::app::settings::PressureUnit;
 use haemolab::app::traces::Group;
 
-fn app(model: &str) -> HaemoApp {
-    let settings = Settings { model: model.into(), ..Settings::default() };
-    HaemoApp::new(settings).unwrap()
-}
+mod common;
+use common::{app, frame_harness};
 
 fn param(app: &HaemoApp, path: &str) -> f64 {
     app.core.borrow().param(path).unwrap()
@@ -44,14 +42,7 @@ fn play_until(app: &mut HaemoApp, max_frames: usize, done: impl Fn(&HaemoApp) ->
 }
 
 fn harness(app: HaemoApp) -> Harness<'static, HaemoApp> {
-    let mut h = Harness::builder().with_size([1600.0, 1100.0]).build_ui_state(
-        |ui, app: &mut HaemoApp| {
-            app.draw(ui);
-            let ctx = ui.ctx().clone();
-            app.apply_queued(Some(&ctx));
-        },
-        app,
-    );
+    let mut h = frame_harness(app, [1600.0, 1100.0]);
     h.run_steps(2);
     h
 }

@@ -1,0 +1,26 @@
+//! Shared by the UI test files: an app on a model, and a kittest harness that
+//! runs the app's frame as eframe does (draw, then apply the queued commands).
+
+use egui_kittest::Harness;
+use haemolab::app::HaemoApp;
+use haemolab::app::settings::Settings;
+
+/// The app on `model` with default settings (it opens on the steady state).
+pub fn app(model: &str) -> HaemoApp {
+    let settings = Settings { model: model.into(), ..Settings::default() };
+    HaemoApp::new(settings).unwrap()
+}
+
+/// A harness of `size` points whose frame draws the app and then applies the
+/// commands the widgets queued.
+#[allow(dead_code)] // not every test file drives widgets
+pub fn frame_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
+    Harness::builder().with_size(size).build_ui_state(
+        |ui, app: &mut HaemoApp| {
+            app.draw(ui);
+            let ctx = ui.ctx().clone();
+            app.apply_queued(Some(&ctx));
+        },
+        app,
+    )
+}
