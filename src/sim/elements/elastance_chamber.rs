@@ -48,7 +48,9 @@ impl Edpvr {
     pub fn pressure(&self, volume: f64) -> f64 {
         match *self {
             Edpvr::Linear { eed, v0 } => eed * (volume - v0),
-            Edpvr::Exponential { p0, lambda, v0 } => p0 * ((lambda * (volume - v0)).exp() - 1.0),
+            Edpvr::Exponential { p0, lambda, v0 } => {
+                super::exponential_compartment::exponential_law(p0, lambda, v0, volume)
+            }
         }
     }
 

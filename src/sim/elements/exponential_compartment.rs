@@ -26,6 +26,14 @@ pub struct ExponentialCompartment {
     pub unstressed_volume: f64,
 }
 
+/// The exponential pressure–volume law P0·(e^{λ(V − V0)} − 1) \[mmHg\], shared by
+/// this compartment, the exponential EDPVR of [`super::Edpvr`] and the
+/// [`super::Pericardium`] (one formula, so the three cannot drift apart).
+#[inline]
+pub(crate) fn exponential_law(p0: f64, lambda: f64, v0: f64, volume: f64) -> f64 {
+    p0 * ((lambda * (volume - v0)).exp() - 1.0)
+}
+
 impl ExponentialCompartment {
     /// Parameters a user may set, with units.
     pub const PARAMS: &'static [ParamInfo] = &[
@@ -37,7 +45,7 @@ impl ExponentialCompartment {
     /// P(V) \[mmHg\].
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
-        self.p0 * ((self.lambda * (volume - self.unstressed_volume)).exp() - 1.0)
+        exponential_law(self.p0, self.lambda, self.unstressed_volume, volume)
     }
 
     /// V(P) \[ml\]; pressures at or below −P0 map to the asymptote's edge.

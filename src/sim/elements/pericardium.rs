@@ -50,7 +50,7 @@ impl Pericardium {
     /// P_pcd \[mmHg\] for the enclosed volume `volume` \[ml\] (the surrounding pressure excluded).
     #[inline]
     pub fn pressure(&self, volume: f64) -> f64 {
-        self.p0 * ((self.lambda * (volume - self.v0)).exp() - 1.0)
+        super::exponential_compartment::exponential_law(self.p0, self.lambda, self.v0, volume)
     }
 
     pub(crate) fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
