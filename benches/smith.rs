@@ -133,11 +133,9 @@ fn summary() {
 
 /// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`: runs one case for callgrind and exits.
 fn measure_only() -> bool {
-    let Ok(spec) = std::env::var("HAEMOLAB_BENCH_MEASURE") else { return false };
-    let (case, steps) = spec.split_once(':').expect("HAEMOLAB_BENCH_MEASURE=CASE:STEPS");
-    let &(model, scheme, analysed) = &CASES[case.parse::<usize>().expect("case number")];
+    let Some((case, steps)) = common::measure_request() else { return false };
+    let &(model, scheme, analysed) = &CASES[case];
     let mut sim = settled(model, scheme, 20);
-    let steps: u64 = steps.parse().expect("step count");
     sim.network().reset_septum_counts();
     let start = Instant::now();
     measured_run(&mut sim, steps, analysed);

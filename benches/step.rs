@@ -205,11 +205,9 @@ fn summary() {
 
 /// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`: runs one case for callgrind and exits.
 fn measure_only() -> bool {
-    let Ok(spec) = std::env::var("HAEMOLAB_BENCH_MEASURE") else { return false };
-    let (case, steps) = spec.split_once(':').expect("HAEMOLAB_BENCH_MEASURE=CASE:STEPS");
-    let &(name, scheme, dt, mode) = &CASES[case.parse::<usize>().expect("case number")];
+    let Some((case, steps)) = common::measure_request() else { return false };
+    let &(name, scheme, dt, mode) = &CASES[case];
     let mut sim = settled(scheme, dt, 20);
-    let steps: u64 = steps.parse().expect("step count");
     let start = Instant::now();
     measured_run(&mut sim, steps, mode);
     let ns = start.elapsed().as_secs_f64() * 1e9 / steps as f64;

@@ -15,6 +15,15 @@ pub fn write_report(name: &str, text: &str) {
     let _ = std::fs::write(dir.join(name), text);
 }
 
+/// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS` (one case run alone, for callgrind):
+/// the case index and step count, or `None` when the variable is unset.
+#[allow(dead_code)]
+pub fn measure_request() -> Option<(usize, u64)> {
+    let spec = std::env::var("HAEMOLAB_BENCH_MEASURE").ok()?;
+    let (case, steps) = spec.split_once(':').expect("HAEMOLAB_BENCH_MEASURE=CASE:STEPS");
+    Some((case.parse().expect("case number"), steps.parse().expect("step count")))
+}
+
 /// The 1-, 5- and 15-minute load averages (`/proc/loadavg`), "?" if unknown.
 #[allow(dead_code)]
 pub fn load_average() -> String {
