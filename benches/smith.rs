@@ -105,7 +105,7 @@ fn summary() {
         for _ in 0..5 {
             sim.network().reset_septum_counts();
             let start = Instant::now();
-            run(&mut sim, n, analysed);
+            measured_run(&mut sim, n, analysed);
             best = best.min(start.elapsed().as_secs_f64() / n as f64);
             let (solves, iterations) = sim.network().septum_counts();
             per_step = (solves as f64 / n as f64, iterations as f64 / n as f64);

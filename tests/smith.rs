@@ -886,3 +886,28 @@ fn leaking_inertial_valves_conserve_volume_under_every_scheme() {
         assert!(q.backward_ml > 10.0, "{}: aortic backflow {} ml", scheme.name(), q.backward_ml);
     }
 }
+
+/// At 50 bpm the Smith models' inertial inflow stops in diastasis and the
+/// valve stays shut into the next contraction, so within a beat it closes
+/// *after* ejection. The phase read-outs still exist on both sides and tile
+/// the beat, and the EDP is the pressure at that closure (the ventricle's
+/// volume no longer changes after it: EDV is reached there).
+#[test]
+fn phase_readouts_survive_diastasis_at_slow_rates() {
+    for name in ["smith", "smith-2004"] {
+        let m = steady_metrics(name, &[("heart_rate", 50.0)]);
+        let period = 60.0 / 50.0;
+        assert!(m["inflow_close_s"] > m["outflow_close_s"], "{name}: the mitral valve shuts in diastasis: {m:?}");
+        for side in ["", "rv_"] {
+            let phases = ["ivc_s", "ejection_s", "ivr_s", "filling_s"].map(|k| m.get(&format!("{side}{k}")).copied());
+            let Some(total) = phases.iter().copied().sum::<Option<f64>>() else {
+                panic!("{name}: {side}phases missing: {phases:?}");
+            };
+            assert!((total - period).abs() < 1e-9, "{name}: {side}phases tile the beat: {total} s");
+            assert!(phases.iter().flatten().all(|&p| p > 0.0), "{name}: {side}phases {phases:?}");
+        }
+        // EDP at the closure, not a pressure from elsewhere in the beat: the
+        // LV is passive and full then, a few mmHg.
+        assert!(m["edp_mmhg"] > 0.5 && m["edp_mmhg"] < 5.0, "{name}: EDP {}", m["edp_mmhg"]);
+    }
+}

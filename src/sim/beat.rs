@@ -7,7 +7,9 @@
 //! SV         EDV − ESV;   EF = SV / EDV
 //! forward SV net volume through the outflow valve (forward − backflow)
 //! CO         forward SV × HR                         \[L/min\]
-//! EDP        ventricular pressure when the inflow valve closes (else at EDV)
+//! EDP        ventricular pressure when the inflow valve closes before ejection
+//!            (the last closure before it; else the last one after it, where
+//!            the valve shut in diastasis before the beat began; else at EDV)
 //! Pes        ventricular pressure when the outflow valve closes (else at ESV)
 //! SBP/DBP/MAP max, min, time-mean pressure of the artery downstream
 //! stroke work  −∮ P dV, the PV-loop area             \[mmHg·ml\]
@@ -19,7 +21,8 @@
 //! phases     isovolumic contraction  inflow closes → outflow opens
 //!            ejection                outflow opens → outflow closes
 //!            isovolumic relaxation   outflow closes → inflow opens
-//!            filling                 inflow opens → inflow closes (across the beat end)
+//!            filling                 inflow opens (first time after ejection) → inflow closes
+//!                                    (across the beat end; diastasis included)
 //! ```
 //! Steady state: the largest change of any compartment volume between
 //! consecutive beat starts, relative to the loop's volume, below a tolerance.
@@ -304,6 +307,9 @@ struct SideTracker {
     edp: Option<f64>,
     esp: Option<f64>,
     times: ValveTimes,
+    /// The last inflow closure after ejection began (time, pressure): the
+    /// end-diastole of a beat whose inflow valve shut before the beat began.
+    late_inflow_close: Option<(f64, f64)>,
 }
 
 /// Pressure drop across connection `j` \[mmHg\].
@@ -491,10 +497,20 @@ impl BeatAnalyzer {
             let at = |f: f64| (t_in_beat - (1.0 - f) * weight, prev_p + f * (p - prev_p));
             if let Some((now_open, f)) = events[0] {
                 let (t, p) = at(f);
-                if !now_open && tracker.times.inflow_close.is_none() {
-                    tracker.times.inflow_close = Some(t);
-                    tracker.edp = Some(p);
-                } else if now_open && tracker.times.inflow_close.is_some() && tracker.times.inflow_open.is_none() {
+                // End-diastole is the last inflow closure before ejection. At
+                // a slow rate the inflow can stop in diastasis and the valve
+                // stay shut into the next contraction, so it closes after this
+                // beat's ejection (and may shut, reopen and shut again); the
+                // last such closure is then the end-diastole (`finish`). The
+                // filling phase starts at the first opening after ejection.
+                if !now_open {
+                    if tracker.times.outflow_open.is_none() {
+                        tracker.times.inflow_close = Some(t);
+                        tracker.edp = Some(p);
+                    } else {
+                        tracker.late_inflow_close = Some((t, p));
+                    }
+                } else if tracker.times.outflow_close.is_some() && tracker.times.inflow_open.is_none() {
                     tracker.times.inflow_open = Some(t);
                 }
             }
@@ -551,7 +567,7 @@ impl BeatAnalyzer {
                 forward_sv,
                 ef: if edv > 0.0 { sv / edv } else { f64::NAN },
                 co_l_min: forward_sv * hr / 1000.0,
-                edp: tracker.edp.unwrap_or(tracker.max_v_pressure),
+                edp: tracker.edp.or(tracker.late_inflow_close.map(|c| c.1)).unwrap_or(tracker.max_v_pressure),
                 esp,
                 stroke_work: -tracker.stroke_integral,
                 ea,
@@ -575,7 +591,10 @@ impl BeatAnalyzer {
                 } else {
                     f64::NAN
                 },
-                times: tracker.times,
+                times: ValveTimes {
+                    inflow_close: tracker.times.inflow_close.or(tracker.late_inflow_close.map(|c| c.0)),
+                    ..tracker.times
+                },
             })
         };
         let total: f64 = network

@@ -578,8 +578,7 @@ impl Network {
                         continue;
                     };
                     let (vl, vr) = (volumes[a], volumes[b]);
-                    let sol = s.solve(left, right, vl, vr, activation, c.cache.predict(vl, vr, activation));
-                    c.cache.record(&sol, vl, vr, activation);
+                    let sol = c.cache.solve(s, left, right, vl, vr, activation);
                     pressures[a] = sol.p_left;
                     pressures[b] = sol.p_right;
                 }
@@ -598,6 +597,30 @@ impl Network {
         p.pressure(enclosed) + c.external.map(|k| self.external[k].0).unwrap_or(0.0)
     }
 
+    /// The couplings in evaluation order (septa first) as the explicit
+    /// schemes' kernel reads them: (law, members, P_ext passed on — 0 if none).
+    pub(crate) fn coupling_parts(&self) -> impl Iterator<Item = (&CouplingLaw, &[usize], f64)> {
+        self.couplings
+            .iter()
+            .map(|c| (&c.law, &c.members[..], c.external.and_then(|k| self.external.get(k)).map_or(0.0, |x| x.0)))
+    }
+
+    /// The warm start of the coupling at position `k` of [`Self::coupling_parts`].
+    #[inline]
+    pub(crate) fn septum_cache(&self, k: usize) -> Option<&SeptumCache> {
+        self.couplings.get(k).map(|c| &c.cache)
+    }
+
+    /// With couplings, the compartments whose own law sets their pressure.
+    pub(crate) fn own_law_compartments(&self) -> &[usize] {
+        &self.own_law
+    }
+
+    /// The external pressures: (P \[mmHg\], the compartments it adds to).
+    pub(crate) fn external_groups(&self) -> &[(f64, Vec<usize>)] {
+        &self.external
+    }
+
     /// True if the model has couplings (septum or pericardium).
     pub fn has_couplings(&self) -> bool {
         !self.couplings.is_empty()
@@ -614,11 +637,10 @@ impl Network {
                         (&self.laws[a], &self.laws[b])
                     {
                         let (vl, vr) = (volumes[a], volumes[b]);
-                        out.septum_volume = c.cache.lookup(vl, vr, activation).or_else(|| {
-                            let sol = s.solve(left, right, vl, vr, activation, c.cache.predict(vl, vr, activation));
-                            c.cache.record(&sol, vl, vr, activation);
-                            Some(sol.volume)
-                        });
+                        out.septum_volume = c
+                            .cache
+                            .lookup(vl, vr, activation)
+                            .or_else(|| Some(c.cache.solve(s, left, right, vl, vr, activation).volume));
                     }
                 }
                 CouplingLaw::Pericardium(p) if out.pericardial_pressure.is_none() => {

@@ -100,8 +100,24 @@ impl InertialValve {
         if let Some(k) = self.leak() {
             return self.leaky_step(k, pressure_drop, flow, open, dt);
         }
+        Self::competent_step(self.resistance, 1.0 / self.inertance, pressure_drop, flow, open, dt)
+    }
+
+    /// [`Self::step`] of a competent valve with R and 1/L given, so the
+    /// explicit schemes' kernel can keep 1/L instead of dividing every step
+    /// (one formula for both, hence the same bits):
+    /// open: Q + δt·(ΔP − R·Q)·(1/L), shutting where that is ≤ 0; shut: δt·ΔP·(1/L) once ΔP > 0.
+    #[inline(always)]
+    pub fn competent_step(
+        resistance: f64,
+        inverse_inertance: f64,
+        pressure_drop: f64,
+        flow: f64,
+        open: &mut bool,
+        dt: f64,
+    ) -> f64 {
         if *open {
-            let next = flow + dt * self.flow_rate_of_change(pressure_drop, flow, true);
+            let next = flow + dt * ((pressure_drop - resistance * flow) * inverse_inertance);
             if next <= 0.0 {
                 *open = false;
                 0.0
@@ -110,7 +126,7 @@ impl InertialValve {
             }
         } else if pressure_drop > 0.0 {
             *open = true;
-            dt * pressure_drop / self.inertance
+            dt * pressure_drop * inverse_inertance
         } else {
             0.0
         }

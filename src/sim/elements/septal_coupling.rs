@@ -288,6 +288,23 @@ impl SeptumCache {
         bump(&self.iterations, u64::from(solution.iterations));
     }
 
+    /// Solves `septum` from the predicted root ([`Self::predict`]) and
+    /// records the root ([`Self::record`]): the one way every path solves it.
+    #[inline]
+    pub fn solve(
+        &self,
+        septum: &SeptalCoupling,
+        left: &ElastanceChamber,
+        right: &ElastanceChamber,
+        v_left: f64,
+        v_right: f64,
+        e: f64,
+    ) -> SeptumSolution {
+        let solution = septum.solve(left, right, v_left, v_right, e, self.predict(v_left, v_right, e));
+        self.record(&solution, v_left, v_right, e);
+        solution
+    }
+
     /// The stored root if it was solved for exactly these inputs (the state
     /// whose pressures were just computed), else `None`.
     #[inline]

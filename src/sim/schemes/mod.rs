@@ -16,7 +16,10 @@ mod rk4_events;
 use serde::{Deserialize, Serialize};
 
 use super::driver::{BeatClock, DriverShape, REFERENCE_PERIOD_S, Timing};
-use super::elements::{CompartmentLaw, ConnectionLaw, Edpvr, InertialResistor, InertialValve};
+use super::elements::{
+    CompartmentLaw, ConnectionLaw, CouplingLaw, Edpvr, ElastanceChamber, InertialResistor, InertialValve, Pericardium,
+    SeptalCoupling,
+};
 use super::network::{Network, State};
 
 pub use rk4_events::Rk4Workspace;
@@ -151,25 +154,26 @@ pub struct RunReport {
 /// `match` and few bounds checks. Results are those of the element laws up to
 /// rounding (and bit for bit those of the previous enum-based kernel).
 ///
-/// Laws without a reduced form (inertial connections, nonlinear
-/// compartments) and models with couplings or external pressures use the
-/// element code, so every model runs; none is special-cased.
+/// Models with couplings or external pressures (Smith) get the reduced
+/// form of [`CoupledPressures`]; inertial connections are updated from a
+/// list of their own with 1/L precomputed ([`mixed_flows`]). Laws without a
+/// reduced form (exponential vessels, a leaking inertial valve's backflow)
+/// use the element code, so every model runs; none is special-cased.
 #[derive(Clone, Debug, Default)]
 struct Kernel {
     built: bool,
     /// Compartment count the kernel was built for.
     compartments: usize,
-    /// Compartment pressure laws; `None`: use [`Network::compute_pressures`].
+    /// Compartment pressure laws of an uncoupled model; `None`: see `coupled`.
     pressures: Option<Vec<PressureRow>>,
+    /// The pressure path of a model with couplings or external pressures;
+    /// `None` with `pressures` also `None`: use [`Network::compute_pressures`].
+    coupled: Option<CoupledPressures>,
     /// One entry per connection, in connection order.
     links: Vec<Link>,
-    /// Connections whose flow the element code updates (inertial ones).
-    fallback: Vec<u32>,
-    /// Their ends and laws, in `fallback` order, copied out of the network
-    /// so a step reaches them without going through the connection list.
-    inertial: Vec<InertialLink>,
-    /// Their new (flow, mode), computed before the links overwrite the flows.
-    fallback_scratch: Vec<(f64, bool)>,
+    /// With inertial connections, every connection in connection order by
+    /// kind (empty without: `links` is all the flow update needs).
+    mixed: Vec<MixedLink>,
     /// The Gaussian driver's terms scaled to the current beat's period.
     gaussian: Option<GaussianCache>,
     /// The beat clock's phase increment per step, for (dt, heart rate).
@@ -336,6 +340,164 @@ struct PressureRow {
     fixed: f64,
 }
 
+impl PressureRow {
+    /// The reduced form of a compartment law, if it has one.
+    fn of(law: &CompartmentLaw) -> Option<PressureRow> {
+        let row = |ees, vd, active, elastance, v0, fixed| PressureRow { ees, vd, active, elastance, v0, fixed };
+        Some(match law {
+            CompartmentLaw::Linear(c) => row(0.0, 0.0, 0.0, 1.0 / c.compliance, c.unstressed_volume, 0.0),
+            CompartmentLaw::Chamber(c) => match c.edpvr {
+                Edpvr::Linear { eed, v0 } => row(c.ees, c.vd, 1.0, eed, v0, 0.0),
+                Edpvr::Exponential { .. } => return None,
+            },
+            CompartmentLaw::Boundary(b) => row(0.0, 0.0, 0.0, 0.0, 0.0, b.pressure),
+            CompartmentLaw::Exponential(_) => return None,
+        })
+    }
+
+    /// P(V, e) \[mmHg\].
+    #[inline(always)]
+    fn pressure(&self, volume: f64, e: f64) -> f64 {
+        e * self.ees * (volume - self.vd) + (1.0 - e * self.active) * (self.elastance * (volume - self.v0)) + self.fixed
+    }
+}
+
+/// The pressure path of a model with couplings or external pressures (the
+/// Smith models), in the order of [`Network::compute_pressures`]: the
+/// own-law compartments as [`PressureRow`]s, then the couplings (septa
+/// first), then each external pressure added to its compartments — the
+/// network's operations on laws copied out of it, so a step makes no
+/// `match` on compartment laws and follows no `Vec` of members per law.
+/// (Linear laws use E = 1/C, as [`Kernel::pressures`] does.) The septum's
+/// warm start stays in the network, which every other path reads too.
+#[derive(Clone, Debug)]
+struct CoupledPressures {
+    /// Own-law linear vessels: (compartment, E = 1/C, V0), P = E·(V − V0).
+    vessels: Vec<(u32, f64, f64)>,
+    /// The other own-law compartments.
+    own: Vec<(u32, PressureRow)>,
+    couplings: Vec<ReducedCoupling>,
+    /// (compartment, P_ext), one entry per group member, in the network's order.
+    external: Vec<(u32, f64)>,
+}
+
+/// A coupling as [`CoupledPressures`] evaluates it.
+#[derive(Clone, Debug)]
+enum ReducedCoupling {
+    Septum {
+        /// Position in [`Network::coupling_parts`] (for its warm start).
+        position: usize,
+        left: u32,
+        right: u32,
+        septum: SeptalCoupling,
+        left_wall: ElastanceChamber,
+        right_wall: ElastanceChamber,
+    },
+    Pericardium {
+        members: Vec<u32>,
+        sac: Pericardium,
+        /// P_ext passed on (0 if none).
+        external: f64,
+    },
+}
+
+impl CoupledPressures {
+    /// The reduced form, if every own law has one and every septum joins two chambers.
+    fn build(network: &Network) -> Option<CoupledPressures> {
+        let index = |i: usize| u32::try_from(i).ok();
+        let laws = network.compartment_laws();
+        let (mut vessels, mut own) = (Vec::new(), Vec::new());
+        for &i in network.own_law_compartments() {
+            match laws.get(i)? {
+                CompartmentLaw::Linear(c) => vessels.push((index(i)?, 1.0 / c.compliance, c.unstressed_volume)),
+                law => own.push((index(i)?, PressureRow::of(law)?)),
+            }
+        }
+        let couplings = network
+            .coupling_parts()
+            .enumerate()
+            .map(|(position, (law, members, external))| {
+                Some(match law {
+                    CouplingLaw::Septum(septum) => {
+                        let (&a, &b) = (members.first()?, members.get(1)?);
+                        let (CompartmentLaw::Chamber(l), CompartmentLaw::Chamber(r)) = (laws.get(a)?, laws.get(b)?)
+                        else {
+                            return None;
+                        };
+                        ReducedCoupling::Septum {
+                            position,
+                            left: index(a)?,
+                            right: index(b)?,
+                            septum: septum.clone(),
+                            left_wall: l.clone(),
+                            right_wall: r.clone(),
+                        }
+                    }
+                    CouplingLaw::Pericardium(sac) => ReducedCoupling::Pericardium {
+                        members: members.iter().map(|&i| index(i)).collect::<Option<_>>()?,
+                        sac: sac.clone(),
+                        external,
+                    },
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        let external = network
+            .external_groups()
+            .iter()
+            .flat_map(|(p, group)| group.iter().map(move |&i| Some((index(i)?, *p))))
+            .collect::<Option<Vec<_>>>()?;
+        Some(CoupledPressures { vessels, own, couplings, external })
+    }
+
+    /// Every pressure from the volumes at activation `e`.
+    #[inline]
+    fn compute(&self, network: &Network, volumes: &[f64], e: f64, pressures: &mut [f64]) {
+        for &(i, elastance, v0) in &self.vessels {
+            if let (Some(p), Some(&v)) = (pressures.get_mut(i as usize), volumes.get(i as usize)) {
+                *p = elastance * (v - v0);
+            }
+        }
+        for &(i, row) in &self.own {
+            if let (Some(p), Some(&v)) = (pressures.get_mut(i as usize), volumes.get(i as usize)) {
+                *p = row.pressure(v, e);
+            }
+        }
+        for coupling in &self.couplings {
+            match coupling {
+                ReducedCoupling::Septum { position, left, right, septum, left_wall, right_wall } => {
+                    let (l, r) = (*left as usize, *right as usize);
+                    let (Some(&vl), Some(&vr), Some(cache)) =
+                        (volumes.get(l), volumes.get(r), network.septum_cache(*position))
+                    else {
+                        continue;
+                    };
+                    let solution = cache.solve(septum, left_wall, right_wall, vl, vr, e);
+                    if let Some(p) = pressures.get_mut(l) {
+                        *p = solution.p_left;
+                    }
+                    if let Some(p) = pressures.get_mut(r) {
+                        *p = solution.p_right;
+                    }
+                }
+                ReducedCoupling::Pericardium { members, sac, external } => {
+                    let enclosed: f64 = members.iter().filter_map(|&i| volumes.get(i as usize)).sum();
+                    let peri = sac.pressure(enclosed) + external;
+                    for &i in members {
+                        if let Some(p) = pressures.get_mut(i as usize) {
+                            *p += peri;
+                        }
+                    }
+                }
+            }
+        }
+        for &(i, x) in &self.external {
+            if let Some(p) = pressures.get_mut(i as usize) {
+                *p += x;
+            }
+        }
+    }
+}
+
 /// A connection in hot-loop form. Every algebraic connection is
 /// Q = G(ΔP)·ΔP with G = `g_forward` while ΔP > 0, else `g_back`:
 ///
@@ -357,20 +519,39 @@ struct Link {
     always_open: bool,
 }
 
-/// An inertial connection for [`fallback_flows`]: its index, its ends and its law.
+/// A connection of a model with inertial connections, for [`mixed_flows`].
 #[derive(Clone, Debug)]
-struct InertialLink {
-    at: u32,
-    from: u32,
-    to: u32,
-    law: InertialLaw,
+enum MixedLink {
+    /// An algebraic law (its `from`/`to` are the ends).
+    Algebraic(Link),
+    /// An inertial law with its ends, copied out of the network.
+    Inertial { from: u32, to: u32, law: InertialLaw },
 }
 
-/// The inertial connection laws (those [`Link`] cannot reduce).
+/// The inertial connection laws (those [`Link`] cannot reduce), with 1/L
+/// kept so a step multiplies instead of dividing.
 #[derive(Clone, Debug)]
 enum InertialLaw {
-    Resistor(InertialResistor),
-    Valve(InertialValve),
+    /// Q + δt·(ΔP − R·Q)·(1/L) ([`InertialResistor`]).
+    Resistor { resistance: f64, inverse_inertance: f64 },
+    /// [`InertialValve::competent_step`].
+    Valve { resistance: f64, inverse_inertance: f64 },
+    /// A leaking valve: the element's own step (rare).
+    LeakyValve(InertialValve),
+}
+
+impl InertialLaw {
+    fn of_resistor(c: &InertialResistor) -> Self {
+        InertialLaw::Resistor { resistance: c.resistance, inverse_inertance: 1.0 / c.inertance }
+    }
+
+    fn of_valve(c: &InertialValve) -> Self {
+        if c.leaks() {
+            InertialLaw::LeakyValve(c.clone())
+        } else {
+            InertialLaw::Valve { resistance: c.resistance, inverse_inertance: 1.0 / c.inertance }
+        }
+    }
 }
 
 impl Kernel {
@@ -397,35 +578,20 @@ impl Kernel {
         // saturate and fail the hot loops' bounds checks rather than alias.
         let index = |i: usize| u32::try_from(i).unwrap_or(u32::MAX);
         self.compartments = network.compartment_count();
-        self.pressures = if network.has_couplings() || !network.netlist().external_pressures.is_empty() {
+        let coupled = network.has_couplings() || !network.netlist().external_pressures.is_empty();
+        self.pressures = if coupled {
             None
         } else {
-            let mut rows = Vec::new();
-            let mut push = |ees, vd, active, elastance, v0, fixed| {
-                rows.push(PressureRow { ees, vd, active, elastance, v0, fixed });
-            };
-            let reducible = network.compartment_laws().iter().all(|law| {
-                match law {
-                    CompartmentLaw::Linear(c) => push(0.0, 0.0, 0.0, 1.0 / c.compliance, c.unstressed_volume, 0.0),
-                    CompartmentLaw::Chamber(c) => match c.edpvr {
-                        Edpvr::Linear { eed, v0 } => push(c.ees, c.vd, 1.0, eed, v0, 0.0),
-                        Edpvr::Exponential { .. } => return false,
-                    },
-                    CompartmentLaw::Boundary(b) => push(0.0, 0.0, 0.0, 0.0, 0.0, b.pressure),
-                    CompartmentLaw::Exponential(_) => return false,
-                }
-                true
-            });
-            reducible.then_some(rows)
+            network.compartment_laws().iter().map(PressureRow::of).collect::<Option<Vec<_>>>()
         };
+        self.coupled = if coupled { CoupledPressures::build(network) } else { None };
         self.gaussian = match &network.netlist().driver {
             DriverShape::Gaussian { terms, timing } if !terms.is_empty() => {
                 Some(GaussianCache::new(terms.iter().map(|t| (t.a, t.b, t.c)).collect(), *timing))
             }
             _ => None,
         };
-        self.fallback.clear();
-        self.inertial.clear();
+        let mut inertial = Vec::new();
         self.links = network
             .connection_laws()
             .iter()
@@ -439,23 +605,30 @@ impl Kernel {
                         (1.0 / c.resistance, 1.0 / (c.backflow_factor * c.resistance), false)
                     }
                     ConnectionLaw::InertialResistor(c) => {
-                        let law = InertialLaw::Resistor(c.clone());
-                        self.fallback.push(index(j));
-                        self.inertial.push(InertialLink { at: index(j), from: index(from), to: index(to), law });
+                        inertial.push((j, InertialLaw::of_resistor(c)));
                         (0.0, 0.0, true)
                     }
                     ConnectionLaw::InertialValve(c) => {
-                        let law = InertialLaw::Valve(c.clone());
-                        self.fallback.push(index(j));
-                        self.inertial.push(InertialLink { at: index(j), from: index(from), to: index(to), law });
+                        inertial.push((j, InertialLaw::of_valve(c)));
                         (0.0, 0.0, true)
                     }
                 };
                 Link { from: index(from), to: index(to), g_forward, g_back, always_open }
             })
             .collect();
-        self.fallback_scratch = vec![(0.0, true); self.fallback.len()];
-        self.fixed = if self.fallback.is_empty() { FixedKernel::build(network, &self.links) } else { None };
+        self.mixed = if inertial.is_empty() {
+            Vec::new()
+        } else {
+            let mut inertial = inertial.into_iter().peekable();
+            let links = self.links.iter().enumerate();
+            links
+                .map(|(j, &link)| match inertial.next_if(|(at, _)| *at == j) {
+                    Some((_, law)) => MixedLink::Inertial { from: link.from, to: link.to, law },
+                    None => MixedLink::Algebraic(link),
+                })
+                .collect()
+        };
+        self.fixed = if self.mixed.is_empty() { FixedKernel::build(network, &self.links) } else { None };
         self.built = true;
     }
 
@@ -463,11 +636,14 @@ impl Kernel {
     #[inline(always)]
     fn compute_pressures(&self, network: &Network, volumes: &[f64], e: f64, pressures: &mut [f64]) {
         let Some(c) = &self.pressures else {
-            element_pressures(network, volumes, e, pressures);
+            match &self.coupled {
+                Some(coupled) => coupled.compute(network, volumes, e, pressures),
+                None => element_pressures(network, volumes, e, pressures),
+            }
             return;
         };
         for ((p, &v), c) in pressures.iter_mut().zip(volumes).zip(c) {
-            *p = e * c.ees * (v - c.vd) + (1.0 - e * c.active) * (c.elastance * (v - c.v0)) + c.fixed;
+            *p = c.pressure(v, e);
         }
     }
 }
@@ -517,44 +693,55 @@ fn move_volumes(kernel: &Kernel, state: &mut State, dt: f64) {
 /// pressures currently in `state.pressures`.
 #[inline(always)]
 fn update_flows(_network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) {
-    if !kernel.fallback.is_empty() {
-        // They need their old flow, which the branch-free loop below overwrites.
-        fallback_flows(kernel, state, dt);
+    if !kernel.mixed.is_empty() {
+        mixed_flows(kernel, state, dt);
+        return;
     }
     let n = kernel.links.len();
     assert!(state.flows.len() == n && state.open.len() == n, "state does not match the model");
     let pressures = &state.pressures[..];
     for ((q, open), link) in state.flows.iter_mut().zip(state.open.iter_mut()).zip(&kernel.links) {
-        let drop = pressures[link.from as usize] - pressures[link.to as usize];
-        let forward = drop > 0.0;
-        *open = forward | link.always_open;
-        let g = if forward { link.g_forward } else { link.g_back };
-        // + 0.0 turns the −0 of a closed valve (0·ΔP, ΔP < 0) into the +0 the
-        // valve law gives; it leaves every other value unchanged.
-        *q = g * drop + 0.0;
-    }
-    for (&(q, open), &j) in kernel.fallback_scratch.iter().zip(&kernel.fallback) {
-        state.flows[j as usize] = q;
-        state.open[j as usize] = open;
+        *q = algebraic_flow(link, pressures, open);
     }
 }
 
-/// The new (flow, mode) of the connections the element code updates, into
-/// `kernel.fallback_scratch`, from the old flows and the current pressures.
-/// The same arithmetic as [`ConnectionLaw::explicit_step`] (the same bits),
-/// on the laws copied into `kernel.inertial`.
+/// The flow of an algebraic connection (and its mode) from the pressures.
+#[inline(always)]
+fn algebraic_flow(link: &Link, pressures: &[f64], open: &mut bool) -> f64 {
+    let drop = pressures[link.from as usize] - pressures[link.to as usize];
+    let forward = drop > 0.0;
+    *open = forward | link.always_open;
+    let g = if forward { link.g_forward } else { link.g_back };
+    // + 0.0 turns the −0 of a closed valve (0·ΔP, ΔP < 0) into the +0 the
+    // valve law gives; it leaves every other value unchanged.
+    g * drop + 0.0
+}
+
+/// [`update_flows`] for a model with inertial connections, connection by
+/// connection: the algebraic ones as there, the inertial ones each from its
+/// own old flow and mode — the arithmetic of [`ConnectionLaw::explicit_step`]
+/// on the laws copied into `kernel.mixed` (with 1/L precomputed).
 #[inline(never)]
-fn fallback_flows(kernel: &mut Kernel, state: &State, dt: f64) {
-    let (pressures, flows, modes) = (&state.pressures[..], &state.flows[..], &state.open[..]);
-    for (new, link) in kernel.fallback_scratch.iter_mut().zip(&kernel.inertial) {
-        let drop = pressures[link.from as usize] - pressures[link.to as usize];
-        let j = link.at as usize;
-        let (flow, mut open) = (flows[j], modes[j]);
-        let q = match &link.law {
-            InertialLaw::Valve(c) => c.step(drop, flow, &mut open, dt),
-            InertialLaw::Resistor(c) => flow + dt * c.flow_rate_of_change(drop, flow),
+fn mixed_flows(kernel: &Kernel, state: &mut State, dt: f64) {
+    let n = kernel.mixed.len();
+    assert!(state.flows.len() == n && state.open.len() == n, "state does not match the model");
+    let pressures = &state.pressures[..];
+    for ((q, open), link) in state.flows.iter_mut().zip(state.open.iter_mut()).zip(&kernel.mixed) {
+        *q = match link {
+            MixedLink::Algebraic(link) => algebraic_flow(link, pressures, open),
+            MixedLink::Inertial { from, to, law } => {
+                let drop = pressures[*from as usize] - pressures[*to as usize];
+                match law {
+                    &InertialLaw::Valve { resistance, inverse_inertance } => {
+                        InertialValve::competent_step(resistance, inverse_inertance, drop, *q, open, dt)
+                    }
+                    &InertialLaw::Resistor { resistance, inverse_inertance } => {
+                        *q + dt * ((drop - resistance * *q) * inverse_inertance)
+                    }
+                    InertialLaw::LeakyValve(c) => c.step(drop, *q, open, dt),
+                }
+            }
         };
-        *new = (q, open);
     }
 }
 
@@ -900,6 +1087,69 @@ mod tests {
             if ra.beat_started {
                 assert!(ra.beat_fraction > 0.0 && ra.beat_fraction <= 1.0);
             }
+        }
+    }
+
+    /// One Gauss–Seidel step written with the element code only
+    /// ([`Network::compute_pressures`], [`ConnectionLaw::explicit_step`]).
+    fn element_step(network: &Network, state: &mut State, dt: f64) {
+        let heart_rate = network.heart_rate_bpm();
+        state.clock.advance_with(dt, BeatClock::phase_step(dt, heart_rate), heart_rate);
+        state.time += dt;
+        state.activation = network.activation(state.clock.time_in_beat, state.clock.beat_period);
+        for j in 0..network.connection_count() {
+            let moved = dt * state.flows[j];
+            state.volumes[network.connection_from()[j]] -= moved;
+            state.volumes[network.connection_to()[j]] += moved;
+        }
+        network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        for (j, law) in network.connection_laws().iter().enumerate() {
+            let drop = state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]];
+            state.flows[j] = law.explicit_step(drop, state.flows[j], &mut state.open[j], dt);
+        }
+    }
+
+    /// The reduced kernel (couplings, external pressures, inertial
+    /// connections with 1/L, leaking inertial valves) agrees with the element
+    /// code to rounding over two beats, valve switches included.
+    #[test]
+    fn reduced_kernel_matches_the_element_code() {
+        let leaky = |model: &str, valve: &str| {
+            let mut netlist = presets::model(model).unwrap();
+            let connection = netlist.connections.iter_mut().find(|c| c.name == valve).unwrap();
+            let ConnectionLaw::InertialValve(v) = &mut connection.law else { panic!("{valve} is not inertial") };
+            v.set_backflow_factor(30.0);
+            netlist
+        };
+        let cases = [
+            ("smith", presets::model("smith").unwrap()),
+            ("smith-2004", presets::model("smith-2004").unwrap()),
+            ("smith, leaking aortic valve", leaky("smith", "av")),
+            ("single-inertia", presets::model("single-inertia").unwrap()),
+            ("six", presets::model("six").unwrap()),
+        ];
+        for (name, netlist) in cases {
+            let network = Network::new(netlist).unwrap();
+            let reference_network = network.clone();
+            let (mut state, mut reference) = (network.initial_state(), reference_network.initial_state());
+            let mut integrator = Integrator::new(Scheme::GaussSeidel);
+            let mut switches = 0;
+            for step in 0..15_000 {
+                let before = state.open.clone();
+                integrator.step(&network, &mut state, 1e-4);
+                element_step(&reference_network, &mut reference, 1e-4);
+                switches += before.iter().zip(&state.open).filter(|(a, b)| a != b).count();
+                assert_eq!(state.open, reference.open, "{name}: valve modes at step {step}");
+                let pairs = state
+                    .volumes
+                    .iter()
+                    .zip(&reference.volumes)
+                    .chain(state.pressures.iter().zip(&reference.pressures));
+                for (a, b) in pairs.chain(state.flows.iter().zip(&reference.flows)) {
+                    assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{name}: {a} vs {b} at step {step}");
+                }
+            }
+            assert!(name == "single-inertia" || switches >= 8, "{name}: the run switches valves ({switches})");
         }
     }
 
