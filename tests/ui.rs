@@ -347,3 +347,29 @@ fn the_app_opens_on_the_periodic_steady_state() {
         assert!(core.last_beat_range().is_some(), "{model}: a whole beat of traces to draw");
     }
 }
+
+#[test]
+fn scenarios_models_and_links_open_on_the_steady_state_too() {
+    let steady = |app: &HaemoApp, what: &str| {
+        let core = app.core.borrow();
+        assert!(core.is_steady(), "{what}: steady once loaded");
+        assert!(core.metrics().get("sv_ml").copied().flatten().is_some(), "{what}: read-outs at once");
+    };
+    let time = |app: &HaemoApp| app.core.borrow().sim.state().time;
+    let mut app = app("three");
+    app.apply(None, Command::SetScenario("aortic-stenosis".into()));
+    steady(&app, "scenario");
+    let t = time(&app);
+    app.apply(None, Command::SetModel("smith".into()));
+    steady(&app, "model");
+    assert!(time(&app) > t + 1.0, "loading settles: beats run");
+    // A slider move does not settle: its transient is what a class watches.
+    let t = time(&app);
+    app.apply(None, Command::SetParam { path: "heart_rate".into(), value: 50.0 });
+    assert_eq!(time(&app), t, "a parameter change runs no beats");
+    let link = fragment_for(app.core.borrow().sim.network().netlist());
+    app.apply(None, Command::LoadLink(link));
+    steady(&app, "link");
+    assert_eq!(app.core.borrow().scenario, CUSTOM);
+    assert_eq!(app.core.borrow().param("heart_rate"), Some(50.0));
+}

@@ -7,6 +7,7 @@
 //!   1e-9 relative, for `three` and `six`;
 //! - the scripting hook behind `window.haemolab` (`haemolab::web::HaemoLabHook`).
 #![cfg(target_arch = "wasm32")]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::collections::BTreeMap;
 

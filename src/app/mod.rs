@@ -167,6 +167,7 @@ impl HaemoApp {
                     core.error(e);
                 } else {
                     core.status = None;
+                    open_settled(&mut core);
                     drop(core);
                     self.baseline = None;
                 }
@@ -174,12 +175,18 @@ impl HaemoApp {
             Command::SetScenario(scenario) => {
                 let model = core.model.clone();
                 match core.load(&model, &scenario) {
-                    Ok(()) => core.status = None,
+                    Ok(()) => {
+                        core.status = None;
+                        open_settled(&mut core);
+                    }
                     Err(e) => core.error(e),
                 }
             }
             Command::Reset => match core.reset() {
-                Ok(()) => core.info("reset to the scenario's values"),
+                Ok(()) => {
+                    core.info("reset to the scenario's values");
+                    open_settled(&mut core);
+                }
                 Err(e) => core.error(e),
             },
             Command::SetParam { path, value } => match core.set_param(&path, value) {
@@ -308,7 +315,10 @@ impl HaemoApp {
             Ok(Some(netlist)) => {
                 let model = netlist.name.clone();
                 match core.load_netlist(netlist, &model, core::CUSTOM) {
-                    Ok(()) => core.info("scenario restored from the link"),
+                    Ok(()) => {
+                        core.info("scenario restored from the link");
+                        open_settled(&mut core);
+                    }
                     Err(e) => core.error(format!("the link's scenario cannot run: {e}")),
                 }
             }
@@ -326,7 +336,10 @@ impl HaemoApp {
         };
         let model = netlist.name.clone();
         match core.load_netlist(netlist, &model, core::CUSTOM) {
-            Ok(()) => core.info("scenario loaded from the file"),
+            Ok(()) => {
+                core.info("scenario loaded from the file");
+                open_settled(&mut core);
+            }
             Err(e) => core.error(format!("could not load the file: {e}")),
         }
     }
@@ -449,7 +462,9 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
 
 /// The app opens on the periodic steady state (loops, traces and read-outs from
 /// the first frame, not an empty plot and a settling first beat in front of a
-/// lecture hall); if it cannot settle, it opens as it is and says why.
+/// lecture hall), and so does every model, scenario, link or file it loads and
+/// a reset (parameter changes do not settle: their transient is the lesson);
+/// if it cannot settle, it opens as it is and says why.
 fn open_settled(core: &mut Core) {
     if let Err(e) = core.settle() {
         core.error(format!("could not reach a steady state: {e}"));

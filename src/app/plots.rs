@@ -7,8 +7,10 @@ use egui_plot::{GridInput, GridMark, Legend, Line, LineStyle, Plot, PlotPoint, P
 
 use super::HaemoApp;
 use super::core::{BeatMark, Core};
-use super::traces::{Group, SAMPLE_INTERVAL_S};
+use super::traces::{Group, SAMPLE_INTERVAL_S, Source};
+use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
+use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
 const BASELINE_GREY: Color32 = Color32::from_gray(150);
@@ -98,7 +100,8 @@ impl HaemoApp {
             (Group::Pressure, format!("pressure [{unit}]")),
             (Group::Volume, "volume [ml]".to_string()),
             (Group::Flow, "flow [ml/s]".to_string()),
-            (Group::Septum, "septal volume [ml]".to_string()),
+            // Short: a rotated label longer than its plot runs into the next one.
+            (Group::Septum, "septum [ml]".to_string()),
         ]
         .into_iter()
         .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group))
@@ -126,9 +129,7 @@ impl HaemoApp {
                 .map(|b| b.shifted.iter().filter(|(gr, _)| *gr == group).map(|(_, p)| p.as_slice()).collect())
                 .unwrap_or_default();
             let last = g + 1 == n_plots;
-            Plot::new(("wiggers", g))
-                .x_grid_spacer(nice_grid_x)
-                .y_grid_spacer(nice_grid_y)
+            nice_axes(Plot::new(("wiggers", g)))
                 .height(plot_height)
                 .link_axis(link, [true, false])
                 .link_cursor(link, [true, false])
@@ -136,7 +137,9 @@ impl HaemoApp {
                 .y_axis_min_width(56.0)
                 .x_axis_label(if last { "time [s]" } else { "" })
                 .show_x(true)
-                .legend(Legend::default())
+                // The newest samples are at the right edge: the legend goes top left,
+                // over the oldest ones.
+                .legend(Legend::default().position(egui_plot::Corner::LeftTop).background_alpha(0.6))
                 .allow_drag([false, true])
                 .allow_zoom([false, true])
                 .show(ui, |plot| {
@@ -156,14 +159,57 @@ impl HaemoApp {
                         plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(1.5));
                     }
                     for (k, c) in channels.iter().enumerate() {
+                        let color =
+                            role_color(core.sim.network().roles(), c.source).unwrap_or(COLORS[k % COLORS.len()]);
                         plot.line(
                             Line::new(c.label.clone(), PlotPoints::Borrowed(c.ring.tail(samples)))
-                                .color(COLORS[k % COLORS.len()])
+                                .color(color)
                                 .width(2.0),
                         );
                     }
                 });
         }
+    }
+}
+
+/// A trace's colour from what it shows, so a compartment keeps its colour in
+/// every Wiggers plot and matches its PV loop: the left ventricle red and the
+/// right blue (as their loops), arteries purple, the atrial side green; a
+/// valve's flow takes the colour of the compartment it leads to or from (aortic
+/// ~ aorta, mitral ~ pulmonary veins); the septum orange, the pericardium
+/// brown. `None` for a trace with no heart role (single compartments).
+fn role_color(roles: Roles, source: Source) -> Option<Color32> {
+    let sides = [roles.left, roles.right];
+    let compartment = |i: usize| {
+        if roles.left.is_some_and(|side| side.ventricle == i) {
+            return Some(COLORS[0]);
+        }
+        if roles.right.is_some_and(|side| side.ventricle == i) {
+            return Some(COLORS[1]);
+        }
+        sides.iter().flatten().find_map(|side| {
+            if side.artery == Some(i) {
+                Some(COLORS[3])
+            } else if side.atrium == Some(i) {
+                Some(COLORS[2])
+            } else {
+                None
+            }
+        })
+    };
+    match source {
+        Source::Pressure(i) | Source::Volume(i) => compartment(i),
+        Source::Flow(j) => sides.iter().flatten().find_map(|side| {
+            if side.outflow == Some(j) {
+                Some(COLORS[3])
+            } else if side.inflow == Some(j) {
+                Some(COLORS[2])
+            } else {
+                None
+            }
+        }),
+        Source::SeptalVolume => Some(COLORS[4]),
+        Source::PericardialPressure => Some(COLORS[5]),
     }
 }
 
@@ -202,15 +248,31 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
 /// A pressure–volume plot: volume \[ml\] across, `pressure_label` up, both axes
 /// from 0 and 1–2–5 grids (the live loops and the compare view share it).
 pub fn pv_plot<'a>(id: impl egui::AsIdSalt, width: f32, height: f32, pressure_label: String) -> Plot<'a> {
-    Plot::new(id)
-        .x_grid_spacer(nice_grid_x)
-        .y_grid_spacer(nice_grid_y)
+    nice_axes(Plot::new(id))
         .width(width)
         .height(height)
         .x_axis_label("volume [ml]")
         .y_axis_label(pressure_label)
         .include_x(0.0)
         .include_y(0.0)
+}
+
+/// 1–2–5 grids ([`nice_grid_x`], [`nice_grid_y`]) with tick labels to match
+/// ([`tick_label`]) on both axes: every plot of the app uses it.
+pub fn nice_axes(plot: Plot<'_>) -> Plot<'_> {
+    plot.x_grid_spacer(nice_grid_x).y_grid_spacer(nice_grid_y).x_axis_formatter(tick_label).y_axis_formatter(tick_label)
+}
+
+/// A tick label with as many decimals as its step needs: one for 0.5 and 0.2,
+/// two for 0.05 (egui_plot's default rounds log10(0.5) to zero decimals, so
+/// ticks 0.5 apart read "−2, −2, −1, −0, 0"), and never "−0".
+pub fn tick_label(mark: GridMark, _range: &std::ops::RangeInclusive<f64>) -> String {
+    let decimals = (-mark.step_size.abs().log10() - 1e-9).ceil().clamp(0.0, 12.0);
+    let text = format!("{:.*}", decimals as usize, mark.value);
+    match text.strip_prefix('-') {
+        Some(magnitude) if magnitude.chars().all(|c| c == '0' || c == '.') => magnitude.to_string(),
+        _ => text,
+    }
 }
 
 /// Grid for a horizontal axis: see [`nice_grid`]; labels ≥ 80 points apart.
@@ -278,18 +340,39 @@ fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize, bool)> {
     let mut out = Vec::new();
     for b in beats {
         let Some(t) = b.times else { continue };
-        let (Some(ic), Some(oo), Some(oc), Some(io)) = (t.inflow_close, t.outflow_open, t.outflow_close, t.inflow_open)
-        else {
-            continue;
-        };
-        let s = b.start;
-        let pieces = [(0.0, ic, 3), (ic, oo, 0), (oo, oc, 1), (oc, io, 2), (io, b.duration, 3)];
-        for (k, (a, z, phase)) in pieces.into_iter().enumerate() {
-            let (a, z) = ((s + a).max(x0), (s + z).min(now));
+        for (a, z, phase, valve) in beat_phase_spans(t, b.duration) {
+            let (a, z) = ((b.start + a).max(x0), (b.start + z).min(now));
             if z > a {
-                out.push((a, z, phase, k > 0));
+                out.push((a, z, phase, valve));
             }
         }
+    }
+    out
+}
+
+/// One beat's phases as (from, to, phase index into [`PHASES`], starts at a
+/// valve event), seconds from the beat's start, tiling [0, duration]. Each
+/// valve event starts a phase (inflow closes: isovolumic contraction; outflow
+/// opens: ejection; outflow closes: isovolumic relaxation; inflow opens:
+/// filling), in whatever order the events fall in the beat: at a slow rate the
+/// inflow valve shuts in diastasis, after this beat's ejection, so the beat
+/// begins in isovolumic contraction rather than in filling. Empty if an event
+/// is missing.
+fn beat_phase_spans(t: ValveTimes, duration: f64) -> Vec<(f64, f64, usize, bool)> {
+    let (Some(ic), Some(oo), Some(oc), Some(io)) = (t.inflow_close, t.outflow_open, t.outflow_close, t.inflow_open)
+    else {
+        return Vec::new();
+    };
+    let mut events = [(ic, 0), (oo, 1), (oc, 2), (io, 3)].map(|(at, phase)| (at.clamp(0.0, duration), phase));
+    events.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // The beat starts in the phase the cyclically last event began.
+    let mut from = (0.0, events[3].1);
+    let mut out = Vec::with_capacity(5);
+    for (k, &(at, phase)) in events.iter().chain([(duration, 0)].iter()).enumerate() {
+        if at > from.0 {
+            out.push((from.0, at, from.1, k > 0));
+        }
+        from = (at, phase);
     }
     out
 }
@@ -349,6 +432,85 @@ mod tests {
         // The thinner levels divide the labelled step.
         let m = marks((0.0, 170.0), 5.44, 4.0);
         assert!(m.iter().all(|g| [5.0, 10.0, 50.0].contains(&g.step_size)));
+    }
+
+    #[test]
+    fn phase_spans_tile_the_beat_in_any_event_order() {
+        let times = |ic, oo, oc, io| ValveTimes {
+            inflow_close: Some(ic),
+            outflow_open: Some(oo),
+            outflow_close: Some(oc),
+            inflow_open: Some(io),
+        };
+        // Inflow closes early in the beat (the usual order): filling, then IVC …
+        let usual = beat_phase_spans(times(0.02, 0.14, 0.29, 0.46), 0.75);
+        assert_eq!(
+            usual,
+            vec![
+                (0.0, 0.02, 3, false),
+                (0.02, 0.14, 0, true),
+                (0.14, 0.29, 1, true),
+                (0.29, 0.46, 2, true),
+                (0.46, 0.75, 3, true)
+            ]
+        );
+        // … or in diastasis after ejection (Smith at 50 bpm): the beat starts in IVC.
+        let late = beat_phase_spans(times(1.07, 0.15, 0.36, 0.58), 1.2);
+        assert_eq!(
+            late,
+            vec![
+                (0.0, 0.15, 0, false),
+                (0.15, 0.36, 1, true),
+                (0.36, 0.58, 2, true),
+                (0.58, 1.07, 3, true),
+                (1.07, 1.2, 0, true)
+            ]
+        );
+        let missing = ValveTimes { inflow_open: None, ..times(0.1, 0.2, 0.3, 0.4) };
+        assert!(beat_phase_spans(missing, 1.0).is_empty());
+    }
+
+    #[test]
+    fn traces_keep_one_colour_per_compartment_and_differ_within_a_plot() {
+        use crate::sim::{Network, presets};
+        for model in presets::model_names() {
+            let network = Network::new(presets::model(model).unwrap()).unwrap();
+            let traces = super::super::traces::Traces::for_network(&network, false);
+            let roles = network.roles();
+            for group in [Group::Pressure, Group::Volume, Group::Flow, Group::Septum] {
+                let colors: Vec<Color32> = traces
+                    .channels
+                    .iter()
+                    .filter(|c| c.group == group)
+                    .enumerate()
+                    .map(|(k, c)| role_color(roles, c.source).unwrap_or(COLORS[k % COLORS.len()]))
+                    .collect();
+                let mut unique = colors.clone();
+                unique.sort_by_key(|c| c.to_array());
+                unique.dedup();
+                assert_eq!(unique.len(), colors.len(), "{model} {group:?}: one colour per trace");
+            }
+            if let Some(left) = roles.left {
+                // The LV's traces are the colour of the LV loop (COLORS[0]).
+                assert_eq!(role_color(roles, Source::Pressure(left.ventricle)), Some(COLORS[0]), "{model}");
+                assert_eq!(role_color(roles, Source::Volume(left.ventricle)), Some(COLORS[0]), "{model}");
+            }
+        }
+    }
+
+    #[test]
+    fn tick_labels_carry_the_decimals_their_step_needs() {
+        let label = |value, step_size| tick_label(GridMark { value, step_size }, &(0.0..=1.0));
+        assert_eq!(label(-1.5, 0.5), "-1.5");
+        assert_eq!(label(-0.5, 0.5), "-0.5");
+        assert_eq!(label(-2.0, 0.5), "-2.0");
+        assert_eq!(label(0.3, 0.1), "0.3");
+        assert_eq!(label(0.4, 0.2), "0.4");
+        assert_eq!(label(0.15, 0.05), "0.15");
+        assert_eq!(label(150.0, 50.0), "150");
+        assert_eq!(label(4.0, 1.0), "4");
+        assert_eq!(label(-0.0, 1.0), "0");
+        assert_eq!(label(-1e-17, 0.5), "0.0");
     }
 
     #[test]

@@ -20,7 +20,7 @@ use super::clock::now_ms;
 use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
 use super::platform;
-use super::plots::{nice_grid_x, nice_grid_y, pv_plot};
+use super::plots::{nice_axes, pv_plot};
 use super::readouts::{Readout, fmt, readouts_of};
 use super::settings::PressureUnit;
 use super::share;
@@ -834,9 +834,7 @@ impl HaemoApp {
                     ui.label(RichText::new("A").strong().color(Side::A.color()));
                     ui.label(RichText::new("B").strong().color(Side::B.color()));
                 });
-                Plot::new("compare_pressure")
-                    .x_grid_spacer(nice_grid_x)
-                    .y_grid_spacer(nice_grid_y)
+                nice_axes(Plot::new("compare_pressure"))
                     .height((ui.available_height() - 8.0).max(140.0))
                     .x_axis_label("time from the beat's start [s]")
                     .y_axis_label(format!("pressure [{p_unit}]"))

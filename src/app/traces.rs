@@ -267,6 +267,9 @@ impl Traces {
         let mut channels = Vec::new();
         let comp = |i: usize| {
             let label = network.netlist().compartments.get(i).map(|c| c.label.clone()).unwrap_or_default();
+            // The trace is the compartment's, whatever its law: a note on the law
+            // ("Left ventricle (free wall law)" on Smith) belongs to the sliders.
+            let label = label.split(" (").next().unwrap_or_default().trim().to_string();
             if label.is_empty() { network.compartment_name(i).to_string() } else { label }
         };
         let conn = |j: usize| {
