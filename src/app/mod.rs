@@ -39,6 +39,8 @@ use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
 pub const MAX_FRAME_WALL_S: f64 = 0.1;
 /// Wall-time budget for stepping in one frame \[ms\].
 pub const FRAME_BUDGET_MS: f64 = 8.0;
+/// Presenter mode zooms no further than leaves this many points of width.
+const PRESENTER_WIDTH_PT: f32 = 1100.0;
 
 /// The HaemoLab app.
 pub struct HaemoApp {
@@ -59,7 +61,7 @@ pub struct HaemoApp {
     scenario_cache: Option<(String, Vec<presets::Scenario>)>,
     last_logic_ms: Option<f64>,
     screenshot: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
-    style_applied: Option<(bool, bool)>,
+    style_applied: Option<(bool, bool, u32)>,
 }
 
 impl HaemoApp {
@@ -397,16 +399,26 @@ impl HaemoApp {
         }
     }
 
-    /// Applies theme and text sizes when they changed.
+    /// Applies theme and text sizes when they changed. Presenter mode zooms
+    /// by up to 1.5, as far as leaves 1100 points of width (a 1280 × 800
+    /// projector gets ≈ 1.16, a 1920-wide one 1.5), so the plots keep room
+    /// beside the two side panels.
     pub fn apply_style(&mut self, ctx: &egui::Context) {
-        let want = (self.settings.dark, self.settings.presenter);
+        let zoom = if self.settings.presenter {
+            let unzoomed_width = ctx.content_rect().width() * ctx.zoom_factor();
+            // In steps of 0.05, so a resize does not re-zoom every frame.
+            ((unzoomed_width / PRESENTER_WIDTH_PT).clamp(1.0, 1.5) * 20.0).floor() / 20.0
+        } else {
+            1.0
+        };
+        let want = (self.settings.dark, self.settings.presenter, zoom.to_bits());
         if self.style_applied == Some(want) {
             return;
         }
         self.style_applied = Some(want);
         ctx.set_theme(if want.0 { egui::Theme::Dark } else { egui::Theme::Light });
         ctx.all_styles_mut(ui::apply_text_sizes);
-        ctx.set_zoom_factor(if want.1 { 1.5 } else { 1.0 });
+        ctx.set_zoom_factor(zoom);
     }
 
     fn poll_screenshot(&mut self) {

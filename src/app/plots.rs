@@ -3,7 +3,7 @@
 //! computed per frame.
 
 use egui::{Color32, Ui};
-use egui_plot::{GridInput, GridMark, Legend, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
+use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
 
 use super::HaemoApp;
 use super::core::{BeatMark, Core};
@@ -42,16 +42,18 @@ impl HaemoApp {
         let period = core.sim.state().clock.beat_period;
         let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
         let ui_dark = ui.visuals().dark_mode;
+        if !core.traces.pv.is_empty() {
+            pv_key(ui, &core, self.baseline.is_some(), ui_dark);
+        }
         ui.horizontal(|ui| {
             for (k, pv) in core.traces.pv.iter().enumerate() {
                 let (espvr, edpvr) = pv_lines(&core, pv.chamber, pv.ring.tail(loop_samples), core.traces.kpa);
                 let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
                 // The occlusion's loops belong to the left ventricle (the first PV plot).
                 let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
+                // The key is the row above (`pv_key`): a legend inside the plot
+                // hides the occlusion's loops and fit, or a loop's corner.
                 pv_plot(("pv", k), width / n_pv as f32 - 8.0, pv_height, format!("{} pressure [{unit}]", pv.label))
-                    // Top left is empty in a PV plot (the loops sit right of the ESPVR):
-                    // the legend never hides the loops.
-                    .legend(Legend::default().position(egui_plot::Corner::LeftTop).background_alpha(0.6))
                     .show(ui, |plot| {
                         if let Some(b) = baseline {
                             plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
@@ -76,7 +78,7 @@ impl HaemoApp {
                         );
                         if let Some(p) = pv.ring.last() {
                             plot.points(
-                                Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(COLORS[0]),
+                                Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(ink(ui_dark)),
                             );
                         }
                     });
@@ -97,16 +99,17 @@ impl HaemoApp {
         let link = egui::Id::unique("wiggers_time");
         let unit = self.settings.pressure_unit.symbol();
         let groups: Vec<(Group, String)> = [
-            (Group::Pressure, format!("pressure [{unit}]")),
-            (Group::Volume, "volume [ml]".to_string()),
-            (Group::Flow, "flow [ml/s]".to_string()),
-            // Short: a rotated label longer than its plot runs into the next one.
-            (Group::Septum, "septum [ml]".to_string()),
+            // Short symbols: a rotated label longer than its plot (≈ 90 points with
+            // four plots) runs into the next plot's label.
+            (Group::Pressure, format!("P [{unit}]")),
+            (Group::Volume, "V [ml]".to_string()),
+            (Group::Flow, "Q [ml/s]".to_string()),
+            (Group::Septum, "V_spt [ml]".to_string()),
         ]
         .into_iter()
         .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group))
         .collect();
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.small("Phases:");
             for (name, color) in PHASES {
                 let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
@@ -115,11 +118,33 @@ impl HaemoApp {
             }
             ui.small("· dashed lines: valves open or close");
         });
+        // One key for the stacked plots, above them (a legend inside a plot of
+        // ≈ 90 points hides its traces): a colour means one compartment in every
+        // plot, and its valve's flow.
+        let colors = channel_colors(core);
+        ui.horizontal_wrapped(|ui| {
+            let mut key: Vec<(Color32, Vec<&str>)> = Vec::new();
+            for (c, &color) in core.traces.channels.iter().zip(&colors) {
+                match key.iter_mut().find(|(k, _)| *k == color) {
+                    Some((_, names)) if !names.contains(&c.label.as_str()) => names.push(&c.label),
+                    Some(_) => {}
+                    None => key.push((color, vec![&c.label])),
+                }
+            }
+            if self.baseline.is_some() {
+                key.push((BASELINE_GREY, vec!["baseline"]));
+            }
+            for (color, names) in key {
+                let (rect, _) = ui.allocate_exact_size(egui::vec2(18.0, 12.0), egui::Sense::hover());
+                ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(3.0, color));
+                ui.small(names.join(" / "));
+            }
+        });
         let n_plots = groups.len().max(1);
-        let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(80.0);
+        let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(60.0);
         let marks = phase_marks(core, x0, now);
         for (g, (group, label)) in groups.into_iter().enumerate() {
-            let channels: Vec<_> = core.traces.channels.iter().filter(|c| c.group == group).collect();
+            let channels: Vec<_> = core.traces.channels.iter().zip(&colors).filter(|(c, _)| c.group == group).collect();
             if channels.is_empty() {
                 continue;
             }
@@ -137,9 +162,6 @@ impl HaemoApp {
                 .y_axis_min_width(56.0)
                 .x_axis_label(if last { "time [s]" } else { "" })
                 .show_x(true)
-                // The newest samples are at the right edge: the legend goes top left,
-                // over the oldest ones.
-                .legend(Legend::default().position(egui_plot::Corner::LeftTop).background_alpha(0.6))
                 .allow_drag([false, true])
                 .allow_zoom([false, true])
                 .show(ui, |plot| {
@@ -158,9 +180,7 @@ impl HaemoApp {
                     for b in &baseline {
                         plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(1.5));
                     }
-                    for (k, c) in channels.iter().enumerate() {
-                        let color =
-                            role_color(core.sim.network().roles(), c.source).unwrap_or(COLORS[k % COLORS.len()]);
+                    for &(c, &color) in &channels {
                         plot.line(
                             Line::new(c.label.clone(), PlotPoints::Borrowed(c.ring.tail(samples)))
                                 .color(color)
@@ -170,6 +190,30 @@ impl HaemoApp {
                 });
         }
     }
+}
+
+/// Every trace's colour, in channel order: [`role_color`], else the next
+/// palette colour within its plot.
+fn channel_colors(core: &Core) -> Vec<Color32> {
+    let roles = core.sim.network().roles();
+    let mut in_group: Vec<(Group, usize)> = Vec::new();
+    core.traces
+        .channels
+        .iter()
+        .map(|c| {
+            let k = match in_group.iter_mut().find(|(g, _)| *g == c.group) {
+                Some((_, n)) => {
+                    *n += 1;
+                    *n - 1
+                }
+                None => {
+                    in_group.push((c.group, 1));
+                    0
+                }
+            };
+            role_color(roles, c.source).unwrap_or(COLORS[k % COLORS.len()])
+        })
+        .collect()
 }
 
 /// A trace's colour from what it shows, so a compartment keeps its colour in
@@ -213,6 +257,45 @@ fn role_color(roles: Roles, source: Source) -> Option<Color32> {
     }
 }
 
+/// Black on light, white on dark: the now-marker and the occlusion's fit.
+fn ink(dark: bool) -> Color32 {
+    if dark { Color32::WHITE } else { Color32::BLACK }
+}
+
+/// The PV plots' key, one row above them: each loop, the ESPVR and EDPVR,
+/// the baseline and the occlusion's loops and fit when they are drawn.
+fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
+    let swatch = |ui: &mut Ui, color: Color32, dashed: bool, name: &str| {
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(24.0, 12.0), egui::Sense::hover());
+        let (a, b) = (rect.left_center(), rect.right_center());
+        let stroke = egui::Stroke::new(2.5, color);
+        if dashed {
+            ui.painter().extend(egui::Shape::dashed_line(&[a, b], stroke, 5.0, 3.0));
+        } else {
+            ui.painter().line_segment([a, b], stroke);
+        }
+        ui.small(name);
+    };
+    ui.horizontal_wrapped(|ui| {
+        for (k, pv) in core.traces.pv.iter().enumerate() {
+            swatch(ui, COLORS[k % COLORS.len()], false, &format!("{} loop", pv.label));
+        }
+        swatch(ui, COLORS[4], true, "ESPVR (Ees)");
+        swatch(ui, COLORS[2], true, "EDPVR");
+        if baseline {
+            swatch(ui, BASELINE_GREY, false, "baseline");
+        }
+        let family = &core.traces.family;
+        if !family.is_empty() {
+            swatch(ui, ramp_color(0, 2), false, "occlusion loops (violet → teal)");
+            if let Some(fit) = &family.fit {
+                swatch(ui, ink(dark), false, &format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml));
+            }
+        }
+        ui.small("· dot: now");
+    });
+}
+
 /// Colour of loop `i` of `n` of an occlusion: from violet (first, full
 /// preload) to teal (last, most reduced).
 fn ramp_color(i: usize, n: usize) -> Color32 {
@@ -228,7 +311,7 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::
     for (i, loop_) in family.loops.iter().enumerate() {
         plot.line(Line::new("occlusion loops", PlotPoints::Borrowed(loop_)).color(ramp_color(i, n)).width(1.5));
     }
-    let ink = if dark { Color32::WHITE } else { Color32::BLACK };
+    let ink = ink(dark);
     if let Some(fit) = &family.fit {
         let name = format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml);
         plot.line(Line::new(name, PlotPoints::Borrowed(&fit.line)).color(ink).width(2.5));

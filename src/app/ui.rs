@@ -160,7 +160,12 @@ impl HaemoApp {
     pub fn draw(&mut self, ui: &mut Ui) {
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
-        egui::Panel::left("params").default_size(330.0).show(ui, |ui| {
+        // The side panels take at most 22 % (sliders, whose labels wrap) and 30 %
+        // (read-outs, a table that does not) of the width, so the plots keep about
+        // half of it in presenter mode and in narrow windows.
+        let width = ui.available_width();
+        let (sliders, readouts) = (200.0..=(width * 0.22).max(200.0), 240.0..=(width * 0.30).max(240.0));
+        egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.param_panel(ui));
         });
         // Compare (H4): its table replaces the read-outs, its plots the live ones.
@@ -168,7 +173,7 @@ impl HaemoApp {
             egui::CentralPanel::default().show(ui, |ui| self.compare_view(ui));
             return;
         }
-        egui::Panel::right("readouts").default_size(330.0).show(ui, |ui| {
+        egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
         egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
@@ -380,6 +385,8 @@ impl HaemoApp {
             }
         }
         ui.horizontal(|ui| {
+            // The slider shrinks with the panel; the number beside it keeps its room.
+            ui.spacing_mut().slider_width = (ui.available_width() - 90.0).clamp(60.0, 150.0);
             let current = shown(d.value);
             let mut value = current;
             let slider = ui.add(
