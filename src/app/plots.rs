@@ -143,6 +143,7 @@ impl HaemoApp {
         let n_plots = groups.len().max(1);
         let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(60.0);
         let marks = phase_marks(core, x0, now);
+        let dark = ui.visuals().dark_mode;
         for (g, (group, label)) in groups.into_iter().enumerate() {
             let channels: Vec<_> = core.traces.channels.iter().zip(&colors).filter(|(c, _)| c.group == group).collect();
             if channels.is_empty() {
@@ -168,6 +169,9 @@ impl HaemoApp {
                     plot.set_plot_bounds_x(x0..=now);
                     for (start, end, phase, _) in &marks {
                         let color = PHASES.get(*phase).map_or(Color32::TRANSPARENT, |p| p.1);
+                        // Half as strong on a dark background, where the same tint
+                        // swamps the traces drawn over it.
+                        let color = if dark { color.gamma_multiply(0.5) } else { color };
                         plot.span(Span::new("", *start..=*end).fill(color).border_width(0.0));
                     }
                     // Valve events: every phase boundary but the beat's start (inside filling)
@@ -287,7 +291,7 @@ fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
         }
         let family = &core.traces.family;
         if !family.is_empty() {
-            swatch(ui, ramp_color(0, 2), false, "occlusion loops (violet → teal)");
+            swatch(ui, ramp_color(0, 2), false, "occlusion loops (violet to teal)");
             if let Some(fit) = &family.fit {
                 swatch(ui, ink(dark), false, &format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml));
             }
