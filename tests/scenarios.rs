@@ -103,9 +103,9 @@ const ISOVOLUMIC_LOSS_ML: f64 = 0.2;
 /// late diastole, before the ventricle contracts (premature mitral closure:
 /// the backflow lifts LV pressure above the pulmonary venous pressure), as its
 /// `look_for` text says: in the beat the mitral valve closes after the aortic
-/// valve (base: before the aortic valve opens). Its isovolumic-relaxation
-/// check is replaced by this one: the mitral valve's opening and closing
-/// fall in the opposite order to the one the phase read-outs assume.
+/// valve (base: before the aortic valve opens). The phase read-outs take that
+/// order too (end-diastole is then the closure after ejection), so the
+/// isovolumic-relaxation check runs on these models as on the others.
 const PREMATURE_MITRAL_CLOSURE: &[(&str, &str)] =
     &[("aortic-regurgitation-severe", "smith"), ("aortic-regurgitation-severe", "smith-2004")];
 const ISOVOLUMIC_BASE_ML: f64 = 0.05;
@@ -320,8 +320,7 @@ fn every_scenario_claim_holds_at_steady_state() {
             }
             lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
         }
-        let premature = PREMATURE_MITRAL_CLOSURE.contains(&(scenario.name.as_str(), model.as_str()));
-        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name && !premature) {
+        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name) {
             let (b, v) = (phase_change(&base.phases, *side, *phase), phase_change(&scen.phases, *side, *phase));
             let ok = match (b, v, d) {
                 (Some(b), Some(v), Direction::Decrease) => b.abs() < ISOVOLUMIC_BASE_ML && v < -ISOVOLUMIC_LOSS_ML,
