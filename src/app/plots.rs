@@ -135,9 +135,7 @@ impl HaemoApp {
                 key.push((BASELINE_GREY, vec!["baseline"]));
             }
             for (color, names) in key {
-                let (rect, _) = ui.allocate_exact_size(egui::vec2(18.0, 12.0), egui::Sense::hover());
-                ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(3.0, color));
-                ui.small(names.join(" / "));
+                key_entry(ui, color, false, &names.join(" / "));
             }
         });
         let n_plots = groups.len().max(1);
@@ -266,34 +264,36 @@ fn ink(dark: bool) -> Color32 {
     if dark { Color32::WHITE } else { Color32::BLACK }
 }
 
+/// One entry of a key row: a short line (dashed or solid) in the trace's colour, then its name.
+fn key_entry(ui: &mut Ui, color: Color32, dashed: bool, name: &str) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(24.0, 12.0), egui::Sense::hover());
+    let (a, b) = (rect.left_center(), rect.right_center());
+    let stroke = egui::Stroke::new(2.5, color);
+    if dashed {
+        ui.painter().extend(egui::Shape::dashed_line(&[a, b], stroke, 5.0, 3.0));
+    } else {
+        ui.painter().line_segment([a, b], stroke);
+    }
+    ui.small(name);
+}
+
 /// The PV plots' key, one row above them: each loop, the ESPVR and EDPVR,
 /// the baseline and the occlusion's loops and fit when they are drawn.
 fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
-    let swatch = |ui: &mut Ui, color: Color32, dashed: bool, name: &str| {
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(24.0, 12.0), egui::Sense::hover());
-        let (a, b) = (rect.left_center(), rect.right_center());
-        let stroke = egui::Stroke::new(2.5, color);
-        if dashed {
-            ui.painter().extend(egui::Shape::dashed_line(&[a, b], stroke, 5.0, 3.0));
-        } else {
-            ui.painter().line_segment([a, b], stroke);
-        }
-        ui.small(name);
-    };
     ui.horizontal_wrapped(|ui| {
         for (k, pv) in core.traces.pv.iter().enumerate() {
-            swatch(ui, COLORS[k % COLORS.len()], false, &format!("{} loop", pv.label));
+            key_entry(ui, COLORS[k % COLORS.len()], false, &format!("{} loop", pv.label));
         }
-        swatch(ui, COLORS[4], true, "ESPVR (Ees)");
-        swatch(ui, COLORS[2], true, "EDPVR");
+        key_entry(ui, COLORS[4], true, "ESPVR (Ees)");
+        key_entry(ui, COLORS[2], true, "EDPVR");
         if baseline {
-            swatch(ui, BASELINE_GREY, false, "baseline");
+            key_entry(ui, BASELINE_GREY, false, "baseline");
         }
         let family = &core.traces.family;
         if !family.is_empty() {
-            swatch(ui, ramp_color(0, 2), false, "occlusion loops (violet to teal)");
+            key_entry(ui, ramp_color(0, 2), false, "occlusion loops (violet to teal)");
             if let Some(fit) = &family.fit {
-                swatch(ui, ink(dark), false, &format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml));
+                key_entry(ui, ink(dark), false, &format!("ESPVR fit {:.3} mmHg/ml", fit.slope_mmhg_per_ml));
             }
         }
         ui.small("· dot: now");

@@ -594,15 +594,18 @@ impl Network {
 
     fn pericardial_pressure(&self, c: &Coupling, p: &super::elements::Pericardium, volumes: &[f64]) -> f64 {
         let enclosed: f64 = c.members.iter().map(|&i| volumes[i]).sum();
-        p.pressure(enclosed) + c.external.map(|k| self.external[k].0).unwrap_or(0.0)
+        p.pressure(enclosed) + self.passed_on(c)
+    }
+
+    /// The external pressure a coupling passes on to its compartments (0 if none).
+    fn passed_on(&self, c: &Coupling) -> f64 {
+        c.external.and_then(|k| self.external.get(k)).map_or(0.0, |x| x.0)
     }
 
     /// The couplings in evaluation order (septa first) as the explicit
     /// schemes' kernel reads them: (law, members, P_ext passed on — 0 if none).
     pub(crate) fn coupling_parts(&self) -> impl Iterator<Item = (&CouplingLaw, &[usize], f64)> {
-        self.couplings
-            .iter()
-            .map(|c| (&c.law, &c.members[..], c.external.and_then(|k| self.external.get(k)).map_or(0.0, |x| x.0)))
+        self.couplings.iter().map(|c| (&c.law, &c.members[..], self.passed_on(c)))
     }
 
     /// The warm start of the coupling at position `k` of [`Self::coupling_parts`].
