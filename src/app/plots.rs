@@ -7,7 +7,7 @@ use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoint
 
 use super::HaemoApp;
 use super::core::{BeatMark, Core};
-use super::traces::{Group, SAMPLE_INTERVAL_S, Source};
+use super::traces::{Channel, Group, SAMPLE_INTERVAL_S, Source};
 use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
@@ -121,7 +121,7 @@ impl HaemoApp {
         // One key for the stacked plots, above them (a legend inside a plot of
         // ≈ 90 points hides its traces): a colour means one compartment in every
         // plot, and its valve's flow.
-        let colors = channel_colors(core);
+        let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
         ui.horizontal_wrapped(|ui| {
             let mut key: Vec<(Color32, Vec<&str>)> = Vec::new();
             for (c, &color) in core.traces.channels.iter().zip(&colors) {
@@ -196,11 +196,9 @@ impl HaemoApp {
 
 /// Every trace's colour, in channel order: [`role_color`], else the next
 /// palette colour within its plot.
-fn channel_colors(core: &Core) -> Vec<Color32> {
-    let roles = core.sim.network().roles();
+fn channel_colors(roles: Roles, channels: &[Channel]) -> Vec<Color32> {
     let mut in_group: Vec<(Group, usize)> = Vec::new();
-    core.traces
-        .channels
+    channels
         .iter()
         .map(|c| {
             let k = match in_group.iter_mut().find(|(g, _)| *g == c.group) {
@@ -564,14 +562,10 @@ mod tests {
             let network = Network::new(presets::model(model).unwrap()).unwrap();
             let traces = super::super::traces::Traces::for_network(&network, false);
             let roles = network.roles();
+            let all = channel_colors(roles, &traces.channels);
             for group in [Group::Pressure, Group::Volume, Group::Flow, Group::Septum] {
-                let colors: Vec<Color32> = traces
-                    .channels
-                    .iter()
-                    .filter(|c| c.group == group)
-                    .enumerate()
-                    .map(|(k, c)| role_color(roles, c.source).unwrap_or(COLORS[k % COLORS.len()]))
-                    .collect();
+                let colors: Vec<Color32> =
+                    traces.channels.iter().zip(&all).filter(|(c, _)| c.group == group).map(|(_, &k)| k).collect();
                 let mut unique = colors.clone();
                 unique.sort_by_key(|c| c.to_array());
                 unique.dedup();

@@ -629,6 +629,12 @@ impl Network {
         !self.couplings.is_empty()
     }
 
+    /// True if some compartment's pressure is not its own law's alone
+    /// (couplings or external pressures).
+    pub fn has_coupled_pressures(&self) -> bool {
+        self.has_couplings() || !self.external.is_empty()
+    }
+
     /// Septal volume and pericardial pressure at a state (warm-started solve).
     pub fn coupling_readout(&self, volumes: &[f64], activation: f64) -> CouplingReadout {
         let mut out = CouplingReadout::default();

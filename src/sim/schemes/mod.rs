@@ -578,7 +578,7 @@ impl Kernel {
         // saturate and fail the hot loops' bounds checks rather than alias.
         let index = |i: usize| u32::try_from(i).unwrap_or(u32::MAX);
         self.compartments = network.compartment_count();
-        let coupled = network.has_couplings() || !network.netlist().external_pressures.is_empty();
+        let coupled = network.has_coupled_pressures();
         self.pressures = if coupled {
             None
         } else {
@@ -792,11 +792,7 @@ impl FixedKernel {
     /// The batch form, if the model has one (see the type's doc).
     fn build(network: &Network, links: &[Link]) -> Option<FixedKernel> {
         let n = network.compartment_count();
-        if n > LANES
-            || links.len() > LANES
-            || network.has_couplings()
-            || !network.netlist().external_pressures.is_empty()
-        {
+        if n > LANES || links.len() > LANES || network.has_coupled_pressures() {
             return None;
         }
         let mut k = FixedKernel { compartments: n, connections: links.len(), ..FixedKernel::default() };
