@@ -450,6 +450,16 @@ mod reference {
             Self { history: History::new(h, max_delay, first), p, case, x, t: 0.0, h, signals, beat: None, delays }
         }
 
+        /// Moves every effector to θ0 and the heart period to T0 (Δ = 0): a start
+        /// far from the closed-loop operating point (blood volume unchanged).
+        pub fn reset_effectors(&mut self) {
+            for d in &mut self.x[D_EFF..=D_TV] {
+                *d = 0.0;
+            }
+            self.signals = Self::signals_of(&self.p, &self.x);
+            self.beat = None;
+        }
+
         /// Simulated time [s].
         pub fn time(&self) -> f64 {
             self.t
@@ -753,6 +763,14 @@ fn readout(r: &Readouts, name: &str) -> f64 {
     r[READOUTS.iter().position(|n| *n == name).unwrap_or_else(|| panic!("no read-out {name}"))]
 }
 
+/// Settles like [`settle_case`] without the halving and drift runs.
+fn settle_reference(sim: &mut Reference) -> (Readouts, bool) {
+    let (_, _, coarse_ok) = sim.settle(TOL_COARSE, 1500);
+    sim.set_step(H_REFERENCE);
+    let (r, _, fine_ok) = sim.settle(TOL_FINE, 500);
+    (r, coarse_ok && fine_ok)
+}
+
 // ---------------------------------------------------------------------------
 // Report
 // ---------------------------------------------------------------------------
@@ -919,4 +937,18 @@ fn reference_reflex_directions() {
     assert!(r(bleed, "hr_bpm") > r(closed, "hr_bpm"));
     assert!(r(bleed, "r_sp") > r(closed, "r_sp"));
     assert!(r(bleed, "vu_sv_ml") < r(closed, "vu_sv_ml"));
+}
+
+#[test]
+fn reference_steady_state_does_not_depend_on_the_start() {
+    // The closed loop from every effector at θ0 and T = T0 (HR 103, the weakest
+    // heart and lowest tone) lands on the same operating point.
+    let mut sim = Reference::new(CASES[0], H_COARSE);
+    sim.reset_effectors();
+    let (far, ok) = settle_reference(&mut sim);
+    assert!(ok, "not settled");
+    let near = &settled()[0].reference;
+    let worst = READOUTS.iter().enumerate().map(|(i, _)| (far[i] - near[i]).abs() / near[i].abs()).fold(0.0, f64::max);
+    println!("closed loop from θ0: largest read-out difference {worst:.2e}");
+    assert!(worst < 1e-5, "{worst:.2e}");
 }
