@@ -39,7 +39,8 @@ use std::fmt::Write as _;
 use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
-use reference::{Case, READOUTS, Readouts, Reference};
+use haemolab::sim::{Scheme, Simulation, presets};
+use reference::{Case, READOUTS, Readouts, Reference, SETTLING};
 
 // ---------------------------------------------------------------------------
 // The reference integrator
@@ -384,7 +385,8 @@ mod reference {
             let span = (self.samples.len() - 1) as f64 * self.h;
             let count = (span / h).floor() as usize + 1;
             let capacity = ((self.capacity - 4) as f64 * self.h / h).ceil() as usize + 4;
-            let mut samples: VecDeque<[f64; 2]> = (0..count).rev().map(|i| [self.at(i as f64 * h, 0), self.at(i as f64 * h, 1)]).collect();
+            let mut samples: VecDeque<[f64; 2]> =
+                (0..count).rev().map(|i| [self.at(i as f64 * h, 0), self.at(i as f64 * h, 1)]).collect();
             while samples.len() > capacity {
                 samples.pop_front();
             }
@@ -524,7 +526,8 @@ mod reference {
         fn rhs(&self, x: &State, delayed: &[f64; SYMPATHETIC + 1]) -> State {
             let p = &self.p;
             let theta = |i: usize| p.sympathetic[i].theta0 + x[D_EFF + i];
-            let (emax_lv, emax_rv, r_sp, r_ep, vu_sv, vu_ev) = (theta(0), theta(1), theta(2), theta(3), theta(4), theta(5));
+            let (emax_lv, emax_rv, r_sp, r_ep, vu_sv, vu_ev) =
+                (theta(0), theta(1), theta(2), theta(3), theta(4), theta(5));
             let period = Self::period_of(p, x);
 
             let p_sa = x[V_SA] / p.c_sa;
@@ -664,7 +667,10 @@ mod reference {
                 let r = self.run_beat();
                 let change = SETTLING.iter().map(|&i| (r[i] - last[i]).abs() / last[i].abs()).fold(0.0, f64::max);
                 if std::env::var_os("URSINO_REF_TRACE").is_some() && n % 25 == 0 {
-                    eprintln!("{} h {:e} beat {n} t {:.1}: change {change:.2e} hr {:.5} map {:.5} emax_lv {:.6} vu_sv {:.4}", self.case.name, self.h, self.t, r[0], r[3], r[14], r[18]);
+                    eprintln!(
+                        "{} h {:e} beat {n} t {:.1}: change {change:.2e} hr {:.5} map {:.5} emax_lv {:.6} vu_sv {:.4}",
+                        self.case.name, self.h, self.t, r[0], r[3], r[14], r[18]
+                    );
                 }
                 last = r;
                 quiet = if change < tol { quiet + 1 } else { 0 };
@@ -730,7 +736,11 @@ fn settle_case(case: Case) -> Settled {
     while longer.time() < stop {
         later = longer.run_beat();
     }
-    let drift = READOUTS.iter().enumerate().map(|(i, _)| (later[i] - reference[i]).abs() / reference[i].abs()).fold(0.0, f64::max);
+    let drift = READOUTS
+        .iter()
+        .enumerate()
+        .map(|(i, _)| (later[i] - reference[i]).abs() / reference[i].abs())
+        .fold(0.0, f64::max);
     let mut half_sim = sim.clone();
     half_sim.set_step(H_HALF);
     let (half, half_beats, half_ok) = half_sim.settle(TOL_FINE, 500);
@@ -835,10 +845,17 @@ fn readout_table(title: &str, columns: &[(&str, &Readouts)]) -> String {
 fn reference_read_outs_of_the_four_cases() {
     let s = settled();
     let columns: Vec<(&str, &Readouts)> = s.iter().map(|c| (c.case.name, &c.reference)).collect();
-    let mut text = readout_table(&format!("Reference read-outs (RK4, h = {H_REFERENCE:e} s, settled to {TOL_FINE:e} beat to beat)"), &columns);
+    let mut text = readout_table(
+        &format!("Reference read-outs (RK4, h = {H_REFERENCE:e} s, settled to {TOL_FINE:e} beat to beat)"),
+        &columns,
+    );
     text.push_str("\n| case | beats (coarse / fine / half) | simulated s | wall s |\n|---|---:|---:|---:|\n");
     for c in s {
-        let _ = writeln!(text, "| {} | {} / {} / {} | {:.1} | {:.1} |", c.case.name, c.beats[0], c.beats[1], c.beats[2], c.simulated_s, c.wall_s);
+        let _ = writeln!(
+            text,
+            "| {} | {} / {} / {} | {:.1} | {:.1} |",
+            c.case.name, c.beats[0], c.beats[1], c.beats[2], c.simulated_s, c.wall_s
+        );
     }
     report("1-readouts", &text);
     for c in s {
@@ -853,8 +870,17 @@ fn reference_read_outs_of_the_four_cases() {
 #[test]
 fn reference_self_check_settles_on_the_basal_effectors() {
     let closed = &settled()[0];
-    let basal = [("emax_lv", 2.95), ("emax_rv", 1.75), ("r_sp", 3.307), ("r_ep", 1.407), ("vu_sv_ml", 1121.0), ("vu_ev_ml", 1375.0)];
-    let mut text = String::from("## Self-check (closed loop, 5300 ml): effectors vs the Tables 2.9–2.10 basal values\n\n| effector | reference | basal | deviation |\n|---|---:|---:|---:|\n");
+    let basal = [
+        ("emax_lv", 2.95),
+        ("emax_rv", 1.75),
+        ("r_sp", 3.307),
+        ("r_ep", 1.407),
+        ("vu_sv_ml", 1121.0),
+        ("vu_ev_ml", 1375.0),
+    ];
+    let mut text = String::from(
+        "## Self-check (closed loop, 5300 ml): effectors vs the Tables 2.9–2.10 basal values\n\n| effector | reference | basal | deviation |\n|---|---:|---:|---:|\n",
+    );
     let mut worst: f64 = 0.0;
     for (name, value) in basal {
         let got = readout(&closed.reference, name);
@@ -881,7 +907,9 @@ fn reference_self_check_settles_on_the_basal_effectors() {
 #[test]
 fn reference_is_step_converged_and_settled() {
     let s = settled();
-    let mut text = format!("## Step halving: h = {H_REFERENCE:e} → {H_HALF:e} s, relative change of each read-out\n\n| read-out |");
+    let mut text = format!(
+        "## Step halving: h = {H_REFERENCE:e} → {H_HALF:e} s, relative change of each read-out\n\n| read-out |"
+    );
     for c in s {
         let _ = write!(text, " {} |", c.case.name);
     }
@@ -898,7 +926,10 @@ fn reference_is_step_converged_and_settled() {
         }
         text.push('\n');
     }
-    let _ = write!(text, "\nLargest: {worst:.2e} (the comparison tolerance is 5e-3).\n\nLargest change of a read-out over {DRIFT_S} s more at h = {H_REFERENCE:e} s:");
+    let _ = write!(
+        text,
+        "\nLargest: {worst:.2e} (the comparison tolerance is 5e-3).\n\nLargest change of a read-out over {DRIFT_S} s more at h = {H_REFERENCE:e} s:"
+    );
     for c in s {
         let _ = write!(text, " {} {:.1e};", c.case.name, c.drift);
     }
@@ -951,4 +982,99 @@ fn reference_steady_state_does_not_depend_on_the_start() {
     let worst = READOUTS.iter().enumerate().map(|(i, _)| (far[i] - near[i]).abs() / near[i].abs()).fold(0.0, f64::max);
     println!("closed loop from θ0: largest read-out difference {worst:.2e}");
     assert!(worst < 1e-5, "{worst:.2e}");
+}
+
+// ---------------------------------------------------------------------------
+// The engine against the reference
+// ---------------------------------------------------------------------------
+
+/// The engine's scheme and step for the comparison (issue 10).
+const ENGINE_SCHEME: Scheme = Scheme::GaussSeidel;
+const ENGINE_DT: f64 = 1e-4;
+/// Every read-out within 0.5 % of the reference.
+const AGREEMENT: f64 = 5e-3;
+
+/// The engine's `ursino` model on `case`, settled (the same criterion as the
+/// reference: HR, mean pressures, effectors and period change < 1e-6 for three
+/// beats in a row); its read-outs in [`READOUTS`] order and its total volume.
+fn engine_case(case: Case) -> (Readouts, f64) {
+    let netlist = presets::model("ursino").expect("model ursino");
+    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, ENGINE_DT).expect("simulation");
+    if let Some(p_cs) = case.carotid {
+        sim.set_param("baroreflex.open_loop", 1.0).expect("open_loop");
+        sim.set_param("baroreflex.carotid_pressure", p_cs).expect("carotid_pressure");
+    }
+    sim.set_param("blood.total_volume", case.total_volume).expect("total_volume");
+    let read = |sim: &Simulation| -> Readouts {
+        let beat = sim.last_beat().expect("a beat");
+        let m = beat.metrics(sim.network());
+        let mut r = [0.0; READOUTS.len()];
+        for (v, name) in r.iter_mut().zip(READOUTS) {
+            *v =
+                m.get(name).copied().flatten().unwrap_or_else(|| panic!("{}: engine metric {name} missing", case.name));
+        }
+        r
+    };
+    sim.run_beats(2).expect("run");
+    let mut last = read(&sim);
+    let mut quiet = 0;
+    for _ in 0..3000 {
+        sim.run_beats(1).expect("run");
+        let r = read(&sim);
+        let change = SETTLING.iter().map(|&i| (r[i] - last[i]).abs() / last[i].abs()).fold(0.0, f64::max);
+        last = r;
+        quiet = if change < TOL_COARSE { quiet + 1 } else { 0 };
+        if quiet >= 3 {
+            let volume: f64 = sim.state().volumes.iter().sum();
+            return (last, volume);
+        }
+    }
+    panic!("{}: the engine did not settle to {TOL_COARSE:e} in 3000 beats", case.name);
+}
+
+#[test]
+#[ignore = "needs the `ursino` model of branch ursino (issue 10); run with --ignored once merged"]
+fn engine_agrees_with_the_reference_on_every_read_out() {
+    let reference = settled();
+    let engine: Vec<(Readouts, f64)> = std::thread::scope(|s| {
+        let handles: Vec<_> = CASES.iter().map(|&c| s.spawn(move || engine_case(c))).collect();
+        handles.into_iter().map(|h| h.join().expect("engine case")).collect()
+    });
+    let mut text = format!(
+        "## Engine ({ENGINE_SCHEME:?}, dt {ENGINE_DT:e} s) vs reference: relative difference (tolerance {AGREEMENT:e})\n\n| read-out |"
+    );
+    for c in reference {
+        let _ = write!(text, " {} engine | ref | diff |", c.case.name);
+    }
+    text.push_str("\n|---|");
+    text.push_str(&"---:|---:|---:|".repeat(reference.len()));
+    text.push('\n');
+    let mut failures = Vec::new();
+    for (i, name) in READOUTS.iter().enumerate() {
+        let _ = write!(text, "| {name} |");
+        for (c, (e, _)) in reference.iter().zip(&engine) {
+            let d = (e[i] - c.reference[i]) / c.reference[i];
+            let _ = write!(text, " {:.5} | {:.5} | {:+.2e} |", e[i], c.reference[i], d);
+            if d.abs() > AGREEMENT || !d.is_finite() {
+                failures.push(format!(
+                    "{} {name}: engine {:.5} reference {:.5} ({:+.3} %)",
+                    c.case.name,
+                    e[i],
+                    c.reference[i],
+                    100.0 * d
+                ));
+            }
+        }
+        text.push('\n');
+    }
+    for (c, (_, volume)) in reference.iter().zip(&engine) {
+        let err = (volume - c.case.total_volume).abs() / c.case.total_volume;
+        let _ = writeln!(text, "\n{}: engine total volume {volume:.9} ml (error {err:.1e})", c.case.name);
+        if err > 1e-9 {
+            failures
+                .push(format!("{}: engine total volume {volume} ml, expected {}", c.case.name, c.case.total_volume));
+        }
+    }
+    report("3-engine", &text);
+    assert!(failures.is_empty(), "engine vs reference:\n{}", failures.join("\n"));
 }
