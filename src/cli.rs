@@ -1,7 +1,7 @@
 //! The `haemolab` command-line runner (native only).
 //!
 //! ```text
-//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004>
+//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004|ursino>
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
 //! haemolab models
@@ -167,6 +167,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         Some(path) => Some(Trace::new(path, sim.network(), dt)?),
         None => None,
     };
+    let fast_settle = trace.is_none() && sim.network().has_controllers();
     let began = Instant::now();
     let failed = |e: crate::sim::SimError| CliError { message: e.to_string(), code: 1 };
     let mut step = |sim: &mut Simulation| -> Result<(), CliError> {
@@ -187,6 +188,9 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         while sim.state().time < duration - 1e-12 {
             step(&mut sim)?;
         }
+    } else if fast_settle {
+        // A reflex settles over minutes of simulated time: the fast settle.
+        sim.settle_reflex().map_err(failed)?;
     } else {
         while sim.state().clock.beats < MAX_SETTLE_BEATS {
             step(&mut sim)?;
@@ -238,6 +242,8 @@ pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<St
     for j in 0..network.connection_count() {
         out.insert(format!("{}_q_ml_s", network.connection_name(j)), state.flows[j]);
     }
+    // A reflex's effectors (`emax_lv`, `r_sp`, `vu_sv_ml`, `heart_period_s`, …).
+    out.extend(network.controller_values());
     out
 }
 
@@ -350,4 +356,15 @@ const METRIC_KEYS: &[(&str, &str)] = &[
     ("ea_mmhg_per_ml, ees_ea", "arterial elastance Pes/SV [mmHg/ml], coupling Ees/Ea"),
     ("mr_rf, tr_rf", "mitral / tricuspid regurgitant fraction: backflow / total ventricular SV"),
     ("ar_rf, pr_rf", "aortic / pulmonary regurgitant fraction: backflow / forward flow through the valve"),
+    ("av_gradient_peak_mmhg, _mean_mmhg", "aortic valve: peak / mean LV − arterial pressure while open [mmHg]"),
+    ("mv_gradient_mean_mmhg", "mitral valve: mean atrial − LV pressure while open [mmHg]"),
+    ("pulv_gradient_*, tv_gradient_mean_mmhg", "the same for the pulmonary and tricuspid valves [mmHg]"),
+    (
+        "emax_lv, emax_rv, r_sp, r_ep",
+        "reflex models: beat means of the controlled Emax [mmHg/ml] and resistances [mmHg·s/ml]",
+    ),
+    (
+        "vu_sv_ml, vu_ev_ml, heart_period_s",
+        "reflex models: beat means of the controlled unstressed volumes [ml], heart period [s]",
+    ),
 ];

@@ -656,8 +656,12 @@ fn scenarios_keep_their_claims_on_smith_models() {
 #[test]
 fn septum_solver_is_robust_from_any_start() {
     let p = cellml_params();
-    let wall_law =
-        |ees, p0, lambda| ElastanceChamber { ees, vd: 0.0, edpvr: Edpvr::Exponential { p0, lambda, v0: 0.0 } };
+    let wall_law = |ees, p0, lambda| ElastanceChamber {
+        ees,
+        vd: 0.0,
+        edpvr: Edpvr::Exponential { p0, lambda, v0: 0.0 },
+        k_r: 0.0,
+    };
     let lvf = wall_law(p.ees_lvf, p.p0_lvf, p.l_lvf);
     let rvf = wall_law(p.ees_rvf, p.p0_rvf, p.l_rvf);
     let spt = SeptalCoupling {

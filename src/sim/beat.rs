@@ -15,6 +15,11 @@
 //! stroke work  −∮ P dV, the PV-loop area             \[mmHg·ml\]
 //! Ea         Pes / SV;   coupling Ees / Ea
 //! PP         SBP − DBP (pulse pressure)
+//! gradients  outflow valve (`av_`, `pulv_`): peak and time-mean of P_ventricle − P_artery
+//!            while it is open (ejection); inflow valve (`mv_`, `tv_`): time-mean of
+//!            P_atrium − P_ventricle while it is open (filling)
+//! effectors  beat means of a controller's targets (`emax_lv`, `r_sp`, `vu_sv_ml`,
+//!            `heart_period_s`, …), on models with a reflex
 //! RF         clinical regurgitant fractions (`mr_rf`, `ar_rf`, `tr_rf`, `pr_rf`):
 //!            inflow valve  backflow / (forward through the outflow + backflow through the inflow)
 //!            outflow valve backflow / forward through the valve
@@ -123,6 +128,12 @@ pub struct SideMetrics {
     pub inflow_regurgitant_fraction_clinical: f64,
     /// Valve events.
     pub times: ValveTimes,
+    /// Peak P_ventricle − P_artery while the outflow valve is open \[mmHg\] (NaN if it never opens).
+    pub outflow_gradient_peak: f64,
+    /// Time-mean P_ventricle − P_artery while the outflow valve is open \[mmHg\].
+    pub outflow_gradient_mean: f64,
+    /// Time-mean P_atrium − P_ventricle while the inflow valve is open \[mmHg\].
+    pub inflow_gradient_mean: f64,
 }
 
 impl SideMetrics {
@@ -168,6 +179,8 @@ pub struct BeatSummary {
     pub periodicity_error: f64,
     /// Septum and pericardium statistics (models with couplings).
     pub coupling: Option<CouplingStats>,
+    /// Beat means of the controllers' targets, by read-out name (models with a reflex).
+    pub controls: Vec<(String, f64)>,
 }
 
 impl BeatSummary {
@@ -245,6 +258,9 @@ impl BeatSummary {
         if let Some(c) = &self.coupling {
             c.insert_metrics(&mut m);
         }
+        for (name, value) in &self.controls {
+            m.insert(name.clone(), finite(*value));
+        }
         m
     }
 }
@@ -260,15 +276,19 @@ impl BeatSummary {
         let roles = network.roles();
         let is_valve = |j: Option<usize>| j.is_some_and(|j| network.connection_laws()[j].is_valve());
         let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
-        for (side, metrics, (inflow_key, outflow_key)) in
-            [(roles.left, &self.left, ("mr_rf", "ar_rf")), (roles.right, &self.right, ("tr_rf", "pr_rf"))]
-        {
+        for (side, metrics, (inflow_key, outflow_key), (inflow_valve, outflow_valve)) in [
+            (roles.left, &self.left, ("mr_rf", "ar_rf"), ("mv", "av")),
+            (roles.right, &self.right, ("tr_rf", "pr_rf"), ("tv", "pulv")),
+        ] {
             let (Some(side), Some(s)) = (side, metrics) else { continue };
             if is_valve(side.inflow) {
                 m.insert(inflow_key.to_string(), finite(s.inflow_regurgitant_fraction_clinical));
+                m.insert(format!("{inflow_valve}_gradient_mean_mmhg"), finite(s.inflow_gradient_mean));
             }
             if is_valve(side.outflow) {
                 m.insert(outflow_key.to_string(), finite(s.outflow_regurgitant_fraction));
+                m.insert(format!("{outflow_valve}_gradient_peak_mmhg"), finite(s.outflow_gradient_peak));
+                m.insert(format!("{outflow_valve}_gradient_mean_mmhg"), finite(s.outflow_gradient_mean));
             }
         }
     }
@@ -292,6 +312,8 @@ pub struct BeatAnalyzer {
     right: SideTracker,
     samples: u64,
     coupling: CouplingTracker,
+    /// Time integrals of the controllers' targets.
+    control_integral: Vec<f64>,
 }
 
 /// Running values for one ventricle.
@@ -310,6 +332,10 @@ struct SideTracker {
     /// The last inflow closure after ejection began (time, pressure): the
     /// end-diastole of a beat whose inflow valve shut before the beat began.
     late_inflow_close: Option<(f64, f64)>,
+    /// Outflow valve open: peak gradient, ∫ gradient dt, time open.
+    outflow_gradient: (f64, f64, f64),
+    /// Inflow valve open: ∫ gradient dt, time open.
+    inflow_gradient: (f64, f64),
 }
 
 /// Pressure drop across connection `j` \[mmHg\].
@@ -341,7 +367,7 @@ fn valve_event(
     if !law.is_valve() {
         return None;
     }
-    if law.is_inertial() {
+    if law.is_inertial() || network.is_voigt_outflow(j) {
         return (was_open != is_open).then_some((is_open, 1.0));
     }
     let (was, is) = (before > 0.0, now > 0.0);
@@ -391,9 +417,11 @@ impl BeatAnalyzer {
         self.prev_open.clear();
         self.prev_open.extend_from_slice(&state.open);
         self.samples = 0;
+        self.control_integral.clear();
+        network.for_each_controller_value(|_, _| self.control_integral.push(0.0));
         let roles = network.roles();
         for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
-            *tracker = SideTracker::default();
+            *tracker = SideTracker { outflow_gradient: (f64::NEG_INFINITY, 0.0, 0.0), ..SideTracker::default() };
             if let Some(side) = side {
                 tracker.prev_p = state.pressures[side.ventricle];
                 tracker.prev_drops = [side.inflow, side.outflow].map(|j| j.map_or(0.0, |j| drop(network, state, j)));
@@ -465,11 +493,38 @@ impl BeatAnalyzer {
             f.forward_ml += moved.max(0.0);
             f.backward_ml -= moved.min(0.0);
         }
+        if !self.control_integral.is_empty() {
+            let integral = &mut self.control_integral;
+            network.for_each_controller_value(|k, value| {
+                if let Some(x) = integral.get_mut(k) {
+                    *x += value * weight;
+                }
+            });
+        }
         let roles = network.roles();
         let t_in_beat = state.time - self.start_time;
         for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
             let Some(side) = side else { continue };
             let (p, v) = (state.pressures[side.ventricle], state.volumes[side.ventricle]);
+            // Transvalvular gradients while each valve is open.
+            if let (Some(j), Some(a)) = (side.outflow, side.artery)
+                && state.open[j]
+            {
+                let g = p - state.pressures[a];
+                let (peak, integral, open_time) = &mut tracker.outflow_gradient;
+                if g > *peak {
+                    *peak = g;
+                }
+                *integral += g * weight;
+                *open_time += weight;
+            }
+            if let (Some(j), Some(a)) = (side.inflow, side.atrium)
+                && state.open[j]
+            {
+                let (integral, open_time) = &mut tracker.inflow_gradient;
+                *integral += (state.pressures[a] - p) * weight;
+                *open_time += weight;
+            }
             // Valve events inside the last step, located by linear interpolation
             // (see `valve_event`); the pressure there is interpolated the same way.
             let mut events = [None; 2];
@@ -595,6 +650,13 @@ impl BeatAnalyzer {
                     inflow_close: tracker.times.inflow_close.or(tracker.late_inflow_close.map(|c| c.0)),
                     ..tracker.times
                 },
+                outflow_gradient_peak: if tracker.outflow_gradient.2 > 0.0 {
+                    tracker.outflow_gradient.0
+                } else {
+                    f64::NAN
+                },
+                outflow_gradient_mean: tracker.outflow_gradient.1 / tracker.outflow_gradient.2,
+                inflow_gradient_mean: tracker.inflow_gradient.0 / tracker.inflow_gradient.1,
             })
         };
         let total: f64 = network
@@ -625,6 +687,12 @@ impl BeatAnalyzer {
             end_volumes: end_volumes.to_vec(),
             periodicity_error,
             coupling: self.coupling.finish(duration),
+            controls: network
+                .controller_values()
+                .into_iter()
+                .zip(&self.control_integral)
+                .map(|((name, _), integral)| (name, if duration > 0.0 { integral / duration } else { f64::NAN }))
+                .collect(),
         }
     }
 }

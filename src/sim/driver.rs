@@ -4,6 +4,8 @@
 //! ```text
 //! gaussian       e = Σ Aᵢ exp(−Bᵢ′ (t_b − Cᵢ′)²)            (Smith; A 1, B 80 s⁻², C 0.27 s)
 //! sin_squared    e = sin²(π t_b / Ts′)  for t_b < Ts′, else 0   (Ursino)
+//!                Ts′ = Ts·s − k_sys/T  (k_sys \[s²\] optional, default 0;
+//!                Ursino: Ts 0.5 s, k_sys 0.075 s², timing fixed)
 //! sine           e = sin(π t_b / Ts′)   for t_b < Ts′, else 0
 //! raised_cosine  e = (1 − cos(π t_b/Ts))/2        for t_b < Ts      (Heldt)
 //!                  = (1 + cos(2π(t_b − Ts)/Ts))/2  for Ts ≤ t_b < 1.5 Ts, else 0,
@@ -51,6 +53,10 @@ pub struct GaussianTerm {
     pub c: f64,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 fn default_raised_cosine() -> f64 {
     0.3
 }
@@ -74,6 +80,9 @@ pub enum DriverShape {
         /// Heart-rate scaling of the times.
         #[serde(default)]
         timing: Timing,
+        /// Ursino's systole shortening k_sys \[s²\]: Ts′ = Ts·s − k_sys/T (0: none).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        k_sys: f64,
     },
     /// sin over systole.
     Sine {
@@ -116,8 +125,11 @@ impl DriverShape {
                 }
                 e
             }
-            DriverShape::SinSquared { systole_s, timing } => {
-                let ts = systole_s * scale(*timing);
+            DriverShape::SinSquared { systole_s, timing, k_sys } => {
+                let mut ts = systole_s * scale(*timing);
+                if *k_sys != 0.0 {
+                    ts -= k_sys / period_s;
+                }
                 if time_in_beat < ts {
                     let x = (std::f64::consts::PI * time_in_beat / ts).sin();
                     x * x
@@ -161,9 +173,15 @@ impl DriverShape {
                 }
                 Ok(())
             }
-            DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
-                positive("systole_s", *systole_s)
+            DriverShape::SinSquared { systole_s, k_sys, .. } => {
+                positive("systole_s", *systole_s)?;
+                if k_sys.is_finite() && *k_sys >= 0.0 {
+                    Ok(())
+                } else {
+                    Err(format!("driver: k_sys must be zero or positive, got {k_sys}"))
+                }
             }
+            DriverShape::Sine { systole_s, .. } => positive("systole_s", *systole_s),
             DriverShape::RaisedCosine { coefficient } => positive("coefficient", *coefficient),
             DriverShape::Off => Ok(()),
         }
@@ -192,6 +210,10 @@ impl DriverShape {
                 ],
                 None => vec![],
             },
+            DriverShape::SinSquared { systole_s, k_sys, .. } if *k_sys != 0.0 => vec![
+                ("systole_s", "Systole duration T_sys,0", Unit::Time, *systole_s),
+                ("k_sys", "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)", Unit::TimeSquared, *k_sys),
+            ],
             DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
                 vec![("systole_s", "Systole duration", Unit::Time, *systole_s)]
             }
@@ -210,6 +232,7 @@ impl DriverShape {
             (DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. }, "systole_s") => {
                 Some(systole_s)
             }
+            (DriverShape::SinSquared { k_sys, .. }, "k_sys") if *k_sys != 0.0 => Some(k_sys),
             (DriverShape::RaisedCosine { coefficient }, "coefficient") => Some(coefficient),
             _ => None,
         }

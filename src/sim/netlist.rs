@@ -25,7 +25,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::driver::DriverShape;
-use super::elements::{CompartmentLaw, ConnectionLaw, CouplingLaw, ExternalPressure};
+use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure};
 
 /// A compartment entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -89,6 +89,19 @@ pub struct CouplingSpec {
     pub law: CouplingLaw,
 }
 
+/// A controller that senses the state and writes parameters (a reflex).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Unique name (`baroreflex`); also the prefix of its parameters.
+    pub name: String,
+    /// Human label.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// The controller law, what it senses and what it writes.
+    pub law: ControllerLaw,
+}
+
 /// A closed-loop (or boundary-driven) circulation model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +132,33 @@ pub struct Netlist {
     /// Couplings between compartments (septum, pericardium).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub couplings: Vec<CouplingSpec>,
+    /// Controllers (reflexes) writing parameters during the run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub controllers: Vec<ControllerSpec>,
+    /// Total blood volume \[ml\], unstressed volumes included (the
+    /// `blood.total_volume` parameter). Compartments without an
+    /// `initial_volume_ml` are filled at one common relaxed pressure to meet
+    /// it; if every compartment has one, the difference goes to (or comes
+    /// from) `venous_compartments`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub total_volume_ml: Option<f64>,
+    /// Where blood is added or removed when the total volume changes, in
+    /// proportion to compliance (empty: every vessel compartment).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub venous_compartments: Vec<String>,
+}
+
+/// A parameter a controller writes, resolved to its slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ControlTarget {
+    /// A chamber's Ees (compartment index).
+    ChamberEes(usize),
+    /// A non-valve connection's resistance (connection index).
+    Resistance(usize),
+    /// A vessel's unstressed volume (compartment index).
+    UnstressedVolume(usize),
+    /// The heart period T = 60/HR.
+    HeartPeriod,
 }
 
 /// A netlist error, naming the element at fault.
@@ -219,6 +259,25 @@ impl Netlist {
         for x in &self.couplings {
             check_name("coupling", &x.name)?;
         }
+        for x in &self.controllers {
+            check_name("controller", &x.name)?;
+        }
+        if let Some(v) = self.total_volume_ml
+            && !(v > 0.0 && v.is_finite())
+        {
+            return Err(ModelError::new("total_volume_ml", format!("must be a positive volume, got {v}")));
+        }
+        for name in &self.venous_compartments {
+            let ok = self.compartment_index(name).is_some_and(|i| {
+                matches!(self.compartments[i].law, CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_))
+            });
+            if !ok {
+                return Err(ModelError::new(
+                    "venous_compartments",
+                    format!("\"{name}\" is not a vessel compartment of the model"),
+                ));
+            }
+        }
 
         for c in &self.compartments {
             let element = format!("compartment \"{}\"", c.name);
@@ -250,8 +309,14 @@ impl Netlist {
                     format!("duplicated connection {} → {} (combine parallel elements into one)", c.from, c.to),
                 ));
             }
+            let voigt_outflow = c.law.is_valve() && self.is_voigt_chamber(&c.from);
             for info in c.law.params() {
                 if let Some(value) = c.law.param(info.key) {
+                    // A Voigt chamber's outflow valve may be ideal (R = 0):
+                    // the wall's viscosity k_R·P_max is its resistance.
+                    if voigt_outflow && info.key == "resistance" && value == 0.0 {
+                        continue;
+                    }
                     info.check(value).map_err(|m| ModelError::new(&element, m))?;
                 }
             }
@@ -282,7 +347,90 @@ impl Netlist {
             }
         }
         self.validate_couplings()?;
+        self.validate_voigt()?;
+        self.validate_controllers()?;
         Ok(())
+    }
+
+    /// True if `name` is a chamber with a Voigt viscoelastic wall.
+    pub fn is_voigt_chamber(&self, name: &str) -> bool {
+        self.compartment_index(name)
+            .is_some_and(|i| matches!(&self.compartments[i].law, CompartmentLaw::Chamber(c) if c.is_voigt()))
+    }
+
+    /// A Voigt chamber has exactly one outflow valve (ideal or leaky), is in
+    /// no septum, pericardium or external pressure.
+    fn validate_voigt(&self) -> Result<(), ModelError> {
+        for c in self.compartments.iter().filter(|c| self.is_voigt_chamber(&c.name)) {
+            let element = format!("compartment \"{}\"", c.name);
+            let valves = self
+                .connections
+                .iter()
+                .filter(|x| x.from == c.name && matches!(x.law, ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_)))
+                .count();
+            if valves != 1 {
+                return Err(ModelError::new(
+                    element,
+                    format!(
+                        "a Voigt chamber (k_r > 0) needs exactly one outflow valve (ideal or leaky), it has {valves}"
+                    ),
+                ));
+            }
+            let coupled = self.couplings.iter().any(|x| x.law.compartments().contains(&c.name.as_str()))
+                || self.external_pressures.iter().any(|x| x.law.compartments.contains(&c.name));
+            if coupled {
+                return Err(ModelError::new(
+                    element,
+                    "a Voigt chamber (k_r > 0) cannot be in a coupling or external pressure",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Controllers: known sensed compartment, resolvable targets, sane values.
+    fn validate_controllers(&self) -> Result<(), ModelError> {
+        for x in &self.controllers {
+            let element = format!("controller \"{}\"", x.name);
+            match &x.law {
+                ControllerLaw::CarotidBaroreflex(b) => {
+                    b.validate().map_err(|m| ModelError::new(&element, m))?;
+                    if self.compartment_index(&b.sensed).is_none() {
+                        return Err(ModelError::new(element, format!("senses unknown compartment \"{}\"", b.sensed)));
+                    }
+                    for e in &b.effectors {
+                        self.controller_target(&e.target)
+                            .map_err(|m| ModelError::new(&element, format!("effector \"{}\": {m}", e.name)))?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// What a controller's target path (`lv.ees`, `sp.resistance`,
+    /// `sv.unstressed_volume`, `heart_period`) writes.
+    pub fn controller_target(&self, path: &str) -> Result<ControlTarget, String> {
+        if path == "heart_period" {
+            return Ok(ControlTarget::HeartPeriod);
+        }
+        let (name, key) = path.split_once('.').ok_or_else(|| format!("bad target \"{path}\""))?;
+        if let Some(i) = self.compartment_index(name) {
+            return match (&self.compartments[i].law, key) {
+                (CompartmentLaw::Chamber(_), "ees") => Ok(ControlTarget::ChamberEes(i)),
+                (CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_), "unstressed_volume") => {
+                    Ok(ControlTarget::UnstressedVolume(i))
+                }
+                _ => Err(format!("\"{path}\" cannot be controlled (chamber ees, vessel unstressed_volume)")),
+            };
+        }
+        if let Some(j) = self.connection_index(name) {
+            return match key {
+                "resistance" if !self.connections[j].law.is_valve() => Ok(ControlTarget::Resistance(j)),
+                _ => Err(format!("\"{path}\" cannot be controlled (a resistor's or inertial resistor's resistance)")),
+            };
+        }
+        Err(format!("unknown target \"{path}\""))
     }
 
     /// Couplings: known chambers, sane parameters, no double counting.

@@ -6,8 +6,11 @@
 //! netlist so outputs explain themselves (`lv_p_mmhg`, `av_q_ml_s`).
 
 use super::driver::BeatClock;
-use super::elements::{CompartmentLaw, ConnectionLaw, CouplingLaw, ParamInfo, ParamScale, SeptumCache};
-use super::netlist::{ModelError, Netlist};
+use super::elements::{
+    CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw, DelayLine,
+    ParamInfo, ParamScale, Rates, SeptumCache, voigt_pressure,
+};
+use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
 
 /// The chambers and valves of one side of the heart, found from the netlist.
@@ -52,6 +55,9 @@ pub struct State {
     pub flows: Vec<f64>,
     /// Valve modes: true = open (forward). Always true for non-valves.
     pub open: Vec<bool>,
+    /// Each controller's state (filter, effectors, delay history), in the
+    /// netlist's order; empty without controllers.
+    pub controllers: Vec<ControllerState>,
 }
 
 /// One settable parameter of a model, with its current value.
@@ -85,6 +91,32 @@ pub struct Network {
     /// With couplings: the compartments whose own law sets their pressure
     /// (all but a septum's chambers), so the hot loop visits only those.
     own_law: Vec<usize>,
+    /// Voigt viscoelastic chambers and their outflow valves.
+    voigt: Vec<Voigt>,
+    /// Per connection: the index into `voigt` if it is a Voigt chamber's outflow.
+    voigt_of: Vec<Option<usize>>,
+    /// Controllers, with their targets resolved to slots.
+    controllers: Vec<Controller>,
+}
+
+/// A Voigt chamber's outflow, laid out for the hot loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Voigt {
+    chamber: usize,
+    valve: usize,
+    down: usize,
+}
+
+/// A controller laid out for the hot loop.
+#[derive(Clone, Debug)]
+struct Controller {
+    law: CarotidBaroreflex,
+    rates: Rates,
+    sensed: usize,
+    /// Distinct targets, each with the effectors (indices) that write it.
+    targets: Vec<(ControlTarget, Vec<usize>)>,
+    /// Per effector: its target's position in `targets`.
+    target_of: Vec<usize>,
 }
 
 impl Network {
@@ -104,10 +136,71 @@ impl Network {
         let couplings = Coupling::assemble(&netlist);
         let septum_member = Coupling::septum_members(&couplings, netlist.compartments.len());
         let own_law = (0..septum_member.len()).filter(|&i| !septum_member[i]).collect();
-        let mut network =
-            Self { netlist, laws, conns, from, to, external, roles: Roles::default(), couplings, own_law };
+        let mut network = Self {
+            netlist,
+            laws,
+            conns,
+            from,
+            to,
+            external,
+            roles: Roles::default(),
+            couplings,
+            own_law,
+            voigt: Vec::new(),
+            voigt_of: Vec::new(),
+            controllers: Vec::new(),
+        };
         network.roles = network.find_roles();
+        network.assemble_voigt();
+        network.assemble_controllers()?;
         Ok(network)
+    }
+
+    fn assemble_voigt(&mut self) {
+        self.voigt.clear();
+        self.voigt_of = vec![None; self.conns.len()];
+        for (i, law) in self.laws.iter().enumerate() {
+            let CompartmentLaw::Chamber(c) = law else { continue };
+            if !c.is_voigt() {
+                continue;
+            }
+            let valve = (0..self.conns.len()).find(|&j| {
+                self.from[j] == i && matches!(self.conns[j], ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_))
+            });
+            if let Some(j) = valve {
+                self.voigt_of[j] = Some(self.voigt.len());
+                self.voigt.push(Voigt { chamber: i, valve: j, down: self.to[j] });
+            }
+        }
+    }
+
+    fn assemble_controllers(&mut self) -> Result<(), ModelError> {
+        let mut out = Vec::new();
+        for spec in &self.netlist.controllers {
+            let ControllerLaw::CarotidBaroreflex(law) = &spec.law;
+            let element = format!("controller \"{}\"", spec.name);
+            let sensed = self
+                .netlist
+                .compartment_index(&law.sensed)
+                .ok_or_else(|| ModelError::new(&element, "unknown sensed compartment"))?;
+            let mut targets: Vec<(ControlTarget, Vec<usize>)> = Vec::new();
+            let mut target_of = Vec::new();
+            for (k, e) in law.effectors.iter().enumerate() {
+                let t = self.netlist.controller_target(&e.target).map_err(|m| ModelError::new(&element, m))?;
+                let at = match targets.iter().position(|(x, _)| *x == t) {
+                    Some(at) => at,
+                    None => {
+                        targets.push((t, Vec::new()));
+                        targets.len() - 1
+                    }
+                };
+                targets[at].1.push(k);
+                target_of.push(at);
+            }
+            out.push(Controller { rates: law.rates(), law: law.clone(), sensed, targets, target_of });
+        }
+        self.controllers = out;
+        Ok(())
     }
 
     fn find_roles(&self) -> Roles {
@@ -214,6 +307,150 @@ impl Network {
                 }
             }
         }
+        if !self.voigt.is_empty() {
+            self.voigt_pressures(pressures, |_, _| {});
+        }
+    }
+
+    /// Replaces each Voigt chamber's P_max (in `pressures`) by its pressure
+    /// P_max − k_R·P_max·Q_o, calling `outflow(valve, Q_o or None if shut)`.
+    #[inline]
+    fn voigt_pressures(&self, pressures: &mut [f64], mut outflow: impl FnMut(usize, Option<f64>)) {
+        for v in &self.voigt {
+            let (p_max, p_down) = (pressures[v.chamber], pressures[v.down]);
+            let k_r = self.chamber_k_r(v.chamber);
+            let open = p_max > p_down;
+            let q = self.voigt_flow(v, p_max, p_down, k_r, open);
+            pressures[v.chamber] = voigt_pressure(p_max, k_r, q);
+            outflow(v.valve, open.then_some(q));
+        }
+    }
+
+    #[inline]
+    fn chamber_k_r(&self, i: usize) -> f64 {
+        match &self.laws[i] {
+            CompartmentLaw::Chamber(c) => c.k_r,
+            _ => 0.0,
+        }
+    }
+
+    /// Q_o through a Voigt outflow valve in a given mode: forward through
+    /// k_R·P_max + R_v while open; shut, 0 — or for a leaky valve backflow
+    /// through k_R·P_max + k·R_v.
+    #[inline]
+    fn voigt_flow(&self, v: &Voigt, p_max: f64, p_down: f64, k_r: f64, open: bool) -> f64 {
+        match &self.conns[v.valve] {
+            ConnectionLaw::Valve(c) if open => (p_max - p_down) / (k_r * p_max + c.resistance),
+            ConnectionLaw::LeakyValve(c) if open => (p_max - p_down) / (k_r * p_max + c.resistance),
+            ConnectionLaw::LeakyValve(c) => (p_max - p_down) / (k_r * p_max + c.backflow_factor * c.resistance),
+            _ => 0.0,
+        }
+    }
+
+    /// P_max of a Voigt chamber from the volumes (its own law: validation
+    /// keeps Voigt chambers out of couplings and external pressures).
+    #[inline]
+    fn voigt_p_max(&self, v: &Voigt, volumes: &[f64], activation: f64) -> f64 {
+        self.laws[v.chamber].pressure(volumes[v.chamber], activation)
+    }
+
+    /// True if the model has Voigt chambers or controllers: the explicit
+    /// schemes then use the element code ([`Self::element_flows`]).
+    pub fn needs_element_path(&self) -> bool {
+        !self.voigt.is_empty() || !self.controllers.is_empty()
+    }
+
+    /// True if connection `j` is a Voigt chamber's outflow valve (its mode,
+    /// not its pressure drop, says whether it is open).
+    #[inline]
+    pub fn is_voigt_outflow(&self, j: usize) -> bool {
+        matches!(self.voigt_of.get(j), Some(Some(_)))
+    }
+
+    /// The flow of non-inertial connection `j` in mode `open` at the
+    /// pressures of `volumes` (as [`ConnectionLaw::algebraic_flow`], Voigt
+    /// outflows included).
+    #[inline]
+    pub fn algebraic_flow_at(&self, j: usize, volumes: &[f64], activation: f64, pressures: &[f64], open: bool) -> f64 {
+        if let Some(Some(k)) = self.voigt_of.get(j) {
+            let v = &self.voigt[*k];
+            let p_max = self.voigt_p_max(v, volumes, activation);
+            return self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open);
+        }
+        let dp = pressures[self.from[j]] - pressures[self.to[j]];
+        self.conns[j].algebraic_flow(dp, open)
+    }
+
+    /// The pressure drop that opens and shuts connection `j`: P_max − P_down
+    /// for a Voigt outflow, P_from − P_to otherwise.
+    #[inline]
+    pub fn switching_drop(&self, j: usize, volumes: &[f64], activation: f64, pressures: &[f64]) -> f64 {
+        if let Some(Some(k)) = self.voigt_of.get(j) {
+            let v = &self.voigt[*k];
+            return self.voigt_p_max(v, volumes, activation) - pressures[v.down];
+        }
+        pressures[self.from[j]] - pressures[self.to[j]]
+    }
+
+    /// The explicit schemes' element path for flows: every connection's new
+    /// flow from `pressures` (Gauss–Seidel: the new ones, with the Voigt
+    /// outflows already set by [`Self::compute_pressures_and_outflows`];
+    /// Jacobi: the old ones, Voigt outflows set by the caller).
+    #[inline]
+    pub fn element_flows(&self, pressures: &[f64], flows: &mut [f64], open: &mut [bool], dt: f64) {
+        for (j, law) in self.conns.iter().enumerate() {
+            if self.voigt_of[j].is_some() {
+                continue;
+            }
+            let drop = pressures[self.from[j]] - pressures[self.to[j]];
+            flows[j] = law.explicit_step(drop, flows[j], &mut open[j], dt);
+        }
+    }
+
+    /// [`Self::compute_pressures`] that also sets each Voigt outflow valve's
+    /// flow and mode from the same P_max.
+    #[inline]
+    pub fn compute_pressures_and_outflows(
+        &self,
+        volumes: &[f64],
+        activation: f64,
+        pressures: &mut [f64],
+        flows: &mut [f64],
+        open: &mut [bool],
+    ) {
+        if self.voigt.is_empty() || !self.couplings.is_empty() {
+            self.compute_pressures(volumes, activation, pressures);
+            return;
+        }
+        for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
+            *p = law.pressure(v, activation);
+        }
+        for (pressure, group) in &self.external {
+            for &i in group {
+                pressures[i] += *pressure;
+            }
+        }
+        self.voigt_pressures(pressures, |j, q| {
+            flows[j] = q.unwrap_or(0.0);
+            open[j] = q.is_some();
+        });
+    }
+
+    /// Jacobi's Voigt outflows: each valve's flow and mode from the state's
+    /// (old) volumes and pressures, written into `flows`/`open`.
+    pub fn voigt_outflows_at(
+        &self,
+        volumes: &[f64],
+        activation: f64,
+        pressures: &[f64],
+        out: &mut Vec<(usize, f64, bool)>,
+    ) {
+        out.clear();
+        for v in &self.voigt {
+            let p_max = self.voigt_p_max(v, volumes, activation);
+            let open = p_max > pressures[v.down];
+            out.push((v.valve, self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open), open));
+        }
     }
 
     /// Volume in the loop \[ml\] (boundaries excluded).
@@ -244,8 +481,9 @@ impl Network {
                 (None, _) => free.push(i),
             }
         }
-        let common_pressure = match self.netlist.stressed_volume_ml {
-            Some(stressed) if !free.is_empty() => {
+        let common_pressure = match (self.netlist.total_volume_ml, self.netlist.stressed_volume_ml) {
+            (Some(total), _) if !free.is_empty() => self.resting_pressure(&free, total - given),
+            (None, Some(stressed)) if !free.is_empty() => {
                 let unstressed: f64 = self.laws.iter().map(|l| l.unstressed_volume()).sum();
                 let target = stressed + unstressed - given;
                 self.resting_pressure(&free, target)
@@ -265,8 +503,18 @@ impl Network {
             pressures: vec![0.0; n],
             flows: vec![0.0; self.conns.len()],
             open: vec![true; self.conns.len()],
+            controllers: Vec::new(),
         };
+        if let Some(total) = self.netlist.total_volume_ml
+            && free.is_empty()
+        {
+            // Every volume given: the difference to the total is venous blood.
+            let delta = total - self.total_volume(&state);
+            self.add_venous_volume(&mut state, delta);
+        }
         self.refresh_algebraic(&mut state);
+        state.controllers = self.controllers.iter().map(|c| c.initial_state(&state)).collect();
+        self.resync_controllers(&mut state);
         state
     }
 
@@ -300,10 +548,17 @@ impl Network {
     pub fn refresh_algebraic(&self, state: &mut State) {
         self.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
         for j in 0..self.conns.len() {
-            let dp = state.pressures[self.from[j]] - state.pressures[self.to[j]];
+            let dp = if self.voigt.is_empty() {
+                state.pressures[self.from[j]] - state.pressures[self.to[j]]
+            } else {
+                self.switching_drop(j, &state.volumes, state.activation, &state.pressures)
+            };
             let law = &self.conns[j];
             state.open[j] = law.consistent_mode(dp, state.flows[j], state.open[j]);
-            if !law.is_inertial() {
+            if self.is_voigt_outflow(j) {
+                state.flows[j] =
+                    self.algebraic_flow_at(j, &state.volumes, state.activation, &state.pressures, state.open[j]);
+            } else if !law.is_inertial() {
                 state.flows[j] = law.algebraic_flow(dp, state.open[j]);
             } else if !state.open[j] && law.seals_when_shut() {
                 state.flows[j] = 0.0;
@@ -321,6 +576,16 @@ impl Network {
             scale: ParamScale::Positive,
             value: self.netlist.heart_rate_bpm,
         }];
+        if let Some(v) = self.netlist.total_volume_ml {
+            out.push(ParamDesc {
+                path: "blood.total_volume".into(),
+                element: "Blood".into(),
+                label: "Total blood volume",
+                unit: Unit::Volume,
+                scale: ParamScale::Positive,
+                value: v,
+            });
+        }
         if let Some(v) = self.netlist.stressed_volume_ml {
             out.push(ParamDesc {
                 path: "stressed_volume".into(),
@@ -349,14 +614,14 @@ impl Network {
             scale: info.scale,
             value,
         };
-        for c in &self.netlist.compartments {
-            for (info, value) in c.law.values() {
+        for (c, law) in self.netlist.compartments.iter().zip(&self.laws) {
+            for (info, value) in law.values() {
                 out.push(describe(&c.name, &c.label, &info, value));
             }
         }
-        for c in &self.netlist.connections {
-            for info in c.law.params() {
-                if let Some(value) = c.law.param(info.key) {
+        for (c, law) in self.netlist.connections.iter().zip(&self.conns) {
+            for info in law.params() {
+                if let Some(value) = law.param(info.key) {
                     out.push(describe(&c.name, &c.label, info, value));
                 }
             }
@@ -369,6 +634,22 @@ impl Network {
         for x in &self.netlist.couplings {
             for (info, value) in x.law.values() {
                 out.push(describe(&x.name, &x.label, &info, value));
+            }
+        }
+        for (x, c) in self.netlist.controllers.iter().zip(&self.controllers) {
+            let unit = |e: &super::elements::Effector| {
+                let k = c.law.effectors.iter().position(|f| f.name == e.name).unwrap_or(0);
+                c.targets.get(c.target_of.get(k).copied().unwrap_or(0)).map_or(Unit::Ratio, |t| self.target_unit(t.0))
+            };
+            for p in c.law.params(unit) {
+                out.push(ParamDesc {
+                    path: format!("{}.{}", x.name, p.key),
+                    element: if x.label.is_empty() { x.name.clone() } else { x.label.clone() },
+                    label: p.label,
+                    unit: p.unit,
+                    scale: p.scale,
+                    value: p.value,
+                });
             }
         }
         out
@@ -394,10 +675,23 @@ impl Network {
         let element = format!("parameter \"{path}\"");
         let info = ParamInfo::new("value", desc.label, desc.unit, desc.scale);
         let allows_infinity = path.ends_with(".backflow_factor");
-        if !(allows_infinity && value == f64::INFINITY) {
+        let ideal_voigt_valve = value == 0.0
+            && path
+                .strip_suffix(".resistance")
+                .and_then(|n| self.netlist.connection_index(n))
+                .is_some_and(|j| self.is_voigt_outflow(j));
+        if !(allows_infinity && value == f64::INFINITY) && !ideal_voigt_valve {
             info.check(value).map_err(|m| ModelError::new(&element, m.replacen("value", desc.label, 1)))?;
         }
         match path {
+            "blood.total_volume" => {
+                let delta = value - self.total_volume(state);
+                self.add_venous_volume(state, delta);
+                self.netlist.total_volume_ml = Some(value);
+                if self.netlist.stressed_volume_ml.is_some() {
+                    self.netlist.stressed_volume_ml = Some(self.stressed_volume(state));
+                }
+            }
             "heart_rate" => {
                 if !(value > 0.0 && value <= 400.0) {
                     return Err(ModelError::new(element, format!("heart rate must be in (0, 400] bpm, got {value}")));
@@ -408,6 +702,9 @@ impl Network {
                 let delta = value - self.stressed_volume(state);
                 self.add_volume(state, delta);
                 self.netlist.stressed_volume_ml = Some(value);
+                if self.netlist.total_volume_ml.is_some() {
+                    self.netlist.total_volume_ml = Some(self.total_volume(state));
+                }
             }
             _ => {
                 let (name, key) = path.split_once('.').ok_or_else(|| self.unknown_param(path))?;
@@ -419,17 +716,22 @@ impl Network {
                     driver.validate().map_err(|m| ModelError::new(&element, m))?;
                     self.netlist.driver = driver;
                 } else if let Some(i) = self.netlist.compartment_index(name) {
-                    let mut law = self.netlist.compartments[i].law.clone();
+                    let mut law = self.laws[i].clone();
                     if let Some(slot) = law.param_mut(key) {
                         *slot = value;
                     }
                     self.netlist.compartments[i].law = law.clone();
                     self.laws[i] = law;
+                    self.resync_controllers(state);
                 } else if let Some(j) = self.netlist.connection_index(name) {
-                    let mut law = self.netlist.connections[j].law.clone();
+                    let mut law = self.conns[j].clone();
                     law.set_param(key, value).map_err(|m| ModelError::new(&element, m))?;
                     self.netlist.connections[j].law = law.clone();
                     self.conns[j] = law;
+                    self.assemble_voigt();
+                    self.resync_controllers(state);
+                } else if let Some(k) = self.netlist.controllers.iter().position(|x| x.name == name) {
+                    self.set_controller_param(k, key, value, state).map_err(|m| ModelError::new(&element, m))?;
                 } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
                     self.netlist.external_pressures[k].law.pressure = value;
                     self.external[k].0 = value;
@@ -447,6 +749,30 @@ impl Network {
         }
         self.refresh_algebraic(state);
         Ok(())
+    }
+
+    /// Adds (or removes) `delta` ml of blood in the venous compartments
+    /// (`venous_compartments`, in proportion to compliance; without them as
+    /// [`Self::add_volume`]).
+    pub fn add_venous_volume(&self, state: &mut State, delta: f64) {
+        let venous: Vec<usize> =
+            self.netlist.venous_compartments.iter().filter_map(|n| self.netlist.compartment_index(n)).collect();
+        let weights: Vec<(usize, f64)> = venous
+            .iter()
+            .filter_map(|&i| match &self.laws[i] {
+                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
+                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
+                _ => None,
+            })
+            .collect();
+        let sum: f64 = weights.iter().map(|(_, w)| w).sum();
+        if weights.is_empty() || !(sum > 0.0) {
+            self.add_volume(state, delta);
+            return;
+        }
+        for (i, w) in weights {
+            state.volumes[i] += delta * w / sum;
+        }
     }
 
     /// Adds (or, negative, removes) blood, spread over the vessel compartments
@@ -672,5 +998,214 @@ impl Network {
         for c in &self.couplings {
             c.cache.reset_counts();
         }
+    }
+}
+
+// ---- Controllers (Ursino 1998: carotid baroreflex) ----
+
+/// Smallest heart period a controller may set \[s\] (400 bpm, the netlist's limit).
+pub const MIN_HEART_PERIOD_S: f64 = 0.15;
+/// Largest heart period a controller may set \[s\] (10 bpm).
+pub const MAX_HEART_PERIOD_S: f64 = 6.0;
+/// Smallest resistance or elastance a controller may set (keeps the laws finite).
+const MIN_CONTROLLED: f64 = 1e-6;
+
+impl Controller {
+    /// Effector `k` holds its value (reflex frozen, effector off, or its
+    /// target is the heart period and that is frozen).
+    #[inline]
+    fn frozen(&self, k: usize) -> bool {
+        let law = &self.law;
+        law.enabled == 0.0
+            || law.effectors.get(k).is_none_or(|e| e.on == 0.0)
+            || (law.heart_period_on == 0.0
+                && self.targets.get(self.target_of[k]).is_some_and(|t| t.0 == ControlTarget::HeartPeriod))
+    }
+
+    /// The state at the start of a run: the filter at rest at the current
+    /// P_cs, the history holding that drive, every effector but the first
+    /// of a target at its σ (the first takes the rest of the target's
+    /// current value, see [`Network::resync_controllers`]).
+    fn initial_state(&self, state: &State) -> ControllerState {
+        let p_cs = self.sinus_pressure_at(&state.pressures);
+        let filter = self.law.resting_filter_state(&self.rates, p_cs);
+        let drive = self.law.efferent(self.law.filtered_pressure(&self.rates, filter, p_cs));
+        let delta = self
+            .law
+            .effectors
+            .iter()
+            .map(|e| {
+                let rate = match e.drive {
+                    super::elements::Drive::Sympathetic => drive[0],
+                    super::elements::Drive::Vagal => drive[1],
+                };
+                self.law.sigma(e, rate)
+            })
+            .collect();
+        ControllerState { filter, delta, history: DelayLine::new(state.time, drive, self.law.longest_delay()) }
+    }
+}
+
+impl Network {
+    /// True if the model has controllers (reflexes).
+    pub fn has_controllers(&self) -> bool {
+        !self.controllers.is_empty()
+    }
+
+    /// The unit of a controller target.
+    fn target_unit(&self, target: ControlTarget) -> Unit {
+        match target {
+            ControlTarget::ChamberEes(_) => Unit::Elastance,
+            ControlTarget::Resistance(_) => Unit::Resistance,
+            ControlTarget::UnstressedVolume(_) => Unit::Volume,
+            ControlTarget::HeartPeriod => Unit::Time,
+        }
+    }
+
+    /// A controller target's current value.
+    fn target_value(&self, target: ControlTarget) -> f64 {
+        match target {
+            ControlTarget::ChamberEes(i) => match &self.laws[i] {
+                CompartmentLaw::Chamber(c) => c.ees,
+                _ => f64::NAN,
+            },
+            ControlTarget::Resistance(j) => self.conns[j].resistance(),
+            ControlTarget::UnstressedVolume(i) => self.laws[i].unstressed_volume(),
+            ControlTarget::HeartPeriod => 60.0 / self.netlist.heart_rate_bpm,
+        }
+    }
+
+    /// Sets every frozen-or-not effector's Δθ so its target's value
+    /// Σ (θ0 + Δθ) is the target's current value, by moving the first
+    /// effector of each target: after a target is set by hand, and when an
+    /// effector is switched back on (it resumes from where the value is).
+    fn resync_controllers(&self, state: &mut State) {
+        for (c, st) in self.controllers.iter().zip(state.controllers.iter_mut()) {
+            for (target, effectors) in &c.targets {
+                let Some((&first, others)) = effectors.split_first() else { continue };
+                let basal: f64 = effectors.iter().filter_map(|&k| c.law.effectors[k].basal).sum();
+                let rest: f64 = others.iter().filter_map(|&k| st.delta.get(k)).sum();
+                if let Some(d) = st.delta.get_mut(first) {
+                    *d = self.target_value(*target) - basal - rest;
+                }
+            }
+        }
+    }
+
+    /// Sets a controller parameter; on error nothing changes.
+    fn set_controller_param(&mut self, k: usize, key: &str, value: f64, state: &mut State) -> Result<(), String> {
+        let ControllerLaw::CarotidBaroreflex(law) = &self.netlist.controllers[k].law;
+        let mut law = law.clone();
+        let slot = law.param_mut(key).ok_or_else(|| format!("a carotid baroreflex has no parameter {key}"))?;
+        let was = *slot;
+        *slot = value;
+        law.validate()?;
+        let switched_on = key.ends_with("on") || key == "enabled";
+        self.netlist.controllers[k].law = ControllerLaw::CarotidBaroreflex(law.clone());
+        if let Some(c) = self.controllers.get_mut(k) {
+            c.rates = law.rates();
+            c.law = law.clone();
+        }
+        if let Some(st) = state.controllers.get_mut(k) {
+            st.history.ensure(law.longest_delay());
+        }
+        if switched_on && was == 0.0 && value != 0.0 {
+            self.resync_controllers(state);
+        }
+        Ok(())
+    }
+
+    /// Advances every controller by `dt` (the step just taken, ending at
+    /// `state.time`, with its new pressures) and writes its targets: the
+    /// controllers' share of a step, run by [`crate::sim::Simulation`] after
+    /// each scheme step (operator splitting; first order in dt).
+    pub fn control_step(&mut self, state: &mut State, dt: f64) {
+        let Self { controllers, laws, conns, netlist, .. } = self;
+        for (c, st) in controllers.iter().zip(state.controllers.iter_mut()) {
+            let p_cs = c.sinus_pressure_at(&state.pressures);
+            c.law.step(&c.rates, st, p_cs, state.time, dt, |k| c.frozen(k));
+            for (target, effectors) in &c.targets {
+                if effectors.iter().all(|&k| c.frozen(k)) {
+                    continue;
+                }
+                let value: f64 = effectors
+                    .iter()
+                    .map(|&k| c.law.effectors[k].basal.unwrap_or(0.0) + st.delta.get(k).copied().unwrap_or(0.0))
+                    .sum();
+                match *target {
+                    ControlTarget::ChamberEes(i) => {
+                        let v = value.max(MIN_CONTROLLED);
+                        if let CompartmentLaw::Chamber(x) = &mut laws[i] {
+                            x.ees = v;
+                        }
+                        if let CompartmentLaw::Chamber(x) = &mut netlist.compartments[i].law {
+                            x.ees = v;
+                        }
+                    }
+                    ControlTarget::Resistance(j) => {
+                        let v = value.max(MIN_CONTROLLED);
+                        for law in [&mut conns[j], &mut netlist.connections[j].law] {
+                            if let Some(r) = law.resistance_mut() {
+                                *r = v;
+                            }
+                        }
+                    }
+                    ControlTarget::UnstressedVolume(i) => {
+                        let v = value.max(0.0);
+                        for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                            if let Some(u) = law.unstressed_volume_mut() {
+                                *u = v;
+                            }
+                        }
+                    }
+                    ControlTarget::HeartPeriod => {
+                        let period = value.clamp(MIN_HEART_PERIOD_S, MAX_HEART_PERIOD_S);
+                        netlist.heart_rate_bpm = 60.0 / period;
+                        // Ursino's activation is a function of the phase u and
+                        // the current period: t_b = u·T(t).
+                        state.clock.beat_period = period;
+                        state.clock.time_in_beat = state.clock.phase * period;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `f(k, value)` for every controller target's current value, in
+    /// the order of [`Self::controller_values`] (no allocation: the beat
+    /// analysis calls it every step).
+    #[inline]
+    pub fn for_each_controller_value(&self, mut f: impl FnMut(usize, f64)) {
+        let mut k = 0;
+        for c in &self.controllers {
+            for (target, _) in &c.targets {
+                f(k, self.target_value(*target));
+                k += 1;
+            }
+        }
+    }
+
+    /// Each controller's effector values by read-out name (`emax_lv`,
+    /// `r_sp`, `vu_sv_ml`, `heart_period_s`, …): the targets' current values.
+    pub fn controller_values(&self) -> Vec<(String, f64)> {
+        let mut out = Vec::new();
+        for c in &self.controllers {
+            for (target, effectors) in &c.targets {
+                let name = match target {
+                    ControlTarget::HeartPeriod => "heart_period_s".to_string(),
+                    ControlTarget::UnstressedVolume(_) => format!("{}_ml", c.law.effectors[effectors[0]].name),
+                    _ => c.law.effectors[effectors[0]].name.clone(),
+                };
+                out.push((name, self.target_value(*target)));
+            }
+        }
+        out
+    }
+}
+
+impl Controller {
+    #[inline]
+    fn sinus_pressure_at(&self, pressures: &[f64]) -> f64 {
+        if self.law.open_loop != 0.0 { self.law.carotid_pressure } else { pressures[self.sensed] }
     }
 }

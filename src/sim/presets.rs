@@ -22,6 +22,7 @@ pub const MODEL_FILES: &[(&str, &str)] = &[
     ("six", include_str!("../../assets/models/six.json")),
     ("smith", include_str!("../../assets/models/smith.json")),
     ("smith-2004", include_str!("../../assets/models/smith-2004.json")),
+    ("ursino", include_str!("../../assets/models/ursino.json")),
 ];
 
 /// (name, JSON) of every built-in scenario.

@@ -13,6 +13,9 @@ use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
 
+/// Beats [`Simulation::settle_reflex`] runs at most.
+pub const MAX_REFLEX_SETTLE_BEATS: u64 = 5000;
+
 /// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
 
@@ -98,6 +101,7 @@ impl Simulation {
     pub fn set_state(&mut self, state: State) -> Result<(), ModelError> {
         if state.volumes.len() != self.network.compartment_count()
             || state.flows.len() != self.network.connection_count()
+            || state.controllers.len() != self.network.netlist().controllers.len()
         {
             return Err(ModelError::new("state", "does not match the model's compartments and connections"));
         }
@@ -172,6 +176,9 @@ impl Simulation {
     #[inline]
     pub fn step(&mut self) -> Option<&BeatSummary> {
         let report = self.integrator.step(&self.network, &mut self.state, self.dt);
+        if self.network.has_controllers() {
+            self.network.control_step(&mut self.state, report.dt);
+        }
         self.steps += 1;
         self.after_step(report)
     }
@@ -180,7 +187,11 @@ impl Simulation {
     #[inline]
     pub fn step_unobserved(&mut self) -> StepReport {
         self.steps += 1;
-        self.integrator.step(&self.network, &mut self.state, self.dt)
+        let report = self.integrator.step(&self.network, &mut self.state, self.dt);
+        if self.network.has_controllers() {
+            self.network.control_step(&mut self.state, report.dt);
+        }
+        report
     }
 
     /// `steps` steps without beat analysis or health checks, as one batch
@@ -189,12 +200,24 @@ impl Simulation {
     /// out of the loop). Check [`Self::check_health`] afterwards if the
     /// parameters may be unstable.
     pub fn run_steps_unobserved(&mut self, steps: u64) -> RunReport {
+        if self.network.has_controllers() {
+            let mut report = RunReport::default();
+            for _ in 0..steps {
+                let step = self.step_unobserved();
+                report.time += step.dt;
+                report.beats_started += u64::from(step.beat_started);
+            }
+            return report;
+        }
         self.steps += steps;
         self.integrator.run(&self.network, &mut self.state, self.dt, steps)
     }
 
     fn after_step(&mut self, report: StepReport) -> Option<&BeatSummary> {
-        let beat = self.analyzer.record(&self.network, &self.state, report)?;
+        let mut beat = self.analyzer.record(&self.network, &self.state, report)?;
+        if let Some(previous) = self.last_beat.as_ref().filter(|_| self.network.has_controllers()) {
+            beat.periodicity_error = beat.periodicity_error.max(reflex_change(previous, &beat));
+        }
         self.last_beat = Some(beat);
         if let Err(e) = self.check_health() {
             self.instability = Some(e);
@@ -268,10 +291,30 @@ impl Simulation {
         Ok(self.is_steady(tolerance))
     }
 
+    /// Runs to the periodic steady state, the reflex included (see
+    /// [`Self::is_steady`]); on a model without a controller the same as
+    /// [`Self::settle`]. Returns whether it converged.
+    pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
+        self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
+    }
+
     /// [`Self::run_to_steady_state`] with the default tolerance.
     pub fn settle(&mut self, max_beats: u64) -> Result<bool, SimError> {
         self.run_to_steady_state(max_beats, STEADY_STATE_TOLERANCE)
     }
+}
+
+/// With a reflex, "steady" also needs the heart period, MAP and every
+/// effector's beat mean to change by less than the tolerance (relative)
+/// from one beat to the next: the largest such change.
+fn reflex_change(previous: &BeatSummary, beat: &BeatSummary) -> f64 {
+    let relative = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-12);
+    let map = |b: &BeatSummary| b.left.map_or(0.0, |s| s.mean_arterial);
+    let mut change = relative(beat.duration, previous.duration).max(relative(map(beat), map(previous)));
+    for ((_, a), (_, b)) in beat.controls.iter().zip(&previous.controls) {
+        change = change.max(relative(*a, *b));
+    }
+    if change.is_nan() { f64::INFINITY } else { change }
 }
 
 fn check_dt(dt: f64) -> Result<(), ModelError> {

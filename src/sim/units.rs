@@ -96,6 +96,18 @@ pub enum Unit {
     Ratio,
     /// mmHg·ml
     StrokeWork,
+    /// s² (Ursino's systole shortening k_sys)
+    TimeSquared,
+    /// s/ml (a Voigt wall's viscosity k_R)
+    Viscosity,
+    /// spikes/s (nerve firing rate)
+    SpikeRate,
+    /// s per spikes/s (a heart-period gain on a firing rate)
+    SecondsPerSpikeRate,
+    /// s/spike (the slope of an exponential in a firing rate)
+    SecondsPerSpike,
+    /// 0 = off, 1 = on
+    Switch,
 }
 
 impl Unit {
@@ -116,6 +128,12 @@ impl Unit {
             Unit::HeartRate => "bpm",
             Unit::Ratio => "",
             Unit::StrokeWork => "mmHg·ml",
+            Unit::TimeSquared => "s²",
+            Unit::Viscosity => "s/ml",
+            Unit::SpikeRate => "spikes/s",
+            Unit::SecondsPerSpikeRate => "s/(spikes/s)",
+            Unit::SecondsPerSpike => "s/spike",
+            Unit::Switch => "0/1",
         }
     }
 }

@@ -12,6 +12,18 @@
 //! C(t) = 1/(e·Ees + (1 − e)·Eed), and the thesis's update
 //! P⁽ⁿ⁺¹⁾ = (C⁽ⁿ⁾P⁽ⁿ⁾ + δt(Q_in − Q_out)) / C⁽ⁿ⁺¹⁾ is exactly "advance V,
 //! then evaluate P(V, e⁽ⁿ⁺¹⁾)".
+//!
+//! **Voigt viscoelastic wall (Ursino 1998)**, when `k_r` \[s/ml\] > 0. The law
+//! above is then the isometric pressure P_max; the wall's viscosity adds a
+//! resistance k_R·P_max in series with the chamber's outflow valve (the one
+//! connection leaving it that is a valve, resistance R_v ≥ 0, Ursino: 0):
+//! ```text
+//! P_max = e·Ees·(V − Vd) + (1 − e)·P0·(exp(λ (V − V0)) − 1)     (Ursino: Vd = Vu, V0 = 0, λ = k_E)
+//! Q_o   = (P_max − P_down) / (k_R·P_max + R_v)   if P_max > P_down, else 0
+//! P     = P_max − k_R·P_max·Q_o                   (= P_down + R_v·Q_o while ejecting)
+//! ```
+//! P (not P_max) is the chamber pressure every read-out shows and the inflow
+//! valve sees; the outflow valve is open exactly while P_max > P_down.
 
 use serde::{Deserialize, Serialize};
 
@@ -82,6 +94,26 @@ pub struct ElastanceChamber {
     pub vd: f64,
     /// End-diastolic relation.
     pub edpvr: Edpvr,
+    /// Voigt viscosity k_R \[s/ml\] (0: none, the default; see the module doc).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub k_r: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// The Voigt chamber's outflow Q_o \[ml/s\] from its isometric pressure
+/// P_max, the downstream pressure and the valve's resistance R_v (module doc).
+#[inline]
+pub fn voigt_outflow(p_max: f64, p_down: f64, k_r: f64, r_valve: f64) -> f64 {
+    if p_max > p_down { (p_max - p_down) / (k_r * p_max + r_valve) } else { 0.0 }
+}
+
+/// The Voigt chamber's pressure P = P_max − k_R·P_max·Q_o \[mmHg\].
+#[inline]
+pub fn voigt_pressure(p_max: f64, k_r: f64, outflow: f64) -> f64 {
+    p_max - k_r * p_max * outflow
 }
 
 impl ElastanceChamber {
@@ -100,13 +132,28 @@ impl ElastanceChamber {
         ParamInfo::new("vd", "Vd (ESPVR intercept)", Unit::Volume, ParamScale::Any),
         ParamInfo::new("v0", "V0 (EDPVR intercept)", Unit::Volume, ParamScale::Any),
     ];
+    /// Parameters of a Voigt chamber (exponential EDPVR, `k_r` > 0).
+    pub const PARAMS_VOIGT: &'static [ParamInfo] = &[
+        ParamInfo::new("ees", "Emax (contractility)", Unit::Elastance, ParamScale::Positive),
+        ParamInfo::new("p0", "P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive),
+        ParamInfo::new("lambda", "k_E (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("vd", "Vu (unstressed volume, ESPVR intercept)", Unit::Volume, ParamScale::Any),
+        ParamInfo::new("v0", "V0 (EDPVR intercept)", Unit::Volume, ParamScale::Any),
+        ParamInfo::new("k_r", "k_R (wall viscosity)", Unit::Viscosity, ParamScale::Positive),
+    ];
 
     /// Parameters of this chamber.
     pub fn params(&self) -> &'static [ParamInfo] {
         match self.edpvr {
             Edpvr::Linear { .. } => Self::PARAMS_LINEAR,
+            Edpvr::Exponential { .. } if self.k_r > 0.0 => Self::PARAMS_VOIGT,
             Edpvr::Exponential { .. } => Self::PARAMS_EXPONENTIAL,
         }
+    }
+
+    /// True for a Voigt viscoelastic chamber (`k_r` > 0).
+    pub fn is_voigt(&self) -> bool {
+        self.k_r > 0.0
     }
 
     /// P(V, e) \[mmHg\].
@@ -129,6 +176,7 @@ impl ElastanceChamber {
         match (key, &mut self.edpvr) {
             ("ees", _) => Some(&mut self.ees),
             ("vd", _) => Some(&mut self.vd),
+            ("k_r", _) if self.k_r > 0.0 => Some(&mut self.k_r),
             ("eed", Edpvr::Linear { eed, .. }) => Some(eed),
             ("v0", Edpvr::Linear { v0, .. } | Edpvr::Exponential { v0, .. }) => Some(v0),
             ("p0", Edpvr::Exponential { p0, .. }) => Some(p0),

@@ -4,6 +4,7 @@
 //! (edges carrying a flow) are tagged enums so a netlist names them by `kind`
 //! and the network dispatches without virtual calls in its hot loop.
 
+mod carotid_baroreflex;
 mod elastance_chamber;
 mod exponential_compartment;
 mod external_pressure;
@@ -17,7 +18,11 @@ mod resistor;
 mod septal_coupling;
 mod valve;
 
-pub use elastance_chamber::{Edpvr, ElastanceChamber};
+pub use carotid_baroreflex::{
+    CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive, Effector, HISTORY_INTERVAL_S, MAX_DELAY_S,
+    Rates,
+};
+pub use elastance_chamber::{Edpvr, ElastanceChamber, voigt_outflow, voigt_pressure};
 pub use exponential_compartment::ExponentialCompartment;
 pub use external_pressure::ExternalPressure;
 pub use inertial_resistor::InertialResistor;
@@ -129,6 +134,15 @@ impl CompartmentLaw {
         }
     }
 
+    /// The unstressed volume's slot (vessels only).
+    pub(crate) fn unstressed_volume_mut(&mut self) -> Option<&mut f64> {
+        match self {
+            CompartmentLaw::Linear(c) => Some(&mut c.unstressed_volume),
+            CompartmentLaw::Exponential(c) => Some(&mut c.unstressed_volume),
+            CompartmentLaw::Chamber(_) | CompartmentLaw::Boundary(_) => None,
+        }
+    }
+
     /// True for a fixed-pressure boundary (its volume is not blood in the loop).
     pub fn is_boundary(&self) -> bool {
         matches!(self, CompartmentLaw::Boundary(_))
@@ -223,6 +237,17 @@ impl ConnectionLaw {
             ConnectionLaw::LeakyValve(c) => c.resistance,
             ConnectionLaw::InertialValve(c) => c.resistance,
         }
+    }
+
+    /// The forward resistance's slot.
+    pub(crate) fn resistance_mut(&mut self) -> Option<&mut f64> {
+        Some(match self {
+            ConnectionLaw::Resistor(c) => &mut c.resistance,
+            ConnectionLaw::InertialResistor(c) => &mut c.resistance,
+            ConnectionLaw::Valve(c) => &mut c.resistance,
+            ConnectionLaw::LeakyValve(c) => &mut c.resistance,
+            ConnectionLaw::InertialValve(c) => &mut c.resistance,
+        })
     }
 
     /// Parameters this law has.
@@ -408,5 +433,24 @@ impl CouplingLaw {
     pub fn values(&self) -> Vec<(ParamInfo, f64)> {
         let mut copy = self.clone();
         self.params().iter().filter_map(|info| copy.param_mut(info.key).map(|v| (*info, *v))).collect()
+    }
+}
+
+// ---- Controllers (Ursino 1998: carotid baroreflex) ----
+
+/// An element that senses the state and writes parameters every step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ControllerLaw {
+    /// Ursino's carotid baroreflex.
+    CarotidBaroreflex(CarotidBaroreflex),
+}
+
+impl ControllerLaw {
+    /// The element kind's name, as in the netlist.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            ControllerLaw::CarotidBaroreflex(_) => "carotid_baroreflex",
+        }
     }
 }

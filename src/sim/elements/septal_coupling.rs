@@ -115,6 +115,7 @@ impl SeptalCoupling {
             ees: self.ees,
             vd: self.vd,
             edpvr: Edpvr::Exponential { p0: self.p0, lambda: self.lambda, v0: self.v0 },
+            k_r: 0.0,
         }
     }
 

@@ -14,6 +14,9 @@ use crate::sim::network::{Network, State};
 /// One step.
 #[inline]
 pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
+    if kernel.element {
+        return super::element_step::<false>(network, kernel, state, dt);
+    }
     let report = advance_clock(network, kernel, state, dt);
     move_volumes(kernel, state, dt);
     kernel.compute_pressures(network, &state.volumes, state.activation, &mut state.pressures);

@@ -14,6 +14,9 @@ use crate::sim::network::{Network, State};
 /// One step.
 #[inline]
 pub(super) fn step(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
+    if kernel.element {
+        return super::element_step::<true>(network, kernel, state, dt);
+    }
     move_volumes(kernel, state, dt);
     // state.pressures still holds P⁽ⁿ⁾ here.
     update_flows(network, kernel, state, dt);

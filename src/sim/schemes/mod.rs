@@ -181,6 +181,11 @@ struct Kernel {
     /// The batch form ([`Integrator::run`]), for reducible models of at most
     /// [`LANES`] compartments and connections.
     fixed: Option<FixedKernel>,
+    /// Models with Voigt chambers or controllers: every law is read from the
+    /// network each step ([`element_step`]), since a controller changes them.
+    element: bool,
+    /// Jacobi's Voigt outflows (valve, flow, open), computed before the volumes move.
+    voigt_scratch: Vec<(usize, f64, bool)>,
 }
 
 /// dφ = dt·HR/60, computed once per (dt, HR) instead of every step.
@@ -578,6 +583,7 @@ impl Kernel {
         // saturate and fail the hot loops' bounds checks rather than alias.
         let index = |i: usize| u32::try_from(i).unwrap_or(u32::MAX);
         self.compartments = network.compartment_count();
+        self.element = network.needs_element_path();
         let coupled = network.has_coupled_pressures();
         self.pressures = if coupled {
             None
@@ -628,7 +634,8 @@ impl Kernel {
                 })
                 .collect()
         };
-        self.fixed = if self.mixed.is_empty() { FixedKernel::build(network, &self.links) } else { None };
+        self.fixed =
+            if self.mixed.is_empty() && !self.element { FixedKernel::build(network, &self.links) } else { None };
         self.built = true;
     }
 
@@ -675,6 +682,37 @@ fn advance_clock(network: &Network, kernel: &mut Kernel, state: &mut State, dt: 
     state.time += dt;
     state.activation = kernel.activation(network, state.clock.time_in_beat, state.clock.beat_period);
     StepReport { dt, beat_started: fired.is_some(), beat_fraction: fired.unwrap_or(1.0) }
+}
+
+/// One explicit step of a model with Voigt chambers or controllers, on the
+/// element code (the laws read from the network, which a controller changes
+/// between steps): the same scheme as [`gauss_seidel::step`] /
+/// [`jacobi::step`]. A Voigt outflow's flow comes from its chamber's P_max
+/// ([`Network::compute_pressures_and_outflows`]; Jacobi: from the old
+/// volumes, before they move).
+#[inline(never)]
+fn element_step<const JACOBI: bool>(network: &Network, kernel: &mut Kernel, state: &mut State, dt: f64) -> StepReport {
+    if JACOBI {
+        let mut outflows = std::mem::take(&mut kernel.voigt_scratch);
+        network.voigt_outflows_at(&state.volumes, state.activation, &state.pressures, &mut outflows);
+        move_volumes(kernel, state, dt);
+        network.element_flows(&state.pressures, &mut state.flows, &mut state.open, dt);
+        for &(j, q, open) in &outflows {
+            state.flows[j] = q;
+            state.open[j] = open;
+        }
+        kernel.voigt_scratch = outflows;
+        let report = advance_clock(network, kernel, state, dt);
+        network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        report
+    } else {
+        let report = advance_clock(network, kernel, state, dt);
+        move_volumes(kernel, state, dt);
+        let State { volumes, pressures, flows, open, activation, .. } = state;
+        network.compute_pressures_and_outflows(volumes, *activation, pressures, flows, open);
+        network.element_flows(pressures, flows, open, dt);
+        report
+    }
 }
 
 /// Shared by the two explicit schemes: V⁽ⁿ⁺¹⁾ = V⁽ⁿ⁾ + δt·(Q_in − Q_out),

@@ -160,7 +160,7 @@ impl Rk4Workspace {
         let e = network.activation(tb, period);
         network.compute_pressures(&state.volumes, e, &mut self.pressures);
         for (j, law) in network.connection_laws().iter().enumerate() {
-            let dp = self.pressures[network.connection_from()[j]] - self.pressures[network.connection_to()[j]];
+            let dp = network.switching_drop(j, &state.volumes, e, &self.pressures);
             if law.switching_function(dp, state.flows[j], state.open[j]) < -SWITCH_TOLERANCE {
                 state.open[j] = !state.open[j];
                 if !state.open[j] && law.seals_when_shut() {
@@ -174,8 +174,8 @@ impl Rk4Workspace {
         network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
         for (j, law) in network.connection_laws().iter().enumerate() {
             if !law.is_inertial() {
-                let dp = state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]];
-                state.flows[j] = law.algebraic_flow(dp, state.open[j]);
+                state.flows[j] =
+                    network.algebraic_flow_at(j, &state.volumes, state.activation, &state.pressures, state.open[j]);
             }
         }
     }
@@ -188,7 +188,7 @@ impl Rk4Workspace {
         let out = if at_start { &mut self.switch0 } else { &mut self.switch1 };
         let laws = network.connection_laws();
         for j in 0..laws.len() {
-            let dp = self.pressures[network.connection_from()[j]] - self.pressures[network.connection_to()[j]];
+            let dp = network.switching_drop(j, v, e, &self.pressures);
             out[j] = laws[j].switching_function(dp, q[j], state.open[j]);
         }
     }
@@ -288,8 +288,7 @@ impl Rk4Workspace {
         let laws = network.connection_laws();
         for j in 0..laws.len() {
             if !laws[j].is_inertial() {
-                let dp = self.pressures[network.connection_from()[j]] - self.pressures[network.connection_to()[j]];
-                self.q_trial[j] = laws[j].algebraic_flow(dp, open[j]);
+                self.q_trial[j] = network.algebraic_flow_at(j, &self.v_trial, e, &self.pressures, open[j]);
             }
         }
     }
@@ -333,13 +332,13 @@ fn rhs(
     let from = network.connection_from();
     let to = network.connection_to();
     for j in 0..laws.len() {
-        let dp = pressures[from[j]] - pressures[to[j]];
         let q = if laws[j].is_inertial() {
+            let dp = pressures[from[j]] - pressures[to[j]];
             dq[j] = laws[j].flow_rate_of_change(dp, flows[j], open[j]);
             flows[j]
         } else {
             dq[j] = 0.0;
-            laws[j].algebraic_flow(dp, open[j])
+            network.algebraic_flow_at(j, volumes, e, pressures, open[j])
         };
         dv[from[j]] -= q;
         dv[to[j]] += q;

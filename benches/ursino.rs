@@ -1,0 +1,102 @@
+//! Ursino benchmark (issue 10, "Speed"): ns per analysed step of `ursino`
+//! (Voigt ventricles, carotid baroreflex) against the `six` analysed step,
+//! both Gauss–Seidel at dt 1e-4 s (goal: ursino ≤ 2.5 × six), and the wall
+//! time of `Simulation::settle_reflex` from the model's start.
+//!
+//! ```text
+//! cargo bench --no-default-features --bench ursino          # criterion, then the table
+//! cargo bench --no-default-features --bench ursino -- NONE  # the table only
+//! ```
+//! Each criterion iteration runs 7500 analysed steps. The table: best of 5
+//! runs of 150 000 steps each, from the periodic steady state; written to
+//! `$CARGO_TARGET_DIR/ursino-bench-report.md` (else `target/`).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::fmt::Write as _;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group};
+use haemolab::sim::{Scheme, Simulation, presets};
+
+const DT: f64 = 1e-4;
+const STEPS: u64 = 7500;
+
+fn settled(model: &str) -> Simulation {
+    let netlist = presets::model(model).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap_or_else(|e| panic!("{e}"));
+    let _ = sim.settle_reflex();
+    sim
+}
+
+#[inline(never)]
+fn analysed(sim: &mut Simulation, steps: u64) {
+    for _ in 0..steps {
+        black_box(sim.step());
+    }
+}
+
+fn bench_ursino(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ursino");
+    group.measurement_time(Duration::from_secs(3)).sample_size(15);
+    for model in ["six", "ursino"] {
+        let mut sim = settled(model);
+        group.throughput(Throughput::Elements(STEPS));
+        group.bench_function(format!("{model} gauss-seidel with analysis, 7500 steps"), |b| {
+            b.iter(|| analysed(&mut sim, STEPS))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_ursino);
+
+fn summary() {
+    let n = 150_000;
+    let mut ns = Vec::new();
+    for model in ["six", "ursino"] {
+        let mut sim = settled(model);
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let start = Instant::now();
+            analysed(&mut sim, n);
+            best = best.min(start.elapsed().as_secs_f64() / n as f64);
+        }
+        ns.push(best * 1e9);
+    }
+    let mut settle = f64::INFINITY;
+    let mut simulated = 0.0;
+    for _ in 0..3 {
+        let mut sim = Simulation::new(presets::model("ursino").unwrap(), Scheme::GaussSeidel, DT).unwrap();
+        let start = Instant::now();
+        let converged = sim.settle_reflex().unwrap();
+        settle = settle.min(start.elapsed().as_secs_f64());
+        simulated = sim.state().time;
+        assert!(converged);
+    }
+    let mut text = String::from("# Ursino benchmark (`cargo bench --no-default-features --bench ursino`)\n\n");
+    let _ = writeln!(
+        text,
+        "Gauss–Seidel, dt 1e-4 s, analysed steps (`Simulation::step`), best of 5 × {n} steps; load {}.\n",
+        common::load_average()
+    );
+    let _ = writeln!(text, "| case | ns/step |\n|---|---:|");
+    let _ = writeln!(text, "| six with analysis | {:.1} |", ns[0]);
+    let _ = writeln!(text, "| ursino with analysis | {:.1} |", ns[1]);
+    let _ = writeln!(text, "| ursino / six | **{:.2}** (goal ≤ 2.5) |", ns[1] / ns[0]);
+    let _ = writeln!(
+        text,
+        "\n`settle_reflex` from the model's start: {settle:.3} s wall (best of 3), {simulated:.1} s simulated."
+    );
+    print!("{text}");
+    common::write_report("ursino-bench-report.md", &text);
+}
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}
