@@ -1005,6 +1005,11 @@ fn engine_case(case: Case) -> (Readouts, f64) {
         sim.set_param("baroreflex.carotid_pressure", p_cs).expect("carotid_pressure");
     }
     sim.set_param("blood.total_volume", case.total_volume).expect("total_volume");
+    engine_settled(sim, case)
+}
+
+/// Runs the engine until it settles (see [`engine_case`]).
+fn engine_settled(mut sim: Simulation, case: Case) -> (Readouts, f64) {
     let read = |sim: &Simulation| -> Readouts {
         let beat = sim.last_beat().expect("a beat");
         let m = beat.metrics(sim.network());
@@ -1033,7 +1038,6 @@ fn engine_case(case: Case) -> (Readouts, f64) {
 }
 
 #[test]
-#[ignore = "needs the `ursino` model of branch ursino (issue 10); run with --ignored once merged"]
 fn engine_agrees_with_the_reference_on_every_read_out() {
     let reference = settled();
     let engine: Vec<(Readouts, f64)> = std::thread::scope(|s| {
@@ -1077,4 +1081,22 @@ fn engine_agrees_with_the_reference_on_every_read_out() {
     }
     report("3-engine", &text);
     assert!(failures.is_empty(), "engine vs reference:\n{}", failures.join("\n"));
+}
+
+#[test]
+fn the_comparison_tells_a_one_percent_error() {
+    // The comparison is not blind: an engine whose set point is off by 1 %
+    // (P_n 92.92 mmHg) is caught by the 0.5 % tolerance.
+    let netlist = presets::model("ursino").expect("model ursino");
+    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, ENGINE_DT).expect("simulation");
+    sim.set_param("baroreflex.p_n", 92.0 * 1.01).expect("p_n");
+    let (engine, _) = engine_settled(sim, CASES[0]);
+    let reference = &settled()[0].reference;
+    let worst = READOUTS
+        .iter()
+        .enumerate()
+        .map(|(i, _)| (engine[i] - reference[i]).abs() / reference[i].abs())
+        .fold(0.0, f64::max);
+    println!("engine with P_n +1 %: largest read-out difference {:.2} %", 100.0 * worst);
+    assert!(worst > AGREEMENT, "a 1 % set-point error went unnoticed ({worst:.2e})");
 }
