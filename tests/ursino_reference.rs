@@ -991,6 +991,12 @@ fn reference_steady_state_does_not_depend_on_the_start() {
 /// The engine's scheme and step for the comparison (issue 10).
 const ENGINE_SCHEME: Scheme = Scheme::GaussSeidel;
 const ENGINE_DT: f64 = 1e-4;
+
+/// [`ENGINE_DT`], or `HAEMOLAB_URSINO_ENGINE_DT` to see the engine's error
+/// shrink with its step (the tolerance stays 0.5 %).
+fn engine_dt() -> f64 {
+    std::env::var("HAEMOLAB_URSINO_ENGINE_DT").ok().and_then(|v| v.parse().ok()).unwrap_or(ENGINE_DT)
+}
 /// Every read-out within 0.5 % of the reference.
 const AGREEMENT: f64 = 5e-3;
 
@@ -999,7 +1005,7 @@ const AGREEMENT: f64 = 5e-3;
 /// beats in a row); its read-outs in [`READOUTS`] order and its total volume.
 fn engine_case(case: Case) -> (Readouts, f64) {
     let netlist = presets::model("ursino").expect("model ursino");
-    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, ENGINE_DT).expect("simulation");
+    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, engine_dt()).expect("simulation");
     if let Some(p_cs) = case.carotid {
         sim.set_param("baroreflex.open_loop", 1.0).expect("open_loop");
         sim.set_param("baroreflex.carotid_pressure", p_cs).expect("carotid_pressure");
@@ -1045,7 +1051,8 @@ fn engine_agrees_with_the_reference_on_every_read_out() {
         handles.into_iter().map(|h| h.join().expect("engine case")).collect()
     });
     let mut text = format!(
-        "## Engine ({ENGINE_SCHEME:?}, dt {ENGINE_DT:e} s) vs reference: relative difference (tolerance {AGREEMENT:e})\n\n| read-out |"
+        "## Engine ({ENGINE_SCHEME:?}, dt {:e} s) vs reference: relative difference (tolerance {AGREEMENT:e})\n\n| read-out |",
+        engine_dt()
     );
     for c in reference {
         let _ = write!(text, " {} engine | ref | diff |", c.case.name);
@@ -1088,7 +1095,7 @@ fn the_comparison_tells_a_one_percent_error() {
     // The comparison is not blind: an engine whose set point is off by 1 %
     // (P_n 92.92 mmHg) is caught by the 0.5 % tolerance.
     let netlist = presets::model("ursino").expect("model ursino");
-    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, ENGINE_DT).expect("simulation");
+    let mut sim = Simulation::new(netlist, ENGINE_SCHEME, engine_dt()).expect("simulation");
     sim.set_param("baroreflex.p_n", 92.0 * 1.01).expect("p_n");
     let (engine, _) = engine_settled(sim, CASES[0]);
     let reference = &settled()[0].reference;
