@@ -24,8 +24,11 @@
 //! - total blood volume conserved to 1e-9 relative over the whole run;
 //! - the reflex's directions in the reference (open loop 60 vs 150 mmHg,
 //!   haemorrhage vs closed loop);
-//! - the engine (`ursino` model, Gauss–Seidel, dt 1e-4) agrees with the
-//!   reference within 0.5 % on every read-out of the four cases.
+//! - the reference's steady state does not depend on where it starts;
+//! - the engine (`ursino` model, Gauss–Seidel, dt 1e-4), right after its
+//!   `settle_reflex` and settled further, agrees with the reference within
+//!   0.5 % on every read-out of the four cases and conserves volume; an
+//!   engine with its set point off by 1 % does not.
 //!
 //! `cargo test --no-default-features --test ursino_reference -- --nocapture`
 //! prints the tables and writes them to `$CARGO_TARGET_DIR/ursino-reference.md`.
@@ -1003,7 +1006,7 @@ const AGREEMENT: f64 = 5e-3;
 /// The engine's `ursino` model on `case`, settled (the same criterion as the
 /// reference: HR, mean pressures, effectors and period change < 1e-6 for three
 /// beats in a row); its read-outs in [`READOUTS`] order and its total volume.
-fn engine_case(case: Case) -> (Readouts, f64) {
+fn engine_case(case: Case) -> EngineRun {
     let netlist = presets::model("ursino").expect("model ursino");
     let mut sim = Simulation::new(netlist, ENGINE_SCHEME, engine_dt()).expect("simulation");
     if let Some(p_cs) = case.carotid {
@@ -1014,8 +1017,15 @@ fn engine_case(case: Case) -> (Readouts, f64) {
     engine_settled(sim, case)
 }
 
-/// Runs the engine until it settles (see [`engine_case`]).
-fn engine_settled(mut sim: Simulation, case: Case) -> (Readouts, f64) {
+/// The engine settled two ways: by its own `settle_reflex` (what the app and
+/// CLI open on), then on by the reference's criterion (see [`engine_case`]).
+struct EngineRun {
+    fast: Readouts,
+    settled: Readouts,
+    total_volume: f64,
+}
+
+fn engine_settled(mut sim: Simulation, case: Case) -> EngineRun {
     let read = |sim: &Simulation| -> Readouts {
         let beat = sim.last_beat().expect("a beat");
         let m = beat.metrics(sim.network());
@@ -1026,8 +1036,9 @@ fn engine_settled(mut sim: Simulation, case: Case) -> (Readouts, f64) {
         }
         r
     };
-    sim.run_beats(2).expect("run");
-    let mut last = read(&sim);
+    assert!(sim.settle_reflex().expect("settle_reflex"), "{}: settle_reflex did not converge", case.name);
+    let fast = read(&sim);
+    let mut last = fast;
     let mut quiet = 0;
     for _ in 0..3000 {
         sim.run_beats(1).expect("run");
@@ -1036,8 +1047,8 @@ fn engine_settled(mut sim: Simulation, case: Case) -> (Readouts, f64) {
         last = r;
         quiet = if change < TOL_COARSE { quiet + 1 } else { 0 };
         if quiet >= 3 {
-            let volume: f64 = sim.state().volumes.iter().sum();
-            return (last, volume);
+            let total_volume = sim.state().volumes.iter().sum();
+            return EngineRun { fast, settled: last, total_volume };
         }
     }
     panic!("{}: the engine did not settle to {TOL_COARSE:e} in 3000 beats", case.name);
@@ -1046,12 +1057,14 @@ fn engine_settled(mut sim: Simulation, case: Case) -> (Readouts, f64) {
 #[test]
 fn engine_agrees_with_the_reference_on_every_read_out() {
     let reference = settled();
-    let engine: Vec<(Readouts, f64)> = std::thread::scope(|s| {
+    let engine: Vec<EngineRun> = std::thread::scope(|s| {
         let handles: Vec<_> = CASES.iter().map(|&c| s.spawn(move || engine_case(c))).collect();
         handles.into_iter().map(|h| h.join().expect("engine case")).collect()
     });
     let mut text = format!(
-        "## Engine ({ENGINE_SCHEME:?}, dt {:e} s) vs reference: relative difference (tolerance {AGREEMENT:e})\n\n| read-out |",
+        "## Engine ({ENGINE_SCHEME:?}, dt {:e} s) vs reference: relative difference (tolerance {AGREEMENT:e})\n\n\
+         Engine settled by `settle_reflex`, then on until HR, means, effectors and period change < {TOL_COARSE:e} \
+         for three beats.\n\n| read-out |",
         engine_dt()
     );
     for c in reference {
@@ -1061,29 +1074,37 @@ fn engine_agrees_with_the_reference_on_every_read_out() {
     text.push_str(&"---:|---:|---:|".repeat(reference.len()));
     text.push('\n');
     let mut failures = Vec::new();
+    let mut check = |what: &str, case: &Case, name: &str, e: f64, r: f64| {
+        let d = (e - r) / r;
+        if d.abs() > AGREEMENT || !d.is_finite() {
+            failures.push(format!("{} {what} {name}: engine {e:.5} reference {r:.5} ({:+.3} %)", case.name, 100.0 * d));
+        }
+        d
+    };
+    let mut fast_worst = vec![0.0_f64; reference.len()];
     for (i, name) in READOUTS.iter().enumerate() {
         let _ = write!(text, "| {name} |");
-        for (c, (e, _)) in reference.iter().zip(&engine) {
-            let d = (e[i] - c.reference[i]) / c.reference[i];
-            let _ = write!(text, " {:.5} | {:.5} | {:+.2e} |", e[i], c.reference[i], d);
-            if d.abs() > AGREEMENT || !d.is_finite() {
-                failures.push(format!(
-                    "{} {name}: engine {:.5} reference {:.5} ({:+.3} %)",
-                    c.case.name,
-                    e[i],
-                    c.reference[i],
-                    100.0 * d
-                ));
-            }
+        for (k, (c, e)) in reference.iter().zip(&engine).enumerate() {
+            let d = check("settled", &c.case, name, e.settled[i], c.reference[i]);
+            let _ = write!(text, " {:.5} | {:.5} | {:+.2e} |", e.settled[i], c.reference[i], d);
+            let d_fast = check("settle_reflex", &c.case, name, e.fast[i], c.reference[i]);
+            fast_worst[k] = fast_worst[k].max(d_fast.abs());
         }
         text.push('\n');
     }
-    for (c, (_, volume)) in reference.iter().zip(&engine) {
-        let err = (volume - c.case.total_volume).abs() / c.case.total_volume;
-        let _ = writeln!(text, "\n{}: engine total volume {volume:.9} ml (error {err:.1e})", c.case.name);
+    text.push('\n');
+    for ((c, e), fast) in reference.iter().zip(&engine).zip(&fast_worst) {
+        let err = (e.total_volume - c.case.total_volume).abs() / c.case.total_volume;
+        let _ = writeln!(
+            text,
+            "- {}: right after `settle_reflex` the largest difference is {fast:.1e}; engine total volume {:.9} ml (error {err:.1e})",
+            c.case.name, e.total_volume
+        );
         if err > 1e-9 {
-            failures
-                .push(format!("{}: engine total volume {volume} ml, expected {}", c.case.name, c.case.total_volume));
+            failures.push(format!(
+                "{}: engine total volume {} ml, expected {}",
+                c.case.name, e.total_volume, c.case.total_volume
+            ));
         }
     }
     report("3-engine", &text);
@@ -1097,7 +1118,7 @@ fn the_comparison_tells_a_one_percent_error() {
     let netlist = presets::model("ursino").expect("model ursino");
     let mut sim = Simulation::new(netlist, ENGINE_SCHEME, engine_dt()).expect("simulation");
     sim.set_param("baroreflex.p_n", 92.0 * 1.01).expect("p_n");
-    let (engine, _) = engine_settled(sim, CASES[0]);
+    let engine = engine_settled(sim, CASES[0]).settled;
     let reference = &settled()[0].reference;
     let worst = READOUTS
         .iter()
