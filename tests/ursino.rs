@@ -18,7 +18,15 @@ fn ursino(scheme: Scheme, dt: f64) -> Simulation {
 
 /// Settles (fast path) and returns the last beat's metrics.
 fn settled(sim: &mut Simulation) -> BTreeMap<String, Option<f64>> {
+    let (t0, steps0) = (sim.state().time, sim.steps());
+    let began = std::time::Instant::now();
     let converged = sim.settle_reflex().unwrap();
+    println!(
+        "settle: {:.1} s simulated, {} steps, {:.3} s wall (this test build)",
+        sim.state().time - t0,
+        sim.steps() - steps0,
+        began.elapsed().as_secs_f64()
+    );
     let beat = sim.last_beat().unwrap();
     println!(
         "settled: {converged} after {:.1} s simulated, {} beats, {} steps, change {:.2e}",

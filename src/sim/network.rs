@@ -7,8 +7,8 @@
 
 use super::driver::BeatClock;
 use super::elements::{
-    CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw, DelayLine,
-    ParamInfo, ParamScale, Rates, SeptumCache, voigt_pressure,
+    CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw,
+    DelayLine, ParamInfo, ParamScale, Rates, SeptumCache, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -1042,7 +1042,12 @@ impl Controller {
                 self.law.sigma(e, rate)
             })
             .collect();
-        ControllerState { filter, delta, history: DelayLine::new(state.time, drive, self.law.longest_delay()) }
+        ControllerState {
+            filter,
+            delta,
+            history: DelayLine::new(state.time, drive, self.law.longest_delay()),
+            since_update: 0.0,
+        }
     }
 }
 
@@ -1118,12 +1123,19 @@ impl Network {
     /// Advances every controller by `dt` (the step just taken, ending at
     /// `state.time`, with its new pressures) and writes its targets: the
     /// controllers' share of a step, run by [`crate::sim::Simulation`] after
-    /// each scheme step (operator splitting; first order in dt).
+    /// each scheme step (operator splitting; first order in dt). A
+    /// controller advances once per [`CONTROL_INTERVAL_S`] (its sample
+    /// rate), over the time gathered since it last did.
     pub fn control_step(&mut self, state: &mut State, dt: f64) {
         let Self { controllers, laws, conns, netlist, .. } = self;
         for (c, st) in controllers.iter().zip(state.controllers.iter_mut()) {
+            st.since_update += dt;
+            if st.since_update < CONTROL_INTERVAL_S - 0.5 * dt {
+                continue;
+            }
+            let h = std::mem::take(&mut st.since_update);
             let p_cs = c.sinus_pressure_at(&state.pressures);
-            c.law.step(&c.rates, st, p_cs, state.time, dt, |k| c.frozen(k));
+            c.law.step(&c.rates, st, p_cs, state.time, h, |k| c.frozen(k));
             for (target, effectors) in &c.targets {
                 if effectors.iter().all(|&k| c.frozen(k)) {
                     continue;

@@ -13,8 +13,12 @@ use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
 
-/// Beats [`Simulation::settle_reflex`] runs at most.
+/// Beats [`Simulation::settle_reflex`] runs at most (per phase).
 pub const MAX_REFLEX_SETTLE_BEATS: u64 = 5000;
+/// The step of [`Simulation::settle_reflex`]'s coarse phase \[s\].
+pub const REFLEX_SETTLE_DT: f64 = 1e-3;
+/// The beat-to-beat tolerance of that phase.
+pub const REFLEX_COARSE_TOLERANCE: f64 = 1e-5;
 
 /// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
@@ -294,7 +298,26 @@ impl Simulation {
     /// Runs to the periodic steady state, the reflex included (see
     /// [`Self::is_steady`]); on a model without a controller the same as
     /// [`Self::settle`]. Returns whether it converged.
+    ///
+    /// With a reflex (minutes of simulated time) the explicit schemes first
+    /// run at the larger step [`REFLEX_SETTLE_DT`] to a looser tolerance
+    /// ([`REFLEX_COARSE_TOLERANCE`]), then at the configured step to the
+    /// default tolerance: the coarse run takes the slow effectors most of the
+    /// way for a tenth of the steps, the fine run removes its step-size error.
+    /// If the coarse step proves unstable, the fine run starts from the last
+    /// stable state instead.
     pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
+        let dt = self.dt;
+        let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
+        if self.network.has_controllers() && explicit && dt < REFLEX_SETTLE_DT {
+            self.dt = REFLEX_SETTLE_DT;
+            let coarse = self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, REFLEX_COARSE_TOLERANCE);
+            self.dt = dt;
+            match coarse {
+                Ok(_) | Err(SimError::Unstable { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
         self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
     }
 

@@ -26,8 +26,12 @@
 //! The delays read a history of (f_es, f_ev) sampled on a fixed time grid
 //! ([`HISTORY_INTERVAL_S`], linear interpolation), so they are delays in
 //! time whatever the heart rate or the step; before the run started the
-//! history holds the first value. Time stepping (by the network, after each
-//! scheme step, with the new pressures): explicit Euler on y and every Δθ.
+//! history holds the first value. Time stepping (by the network, after the
+//! scheme's steps, with their new pressures): explicit Euler on y and every
+//! Δθ, at the history's rate — every [`CONTROL_INTERVAL_S`] of simulated
+//! time, or every step if the step is longer — the targets holding their
+//! values in between (the slowest part of the loop is τ ≥ 1.5 s, and the
+//! delays read the history at that resolution anyway).
 //!
 //! Switches: `enabled` 0 freezes every effector (and so its target) at its
 //! current value; `{effector}_on` 0 freezes one; `heart_period_on` 0 freezes
@@ -42,6 +46,8 @@ use crate::sim::units::Unit;
 
 /// Spacing of the delay history's time grid \[s\].
 pub const HISTORY_INTERVAL_S: f64 = 1e-3;
+/// How often the controller is advanced \[s\] (its sample rate, the history's grid).
+pub const CONTROL_INTERVAL_S: f64 = HISTORY_INTERVAL_S;
 /// Longest effector delay \[s\] (sizes the history).
 pub const MAX_DELAY_S: f64 = 60.0;
 
@@ -398,6 +404,8 @@ pub struct ControllerState {
     pub delta: Vec<f64>,
     /// History of (f_es, f_ev) for the delays.
     pub history: DelayLine,
+    /// Simulated time since the controller was last advanced \[s\].
+    pub since_update: f64,
 }
 
 /// A history of two signals on a fixed time grid (spacing

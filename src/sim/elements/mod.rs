@@ -19,8 +19,8 @@ mod septal_coupling;
 mod valve;
 
 pub use carotid_baroreflex::{
-    CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive, Effector, HISTORY_INTERVAL_S, MAX_DELAY_S,
-    Rates,
+    CONTROL_INTERVAL_S, CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive, Effector,
+    HISTORY_INTERVAL_S, MAX_DELAY_S, Rates,
 };
 pub use elastance_chamber::{Edpvr, ElastanceChamber, voigt_outflow, voigt_pressure};
 pub use exponential_compartment::ExponentialCompartment;
