@@ -120,3 +120,27 @@ fn trace_writes_a_csv_with_named_columns() {
     assert!(header.contains("av_q_ml_s"));
     assert_eq!(lines.count(), 100, "one row per millisecond");
 }
+
+#[test]
+fn ursino_settles_with_its_reflex_and_reports_the_effectors() {
+    let v = json(&["simulate", "--model", "ursino", "--set", "blood.total_volume=4770"]);
+    assert_eq!(v["converged"], true);
+    let total = v["total_volume_ml"].as_f64().unwrap();
+    assert!((total - 4770.0).abs() < 1e-6, "{total}");
+    for key in ["emax_lv", "emax_rv", "r_sp", "r_ep", "vu_sv_ml", "vu_ev_ml", "heart_period_s"] {
+        let now = v["final"][key].as_f64().unwrap_or_else(|| panic!("final.{key}"));
+        let mean = v["metrics"][key].as_f64().unwrap_or_else(|| panic!("metrics.{key}"));
+        assert!((now - mean).abs() <= 0.05 * mean.abs(), "{key}: {now} vs beat mean {mean}");
+    }
+    // metrics.hr_bpm is the last beat's actual rate.
+    let hr = v["metrics"]["hr_bpm"].as_f64().unwrap();
+    let period = v["metrics"]["heart_period_s"].as_f64().unwrap();
+    assert!((hr - 60.0 / period).abs() < 0.05 * hr, "{hr} bpm vs period {period} s");
+    // Bled 10 %: the reflex raises the rate and the resistances above the 5300 ml state.
+    let base = json(&["simulate", "--model", "ursino"]);
+    assert!(hr > base["metrics"]["hr_bpm"].as_f64().unwrap());
+    assert!(v["final"]["r_sp"].as_f64().unwrap() > base["final"]["r_sp"].as_f64().unwrap());
+    for key in ["la_p_mean_mmhg", "mv_gradient_mean_mmhg", "av_gradient_peak_mmhg"] {
+        assert!(v["metrics"][key].is_f64(), "metrics.{key}");
+    }
+}

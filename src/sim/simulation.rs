@@ -321,8 +321,12 @@ impl Simulation {
         self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
     }
 
-    /// [`Self::run_to_steady_state`] with the default tolerance.
+    /// [`Self::run_to_steady_state`] with the default tolerance; on a model
+    /// with a reflex, [`Self::settle_reflex`] (its own beat limit per phase).
     pub fn settle(&mut self, max_beats: u64) -> Result<bool, SimError> {
+        if self.network.has_controllers() {
+            return self.settle_reflex();
+        }
         self.run_to_steady_state(max_beats, STEADY_STATE_TOLERANCE)
     }
 }
