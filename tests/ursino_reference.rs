@@ -43,7 +43,7 @@ use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 use haemolab::sim::{Scheme, Simulation, presets};
-use reference::{Case, READOUTS, Readouts, Reference, SETTLING};
+use reference::{Case, READOUTS, Readouts, Reference, SETTLING, largest_change};
 
 // ---------------------------------------------------------------------------
 // The reference integrator
@@ -668,7 +668,7 @@ mod reference {
             let mut quiet = 0;
             for n in 1..=max_beats {
                 let r = self.run_beat();
-                let change = SETTLING.iter().map(|&i| (r[i] - last[i]).abs() / last[i].abs()).fold(0.0, f64::max);
+                let change = largest_change(&r, &last, SETTLING);
                 if std::env::var_os("URSINO_REF_TRACE").is_some() && n % 25 == 0 {
                     eprintln!(
                         "{} h {:e} beat {n} t {:.1}: change {change:.2e} hr {:.5} map {:.5} emax_lv {:.6} vu_sv {:.4}",
@@ -688,6 +688,11 @@ mod reference {
     /// The read-outs the settling criterion watches: HR, MAP, the mean atrial
     /// and pulmonary pressures, the six effectors and the heart period.
     pub const SETTLING: [usize; 12] = [0, 3, 9, 10, 11, 14, 15, 16, 17, 18, 19, 20];
+
+    /// Largest |a − b|/|b| over the read-outs `which`.
+    pub fn largest_change(a: &Readouts, b: &Readouts, which: impl IntoIterator<Item = usize>) -> f64 {
+        which.into_iter().map(|i| (a[i] - b[i]).abs() / b[i].abs()).fold(0.0, f64::max)
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -729,9 +734,7 @@ struct Settled {
 fn settle_case(case: Case) -> Settled {
     let started = Instant::now();
     let mut sim = Reference::new(case, H_COARSE);
-    let (_, coarse_beats, coarse_ok) = sim.settle(TOL_COARSE, 1500);
-    sim.set_step(H_REFERENCE);
-    let (reference, fine_beats, fine_ok) = sim.settle(TOL_FINE, 500);
+    let (reference, [coarse_beats, fine_beats], [coarse_ok, fine_ok]) = settle_reference(&mut sim);
     // Settled means settled: 30 s more at the same step move no read-out.
     let mut longer = sim.clone();
     let stop = longer.time() + DRIFT_S;
@@ -739,11 +742,7 @@ fn settle_case(case: Case) -> Settled {
     while longer.time() < stop {
         later = longer.run_beat();
     }
-    let drift = READOUTS
-        .iter()
-        .enumerate()
-        .map(|(i, _)| (later[i] - reference[i]).abs() / reference[i].abs())
-        .fold(0.0, f64::max);
+    let drift = largest_change(&later, &reference, 0..READOUTS.len());
     let mut half_sim = sim.clone();
     half_sim.set_step(H_HALF);
     let (half, half_beats, half_ok) = half_sim.settle(TOL_FINE, 500);
@@ -776,12 +775,13 @@ fn readout(r: &Readouts, name: &str) -> f64 {
     r[READOUTS.iter().position(|n| *n == name).unwrap_or_else(|| panic!("no read-out {name}"))]
 }
 
-/// Settles like [`settle_case`] without the halving and drift runs.
-fn settle_reference(sim: &mut Reference) -> (Readouts, bool) {
-    let (_, _, coarse_ok) = sim.settle(TOL_COARSE, 1500);
+/// Settles at H_COARSE to TOL_COARSE, then at H_REFERENCE to TOL_FINE: the
+/// read-outs, the beats of each stage and whether each converged.
+fn settle_reference(sim: &mut Reference) -> (Readouts, [usize; 2], [bool; 2]) {
+    let (_, coarse_beats, coarse_ok) = sim.settle(TOL_COARSE, 1500);
     sim.set_step(H_REFERENCE);
-    let (r, _, fine_ok) = sim.settle(TOL_FINE, 500);
-    (r, coarse_ok && fine_ok)
+    let (r, fine_beats, fine_ok) = sim.settle(TOL_FINE, 500);
+    (r, [coarse_beats, fine_beats], [coarse_ok, fine_ok])
 }
 
 // ---------------------------------------------------------------------------
@@ -979,10 +979,10 @@ fn reference_steady_state_does_not_depend_on_the_start() {
     // heart and lowest tone) lands on the same operating point.
     let mut sim = Reference::new(CASES[0], H_COARSE);
     sim.reset_effectors();
-    let (far, ok) = settle_reference(&mut sim);
-    assert!(ok, "not settled");
+    let (far, _, converged) = settle_reference(&mut sim);
+    assert_eq!(converged, [true; 2], "not settled");
     let near = &settled()[0].reference;
-    let worst = READOUTS.iter().enumerate().map(|(i, _)| (far[i] - near[i]).abs() / near[i].abs()).fold(0.0, f64::max);
+    let worst = largest_change(&far, near, 0..READOUTS.len());
     println!("closed loop from θ0: largest read-out difference {worst:.2e}");
     assert!(worst < 1e-5, "{worst:.2e}");
 }
@@ -1043,7 +1043,7 @@ fn engine_settled(mut sim: Simulation, case: Case) -> EngineRun {
     for _ in 0..3000 {
         sim.run_beats(1).expect("run");
         let r = read(&sim);
-        let change = SETTLING.iter().map(|&i| (r[i] - last[i]).abs() / last[i].abs()).fold(0.0, f64::max);
+        let change = largest_change(&r, &last, SETTLING);
         last = r;
         quiet = if change < TOL_COARSE { quiet + 1 } else { 0 };
         if quiet >= 3 {
@@ -1120,11 +1120,7 @@ fn the_comparison_tells_a_one_percent_error() {
     sim.set_param("baroreflex.p_n", 92.0 * 1.01).expect("p_n");
     let engine = engine_settled(sim, CASES[0]).settled;
     let reference = &settled()[0].reference;
-    let worst = READOUTS
-        .iter()
-        .enumerate()
-        .map(|(i, _)| (engine[i] - reference[i]).abs() / reference[i].abs())
-        .fold(0.0, f64::max);
+    let worst = largest_change(&engine, reference, 0..READOUTS.len());
     println!("engine with P_n +1 %: largest read-out difference {:.2} %", 100.0 * worst);
     assert!(worst > AGREEMENT, "a 1 % set-point error went unnoticed ({worst:.2e})");
 }
