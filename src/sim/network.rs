@@ -619,10 +619,15 @@ impl Network {
                 out.push(describe(&c.name, &c.label, &info, value));
             }
         }
-        for (c, law) in self.netlist.connections.iter().zip(&self.conns) {
+        for (j, (c, law)) in self.netlist.connections.iter().zip(&self.conns).enumerate() {
             for info in law.params() {
                 if let Some(value) = law.param(info.key) {
-                    out.push(describe(&c.name, &c.label, info, value));
+                    let mut desc = describe(&c.name, &c.label, info, value);
+                    // A Voigt chamber's outflow valve may be ideal (R = 0).
+                    if info.key == "resistance" && self.is_voigt_outflow(j) {
+                        desc.scale = ParamScale::NonNegative;
+                    }
+                    out.push(desc);
                 }
             }
         }
@@ -675,12 +680,7 @@ impl Network {
         let element = format!("parameter \"{path}\"");
         let info = ParamInfo::new("value", desc.label, desc.unit, desc.scale);
         let allows_infinity = path.ends_with(".backflow_factor");
-        let ideal_voigt_valve = value == 0.0
-            && path
-                .strip_suffix(".resistance")
-                .and_then(|n| self.netlist.connection_index(n))
-                .is_some_and(|j| self.is_voigt_outflow(j));
-        if !(allows_infinity && value == f64::INFINITY) && !ideal_voigt_valve {
+        if !(allows_infinity && value == f64::INFINITY) {
             info.check(value).map_err(|m| ModelError::new(&element, m.replacen("value", desc.label, 1)))?;
         }
         match path {
@@ -766,7 +766,7 @@ impl Network {
             })
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
-        if weights.is_empty() || !(sum > 0.0) {
+        if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
             self.add_volume(state, delta);
             return;
         }
