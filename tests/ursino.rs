@@ -279,3 +279,18 @@ fn controller_delays_are_times_whatever_the_heart_rate_or_step() {
         assert!(lag <= delay + grid + 2.0 * dt, "responded too late: {lag} s");
     }
 }
+
+#[test]
+fn every_scheme_reaches_the_same_operating_point() {
+    let mut reference = ursino(Scheme::GaussSeidel, DT);
+    let gs = settled(&mut reference);
+    for (scheme, dt) in [(Scheme::Jacobi, 1e-4), (Scheme::Rk4, 1e-3)] {
+        let mut sim = ursino(scheme, dt);
+        let m = settled(&mut sim);
+        for key in ["hr_bpm", "map_mmhg", "co_l_min", "edv_ml", "esv_ml", "emax_lv", "r_sp", "vu_sv_ml", "vu_ev_ml"] {
+            let (a, b) = (get(&gs, key), get(&m, key));
+            println!("{scheme:?} {key:10} {b:10.4} (GS {a:10.4}, {:+.3} %)", 100.0 * (b - a) / a);
+            assert!((b - a).abs() <= 5e-3 * a.abs(), "{scheme:?} {key}: {b} vs Gauss–Seidel {a}");
+        }
+    }
+}
