@@ -308,21 +308,22 @@ impl Network {
             }
         }
         if !self.voigt.is_empty() {
-            self.voigt_pressures(pressures, |_, _| {});
+            self.voigt_pressures(pressures, |_, _, _| {});
         }
     }
 
     /// Replaces each Voigt chamber's P_max (in `pressures`) by its pressure
-    /// P_max − k_R·P_max·Q_o, calling `outflow(valve, Q_o or None if shut)`.
+    /// P_max − k_R·P_max·Q_o, calling `outflow(valve, Q_o, open)` (shut: a
+    /// leaky valve's backflow, an ideal valve's 0).
     #[inline]
-    fn voigt_pressures(&self, pressures: &mut [f64], mut outflow: impl FnMut(usize, Option<f64>)) {
+    fn voigt_pressures(&self, pressures: &mut [f64], mut outflow: impl FnMut(usize, f64, bool)) {
         for v in &self.voigt {
             let (p_max, p_down) = (pressures[v.chamber], pressures[v.down]);
             let k_r = self.chamber_k_r(v.chamber);
             let open = p_max > p_down;
             let q = self.voigt_flow(v, p_max, p_down, k_r, open);
             pressures[v.chamber] = voigt_pressure(p_max, k_r, q);
-            outflow(v.valve, open.then_some(q));
+            outflow(v.valve, q, open);
         }
     }
 
@@ -430,9 +431,9 @@ impl Network {
                 pressures[i] += *pressure;
             }
         }
-        self.voigt_pressures(pressures, |j, q| {
-            flows[j] = q.unwrap_or(0.0);
-            open[j] = q.is_some();
+        self.voigt_pressures(pressures, |j, q, is_open| {
+            flows[j] = q;
+            open[j] = is_open;
         });
     }
 
