@@ -48,6 +48,11 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("tricuspid-regurgitation", include_str!("../../assets/scenarios/tricuspid-regurgitation.json")),
     ("tamponade", include_str!("../../assets/scenarios/tamponade.json")),
     ("pulmonary-hypertension", include_str!("../../assets/scenarios/pulmonary-hypertension.json")),
+    ("haemorrhage-class-ii", include_str!("../../assets/scenarios/haemorrhage-class-ii.json")),
+    ("haemorrhage-class-iii", include_str!("../../assets/scenarios/haemorrhage-class-iii.json")),
+    ("mitral-regurgitation-severe", include_str!("../../assets/scenarios/mitral-regurgitation-severe.json")),
+    ("carotid-sinus-low", include_str!("../../assets/scenarios/carotid-sinus-low.json")),
+    ("carotid-sinus-high", include_str!("../../assets/scenarios/carotid-sinus-high.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.
