@@ -99,7 +99,10 @@ const RANGES: &[(&str, &[Range])] = &[
             ("sbp_mmhg", 130.0, 160.0),
         ],
     ),
-    ("aortic-stenosis", &[("av_gradient_peak_mmhg", 64.0, INF), ("av_gradient_mean_mmhg", 40.0, INF), ("ef", 0.50, 1.0)]),
+    (
+        "aortic-stenosis",
+        &[("av_gradient_peak_mmhg", 64.0, INF), ("av_gradient_mean_mmhg", 40.0, INF), ("ef", 0.50, 1.0)],
+    ),
     ("aortic-regurgitation-mild", &[("ar_rf", 0.05, 0.30)]),
     ("aortic-regurgitation-moderate", &[("ar_rf", 0.30, 0.50)]),
     // "LV EDV raised": above the healthy adult's 160 ml.
@@ -432,7 +435,9 @@ fn carotid_sinus_sigmoid() {
         assert!(slopes.iter().all(|s| *s < 1e-3), "{what} does not fall monotonically: slopes {slopes:?}");
         let middle = slope(2, k).abs().max(slope(3, k).abs());
         let (low_end, high_end) = (slopes[0].abs(), slopes[slopes.len() - 1].abs());
-        println!("{what}: slope {middle:.3} at the set point, {low_end:.3} at 40–60, {high_end:.3} at 180–200 per mmHg");
+        println!(
+            "{what}: slope {middle:.3} at the set point, {low_end:.3} at 40–60, {high_end:.3} at 180–200 per mmHg"
+        );
         assert!(middle > 2.0 * low_end && middle > 2.0 * high_end, "{what}: no sigmoid, slopes {slopes:?}");
     }
 }
