@@ -52,6 +52,8 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         drop(core);
         // Widgets: one slider per finite-valued parameter, one checkbox per competent valve.
         let competent = rows.iter().filter(|r| r.backflow && r.desc.value.is_infinite()).count();
+        // A controller's parameters are the Reflex panel's: switches, and sliders folded away.
+        let reflex = rows.iter().filter(|r| r.group == ParamGroup::Reflex).count();
         let mut harness = Harness::builder().with_size([1600.0, 4000.0]).build_ui_state(
             |ui, app: &mut HaemoApp| {
                 app.draw(ui);
@@ -61,7 +63,7 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         harness.run_steps(2);
         let sliders = harness.query_all_by_role(egui::accesskit::Role::Slider).count();
         // the speed slider in the top bar is one more
-        assert_eq!(sliders, rows.len() - competent + 1, "{model}: sliders");
+        assert_eq!(sliders, rows.len() - competent - reflex + 1, "{model}: sliders");
         for r in rows.iter().filter(|r| r.backflow && r.desc.value.is_infinite()) {
             let _ = r;
         }

@@ -15,6 +15,7 @@ use super::clock::now_ms;
 use super::manoeuvres::ManoeuvreState;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
+use super::trend::Trend;
 
 /// Step size of the live simulation \[s\].
 pub const DT: f64 = 1e-4;
@@ -82,6 +83,8 @@ pub struct Core {
     pub defaults: Vec<ParamDesc>,
     /// Recorded traces.
     pub traces: Traces,
+    /// One sample per beat of HR, MAP and the reflex effectors (the trend strip).
+    pub trend: Trend,
     /// Recent beats (newest last).
     pub beats: VecDeque<BeatMark>,
     /// Status line.
@@ -106,12 +109,14 @@ impl Core {
         let sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
         let defaults = sim.network().params();
         let traces = Traces::for_network(sim.network(), kpa);
+        let trend = Trend::for_network(sim.network(), kpa);
         let mut core = Self {
             sim,
             model: model.to_string(),
             scenario: scenario.to_string(),
             defaults,
             traces,
+            trend,
             beats: VecDeque::new(),
             status: None,
             frame: FrameStats::default(),
@@ -225,6 +230,7 @@ impl Core {
         }
         let mut finished = None;
         let ended = self.sim.step().map(|b| {
+            self.trend.push_beat(b);
             if occluding {
                 finished = Some(b.clone());
             }
@@ -263,6 +269,7 @@ impl Core {
         self.cancel_occlusion();
         self.status = Some(Status { text: e.to_string(), error: true });
         self.traces.clear();
+        self.trend.clear();
         self.beats.clear();
         self.sim_time_debt = 0.0;
         self.traces.record(self.sim.network(), self.sim.state());
@@ -313,7 +320,13 @@ impl Core {
     pub fn settle(&mut self) -> Result<bool, String> {
         // The steady state of the unoccluded circulation.
         self.cancel_occlusion();
-        let converged = match self.sim.settle(SETTLE_MAX_BEATS) {
+        // A reflex settles over minutes of simulated time (its own beat cap).
+        let settled = if self.sim.network().has_controllers() {
+            self.sim.settle_reflex()
+        } else {
+            self.sim.settle(SETTLE_MAX_BEATS)
+        };
+        let converged = match settled {
             Ok(c) => c,
             Err(e) => {
                 self.sim.clear_instability();
@@ -322,6 +335,7 @@ impl Core {
             }
         };
         self.traces.clear();
+        self.trend.clear();
         self.beats.clear();
         self.traces.record(self.sim.network(), self.sim.state());
         self.step_beat()?;

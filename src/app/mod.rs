@@ -17,10 +17,13 @@ pub mod manoeuvres;
 pub mod platform;
 pub mod plots;
 pub mod readouts;
+pub mod reflex;
 pub mod scenario_compare;
 pub mod settings;
 pub mod share;
+pub mod speed;
 pub mod traces;
+pub mod trend;
 pub mod ui;
 
 use std::sync::{Arc, Mutex};
@@ -226,6 +229,7 @@ impl HaemoApp {
                 self.settings.pressure_unit = unit;
                 let kpa = unit == PressureUnit::Kpa;
                 core.traces.set_kpa(kpa);
+                core.trend.set_kpa(kpa);
                 if let Some(b) = &mut self.baseline {
                     b.set_kpa(kpa);
                 }

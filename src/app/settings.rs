@@ -6,6 +6,8 @@ use serde::{Deserialize, Serialize};
 
 /// Key under which [`Settings`] are stored.
 pub const STORAGE_KEY: &str = "haemolab_settings";
+/// The model the app opens on with no link and nothing saved.
+pub const DEFAULT_MODEL: &str = "ursino";
 /// The current settings layout.
 pub const SETTINGS_VERSION: u32 = 1;
 
@@ -89,7 +91,9 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             version: SETTINGS_VERSION,
-            model: "three".into(),
+            // A lecture hall first sees a normal adult under reflex control;
+            // the thesis models are one click away in the model menu.
+            model: DEFAULT_MODEL.into(),
             scenario: crate::sim::presets::HEALTHY.into(),
             overrides: Vec::new(),
             custom_netlist: None,

@@ -55,6 +55,8 @@ pub enum ParamGroup {
     Vessels,
     /// Stressed volume.
     Blood,
+    /// A controller's parameters (drawn by the Reflex panel, not in [`Self::ALL`]).
+    Reflex,
 }
 
 impl ParamGroup {
@@ -68,6 +70,7 @@ impl ParamGroup {
             ParamGroup::Valves => "Valves",
             ParamGroup::Vessels => "Vessels",
             ParamGroup::Blood => "Blood",
+            ParamGroup::Reflex => "Reflex",
         }
     }
 }
@@ -125,6 +128,8 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
             let element = desc.path.split_once('.').map_or(desc.path.as_str(), |(e, _)| e);
             let group = if desc.path == "stressed_volume" {
                 ParamGroup::Blood
+            } else if netlist.controllers.iter().any(|c| c.name == element) {
+                ParamGroup::Reflex
             } else if desc.path == "heart_rate" || element == "driver" {
                 ParamGroup::Heart
             } else if let Some(i) = netlist.compartment_index(element) {
@@ -166,7 +171,10 @@ impl HaemoApp {
         let width = ui.available_width();
         let (sliders, readouts) = (200.0..=(width * 0.22).max(200.0), 240.0..=(width * 0.30).max(240.0));
         egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| self.param_panel(ui));
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                self.reflex_panel(ui);
+                self.param_panel(ui);
+            });
         });
         // Compare (H4): its table replaces the read-outs, its plots the live ones.
         if self.compare.is_some() {
@@ -176,6 +184,7 @@ impl HaemoApp {
         egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
+        self.trend_panel(ui);
         egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
     }
 
@@ -232,6 +241,7 @@ impl HaemoApp {
             if r.changed() {
                 self.queue.push(Command::SetSpeed(speed));
             }
+            self.speed_presets(ui);
             ui.separator();
             let pinned = self.baseline.is_some();
             if ui
@@ -356,7 +366,7 @@ impl HaemoApp {
         }
     }
 
-    fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
+    pub(super) fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
         let d = &row.desc;
         // Pressure parameters follow the mmHg/kPa toggle; the core always gets mmHg.
         let kpa = d.unit == Unit::Pressure && self.settings.pressure_unit == PressureUnit::Kpa;

@@ -1,0 +1,298 @@
+//! The trend strip: heart rate, mean arterial pressure and every reflex
+//! effector over the last [`TREND_WINDOW_S`] of simulated time, one sample per
+//! finished beat. The reflex acts over tens of seconds while the Wiggers
+//! window shows two beats, so this is where its response is seen.
+//!
+//! The samples live in [`Ring`]s (the traces' ring buffer), drawn with
+//! `PlotPoints::Borrowed`: a frame copies nothing. Effectors are stored as a
+//! percentage of their basal value θ0 (the sum of θ0 over the effectors that
+//! write one target: the heart period's T0 + 0 for its vagal part), so seven
+//! quantities in four units share one axis.
+
+use egui::{Color32, Ui};
+use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
+
+use super::HaemoApp;
+use super::plots::nice_axes;
+use super::traces::Ring;
+use crate::sim::beat::BeatSummary;
+use crate::sim::elements::{ControllerLaw, Drive};
+use crate::sim::network::Network;
+use crate::sim::units::mmhg_to_kpa;
+
+/// Simulated time the strip shows \[s\].
+pub const TREND_WINDOW_S: f64 = 120.0;
+/// Beats each trend ring holds: [`TREND_WINDOW_S`] at up to 300 bpm.
+pub const TREND_CAPACITY: usize = 600;
+/// Height of the strip's plots \[points\].
+const TREND_PLOT_HEIGHT: f32 = 170.0;
+
+/// Heart rate and MAP colours (the read-outs' quantities, strong).
+const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
+const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
+/// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
+const EFFECTOR_COLORS: [Color32; 7] = [
+    Color32::from_rgb(0xe6, 0x9f, 0x00),
+    Color32::from_rgb(0x56, 0xb4, 0xe9),
+    Color32::from_rgb(0x00, 0x9e, 0x73),
+    Color32::from_rgb(0x00, 0x72, 0xb2),
+    Color32::from_rgb(0xd5, 0x5e, 0x00),
+    Color32::from_rgb(0xcc, 0x79, 0xa7),
+    Color32::from_rgb(0x70, 0x70, 0x70),
+];
+
+/// One effector of a controller, as the app names it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EffectorInfo {
+    /// The controller's name (its parameters' prefix: `baroreflex`).
+    pub controller: String,
+    /// The effector's name (`emax_lv`; its switch is `{controller}.{name}_on`).
+    pub name: String,
+    /// The parameter it writes (`lv.ees`, `heart_period`).
+    pub target: String,
+    /// What a student reads: "Emax, left ventricle", "Heart period (vagal)".
+    pub label: String,
+    /// Its basal value θ0 (0 where the law has none).
+    pub basal: f64,
+}
+
+/// Every effector of every controller of `network`, in netlist order.
+pub fn effectors(network: &Network) -> Vec<EffectorInfo> {
+    let netlist = network.netlist();
+    let mut out = Vec::new();
+    for c in &netlist.controllers {
+        let ControllerLaw::CarotidBaroreflex(law) = &c.law;
+        for e in &law.effectors {
+            let shared = law.effectors.iter().filter(|f| f.target == e.target).count() > 1;
+            let mut label = target_label(network, &e.target);
+            if shared {
+                label.push_str(match e.drive {
+                    Drive::Sympathetic => " (sympathetic)",
+                    Drive::Vagal => " (vagal)",
+                });
+            }
+            out.push(EffectorInfo {
+                controller: c.name.clone(),
+                name: e.name.clone(),
+                target: e.target.clone(),
+                label,
+                basal: e.basal.unwrap_or(0.0),
+            });
+        }
+    }
+    out
+}
+
+/// A controlled parameter's name for the screen: the quantity, then the
+/// element's label ("Emax, left ventricle", "Vu, splanchnic veins"); a
+/// resistance's connection label already says what it is.
+pub fn target_label(network: &Network, target: &str) -> String {
+    if target == "heart_period" {
+        return "Heart period".into();
+    }
+    let netlist = network.netlist();
+    let (element, key) = target.split_once('.').unwrap_or((target, ""));
+    let label = netlist
+        .compartments
+        .iter()
+        .find(|c| c.name == element)
+        .map(|c| c.label.clone())
+        .or_else(|| netlist.connections.iter().find(|c| c.name == element).map(|c| c.label.clone()))
+        .filter(|l| !l.is_empty())
+        .unwrap_or_else(|| element.to_string());
+    match key {
+        "resistance" if label.to_lowercase().contains("resistance") => label,
+        "resistance" => format!("R, {}", lower_first(&label)),
+        "ees" => format!("Emax, {}", lower_first(&label)),
+        "unstressed_volume" => format!("Vu, {}", lower_first(&label)),
+        _ => format!("{key}, {}", lower_first(&label)),
+    }
+}
+
+fn lower_first(text: &str) -> String {
+    let mut chars = text.chars();
+    chars.next().map_or_else(String::new, |c| c.to_lowercase().chain(chars).collect())
+}
+
+/// One trended target: its label, the θ0 it is a percentage of, its samples.
+#[derive(Clone, Debug)]
+pub struct TrendSeries {
+    /// Legend label.
+    pub label: String,
+    /// Its basal value (target unit); the samples are a percentage of it.
+    pub basal: f64,
+    /// (end of beat \[s\], beat mean \[% of basal\]).
+    pub ring: Ring,
+}
+
+/// The trend strip's data.
+#[derive(Clone, Debug)]
+pub struct Trend {
+    /// (end of beat \[s\], heart rate \[bpm\]).
+    pub hr: Ring,
+    /// (end of beat \[s\], mean arterial pressure \[mmHg or kPa\]).
+    pub map: Ring,
+    /// One series per controlled target, in the beat summary's order
+    /// ([`BeatSummary::controls`]); empty on a model without a reflex.
+    pub effectors: Vec<TrendSeries>,
+    /// True when [`Self::map`] holds kPa.
+    pub kpa: bool,
+}
+
+impl Trend {
+    /// An empty trend for `network`'s controllers.
+    pub fn for_network(network: &Network, kpa: bool) -> Self {
+        let info = effectors(network);
+        // Targets in first-appearance order, as the network groups them (and so
+        // as `controller_values` and the beat summaries list them).
+        let mut targets: Vec<(String, String, String, f64)> = Vec::new();
+        for e in &info {
+            match targets.iter_mut().find(|t| t.0 == e.controller && t.1 == e.target) {
+                Some(t) => t.3 += e.basal,
+                None => {
+                    targets.push((e.controller.clone(), e.target.clone(), target_label(network, &e.target), e.basal))
+                }
+            }
+        }
+        let effectors = targets
+            .into_iter()
+            .map(|(_, _, label, basal)| TrendSeries { label, basal, ring: Ring::new(TREND_CAPACITY) })
+            .collect();
+        Self { hr: Ring::new(TREND_CAPACITY), map: Ring::new(TREND_CAPACITY), effectors, kpa }
+    }
+
+    /// Records one finished beat: its rate, MAP and effector means.
+    pub fn push_beat(&mut self, beat: &BeatSummary) {
+        let t = beat.start_time + beat.duration;
+        self.hr.push(t, beat.heart_rate_bpm());
+        let map = beat.left.map_or(f64::NAN, |s| s.mean_arterial);
+        self.map.push(t, if self.kpa { mmhg_to_kpa(map) } else { map });
+        for (series, (_, mean)) in self.effectors.iter_mut().zip(&beat.controls) {
+            let percent = if series.basal != 0.0 { 100.0 * mean / series.basal } else { f64::NAN };
+            series.ring.push(t, percent);
+        }
+    }
+
+    /// Beats held.
+    pub fn len(&self) -> usize {
+        self.hr.len()
+    }
+
+    /// True before the first beat.
+    pub fn is_empty(&self) -> bool {
+        self.hr.is_empty()
+    }
+
+    /// Forgets every sample.
+    pub fn clear(&mut self) {
+        self.hr.clear();
+        self.map.clear();
+        for s in &mut self.effectors {
+            s.ring.clear();
+        }
+    }
+
+    /// Switches the stored MAP between mmHg and kPa, in place.
+    pub fn set_kpa(&mut self, kpa: bool) {
+        if kpa != self.kpa {
+            self.map.map_y(if kpa { mmhg_to_kpa } else { crate::sim::units::kpa_to_mmhg });
+            self.kpa = kpa;
+        }
+    }
+}
+
+impl HaemoApp {
+    /// The trend strip as a bottom panel, on models with a reflex (call before
+    /// the central panel).
+    pub(super) fn trend_panel(&mut self, ui: &mut Ui) {
+        let shown = self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
+        if shown {
+            egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui));
+        }
+    }
+
+    /// HR and MAP (left) and the effectors in % of basal (right), last
+    /// [`TREND_WINDOW_S`], each with its key above it.
+    fn trend_strip(&self, ui: &mut Ui) {
+        let Ok(core) = self.core.try_borrow() else { return };
+        let trend = &core.trend;
+        let now = core.sim.state().time;
+        let x0 = now - TREND_WINDOW_S;
+        let unit = self.settings.pressure_unit.symbol();
+        let dark = ui.visuals().dark_mode;
+        let ink = if dark { Color32::from_gray(200) } else { Color32::from_gray(60) };
+        let width = (ui.available_width() - 16.0) / 2.0;
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                ui.set_width(width);
+                ui.horizontal_wrapped(|ui| {
+                    ui.strong(format!("Trend, last {TREND_WINDOW_S:.0} s"));
+                    key(ui, HR_COLOR, &format!("HR [bpm] {}", last_text(&trend.hr, 0)));
+                    key(ui, MAP_COLOR, &format!("MAP [{unit}] {}", last_text(&trend.map, 1)));
+                });
+                nice_axes(Plot::new("trend_hr_map"))
+                    .width(width)
+                    .height(TREND_PLOT_HEIGHT)
+                    .y_axis_label(format!("HR [bpm] · MAP [{unit}]"))
+                    .x_axis_label("time [s]")
+                    .y_axis_min_width(48.0)
+                    .allow_drag(false)
+                    .allow_zoom(false)
+                    .allow_scroll(false)
+                    .include_y(0.0)
+                    .show(ui, |plot| {
+                        plot.set_plot_bounds_x(x0..=now);
+                        plot.line(
+                            Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0),
+                        );
+                        plot.line(
+                            Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0),
+                        );
+                    });
+            });
+            ui.vertical(|ui| {
+                ui.set_width(width);
+                ui.horizontal_wrapped(|ui| {
+                    ui.strong("Effectors [% of basal]");
+                    for (k, s) in trend.effectors.iter().enumerate() {
+                        key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
+                    }
+                });
+                nice_axes(Plot::new("trend_effectors"))
+                    .width(width)
+                    .height(TREND_PLOT_HEIGHT)
+                    .y_axis_label("% of basal")
+                    .x_axis_label("time [s]")
+                    .y_axis_min_width(48.0)
+                    .allow_drag(false)
+                    .allow_zoom(false)
+                    .allow_scroll(false)
+                    .include_y(90.0)
+                    .include_y(110.0)
+                    .show(ui, |plot| {
+                        plot.set_plot_bounds_x(x0..=now);
+                        plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
+                        for (k, s) in trend.effectors.iter().enumerate() {
+                            plot.line(
+                                Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
+                                    .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
+                                    .width(2.5),
+                            );
+                        }
+                    });
+            });
+        });
+    }
+}
+
+/// The newest value of a ring, `decimals` after the point ("" when empty).
+fn last_text(ring: &Ring, decimals: usize) -> String {
+    ring.last().filter(|p| p.y.is_finite()).map_or_else(String::new, |p| format!("{:.*}", decimals, p.y))
+}
+
+/// A key entry: a thick line in the series' colour, then its name, body size.
+fn key(ui: &mut Ui, color: Color32, name: &str) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(22.0, 14.0), egui::Sense::hover());
+    ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(4.0, color));
+    ui.label(name);
+}
