@@ -15,7 +15,7 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::app::HaemoApp;
+use crate::app::{Command, HaemoApp};
 use crate::app::clock::now_ms;
 use crate::app::core::{Core, DT, SharedCore};
 use crate::sim::{Scheme, Simulation, presets};
@@ -122,7 +122,8 @@ impl HaemoLabHook {
         .unwrap_or_else(|_| "[]".into())
     }
 
-    /// `{"frame_cpu_ms", "sim_ms", "frames", "fps"}` of the running app.
+    /// `{"frame_cpu_ms", "sim_ms", "frames", "fps", "steps", "speed", "open_ms",
+    /// "first_frame_at_ms"}` of the running app.
     #[wasm_bindgen(js_name = frameStats)]
     pub fn frame_stats(&self) -> String {
         self.with(|c| {
@@ -133,6 +134,45 @@ impl HaemoLabHook {
                 "frames": f.frames,
                 "fps": f.fps,
                 "steps": f.steps,
+                "speed": f.speed,
+                "open_ms": f.open_ms,
+                "first_frame_at_ms": f.first_frame_at_ms,
+            })
+            .to_string()
+        })
+        .unwrap_or_else(|_| "{}".into())
+    }
+
+    /// Runs `seconds` of simulated time now, recorded as if played (traces,
+    /// beats, trend), without the frame budget; false if an instability stopped it.
+    pub fn run(&self, seconds: f64) -> Result<bool, JsValue> {
+        self.with(|c| c.advance(seconds, f64::INFINITY))
+    }
+
+    /// Sets the app's speed (simulated seconds per wall second, 0.1–10) from the next frame.
+    #[wasm_bindgen(js_name = setSpeed)]
+    pub fn set_speed(&self, speed: f32) -> Result<(), JsValue> {
+        self.with(|c| c.script.push(Command::SetSpeed(speed)))
+    }
+
+    /// The trend strip's data as JSON: `samples` (beats held), the newest
+    /// `hr_bpm`, `map` (display unit) and each effector's `{label, percent}`
+    /// (% of basal), and `window_s`.
+    pub fn trend(&self) -> String {
+        self.with(|c| {
+            let last = |r: &crate::app::traces::Ring| r.last().map(|p| p.y).filter(|y| y.is_finite());
+            let t = &c.trend;
+            let effectors: Vec<serde_json::Value> = t
+                .effectors
+                .iter()
+                .map(|s| serde_json::json!({ "label": s.label, "percent": last(&s.ring) }))
+                .collect();
+            serde_json::json!({
+                "samples": t.len(),
+                "hr_bpm": last(&t.hr),
+                "map": last(&t.map),
+                "effectors": effectors,
+                "window_s": crate::app::trend::TREND_WINDOW_S,
             })
             .to_string()
         })

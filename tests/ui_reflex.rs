@@ -166,7 +166,14 @@ fn the_trend_keeps_its_capacity_and_the_percentages_refer_to_basal() {
         assert!((pct - 100.0 * mean / s.basal).abs() < 1e-9, "{name}");
     }
     let period = core.trend.effectors.iter().find(|s| s.label == "Heart period").unwrap();
-    assert_eq!(period.basal, param(&app, "baroreflex.t_s_basal"));
+    // Basal: the model's resting values (Tables 2.9–2.10), where the closed loop settles.
+    assert_eq!(period.basal, 60.0 / core.default_of("heart_rate").unwrap());
+    let emax = core.trend.effectors.iter().find(|s| s.label == "Emax, left ventricle").unwrap();
+    assert_eq!(emax.basal, core.default_of("lv.ees").unwrap());
+    for s in &core.trend.effectors {
+        let pct = s.ring.last().unwrap().y;
+        assert!((pct - 100.0).abs() < 2.0, "{} settles at {pct:.2} % of basal", s.label);
+    }
     drop(core);
     // A window of 120 s even at 300 bpm fits; beyond, the oldest go.
     assert!(TREND_CAPACITY >= 120 * 300 / 60);

@@ -68,6 +68,12 @@ pub struct FrameStats {
     pub fps: f64,
     /// Wall time of the previous frame \[ms\].
     pub last_frame_at_ms: f64,
+    /// Speed of the last frame (simulated seconds per wall second).
+    pub speed: f32,
+    /// Wall time the last open (model, scenario, link, reset) took to reach the steady state \[ms\].
+    pub open_ms: f64,
+    /// Clock time of the first frame \[ms\] (web: since the page's navigation started).
+    pub first_frame_at_ms: f64,
 }
 
 /// The simulation, its scenario defaults and its traces.
@@ -93,6 +99,8 @@ pub struct Core {
     pub frame: FrameStats,
     /// The vena cava occlusion in progress and the afterload/inotrope steps taken.
     pub manoeuvre: ManoeuvreState,
+    /// Commands from the scripting hook for the app (speed), applied after the frame with its own.
+    pub script: Vec<super::Command>,
     steps_per_sample: u64,
     sim_time_debt: f64,
 }
@@ -121,6 +129,7 @@ impl Core {
             status: None,
             frame: FrameStats::default(),
             manoeuvre: ManoeuvreState::default(),
+            script: Vec::new(),
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
             sim_time_debt: 0.0,
         };

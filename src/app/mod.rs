@@ -113,7 +113,7 @@ impl HaemoApp {
         let settings =
             cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
         if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings)) {
-            let frame = c.frame;
+            let frame = core::FrameStats { open_ms: restored.frame.open_ms, ..c.frame };
             *c = restored;
             c.frame = frame;
         }
@@ -139,6 +139,9 @@ impl HaemoApp {
         if let Ok(mut inbox) = self.inbox.try_borrow_mut() {
             pending.append(&mut inbox);
         }
+        if let Ok(mut core) = self.core.try_borrow_mut() {
+            pending.append(&mut core.script);
+        }
         for command in pending {
             self.apply(ctx, command);
         }
@@ -147,6 +150,7 @@ impl HaemoApp {
     /// Advances the simulation by a wall-clock interval × speed (if playing).
     pub fn tick(&mut self, wall_dt_s: f64) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        core.frame.speed = self.settings.speed;
         if self.settings.playing {
             let wall = if wall_dt_s.is_finite() { wall_dt_s.clamp(0.0, MAX_FRAME_WALL_S) } else { 0.0 };
             if !core.advance(wall * f64::from(self.settings.speed), FRAME_BUDGET_MS) {
@@ -449,6 +453,9 @@ impl HaemoApp {
             f.fps = if f.fps > 0.0 { 0.9 * f.fps + 0.1 * fps } else { fps };
         }
         f.last_frame_at_ms = now;
+        if f.frames == 0 {
+            f.first_frame_at_ms = now;
+        }
         f.frames += 1;
     }
 }
@@ -482,9 +489,11 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
 /// a reset (parameter changes do not settle: their transient is the lesson);
 /// if it cannot settle, it opens as it is and says why.
 fn open_settled(core: &mut Core) {
+    let start = clock::now_ms();
     if let Err(e) = core.settle() {
         core.error(format!("could not reach a steady state: {e}"));
     }
+    core.frame.open_ms = clock::now_ms() - start;
 }
 
 impl eframe::App for HaemoApp {

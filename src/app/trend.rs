@@ -5,9 +5,11 @@
 //!
 //! The samples live in [`Ring`]s (the traces' ring buffer), drawn with
 //! `PlotPoints::Borrowed`: a frame copies nothing. Effectors are stored as a
-//! percentage of their basal value θ0 (the sum of θ0 over the effectors that
-//! write one target: the heart period's T0 + 0 for its vagal part), so seven
-//! quantities in four units share one axis.
+//! percentage of their basal value, so seven quantities in four units share
+//! one axis. Basal is the controlled parameter's value in the model as loaded
+//! (Ursino's Tables 2.9–2.10 resting values: Emax,lv 2.95 mmHg/ml, …, the
+//! heart period 60/HR), where the closed loop settles; not the effector's θ0,
+//! which the resting sympathetic drive is added to.
 
 use egui::{Color32, Ui};
 use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
@@ -24,8 +26,8 @@ use crate::sim::units::mmhg_to_kpa;
 pub const TREND_WINDOW_S: f64 = 120.0;
 /// Beats each trend ring holds: [`TREND_WINDOW_S`] at up to 300 bpm.
 pub const TREND_CAPACITY: usize = 600;
-/// Height of the strip's plots \[points\].
-const TREND_PLOT_HEIGHT: f32 = 170.0;
+/// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
+const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
 
 /// Heart rate and MAP colours (the read-outs' quantities, strong).
 const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
@@ -52,8 +54,6 @@ pub struct EffectorInfo {
     pub target: String,
     /// What a student reads: "Emax, left ventricle", "Heart period (vagal)".
     pub label: String,
-    /// Its basal value θ0 (0 where the law has none).
-    pub basal: f64,
 }
 
 /// Every effector of every controller of `network`, in netlist order.
@@ -76,7 +76,6 @@ pub fn effectors(network: &Network) -> Vec<EffectorInfo> {
                 name: e.name.clone(),
                 target: e.target.clone(),
                 label,
-                basal: e.basal.unwrap_or(0.0),
             });
         }
     }
@@ -109,6 +108,15 @@ pub fn target_label(network: &Network, target: &str) -> String {
     }
 }
 
+/// A controlled parameter's value in the model now (the heart period from the heart rate).
+fn basal_value(network: &Network, target: &str) -> f64 {
+    if target == "heart_period" {
+        let hr = network.netlist().heart_rate_bpm;
+        return if hr > 0.0 { 60.0 / hr } else { f64::NAN };
+    }
+    network.param(target).unwrap_or(f64::NAN)
+}
+
 fn lower_first(text: &str) -> String {
     let mut chars = text.chars();
     chars.next().map_or_else(String::new, |c| c.to_lowercase().chain(chars).collect())
@@ -119,7 +127,7 @@ fn lower_first(text: &str) -> String {
 pub struct TrendSeries {
     /// Legend label.
     pub label: String,
-    /// Its basal value (target unit); the samples are a percentage of it.
+    /// Its basal value (target unit, see the module doc); the samples are a percentage of it.
     pub basal: f64,
     /// (end of beat \[s\], beat mean \[% of basal\]).
     pub ring: Ring,
@@ -142,21 +150,21 @@ pub struct Trend {
 impl Trend {
     /// An empty trend for `network`'s controllers.
     pub fn for_network(network: &Network, kpa: bool) -> Self {
-        let info = effectors(network);
         // Targets in first-appearance order, as the network groups them (and so
         // as `controller_values` and the beat summaries list them).
-        let mut targets: Vec<(String, String, String, f64)> = Vec::new();
-        for e in &info {
-            match targets.iter_mut().find(|t| t.0 == e.controller && t.1 == e.target) {
-                Some(t) => t.3 += e.basal,
-                None => {
-                    targets.push((e.controller.clone(), e.target.clone(), target_label(network, &e.target), e.basal))
-                }
+        let mut targets: Vec<(String, String)> = Vec::new();
+        for e in effectors(network) {
+            if !targets.iter().any(|t| t.0 == e.controller && t.1 == e.target) {
+                targets.push((e.controller, e.target));
             }
         }
         let effectors = targets
             .into_iter()
-            .map(|(_, _, label, basal)| TrendSeries { label, basal, ring: Ring::new(TREND_CAPACITY) })
+            .map(|(_, target)| TrendSeries {
+                label: target_label(network, &target),
+                basal: basal_value(network, &target),
+                ring: Ring::new(TREND_CAPACITY),
+            })
             .collect();
         Self { hr: Ring::new(TREND_CAPACITY), map: Ring::new(TREND_CAPACITY), effectors, kpa }
     }
@@ -207,13 +215,14 @@ impl HaemoApp {
     pub(super) fn trend_panel(&mut self, ui: &mut Ui) {
         let shown = self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
         if shown {
-            egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui));
+            let height = (ui.available_height() * 0.2).clamp(TREND_PLOT_HEIGHT.0, TREND_PLOT_HEIGHT.1);
+            egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui, height));
         }
     }
 
     /// HR and MAP (left) and the effectors in % of basal (right), last
     /// [`TREND_WINDOW_S`], each with its key above it.
-    fn trend_strip(&self, ui: &mut Ui) {
+    fn trend_strip(&self, ui: &mut Ui, height: f32) {
         let Ok(core) = self.core.try_borrow() else { return };
         let trend = &core.trend;
         let now = core.sim.state().time;
@@ -232,7 +241,7 @@ impl HaemoApp {
                 });
                 nice_axes(Plot::new("trend_hr_map"))
                     .width(width)
-                    .height(TREND_PLOT_HEIGHT)
+                    .height(height)
                     .y_axis_label(format!("HR [bpm] · MAP [{unit}]"))
                     .x_axis_label("time [s]")
                     .y_axis_min_width(48.0)
@@ -260,7 +269,7 @@ impl HaemoApp {
                 });
                 nice_axes(Plot::new("trend_effectors"))
                     .width(width)
-                    .height(TREND_PLOT_HEIGHT)
+                    .height(height)
                     .y_axis_label("% of basal")
                     .x_axis_label("time [s]")
                     .y_axis_min_width(48.0)

@@ -13,6 +13,7 @@ import { mkdirSync, writeFileSync } from "node:fs";
 import { inflateSync } from "node:zlib";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
+import { reflexChecks } from "./reflex.mjs";
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const require = createRequire(join(ROOT, "web", "package.json"));
@@ -151,6 +152,9 @@ try {
       assert(stats.colours >= 16 && stats.nonBackground >= 0.01, `canvas looks blank: ${JSON.stringify(stats)}`);
       return `${stats.colours} colours, ${(100 * stats.nonBackground).toFixed(1)} % non-background`;
     });
+
+    // The model it opens on (ursino): the Reflex panel's trend and ×10 (tests/e2e/reflex.mjs).
+    await reflexChecks({ page, check, assert, report, decodePng, OUT });
 
     await check("screenshot target/screenshot.png (1400×900)", async () => {
       await page.evaluate(() => window.haemolab.steadyState());
