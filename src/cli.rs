@@ -4,11 +4,16 @@
 //! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004>
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
+//!                   [--settle shooting|beats]
 //! haemolab models
 //! ```
-//! `simulate` prints one JSON object; without `--beats`/`--duration` it runs
-//! until the periodic steady state (at most 2000 beats). Bad arguments give a
-//! one-line error on stderr and exit code 2, with nothing on stdout.
+//! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
+//! to the periodic steady state (at most 2000 beats): by shooting
+//! ([`crate::sim::shooting`]) and one analysed beat of the orbit, or with
+//! `--settle beats` (the default with `--trace`, which records every step)
+//! beat after beat until the beat-to-beat change is below 1e-6; `settle`
+//! says how. Bad arguments give a one-line error on stderr and exit code 2,
+//! with nothing on stdout.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -19,7 +24,7 @@ use serde::Serialize;
 
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::presets;
-use crate::sim::{Network, Scheme, Simulation};
+use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation};
 
 /// Beats run at most when waiting for the steady state.
 pub const MAX_SETTLE_BEATS: u64 = 2000;
@@ -50,6 +55,7 @@ struct SimulateArgs {
     dt: Option<f64>,
     scheme: Scheme,
     trace: Option<String>,
+    settle: Option<SettleMethod>,
 }
 
 /// The JSON `simulate` prints.
@@ -68,6 +74,31 @@ struct Output {
     metrics: BTreeMap<String, Option<f64>>,
     #[serde(rename = "final")]
     final_values: BTreeMap<String, f64>,
+    /// How the steady state was reached (`null` with `--beats`/`--duration`).
+    settle: Option<SettleOutput>,
+}
+
+/// The `settle` object of the JSON.
+#[derive(Serialize)]
+struct SettleOutput {
+    method: &'static str,
+    iterations: u32,
+    beats: u64,
+    residual: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    note: Option<String>,
+}
+
+impl From<&SettleReport> for SettleOutput {
+    fn from(r: &SettleReport) -> Self {
+        Self {
+            method: r.method.name(),
+            iterations: r.iterations,
+            beats: r.beats,
+            residual: r.residual,
+            note: r.note.clone(),
+        }
+    }
 }
 
 /// Runs the CLI on `args` (without the program name); returns stdout text.
@@ -85,6 +116,7 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
   haemolab simulate --model NAME [--scenario NAME] [--set PARAM=VALUE]...
                     [--beats N | --duration S] [--dt S]
                     [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
+                    [--settle shooting|beats]
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -135,6 +167,12 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
                 scheme_given = Some(scheme);
             }
             "--trace" => out.trace = Some(value("a file name")?),
+            "--settle" => {
+                let text = value("shooting or beats")?;
+                let method = SettleMethod::from_name(&text)
+                    .ok_or_else(|| usage(format!("unknown settle method \"{text}\"; choose shooting or beats")))?;
+                out.settle = Some(method);
+            }
             other => return Err(usage(format!("unknown option \"{other}\" for simulate"))),
         }
     }
@@ -143,6 +181,13 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
     }
     if out.beats.is_some() && out.duration.is_some() {
         return Err(usage("give --beats or --duration, not both"));
+    }
+    let settling = out.beats.is_none() && out.duration.is_none();
+    if out.trace.is_some() && settling && out.settle == Some(SettleMethod::Shooting) {
+        return Err(usage("--trace records every step: use it with --beats, --duration or --settle beats"));
+    }
+    if out.settle.is_some() && !settling {
+        return Err(usage("--settle applies only without --beats or --duration"));
     }
     out.scheme = scheme_given.unwrap_or_default();
     Ok(out)
@@ -167,6 +212,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         Some(path) => Some(Trace::new(path, sim.network(), dt)?),
         None => None,
     };
+    let mut settle: Option<SettleReport> = None;
     let began = Instant::now();
     let failed = |e: crate::sim::SimError| CliError { message: e.to_string(), code: 1 };
     let mut step = |sim: &mut Simulation| -> Result<(), CliError> {
@@ -187,13 +233,22 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         while sim.state().time < duration - 1e-12 {
             step(&mut sim)?;
         }
-    } else {
+    } else if args.settle == Some(SettleMethod::Beats) || args.trace.is_some() {
         while sim.state().clock.beats < MAX_SETTLE_BEATS {
             step(&mut sim)?;
             if sim.state().clock.beats >= 2 && sim.is_steady(STEADY_STATE_TOLERANCE) {
                 break;
             }
         }
+        let residual = sim.last_beat().map_or(f64::NAN, |b| b.periodicity_error);
+        let beats = sim.state().clock.beats;
+        let converged = sim.is_steady(STEADY_STATE_TOLERANCE);
+        settle = Some(SettleReport { method: SettleMethod::Beats, converged, residual, beats, ..Default::default() });
+    } else {
+        let report = sim
+            .reach_steady_state(SettleMethod::Shooting, MAX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
+            .map_err(failed)?;
+        settle = Some(report);
     }
     let wall_time_s = began.elapsed().as_secs_f64();
     if let Some(t) = trace {
@@ -211,7 +266,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         dt_s: dt,
         beats: state.clock.beats,
         steps: sim.steps(),
-        converged: sim.is_steady(STEADY_STATE_TOLERANCE),
+        converged: settle.as_ref().map_or(sim.is_steady(STEADY_STATE_TOLERANCE), |r| r.converged),
         wall_time_s,
         total_volume_ml: total,
         volume_drift_rel: if closed_loop && initial_volume > 0.0 {
@@ -221,6 +276,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         },
         metrics,
         final_values: final_values(network, state),
+        settle: settle.as_ref().map(SettleOutput::from),
     };
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
 }

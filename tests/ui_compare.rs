@@ -16,7 +16,7 @@ use haemolab::app::scenario_compare::{Choice, Side};
 use haemolab::app::settings::PressureUnit;
 use haemolab::app::share::encode_png;
 use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
-use haemolab::sim::{Scheme, Simulation, presets};
+use haemolab::sim::{Scheme, SettleMethod, Simulation, presets};
 
 mod common;
 use common::app;
@@ -37,13 +37,8 @@ fn scenario(name: &str) -> Choice {
 fn steady_metrics(model: &str, scenario: &str) -> BTreeMap<String, Option<f64>> {
     let netlist = presets::model_with_scenario(model, Some(scenario)).unwrap();
     let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap();
-    while sim.state().clock.beats < 500 {
-        sim.step();
-        assert!(sim.instability().is_none());
-        if sim.state().clock.beats >= 2 && sim.is_steady(STEADY_STATE_TOLERANCE) {
-            break;
-        }
-    }
+    let report = sim.reach_steady_state(SettleMethod::Shooting, 500, STEADY_STATE_TOLERANCE).unwrap();
+    assert!(report.converged, "{model}/{scenario} settles");
     assert!(sim.is_steady(STEADY_STATE_TOLERANCE), "{model}/{scenario} settles");
     sim.last_beat().unwrap().metrics(sim.network())
 }

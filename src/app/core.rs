@@ -6,10 +6,10 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, VecDeque};
 use std::rc::Rc;
 
-use crate::sim::beat::ValveTimes;
+use crate::sim::beat::{STEADY_STATE_TOLERANCE, ValveTimes};
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
-use crate::sim::{Netlist, Scheme, SimError, Simulation};
+use crate::sim::{Netlist, Scheme, SettleMethod, SettleReport, SimError, Simulation};
 
 use super::clock::now_ms;
 use super::manoeuvres::ManoeuvreState;
@@ -90,6 +90,8 @@ pub struct Core {
     pub frame: FrameStats,
     /// The vena cava occlusion in progress and the afterload/inotrope steps taken.
     pub manoeuvre: ManoeuvreState,
+    /// How the last jump to the steady state went.
+    pub last_settle: Option<SettleReport>,
     steps_per_sample: u64,
     sim_time_debt: f64,
 }
@@ -116,6 +118,7 @@ impl Core {
             status: None,
             frame: FrameStats::default(),
             manoeuvre: ManoeuvreState::default(),
+            last_settle: None,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
             sim_time_debt: 0.0,
         };
@@ -308,13 +311,19 @@ impl Core {
         Ok(())
     }
 
-    /// Runs to the periodic steady state (at most [`SETTLE_MAX_BEATS`] beats),
-    /// then one recorded beat so the plots show it.
+    /// Jumps to the periodic steady state (shooting; beat by beat where that
+    /// cannot finish it, at most [`SETTLE_MAX_BEATS`] beats), then runs
+    /// recorded beats so the plots show it.
     pub fn settle(&mut self) -> Result<bool, String> {
         // The steady state of the unoccluded circulation.
         self.cancel_occlusion();
-        let converged = match self.sim.settle(SETTLE_MAX_BEATS) {
-            Ok(c) => c,
+        let settled = self.sim.reach_steady_state(SettleMethod::Shooting, SETTLE_MAX_BEATS, STEADY_STATE_TOLERANCE);
+        let converged = match settled {
+            Ok(report) => {
+                let converged = report.converged;
+                self.last_settle = Some(report);
+                converged
+            }
             Err(e) => {
                 self.sim.clear_instability();
                 self.on_unstable(&e);

@@ -4,9 +4,11 @@
 //! overlaid: LV (and RV) PV loops, aortic and LV pressure over one beat, and
 //! a table read-out | unit | A | B | Δ (B − A) | Δ %, exportable as CSV and PNG.
 //!
-//! The steady state is the CLI's: at least two beats, then the first beat whose
-//! beat-to-beat change is below [`STEADY_STATE_TOLERANCE`] (at most
-//! [`MAX_COMPARE_BEATS`]); the beat shown and tabulated is that beat.
+//! The steady state is the CLI's: the jump to the periodic orbit
+//! ([`Simulation::reach_steady_state`], shooting), then the first recorded
+//! beat whose beat-to-beat change is below [`STEADY_STATE_TOLERANCE`] (at
+//! most [`MAX_COMPARE_BEATS`] beats in all); the beat shown and tabulated is
+//! that beat.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -29,7 +31,7 @@ use super::ui::plain;
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::presets;
 use crate::sim::units::{kpa_to_mmhg, mmhg_to_kpa};
-use crate::sim::{Netlist, Scheme, Simulation};
+use crate::sim::{Netlist, Scheme, SettleMethod, Simulation};
 
 /// Colour of side A (blue; distinguishable from B in every common colour-vision deficiency).
 pub const COLOR_A: Color32 = Color32::from_rgb(0x1f, 0x66, 0xc4);
@@ -115,6 +117,8 @@ struct Runner {
     pv: Vec<Vec<PlotPoint>>,
     pressures: Vec<Vec<PlotPoint>>,
     steps_per_sample: u64,
+    /// The jump to the orbit was made (on the first call of `advance`).
+    jumped: bool,
 }
 
 impl Runner {
@@ -147,6 +151,7 @@ impl Runner {
             pv_sites,
             pressure_sites,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
+            jumped: false,
             sim,
         };
         runner.record();
@@ -172,6 +177,14 @@ impl Runner {
     /// Steps until the steady state (`Some(Ok)`), an instability (`Some(Err)`),
     /// or `deadline_ms` of the wall clock (`None`: call again).
     fn advance(&mut self, deadline_ms: f64) -> Option<Result<SideResult, String>> {
+        if !self.jumped {
+            self.jumped = true;
+            let jump = self.sim.reach_steady_state(SettleMethod::Shooting, MAX_COMPARE_BEATS, STEADY_STATE_TOLERANCE);
+            if let Err(e) = jump {
+                return Some(Err(e.to_string()));
+            }
+            self.restart_beat();
+        }
         loop {
             for _ in 0..256 {
                 let ended = self.sim.step().is_some();

@@ -14,6 +14,7 @@ pub mod netlist;
 pub mod network;
 pub mod presets;
 pub mod schemes;
+pub mod shooting;
 pub mod simulation;
 pub mod units;
 
@@ -21,4 +22,5 @@ pub use beat::BeatSummary;
 pub use netlist::{ModelError, Netlist};
 pub use network::{Network, State};
 pub use schemes::Scheme;
+pub use shooting::{SettleMethod, SettleReport};
 pub use simulation::{SimError, Simulation};

@@ -624,6 +624,16 @@ impl Network {
         &self.external
     }
 
+    /// True if [`State`] (volumes, flows, valve modes, the beat clock) is all
+    /// the model remembers, so one beat of the scheme is a map of the
+    /// beat-start state and its periodic orbit can be found by shooting
+    /// ([`super::shooting`]). A model with memory outside it (a controller's
+    /// delay lines) must answer false: it is then settled beat by beat.
+    pub fn is_shootable(&self) -> bool {
+        // Every element of today's netlists keeps its state in `State`.
+        true
+    }
+
     /// True if the model has couplings (septum or pericardium).
     pub fn has_couplings(&self) -> bool {
         !self.couplings.is_empty()

@@ -12,6 +12,7 @@ use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
+use super::shooting::{SettleMethod, SettleReport, ShootingOptions, shoot};
 
 /// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
@@ -207,29 +208,25 @@ impl Simulation {
     /// Checks the state; if it is not finite or physical, restores the last
     /// good state and parameters and returns why.
     pub fn check_health(&mut self) -> Result<(), SimError> {
-        let bad = self
-            .state
-            .pressures
-            .iter()
-            .chain(&self.state.volumes)
-            .chain(&self.state.flows)
-            .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
-            .copied()
-            .or_else(|| self.state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied());
-        let Some(bad) = bad else { return Ok(()) };
+        let Some(bad) = unhealthy_value(&self.state) else { return Ok(()) };
         let time = self.state.time;
         let reason = if bad.is_finite() {
             format!("a value reached {bad:.3e}")
         } else {
             "a value became NaN or infinite".into()
         };
+        Err(self.restore_good(time, reason))
+    }
+
+    /// Restores the last good state and parameters; the error to report.
+    fn restore_good(&mut self, time: f64, reason: String) -> SimError {
         if let Some((network, state)) = self.good.clone() {
             self.network = network;
             self.integrator.invalidate();
             self.state = state;
             self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         }
-        Err(SimError::Unstable { time, reason })
+        SimError::Unstable { time, reason }
     }
 
     /// Runs whole beats (the first beat counted from now). Stops early on instability.
@@ -272,6 +269,75 @@ impl Simulation {
     pub fn settle(&mut self, max_beats: u64) -> Result<bool, SimError> {
         self.run_to_steady_state(max_beats, STEADY_STATE_TOLERANCE)
     }
+
+    /// Jumps to the periodic steady state and ends after one analysed beat
+    /// of it ([`Self::last_beat`] holds its read-outs), integrating at most
+    /// `max_beats` beats. [`SettleMethod::Shooting`] finds the orbit by
+    /// shooting ([`super::shooting`]), then checks the analysed beat against
+    /// `tolerance` (relative beat-to-beat volume change) and goes on beat by
+    /// beat if it is not met (a heart rate whose period is not a whole number
+    /// of steps, or no orbit found). [`SettleMethod::Beats`], and every model
+    /// that is not [`Network::is_shootable`], runs [`Self::run_to_steady_state`].
+    pub fn reach_steady_state(
+        &mut self,
+        method: SettleMethod,
+        max_beats: u64,
+        tolerance: f64,
+    ) -> Result<SettleReport, SimError> {
+        let (steps, beats) = (self.steps, self.state.clock.beats);
+        let shootable = self.network.is_shootable();
+        let mut report = if method == SettleMethod::Shooting && shootable {
+            self.shoot(max_beats.saturating_sub(1))?
+        } else {
+            let note = (!shootable).then(|| "the model has state the beat map cannot see: settled beat by beat".into());
+            SettleReport { method: SettleMethod::Beats, note, ..SettleReport::default() }
+        };
+        let analysed = report.method == SettleMethod::Shooting;
+        if analysed {
+            self.run_beats(1)?;
+        }
+        if !(analysed && self.is_steady(tolerance)) {
+            let left = max_beats.saturating_sub(self.state.clock.beats - beats);
+            let converged = self.run_to_steady_state(left, tolerance)?;
+            if analysed {
+                report.note.get_or_insert_with(|| "the shot orbit repeats only approximately (a beat that is not a whole number of steps): finished beat by beat".into());
+            }
+            report.method = SettleMethod::Beats;
+            report.converged = converged;
+            report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
+        }
+        report.steps = self.steps - steps;
+        report.beats = self.state.clock.beats - beats;
+        Ok(report)
+    }
+
+    /// Replaces the state by Φ(x*) of a shooting run (a beat start).
+    fn shoot(&mut self, max_beats: u64) -> Result<SettleReport, SimError> {
+        let options = ShootingOptions { max_beats, ..ShootingOptions::default() };
+        let shot = match shoot(&self.network, self.integrator.scheme, self.dt, &self.state, options) {
+            Ok(shot) => shot,
+            Err(reason) => return Err(self.restore_good(self.state.time, reason)),
+        };
+        self.steps += shot.report.steps;
+        self.state = shot.state;
+        self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
+        self.last_beat = None;
+        self.good = Some((self.network.clone(), self.state.clone()));
+        Ok(shot.report)
+    }
+}
+
+/// The first value of a state that is not finite or physical (|P| above
+/// [`PRESSURE_LIMIT_MMHG`], anything above ten times that), if any.
+pub(crate) fn unhealthy_value(state: &State) -> Option<f64> {
+    state
+        .pressures
+        .iter()
+        .chain(&state.volumes)
+        .chain(&state.flows)
+        .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
+        .copied()
+        .or_else(|| state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied())
 }
 
 fn check_dt(dt: f64) -> Result<(), ModelError> {

@@ -1,0 +1,495 @@
+//! The periodic steady state by shooting: find the beat-start state x* with
+//! Φ(x*) = x*, where Φ integrates one beat with the model's own scheme and
+//! step (so x* is the orbit the stepper then follows, not an approximation).
+//!
+//! ```text
+//! unknowns  x = (V_i for every loop compartment but one, Q_j of every state flow)
+//!           the left-out volume is V_total − Σ V_i (blood is conserved);
+//!           state flows: inertial connections (Gauss–Seidel, RK4), every
+//!           connection (Jacobi, whose flows lag the pressures by a step)
+//! residual  F(x) = Φ(x) − x, each entry scaled: volumes by Σ|V|, flows by Σ|V|/T
+//! Jacobian  J ≈ DΦ − I by forward differences along each unknown (n beats),
+//!           then rank-one (Broyden) updates after every accepted step
+//! step      solve J s = −F; accept x + s if it reduces |F|∞, else halve it
+//!           (twice), else recompute J there, else take the plain beat x ← Φ(x)
+//! ```
+//! Valve modes are not unknowns: every state handed to Φ gets the modes
+//! consistent with its pressures and flows ([`Network::refresh_algebraic`];
+//! the Jacobi scheme keeps the trajectory's modes), so at x* they are the
+//! orbit's. Every Φ starts from the same beat-start clock; the beat takes
+//! the same number of steps each time, so when the period is a whole number
+//! of steps (every preset and scenario) the discrete orbit is exactly
+//! periodic and x* is its fixed point to rounding.
+//!
+//! A run ends converged (|F|∞ ≤ [`SHOOTING_TOLERANCE`]), or after its beat
+//! budget with the best state found, or at once with an error if the plain
+//! trajectory itself stops being finite. Models whose state Φ cannot see
+//! ([`Network::is_shootable`]) are settled beat by beat instead.
+
+use super::driver::{BeatClock, DriverShape};
+use super::network::{Network, State};
+use super::schemes::{Integrator, Scheme};
+use super::simulation::unhealthy_value;
+
+/// |F|∞ (scaled, see the module doc) at which the orbit counts as found.
+pub const SHOOTING_TOLERANCE: f64 = 1e-11;
+/// Relative size of a difference step of the Jacobian (in the scaled unknowns).
+const DIFFERENCE_STEP: f64 = 1e-7;
+/// Beats longer than this many steps are not shot (a near-zero heart rate).
+const MAX_STEPS_PER_BEAT: u64 = 5_000_000;
+/// An accepted step must leave |F|∞ below this fraction of the old one.
+const SUFFICIENT_DECREASE: f64 = 0.9;
+
+/// How a steady state was reached.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SettleMethod {
+    /// Newton–Broyden shooting on the beat map.
+    #[default]
+    Shooting,
+    /// Beat after beat until the beat-to-beat change is small.
+    Beats,
+}
+
+impl SettleMethod {
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            SettleMethod::Shooting => "shooting",
+            SettleMethod::Beats => "beats",
+        }
+    }
+
+    /// Parses a CLI name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [SettleMethod::Shooting, SettleMethod::Beats].into_iter().find(|m| m.name() == name)
+    }
+}
+
+/// What settling did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SettleReport {
+    /// The method that produced the final state.
+    pub method: SettleMethod,
+    /// The orbit was found (shooting: |F|∞ ≤ tolerance; beats: the
+    /// beat-to-beat change met the tolerance).
+    pub converged: bool,
+    /// Final residual: shooting |F|∞ (scaled), beats the last periodicity error.
+    pub residual: f64,
+    /// Newton/Broyden iterations (0 for beats).
+    pub iterations: u32,
+    /// Beats integrated, difference beats and the analysed ones included.
+    pub beats: u64,
+    /// Steps integrated.
+    pub steps: u64,
+    /// Why no orbit was found or shooting was not used, if so.
+    pub note: Option<String>,
+}
+
+/// Limits of a shooting run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShootingOptions {
+    /// |F|∞ at which to stop.
+    pub tolerance: f64,
+    /// Beats to integrate at most (difference beats included).
+    pub max_beats: u64,
+}
+
+impl Default for ShootingOptions {
+    fn default() -> Self {
+        Self { tolerance: SHOOTING_TOLERANCE, max_beats: 500 }
+    }
+}
+
+/// A finished shooting run: the state one beat after x* (a state of the
+/// trajectory, at a beat start) and the report.
+#[derive(Clone, Debug)]
+pub struct Shot {
+    /// Φ(x*), with its clock; time and beat count are those of the start
+    /// plus everything integrated.
+    pub state: State,
+    /// What the run did.
+    pub report: SettleReport,
+}
+
+/// Which numbers of the state are the unknowns.
+#[derive(Clone, Debug)]
+struct Layout {
+    /// Compartments whose volume is an unknown.
+    volumes: Vec<usize>,
+    /// The compartment whose volume closes the conserved total (closed loops).
+    dependent: Option<usize>,
+    /// Connections whose flow is an unknown.
+    flows: Vec<usize>,
+    /// Σ V over the loop's compartments at the start (conserved by Φ).
+    total: f64,
+    /// Scale of the volume unknowns \[ml\] and of the flow unknowns \[ml/s\].
+    volume_scale: f64,
+    flow_scale: f64,
+}
+
+impl Layout {
+    fn new(network: &Network, scheme: Scheme, state: &State) -> Self {
+        let laws = network.compartment_laws();
+        let mut volumes: Vec<usize> = (0..laws.len()).filter(|&i| !laws[i].is_boundary()).collect();
+        let closed = volumes.len() == laws.len();
+        let total: f64 = volumes.iter().map(|&i| state.volumes[i]).sum();
+        let volume_scale = volumes.iter().map(|&i| state.volumes[i].abs()).sum::<f64>().max(1e-12);
+        // The largest compartment (a vein) takes the conservation constraint.
+        let dependent = if closed && volumes.len() > 1 {
+            let at = (0..volumes.len()).max_by(|&a, &b| state.volumes[volumes[a]].total_cmp(&state.volumes[volumes[b]]));
+            at.map(|k| volumes.remove(k))
+        } else {
+            None
+        };
+        let flows = (0..network.connection_count())
+            .filter(|&j| scheme == Scheme::Jacobi || network.connection_laws()[j].is_inertial())
+            .collect();
+        let period = state.clock.beat_period.max(1e-9);
+        Self { volumes, dependent, flows, total, volume_scale, flow_scale: volume_scale / period }
+    }
+
+    /// The unknowns of a state, scaled.
+    fn read(&self, state: &State) -> Vec<f64> {
+        let v = self.volumes.iter().map(|&i| state.volumes[i] / self.volume_scale);
+        v.chain(self.flows.iter().map(|&j| state.flows[j] / self.flow_scale)).collect()
+    }
+
+    /// `template` with the unknowns set to `x` and the rest made consistent.
+    fn load(&self, network: &Network, scheme: Scheme, template: &State, x: &[f64]) -> State {
+        let mut s = template.clone();
+        let (xv, xq) = x.split_at(self.volumes.len());
+        for (&i, &v) in self.volumes.iter().zip(xv) {
+            s.volumes[i] = v * self.volume_scale;
+        }
+        if let Some(d) = self.dependent {
+            s.volumes[d] = self.total - self.volumes.iter().map(|&i| s.volumes[i]).sum::<f64>();
+        }
+        for (&j, &q) in self.flows.iter().zip(xq) {
+            s.flows[j] = q * self.flow_scale;
+        }
+        if scheme == Scheme::Jacobi {
+            // Its flows are unknowns in their own right: only the pressures follow.
+            network.compute_pressures(&s.volumes, s.activation, &mut s.pressures);
+        } else {
+            network.refresh_algebraic(&mut s);
+        }
+        s
+    }
+}
+
+/// The beat map Φ from one beat-start clock.
+struct BeatMap<'a> {
+    network: &'a Network,
+    scheme: Scheme,
+    integrator: Integrator,
+    dt: f64,
+    /// Steps per beat (explicit schemes).
+    steps: u64,
+    layout: Layout,
+    beats: u64,
+    steps_taken: u64,
+    /// Simulated time integrated \[s\].
+    time_taken: f64,
+}
+
+/// A point with its image: the state loaded from x, x as loaded, Φ of it, F.
+struct Point {
+    state: State,
+    x: Vec<f64>,
+    image: State,
+    f: Vec<f64>,
+    norm: f64,
+}
+
+impl<'a> BeatMap<'a> {
+    /// Integrates one beat from `from`; `None` if the result is not healthy.
+    fn beat(&mut self, from: &State) -> Option<State> {
+        let mut s = from.clone();
+        self.beats += 1;
+        if self.scheme == Scheme::Rk4 {
+            let beats = s.clock.beats;
+            let mut guard = 0;
+            while s.clock.beats == beats && guard < MAX_STEPS_PER_BEAT {
+                self.integrator.step(self.network, &mut s, self.dt);
+                guard += 1;
+            }
+            self.steps_taken += guard;
+        } else {
+            self.integrator.run(self.network, &mut s, self.dt, self.steps);
+            self.steps_taken += self.steps;
+        }
+        self.time_taken += s.time - from.time;
+        unhealthy_value(&s).is_none().then_some(s)
+    }
+
+    /// Loads x onto `template`, integrates a beat, and measures F.
+    fn point(&mut self, template: &State, x: &[f64]) -> Option<Point> {
+        let state = self.layout.load(self.network, self.scheme, template, x);
+        let x = self.layout.read(&state);
+        let image = self.beat(&state)?;
+        let f: Vec<f64> = self.layout.read(&image).iter().zip(&x).map(|(a, b)| a - b).collect();
+        let norm = f.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        norm.is_finite().then_some(Point { state, x, image, f, norm })
+    }
+
+    /// J = DΦ − I at `p` by forward differences, column by column.
+    fn jacobian(&mut self, p: &Point) -> Option<Vec<Vec<f64>>> {
+        let n = p.x.len();
+        let mut jac = vec![vec![0.0; n]; n];
+        for k in 0..n {
+            let mut x = p.x.clone();
+            let h = DIFFERENCE_STEP * x[k].abs().max(1.0);
+            x[k] += h;
+            let q = self.point(&p.state, &x)?;
+            // The loaded unknown may differ from the one asked for (a shut
+            // valve's flow is held at zero): divide by the step actually taken.
+            let taken = q.x[k] - p.x[k];
+            for i in 0..n {
+                jac[i][k] = if taken != 0.0 { (q.f[i] - p.f[i]) / taken } else if i == k { -1.0 } else { 0.0 };
+            }
+        }
+        Some(jac)
+    }
+}
+
+/// Steps from `clock` until the clock fires (the explicit schemes' beat).
+fn steps_to_next_beat(clock: BeatClock, dt: f64, heart_rate_bpm: f64) -> Option<u64> {
+    let mut c = clock;
+    let dphase = BeatClock::phase_step(dt, heart_rate_bpm);
+    for n in 1..=MAX_STEPS_PER_BEAT {
+        if c.advance_with(dt, dphase, heart_rate_bpm).is_some() {
+            return Some(n);
+        }
+    }
+    None
+}
+
+/// Finds the periodic orbit from `start` (any state; the partial beat to the
+/// next beat start is integrated first). `Err` says why the plain trajectory
+/// could not be integrated (it stopped being finite or physical).
+pub fn shoot(
+    network: &Network,
+    scheme: Scheme,
+    dt: f64,
+    start: &State,
+    options: ShootingOptions,
+) -> Result<Shot, String> {
+    let hr = network.heart_rate_bpm();
+    let mut map = BeatMap {
+        network,
+        scheme,
+        integrator: Integrator::new(scheme),
+        dt,
+        steps: 0,
+        layout: Layout::new(network, scheme, start),
+        beats: 0,
+        steps_taken: 0,
+        time_taken: 0.0,
+    };
+    let unstable = |t: f64| format!("the trajectory stopped being finite or physical near t = {t:.3} s");
+    let no_orbit = |note: String, state: State, map: &BeatMap| Shot {
+        state,
+        report: SettleReport {
+            method: SettleMethod::Shooting,
+            converged: false,
+            residual: f64::NAN,
+            iterations: 0,
+            beats: map.beats,
+            steps: map.steps_taken,
+            note: Some(note),
+        },
+    };
+    let Some(first) = steps_to_next_beat(start.clock, dt, hr) else {
+        return Ok(no_orbit("no periodic orbit: the beat is too long to integrate".into(), start.clone(), &map));
+    };
+    // Start on a beat start: integrate the partial beat if the run is inside one.
+    let beat_start = if start.clock.phase < 0.5 * BeatClock::phase_step(dt, hr) {
+        start.clone()
+    } else {
+        map.steps = first;
+        map.beat(start).ok_or_else(|| unstable(start.time))?
+    };
+    map.steps = steps_to_next_beat(beat_start.clock, dt, hr).unwrap_or(first);
+    map.layout = Layout::new(network, scheme, &beat_start);
+    let mut x0 = map.layout.read(&beat_start);
+    if matches!(network.netlist().driver, DriverShape::Off) && map.layout.dependent.is_some() {
+        // No activation: the orbit is the rest state, where every valve sits
+        // at zero pressure drop — exactly where the beat map has its kinks,
+        // so Newton on it creeps. Solve for the rest state directly instead.
+        x0 = rest_state(network, scheme, &map.layout, &beat_start).unwrap_or(x0);
+    }
+    let mut p = map.point(&beat_start, &x0).ok_or_else(|| unstable(beat_start.time))?;
+    let mut iterations = 0;
+    let mut jac: Option<Vec<Vec<f64>>> = None;
+    let mut fresh = false;
+    while p.norm > options.tolerance && map.beats < options.max_beats {
+        if jac.is_none() {
+            jac = map.jacobian(&p);
+            fresh = true;
+        }
+        iterations += 1;
+        let step = jac.as_ref().and_then(|j| solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>()));
+        let mut accepted = None;
+        if let Some(s) = &step {
+            let mut lambda = 1.0;
+            for _ in 0..if fresh { 3 } else { 1 } {
+                let x: Vec<f64> = p.x.iter().zip(s).map(|(a, b)| a + lambda * b).collect();
+                if let Some(q) = map.point(&p.state, &x)
+                    && q.norm < SUFFICIENT_DECREASE * p.norm
+                {
+                    accepted = Some(q);
+                    break;
+                }
+                lambda *= 0.5;
+            }
+        }
+        match accepted {
+            Some(q) => {
+                if let Some(j) = jac.as_mut() {
+                    broyden_update(j, &p, &q);
+                }
+                fresh = false;
+                p = q;
+            }
+            None if !fresh => jac = None, // a stale Jacobian: recompute it here
+            None => {
+                // Newton does not contract here: one plain beat, then a new Jacobian.
+                let template = p.image.clone();
+                let x = map.layout.read(&template);
+                p = map.point(&template, &x).ok_or_else(|| unstable(template.time))?;
+                jac = None;
+            }
+        }
+    }
+    let converged = p.norm <= options.tolerance;
+    let report = SettleReport {
+        method: SettleMethod::Shooting,
+        converged,
+        residual: p.norm,
+        iterations,
+        beats: map.beats,
+        steps: map.steps_taken,
+        note: (!converged).then(|| format!("no periodic orbit found within {} beats", options.max_beats)),
+    };
+    // Φ(x*) is a state of the trajectory; its time and beat count say how
+    // much was integrated to find it.
+    let mut state = p.image;
+    // (Every Φ crosses one beat start.)
+    state.time = start.time + map.time_taken;
+    state.clock.beats = start.clock.beats + map.beats;
+    Ok(Shot { state, report })
+}
+
+/// The rest state of a closed loop without activation: every pressure
+/// equal (so no connection carries flow), the volume conserved. Newton on
+/// P_i(V) − P_dependent(V) = 0 over the free volumes, Jacobian by
+/// differences of the pressure laws (no beats). `None` if it does not converge.
+fn rest_state(network: &Network, scheme: Scheme, layout: &Layout, template: &State) -> Option<Vec<f64>> {
+    let mut state = template.clone();
+    state.flows.iter_mut().for_each(|q| *q = 0.0);
+    let dependent = layout.dependent?;
+    let n = layout.volumes.len();
+    let drops = |state: &mut State, v: &[f64]| -> Vec<f64> {
+        for (&i, &x) in layout.volumes.iter().zip(v) {
+            state.volumes[i] = x;
+        }
+        state.volumes[dependent] = layout.total - layout.volumes.iter().map(|&i| state.volumes[i]).sum::<f64>();
+        network.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        layout.volumes.iter().map(|&i| state.pressures[i] - state.pressures[dependent]).collect()
+    };
+    let norm = |r: &[f64]| r.iter().fold(0.0, |m: f64, x| m.max(x.abs()));
+    let mut v: Vec<f64> = layout.volumes.iter().map(|&i| template.volumes[i]).collect();
+    let mut r = drops(&mut state, &v);
+    let h = 1e-6 * layout.volume_scale;
+    for _ in 0..50 {
+        if norm(&r) <= 1e-10 {
+            break;
+        }
+        let mut jac = vec![vec![0.0; n]; n];
+        for k in 0..n {
+            let mut w = v.clone();
+            w[k] += h;
+            let rk = drops(&mut state, &w);
+            for i in 0..n {
+                jac[i][k] = (rk[i] - r[i]) / h;
+            }
+        }
+        let step = solve(&jac, &r.iter().map(|x| -x).collect::<Vec<_>>())?;
+        let mut lambda = 1.0;
+        loop {
+            let w: Vec<f64> = v.iter().zip(&step).map(|(a, b)| a + lambda * b).collect();
+            let rw = drops(&mut state, &w);
+            if norm(&rw) < norm(&r) || lambda < 1e-3 {
+                (v, r) = (w, rw);
+                break;
+            }
+            lambda *= 0.5;
+        }
+    }
+    if !(norm(&r) <= 1e-8) {
+        return None;
+    }
+    drops(&mut state, &v);
+    let x = layout.load(network, scheme, &state, &layout.read(&state));
+    Some(layout.read(&x))
+}
+
+/// Good Broyden: J ← J + (ΔF − J s) sᵀ / (sᵀ s), s = Δx.
+fn broyden_update(jac: &mut [Vec<f64>], p: &Point, q: &Point) {
+    let s: Vec<f64> = q.x.iter().zip(&p.x).map(|(a, b)| a - b).collect();
+    let ss: f64 = s.iter().map(|v| v * v).sum();
+    if ss <= 0.0 || !ss.is_finite() {
+        return;
+    }
+    for (i, row) in jac.iter_mut().enumerate() {
+        let js: f64 = row.iter().zip(&s).map(|(a, b)| a * b).sum();
+        let r = (q.f[i] - p.f[i] - js) / ss;
+        for (a, b) in row.iter_mut().zip(&s) {
+            *a += r * b;
+        }
+    }
+}
+
+/// Solves A x = b by Gaussian elimination with partial pivoting; `None` if
+/// A is singular to working precision or the result is not finite.
+fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+    let n = b.len();
+    let mut m: Vec<Vec<f64>> = a.iter().zip(b).map(|(row, &v)| row.iter().copied().chain([v]).collect()).collect();
+    let scale = m.iter().flat_map(|r| r[..n].iter()).fold(0.0, |s: f64, v| s.max(v.abs()));
+    for c in 0..n {
+        let pivot = (c..n).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
+        if m[pivot][c].abs() <= 1e-14 * scale {
+            return None;
+        }
+        m.swap(c, pivot);
+        for r in c + 1..n {
+            let f = m[r][c] / m[c][c];
+            if f != 0.0 {
+                for k in c..=n {
+                    m[r][k] -= f * m[c][k];
+                }
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let sum: f64 = (r + 1..n).map(|k| m[r][k] * x[k]).sum();
+        x[r] = (m[r][n] - sum) / m[r][r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+    use super::*;
+
+    #[test]
+    fn solve_matches_a_hand_computed_system() {
+        let a = vec![vec![2.0, 1.0], vec![1.0, 3.0]];
+        let x = solve(&a, &[3.0, 5.0]).unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15, "{x:?}");
+        assert!(solve(&[vec![1.0, 2.0], vec![2.0, 4.0]], &[1.0, 2.0]).is_none(), "singular");
+    }
+}
