@@ -63,6 +63,16 @@ fn differences(a: &Readouts, b: &Readouts, rel: f64, floor: f64) -> Vec<String> 
     out
 }
 
+/// The heart does not eject (heart block): no stroke volume on either side.
+fn at_rest(r: &Readouts) -> bool {
+    ["sv_ml", "rv_sv_ml"].iter().all(|k| r.get(*k).copied().flatten().is_none_or(|v| v.abs() < 1e-6))
+}
+
+/// Read-outs divided by the stroke volume or a valve's forward volume.
+fn is_ratio_to_ejection(key: &str) -> bool {
+    ["ea_mmhg_per_ml", "ees_ea", "_rf", "regurgitant_fraction"].iter().any(|s| key.ends_with(s))
+}
+
 /// Every model × (healthy and every scenario that applies to it).
 fn pairs() -> Vec<(String, String)> {
     let mut out = Vec::new();
@@ -104,21 +114,29 @@ fn check_pair(model: &str, scenario: &str, scheme: Scheme, dt: f64, reference: b
     let label = format!("{model}/{scenario}/{}", scheme.name());
     let mut failures = Vec::new();
     let mut shot = Simulation::new(netlist(model, scenario), scheme, dt).unwrap();
-    let report = shot.reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE).unwrap();
+    let report = match shot.reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE) {
+        Ok(r) => r,
+        Err(e) => return vec![format!("{label}: {e}")],
+    };
     if report.method != SettleMethod::Shooting || !report.converged || !(report.residual <= 1e-11) {
         failures.push(format!("{label}: not shot ({report:?})"));
     }
     let first = readouts(&shot);
-    let volumes = shot.state().volumes.clone();
+    // The loop's volumes (a boundary's reservoir fills and empties for ever).
+    let in_loop = |sim: &Simulation| -> Vec<f64> {
+        let laws = sim.network().compartment_laws();
+        sim.state().volumes.iter().zip(laws).filter(|(_, l)| !l.is_boundary()).map(|(v, _)| *v).collect()
+    };
+    let volumes = in_loop(&shot);
     shot.run_beats(1).unwrap();
     let next = readouts(&shot);
     let total: f64 = volumes.iter().map(|v| v.abs()).sum();
-    let moved = shot.state().volumes.iter().zip(&volumes).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let moved = in_loop(&shot).iter().zip(&volumes).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     if moved > 1e-9 * total {
         failures.push(format!("{label}: the next beat moves a volume by {moved:.3e} ml"));
     }
     for d in differences(&first, &next, 1e-9, 1e-3) {
-        failures.push(format!("{label}: next beat differs: {d}"));
+        failures.push(format!("{label}: next beat differs: {d} ({report:?})"));
     }
     if reference {
         let mut beats = Simulation::new(netlist(model, scenario), scheme, dt).unwrap();
@@ -127,7 +145,19 @@ fn check_pair(model: &str, scenario: &str, scheme: Scheme, dt: f64, reference: b
         if error > 1e-10 {
             failures.push(format!("{label}: the reference only reached {error:.2e}"));
         }
-        for d in differences(&first, &readouts(&beats), 1e-6, 1e-3) {
+        let mut reference = readouts(&beats);
+        let mut shot = first.clone();
+        if at_rest(&first) {
+            // No ejection: the ratios to the stroke volume or the forward flow
+            // are undefined (null) at the rest state, while the reference,
+            // 1e-9 ml/s from rest, still divides by its residual flows.
+            for k in first.keys().filter(|k| is_ratio_to_ejection(k)) {
+                shot.remove(k);
+                reference.remove(k);
+            }
+        }
+        // A floor of 1e-2 (1e-8 in the read-out's unit): the reference's residual flows at rest.
+        for d in differences(&shot, &reference, 1e-6, 1e-2) {
             failures.push(format!("{label}: shooting vs beat by beat: {d}"));
         }
     }
@@ -164,7 +194,7 @@ fn shooting_finds_the_orbit_of_every_scheme() {
 fn shooting_is_far_cheaper_than_beats() {
     // Beats integrated (difference beats included) against beat-by-beat at
     // the CLI's tolerance: the count, not a timing.
-    for (model, scenario) in [("six", "healthy"), ("six", "heart-block"), ("smith", "healthy"), ("three", "healthy")] {
+    for (model, scenario) in [("six", "healthy"), ("six", "heart-block"), ("smith", "healthy"), ("smith-2004", "healthy")] {
         let mut shot = Simulation::new(netlist(model, scenario), Scheme::GaussSeidel, DT).unwrap();
         let r = shot.reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE).unwrap();
         let mut beats = Simulation::new(netlist(model, scenario), Scheme::GaussSeidel, DT).unwrap();

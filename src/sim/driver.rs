@@ -216,6 +216,9 @@ impl DriverShape {
     }
 }
 
+/// Phase shortfall below 1 that still counts as the beat's end (rounding).
+const PHASE_ROUNDING: f64 = 1e-9;
+
 /// The running beat phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeatClock {
@@ -261,8 +264,10 @@ impl BeatClock {
         let next = self.phase + dphase;
         // A crossing within rounding of the step's end counts as on it, so a
         // period that is a whole number of steps gives beats of exactly that
-        // many steps (the phase is a sum of thousands of increments).
-        if next >= 1.0 - 1e-9 * dphase {
+        // many steps (the phase is a sum of thousands of increments, whose
+        // rounding grows with their number: 1e-9 covers 10⁶ of them, and
+        // stays below a thousandth of a step).
+        if next >= 1.0 - PHASE_ROUNDING.min(1e-3 * dphase) {
             Some(self.start_beat(next, dphase, heart_rate_bpm))
         } else {
             self.phase = next;

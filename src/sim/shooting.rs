@@ -37,6 +37,10 @@ pub const SHOOTING_TOLERANCE: f64 = 1e-11;
 const DIFFERENCE_STEP: f64 = 1e-7;
 /// Beats longer than this many steps are not shot (a near-zero heart rate).
 const MAX_STEPS_PER_BEAT: u64 = 5_000_000;
+/// Plain beats before the first Jacobian.
+const WARM_UP_BEATS: u32 = 2;
+/// Longest Newton step, in the scaled unknowns (a fraction of the loop volume).
+const MAX_STEP: f64 = 0.05;
 /// An accepted step must leave |F|∞ below this fraction of the old one.
 const SUFFICIENT_DECREASE: f64 = 0.9;
 
@@ -168,8 +172,19 @@ impl Layout {
             s.flows[j] = q * self.flow_scale;
         }
         if scheme == Scheme::Jacobi {
-            // Its flows are unknowns in their own right: only the pressures follow.
+            // Its flows are unknowns in their own right: only the pressures
+            // and the inertial valves' modes follow.
             network.compute_pressures(&s.volumes, s.activation, &mut s.pressures);
+            for &j in &self.flows {
+                let law = &network.connection_laws()[j];
+                if law.is_inertial() {
+                    let (from, to) = (network.connection_from()[j], network.connection_to()[j]);
+                    s.open[j] = law.consistent_mode(s.pressures[from] - s.pressures[to], s.flows[j], s.open[j]);
+                    if !s.open[j] && law.seals_when_shut() {
+                        s.flows[j] = 0.0;
+                    }
+                }
+            }
         } else {
             network.refresh_algebraic(&mut s);
         }
@@ -230,6 +245,12 @@ impl<'a> BeatMap<'a> {
         let f: Vec<f64> = self.layout.read(&image).iter().zip(&x).map(|(a, b)| a - b).collect();
         let norm = f.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
         norm.is_finite().then_some(Point { state, x, image, f, norm })
+    }
+
+    /// The next plain beat: the point at Φ(p).
+    fn plain_beat(&mut self, p: &Point) -> Option<Point> {
+        let x = self.layout.read(&p.image);
+        self.point(&p.image, &x)
     }
 
     /// J = DΦ − I at `p` by forward differences, column by column.
@@ -319,6 +340,17 @@ pub fn shoot(
         x0 = rest_state(network, scheme, &map.layout, &beat_start).unwrap_or(x0);
     }
     let mut p = map.point(&beat_start, &x0).ok_or_else(|| unstable(beat_start.time))?;
+    // A few plain beats first: they damp the fast modes cheaply, so Newton
+    // starts where the beat map is nearly linear.
+    let warm_up = if x0 == map.layout.read(&beat_start) { WARM_UP_BEATS } else { 0 };
+    for _ in 0..warm_up {
+        if p.norm <= options.tolerance || map.beats >= options.max_beats {
+            break;
+        }
+        p = map.plain_beat(&p).ok_or_else(|| unstable(p.image.time))?;
+    }
+    // The last state reached by plain beats alone: what is returned if Newton gives up.
+    let safe = p.image.clone();
     let mut iterations = 0;
     let mut jac: Option<Vec<Vec<f64>>> = None;
     let mut fresh = false;
@@ -331,7 +363,9 @@ pub fn shoot(
         let step = jac.as_ref().and_then(|j| solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>()));
         let mut accepted = None;
         if let Some(s) = &step {
-            let mut lambda = 1.0;
+            // A trust region: no unknown moves by more than MAX_STEP of its scale.
+            let longest = s.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+            let mut lambda = if longest > MAX_STEP { MAX_STEP / longest } else { 1.0 };
             for _ in 0..if fresh { 3 } else { 1 } {
                 let x: Vec<f64> = p.x.iter().zip(s).map(|(a, b)| a + lambda * b).collect();
                 if let Some(q) = map.point(&p.state, &x)
@@ -354,14 +388,18 @@ pub fn shoot(
             None if !fresh => jac = None, // a stale Jacobian: recompute it here
             None => {
                 // Newton does not contract here: one plain beat, then a new Jacobian.
-                let template = p.image.clone();
-                let x = map.layout.read(&template);
-                p = map.point(&template, &x).ok_or_else(|| unstable(template.time))?;
                 jac = None;
+                match map.plain_beat(&p) {
+                    Some(q) => p = q,
+                    None => break,
+                }
             }
         }
     }
     let converged = p.norm <= options.tolerance;
+    if !converged {
+        p.image = safe;
+    }
     let report = SettleReport {
         method: SettleMethod::Shooting,
         converged,
