@@ -245,9 +245,8 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         let converged = sim.is_steady(STEADY_STATE_TOLERANCE);
         settle = Some(SettleReport { method: SettleMethod::Beats, converged, residual, beats, ..Default::default() });
     } else {
-        let report = sim
-            .reach_steady_state(SettleMethod::Shooting, MAX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
-            .map_err(failed)?;
+        let report =
+            sim.reach_steady_state(SettleMethod::Shooting, MAX_SETTLE_BEATS, STEADY_STATE_TOLERANCE).map_err(failed)?;
         settle = Some(report);
     }
     let wall_time_s = began.elapsed().as_secs_f64();

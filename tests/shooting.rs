@@ -168,19 +168,15 @@ fn check_pair(model: &str, scenario: &str, scheme: Scheme, dt: f64, reference: b
 fn shooting_equals_tightly_settled_beats_for_every_model_and_scenario() {
     let jobs = pairs();
     assert!(jobs.len() > 40, "the library has its pairs ({})", jobs.len());
-    let failures: Vec<String> = parallel(jobs, |(m, s)| check_pair(&m, &s, Scheme::GaussSeidel, DT, true))
-        .into_iter()
-        .flatten()
-        .collect();
+    let failures: Vec<String> =
+        parallel(jobs, |(m, s)| check_pair(&m, &s, Scheme::GaussSeidel, DT, true)).into_iter().flatten().collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[test]
 fn shooting_finds_the_orbit_of_every_scheme() {
-    let jobs: Vec<(&str, Scheme)> = ["six", "smith"]
-        .into_iter()
-        .flat_map(|m| [(m, Scheme::Jacobi), (m, Scheme::Rk4)])
-        .collect();
+    let jobs: Vec<(&str, Scheme)> =
+        ["six", "smith"].into_iter().flat_map(|m| [(m, Scheme::Jacobi), (m, Scheme::Rk4)]).collect();
     let failures: Vec<String> = parallel(jobs, |(m, scheme)| {
         check_pair(m, presets::HEALTHY, scheme, scheme.default_dt(), scheme == Scheme::Rk4)
     })
@@ -194,7 +190,9 @@ fn shooting_finds_the_orbit_of_every_scheme() {
 fn shooting_is_far_cheaper_than_beats() {
     // Beats integrated (difference beats included) against beat-by-beat at
     // the CLI's tolerance: the count, not a timing.
-    for (model, scenario) in [("six", "healthy"), ("six", "heart-block"), ("smith", "healthy"), ("smith-2004", "healthy")] {
+    for (model, scenario) in
+        [("six", "healthy"), ("six", "heart-block"), ("smith", "healthy"), ("smith-2004", "healthy")]
+    {
         let mut shot = Simulation::new(netlist(model, scenario), Scheme::GaussSeidel, DT).unwrap();
         let r = shot.reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE).unwrap();
         let mut beats = Simulation::new(netlist(model, scenario), Scheme::GaussSeidel, DT).unwrap();

@@ -37,10 +37,10 @@ pub const SHOOTING_TOLERANCE: f64 = 1e-11;
 const DIFFERENCE_STEP: f64 = 1e-7;
 /// Beats longer than this many steps are not shot (a near-zero heart rate).
 const MAX_STEPS_PER_BEAT: u64 = 5_000_000;
-/// Plain beats before the first Jacobian.
-const WARM_UP_BEATS: u32 = 2;
+/// Plain beats before the first Jacobian (they damp the fast modes).
+const WARM_UP_BEATS: u32 = 1;
 /// Longest Newton step, in the scaled unknowns (a fraction of the loop volume).
-const MAX_STEP: f64 = 0.05;
+const MAX_STEP: f64 = 0.2;
 /// An accepted step must leave |F|∞ below this fraction of the old one.
 const SUFFICIENT_DECREASE: f64 = 0.9;
 
@@ -140,7 +140,8 @@ impl Layout {
         let volume_scale = volumes.iter().map(|&i| state.volumes[i].abs()).sum::<f64>().max(1e-12);
         // The largest compartment (a vein) takes the conservation constraint.
         let dependent = if closed && volumes.len() > 1 {
-            let at = (0..volumes.len()).max_by(|&a, &b| state.volumes[volumes[a]].total_cmp(&state.volumes[volumes[b]]));
+            let at =
+                (0..volumes.len()).max_by(|&a, &b| state.volumes[volumes[a]].total_cmp(&state.volumes[volumes[b]]));
             at.map(|k| volumes.remove(k))
         } else {
             None
@@ -266,7 +267,13 @@ impl<'a> BeatMap<'a> {
             // valve's flow is held at zero): divide by the step actually taken.
             let taken = q.x[k] - p.x[k];
             for i in 0..n {
-                jac[i][k] = if taken != 0.0 { (q.f[i] - p.f[i]) / taken } else if i == k { -1.0 } else { 0.0 };
+                jac[i][k] = if taken != 0.0 {
+                    (q.f[i] - p.f[i]) / taken
+                } else if i == k {
+                    -1.0
+                } else {
+                    0.0
+                };
             }
         }
         Some(jac)
@@ -340,7 +347,7 @@ pub fn shoot(
         x0 = rest_state(network, scheme, &map.layout, &beat_start).unwrap_or(x0);
     }
     let mut p = map.point(&beat_start, &x0).ok_or_else(|| unstable(beat_start.time))?;
-    // A few plain beats first: they damp the fast modes cheaply, so Newton
+    // A plain beat first: they damp the fast modes cheaply, so Newton
     // starts where the beat map is nearly linear.
     let warm_up = if x0 == map.layout.read(&beat_start) { WARM_UP_BEATS } else { 0 };
     for _ in 0..warm_up {
