@@ -226,6 +226,10 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         Ok(())
     };
     if let Some(beats) = args.beats {
+        if args.trace.is_none() {
+            // Only the last beat is reported: the beats before run in the batch kernel.
+            sim.run_beats_analysing_last(beats).map_err(failed)?;
+        }
         while sim.state().clock.beats < beats {
             step(&mut sim)?;
         }

@@ -258,3 +258,29 @@ fn heart_block_reaches_its_equilibrium() {
         assert!(sim.state().flows.iter().all(|q| q.abs() < 1e-6), "{model}: flows {:?}", sim.state().flows);
     }
 }
+
+#[test]
+fn analysing_only_the_last_beat_changes_nothing() {
+    // The CLI's `--beats N` runs all but the last beat in the batch kernel:
+    // the same state, steps and last beat as N analysed beats, bit for bit.
+    for model in presets::model_names() {
+        for scheme in [Scheme::GaussSeidel, Scheme::Jacobi] {
+            for (offset, beats) in [(0, 2), (0, 5), (1234, 3)] {
+                let fresh = || {
+                    let mut sim = Simulation::new(netlist(model, "healthy"), scheme, DT).unwrap();
+                    for _ in 0..offset {
+                        sim.step();
+                    }
+                    sim
+                };
+                let (mut all, mut last) = (fresh(), fresh());
+                all.run_beats(beats).unwrap();
+                last.run_beats_analysing_last(beats).unwrap();
+                let label = format!("{model}/{}/{offset}+{beats}", scheme.name());
+                assert_eq!(all.steps(), last.steps(), "{label}: steps");
+                assert_eq!(format!("{:?}", all.state()), format!("{:?}", last.state()), "{label}: state");
+                assert_eq!(all.last_beat(), last.last_beat(), "{label}: last beat");
+            }
+        }
+    }
+}

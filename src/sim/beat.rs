@@ -403,6 +403,19 @@ impl BeatAnalyzer {
         self.sample(network, state, 0.0);
     }
 
+    /// [`Self::new`] with the beat count of an analyser that had run
+    /// `index` beats (the next beat it closes gets that index).
+    pub fn resume(network: &Network, state: &State, index: u64) -> Self {
+        let mut a = Self::new(network, state);
+        a.index = index;
+        a
+    }
+
+    /// Beats closed so far (the index the next one gets).
+    pub fn index(&self) -> u64 {
+        self.index
+    }
+
     /// Records one step; returns the finished beat when the step started a new one.
     pub fn record(&mut self, network: &Network, state: &State, report: StepReport) -> Option<BeatSummary> {
         if report.beat_started {

@@ -290,6 +290,14 @@ impl BeatClock {
         fraction
     }
 
+    /// Steps of `dt` until the clock fires (the step that starts the next
+    /// beat counted), as the explicit schemes step it; `None` past `max_steps`.
+    pub fn steps_to_next_beat(self, dt: f64, heart_rate_bpm: f64, max_steps: u64) -> Option<u64> {
+        let mut c = self;
+        let dphase = Self::phase_step(dt, heart_rate_bpm);
+        (1..=max_steps).find(|_| c.advance_with(dt, dphase, heart_rate_bpm).is_some())
+    }
+
     /// Ends the current beat exactly (used by schemes that step to beat ends).
     pub fn fire(&mut self, heart_rate_bpm: f64) {
         self.phase = 0.0;

@@ -280,18 +280,6 @@ impl<'a> BeatMap<'a> {
     }
 }
 
-/// Steps from `clock` until the clock fires (the explicit schemes' beat).
-fn steps_to_next_beat(clock: BeatClock, dt: f64, heart_rate_bpm: f64) -> Option<u64> {
-    let mut c = clock;
-    let dphase = BeatClock::phase_step(dt, heart_rate_bpm);
-    for n in 1..=MAX_STEPS_PER_BEAT {
-        if c.advance_with(dt, dphase, heart_rate_bpm).is_some() {
-            return Some(n);
-        }
-    }
-    None
-}
-
 /// Finds the periodic orbit from `start` (any state; the partial beat to the
 /// next beat start is integrated first). `Err` says why the plain trajectory
 /// could not be integrated (it stopped being finite or physical).
@@ -327,7 +315,7 @@ pub fn shoot(
             note: Some(note),
         },
     };
-    let Some(first) = steps_to_next_beat(start.clock, dt, hr) else {
+    let Some(first) = start.clock.steps_to_next_beat(dt, hr, MAX_STEPS_PER_BEAT) else {
         return Ok(no_orbit("no periodic orbit: the beat is too long to integrate".into(), start.clone(), &map));
     };
     // Start on a beat start: integrate the partial beat if the run is inside one.
@@ -337,7 +325,7 @@ pub fn shoot(
         map.steps = first;
         map.beat(start).ok_or_else(|| unstable(start.time))?
     };
-    map.steps = steps_to_next_beat(beat_start.clock, dt, hr).unwrap_or(first);
+    map.steps = beat_start.clock.steps_to_next_beat(dt, hr, MAX_STEPS_PER_BEAT).unwrap_or(first);
     map.layout = Layout::new(network, scheme, &beat_start);
     let mut x0 = map.layout.read(&beat_start);
     if matches!(network.netlist().driver, DriverShape::Off) && map.layout.dependent.is_some() {

@@ -241,6 +241,36 @@ impl Simulation {
         Ok(())
     }
 
+    /// [`Self::run_beats`] with the same state, steps and [`Self::last_beat`],
+    /// bit for bit, but only the last beat analysed: the beats before run in
+    /// the batch kernel ([`Self::run_steps_unobserved`]) with the health check
+    /// at every beat end. (The RK4 scheme, which steps onto beat ends, and a
+    /// single beat take [`Self::run_beats`].)
+    pub fn run_beats_analysing_last(&mut self, beats: u64) -> Result<(), SimError> {
+        if beats < 2 || self.integrator.scheme == Scheme::Rk4 {
+            return self.run_beats(beats);
+        }
+        let hr = self.network.heart_rate_bpm();
+        let target = self.state.clock.beats + beats;
+        let index = self.analyzer.index();
+        let first = self.state.clock.beats;
+        // Bare beats up to the one whose end starts the last beat, then bare
+        // steps up to (not including) that end: the analysis resumes there,
+        // before the step that closes the beat, as it would have been.
+        while self.state.clock.beats + 1 < target {
+            let Some(n) = self.state.clock.steps_to_next_beat(self.dt, hr, u64::MAX) else { break };
+            let last_chunk = self.state.clock.beats + 2 == target;
+            self.run_steps_unobserved(if last_chunk { n - 1 } else { n });
+            self.check_health()?;
+            if last_chunk {
+                break;
+            }
+            self.good = Some((self.network.clone(), self.state.clone()));
+        }
+        self.analyzer = BeatAnalyzer::resume(&self.network, &self.state, index + (self.state.clock.beats - first));
+        self.run_beats(target - self.state.clock.beats)
+    }
+
     /// Runs for a simulated duration \[s\].
     pub fn run_for(&mut self, seconds: f64) -> Result<(), SimError> {
         let end = self.state.time + seconds;
