@@ -118,7 +118,11 @@ fn check_pair(model: &str, scenario: &str, scheme: Scheme, dt: f64, reference: b
         Ok(r) => r,
         Err(e) => return vec![format!("{label}: {e}")],
     };
-    if report.method != SettleMethod::Shooting || !report.converged || !(report.residual <= 1e-11) {
+    if report.method != SettleMethod::Shooting
+        || !report.converged
+        || report.residual.is_nan()
+        || report.residual > 1e-11
+    {
         failures.push(format!("{label}: not shot ({report:?})"));
     }
     let first = readouts(&shot);

@@ -266,8 +266,8 @@ impl<'a> BeatMap<'a> {
             // The loaded unknown may differ from the one asked for (a shut
             // valve's flow is held at zero): divide by the step actually taken.
             let taken = q.x[k] - p.x[k];
-            for i in 0..n {
-                jac[i][k] = if taken != 0.0 {
+            for (i, row) in jac.iter_mut().enumerate() {
+                row[k] = if taken != 0.0 {
                     (q.f[i] - p.f[i]) / taken
                 } else if i == k {
                     -1.0
@@ -443,8 +443,8 @@ fn rest_state(network: &Network, scheme: Scheme, layout: &Layout, template: &Sta
             let mut w = v.clone();
             w[k] += h;
             let rk = drops(&mut state, &w);
-            for i in 0..n {
-                jac[i][k] = (rk[i] - r[i]) / h;
+            for (row, (a, b)) in jac.iter_mut().zip(rk.iter().zip(&r)) {
+                row[k] = (a - b) / h;
             }
         }
         let step = solve(&jac, &r.iter().map(|x| -x).collect::<Vec<_>>())?;
@@ -459,7 +459,7 @@ fn rest_state(network: &Network, scheme: Scheme, layout: &Layout, template: &Sta
             lambda *= 0.5;
         }
     }
-    if !(norm(&r) <= 1e-8) {
+    if norm(&r).is_nan() || norm(&r) > 1e-8 {
         return None;
     }
     drops(&mut state, &v);
@@ -495,11 +495,13 @@ fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
             return None;
         }
         m.swap(c, pivot);
-        for r in c + 1..n {
-            let f = m[r][c] / m[c][c];
+        let (top, below) = m.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for row in below {
+            let f = row[c] / pivot_row[c];
             if f != 0.0 {
-                for k in c..=n {
-                    m[r][k] -= f * m[c][k];
+                for (a, b) in row[c..].iter_mut().zip(&pivot_row[c..]) {
+                    *a -= f * b;
                 }
             }
         }
