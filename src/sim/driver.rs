@@ -239,6 +239,9 @@ impl DriverShape {
     }
 }
 
+/// Phase shortfall below 1 that still counts as the beat's end (rounding).
+const PHASE_ROUNDING: f64 = 1e-9;
+
 /// The running beat phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeatClock {
@@ -284,8 +287,10 @@ impl BeatClock {
         let next = self.phase + dphase;
         // A crossing within rounding of the step's end counts as on it, so a
         // period that is a whole number of steps gives beats of exactly that
-        // many steps (the phase is a sum of thousands of increments).
-        if next >= 1.0 - 1e-9 * dphase {
+        // many steps (the phase is a sum of thousands of increments, whose
+        // rounding grows with their number: 1e-9 covers 10⁶ of them, and
+        // stays below a thousandth of a step).
+        if next >= 1.0 - PHASE_ROUNDING.min(1e-3 * dphase) {
             Some(self.start_beat(next, dphase, heart_rate_bpm))
         } else {
             self.phase = next;
@@ -306,6 +311,14 @@ impl BeatClock {
         self.beat_period = 60.0 / heart_rate_bpm;
         self.time_in_beat = self.phase * self.beat_period;
         fraction
+    }
+
+    /// Steps of `dt` until the clock fires (the step that starts the next
+    /// beat counted), as the explicit schemes step it; `None` past `max_steps`.
+    pub fn steps_to_next_beat(self, dt: f64, heart_rate_bpm: f64, max_steps: u64) -> Option<u64> {
+        let mut c = self;
+        let dphase = Self::phase_step(dt, heart_rate_bpm);
+        (1..=max_steps).find(|_| c.advance_with(dt, dphase, heart_rate_bpm).is_some())
     }
 
     /// Ends the current beat exactly (used by schemes that step to beat ends).
