@@ -18,8 +18,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
+use crate::sim::elements::show_value;
 use crate::sim::presets;
-use crate::sim::{Network, Scheme, Simulation};
+use crate::sim::{Network, Scheme, Simulation, limits};
 
 /// Beats run at most when waiting for the steady state.
 pub const MAX_SETTLE_BEATS: u64 = 2000;
@@ -108,16 +109,19 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
             "--beats" => {
                 let text = value("a number of beats")?;
                 let n: u64 = text.parse().map_err(|_| usage(format!("--beats: \"{text}\" is not a whole number")))?;
-                if n == 0 {
-                    return Err(usage("--beats must be at least 1"));
+                if n == 0 || n > limits::MAX_BEATS {
+                    return Err(usage(format!("--beats must be within [1, {}], got {n}", limits::MAX_BEATS)));
                 }
                 out.beats = Some(n);
             }
             "--duration" => {
                 let text = value("seconds")?;
                 let s: f64 = text.parse().map_err(|_| usage(format!("--duration: \"{text}\" is not a number")))?;
-                if !(s > 0.0 && s.is_finite()) {
-                    return Err(usage("--duration must be a positive number of seconds"));
+                if !(s > 0.0 && s <= limits::MAX_DURATION_S) {
+                    return Err(usage(format!(
+                        "--duration must be a positive number of seconds up to {} (one week), got {s}",
+                        limits::MAX_DURATION_S
+                    )));
                 }
                 out.duration = Some(s);
             }
@@ -160,6 +164,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     // The stressed-volume change above rebuilt the initial state: restart the analysis from it.
     let start = sim.state().clone();
     sim.set_state(start).map_err(|e| usage(e.to_string()))?;
+    check_run_length(&args, &sim).map_err(usage)?;
     let initial_volume = sim.network().total_volume(sim.state());
     let closed_loop = !sim.network().compartment_laws().iter().any(|l| l.is_boundary());
 
@@ -175,6 +180,13 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
             return Err(failed(e));
         }
         if let Some(t) = trace.as_mut() {
+            // A row is written only from a finite state (as the app records its traces).
+            let s = sim.state();
+            if !s.pressures.iter().chain(&s.volumes).chain(&s.flows).all(|x| x.is_finite())
+                && let Err(e) = sim.check_health()
+            {
+                return Err(failed(e));
+            }
             t.record(sim)?;
         }
         Ok(())
@@ -223,6 +235,20 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         final_values: final_values(network, state),
     };
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// Refuses, before it starts, a run longer than the caps of [`limits`] in
+/// simulated time or steps (a message, never a run of days).
+fn check_run_length(args: &SimulateArgs, sim: &Simulation) -> Result<(), String> {
+    let period = 60.0 / sim.network().heart_rate_bpm();
+    let (what, seconds) = match (args.beats, args.duration) {
+        (Some(beats), _) => (format!("--beats {beats}"), beats as f64 * period),
+        (None, Some(duration)) => ("--duration".to_string(), duration),
+        (None, None) => {
+            (format!("the steady-state run (at most {MAX_SETTLE_BEATS} beats)"), MAX_SETTLE_BEATS as f64 * period)
+        }
+    };
+    limits::check_run_length(&what, seconds, sim.dt())
 }
 
 /// Every compartment's pressure and volume and every connection's flow, by name.
@@ -311,15 +337,16 @@ pub fn models_text() -> String {
             scenarios.join(", ")
         );
         let Ok(network) = Network::new(netlist) else { continue };
-        let _ = writeln!(out, "  parameters (--set NAME=VALUE):");
+        let _ = writeln!(out, "  parameters (--set NAME=VALUE; value, unit, allowed range):");
         for p in network.params() {
             let unit = p.unit.symbol();
             let _ = writeln!(
                 out,
-                "    {:<28} {:>12.6} {:<11} {} — {}",
+                "    {:<28} {:>12.6} {:<11} {:<20} {} — {}",
                 p.path,
                 p.value,
                 if unit.is_empty() { "-" } else { unit },
+                format!("[{}, {}]", show_value(p.min), show_value(p.max)),
                 p.element,
                 p.label
             );

@@ -147,6 +147,8 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
             };
             let default = core.default_of(&desc.path);
             let (min, max, log) = slider_range(&desc.path, desc.scale, default.unwrap_or(desc.value));
+            // Never beyond the parameter table's allowed range.
+            let (min, max) = (min.max(desc.min), max.min(desc.max));
             let backflow = desc.path.ends_with(".backflow_factor");
             ParamRow { desc, group, min, max, log, default, backflow }
         })

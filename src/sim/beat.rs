@@ -249,6 +249,89 @@ impl BeatSummary {
     }
 }
 
+/// Largest |pressure| \[mmHg\] a plausible beat's read-outs may show.
+pub const PLAUSIBLE_PRESSURE_MMHG: f64 = 1000.0;
+/// Volumes may dip this far below zero \[ml\] (rounding) and still count as ≥ 0.
+pub const VOLUME_ROUNDING_ML: f64 = 1e-6;
+
+impl BeatSummary {
+    /// The single plausibility check of a beat's read-outs, before anything
+    /// shows them: every volume, pressure and flow finite, volumes ≥ 0,
+    /// pressures within ±[`PLAUSIBLE_PRESSURE_MMHG`], EDV ≥ ESV ≥ 0 so that EF ∈ [0, 1].
+    /// Ratios whose denominator may legitimately vanish (Ea, Ees/Ea, the
+    /// regurgitant fractions) are not checked: the read-outs show them as missing.
+    /// The error says which read-out is implausible and its value.
+    pub fn check_physical(&self) -> Result<(), String> {
+        self.check_physical_named(&|i| format!("compartment {i}"), &|j| format!("connection {j}"))
+    }
+
+    /// [`Self::check_physical`], naming compartments and connections as the model does.
+    pub fn check_physical_in(&self, network: &Network) -> Result<(), String> {
+        self.check_physical_named(&|i| format!("\"{}\"", network.compartment_name(i)), &|j| {
+            format!("\"{}\"", network.connection_name(j))
+        })
+    }
+
+    fn check_physical_named(
+        &self,
+        site: &dyn Fn(usize) -> String,
+        conn: &dyn Fn(usize) -> String,
+    ) -> Result<(), String> {
+        let finite = |what: &str, v: f64| if v.is_finite() { Ok(()) } else { Err(format!("{what} = {v}")) };
+        let pressure = |what: &str, v: f64| {
+            finite(what, v)?;
+            if v.abs() <= PLAUSIBLE_PRESSURE_MMHG {
+                Ok(())
+            } else {
+                Err(format!("{what} = {v:.3e} mmHg, beyond ±{PLAUSIBLE_PRESSURE_MMHG} mmHg"))
+            }
+        };
+        let volume = |what: &str, v: f64| {
+            finite(what, v)?;
+            if v >= -VOLUME_ROUNDING_ML { Ok(()) } else { Err(format!("{what} = {v:.3e} ml, a negative volume")) }
+        };
+        finite("beat duration", self.duration)?;
+        finite("periodicity error", self.periodicity_error)?;
+        for (i, s) in self.sites.iter().enumerate() {
+            for (what, v) in [("p_min", s.p_min), ("p_max", s.p_max), ("p_mean", s.p_mean)] {
+                pressure(&format!("{} {what}", site(i)), v)?;
+            }
+            for (what, v) in [("v_min", s.v_min), ("v_max", s.v_max), ("v_mean", s.v_mean)] {
+                finite(&format!("{} {what}", site(i)), v)?;
+            }
+        }
+        for (j, f) in self.flows.iter().enumerate() {
+            for (what, v) in
+                [("forward", f.forward_ml), ("backward", f.backward_ml), ("q_max", f.q_max), ("q_mean", f.q_mean)]
+            {
+                finite(&format!("{} {what}", conn(j)), v)?;
+            }
+        }
+        for (side, m) in [("LV", &self.left), ("RV", &self.right)] {
+            let Some(m) = m else { continue };
+            volume(&format!("{side} EDV"), m.edv)?;
+            volume(&format!("{side} ESV"), m.esv)?;
+            if m.esv > m.edv {
+                return Err(format!("{side} ESV {:.3e} ml above EDV {:.3e} ml", m.esv, m.edv));
+            }
+            if m.edv > 0.0 && !(0.0..=1.0).contains(&m.ef) {
+                return Err(format!("{side} EF = {:.4e}, outside [0, 1]", m.ef));
+            }
+            for (what, v) in
+                [("EDP", m.edp), ("ESP", m.esp), ("SBP", m.systolic), ("DBP", m.diastolic), ("MAP", m.mean_arterial)]
+            {
+                pressure(&format!("{side} {what}"), v)?;
+            }
+            for (what, v) in
+                [("SV", m.sv), ("forward SV", m.forward_sv), ("CO", m.co_l_min), ("stroke work", m.stroke_work)]
+            {
+                finite(&format!("{side} {what}"), v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl BeatSummary {
     /// The clinical regurgitant fractions by valve, where the side's inflow
     /// and outflow connections are valves: `mr_rf`, `ar_rf` (left),

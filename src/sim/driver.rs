@@ -25,6 +25,19 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::sim::elements::{ParamInfo, ParamScale};
+use crate::sim::units::Unit;
+
+/// The shapes' settable parameters (`driver.KEY`) and their allowed ranges:
+/// Gaussian A, B, C; systole duration (sin², sine); Bazett coefficient k.
+pub const DRIVER_PARAMS: [ParamInfo; 5] = [
+    ParamInfo::new("a", "Activation amplitude A", Unit::Ratio, ParamScale::Positive).range(0.05, 5.0),
+    ParamInfo::new("b", "Activation width B", Unit::PerSecondSquared, ParamScale::Positive).range(1.0, 1e4),
+    ParamInfo::new("c", "Activation peak time C", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
+    ParamInfo::new("systole_s", "Systole duration", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
+    ParamInfo::new("coefficient", "Bazett coefficient k", Unit::Ratio, ParamScale::Positive).range(0.01, 2.0),
+];
+
 /// Reference beat period \[s\] at which shape times are given (80 bpm).
 pub const REFERENCE_PERIOD_S: f64 = 0.75;
 
@@ -144,27 +157,25 @@ impl DriverShape {
         }
     }
 
-    /// Checks the shape's parameters.
+    /// Checks the shape's parameters against their allowed ranges ([`DRIVER_PARAMS`]).
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("driver: {name} must be positive, got {v}")) }
-        };
+        let check = |info: &ParamInfo, v: f64| info.check(v).map_err(|m| format!("driver: {m}"));
         match self {
             DriverShape::Gaussian { terms, .. } => {
                 if terms.is_empty() {
                     return Err("driver: a gaussian needs at least one term".into());
                 }
                 for t in terms {
-                    positive("a", t.a)?;
-                    positive("b", t.b)?;
-                    positive("c", t.c)?;
+                    check(&DRIVER_PARAMS[0], t.a)?;
+                    check(&DRIVER_PARAMS[1], t.b)?;
+                    check(&DRIVER_PARAMS[2], t.c)?;
                 }
                 Ok(())
             }
             DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
-                positive("systole_s", *systole_s)
+                check(&DRIVER_PARAMS[3], *systole_s)
             }
-            DriverShape::RaisedCosine { coefficient } => positive("coefficient", *coefficient),
+            DriverShape::RaisedCosine { coefficient } => check(&DRIVER_PARAMS[4], *coefficient),
             DriverShape::Off => Ok(()),
         }
     }
@@ -180,24 +191,18 @@ impl DriverShape {
         }
     }
 
-    /// Settable parameters: (key, label, unit) with their values.
-    pub fn params(&self) -> Vec<(&'static str, &'static str, crate::sim::units::Unit, f64)> {
-        use crate::sim::units::Unit;
+    /// Settable parameters (their [`DRIVER_PARAMS`] entries) with their values.
+    pub fn params(&self) -> Vec<(ParamInfo, f64)> {
+        let [a, b, c, systole, coefficient] = DRIVER_PARAMS;
         match self {
             DriverShape::Gaussian { terms, .. } => match terms.first() {
-                Some(t) => vec![
-                    ("a", "Activation amplitude A", Unit::Ratio, t.a),
-                    ("b", "Activation width B", Unit::PerSecondSquared, t.b),
-                    ("c", "Activation peak time C", Unit::Time, t.c),
-                ],
+                Some(t) => vec![(a, t.a), (b, t.b), (c, t.c)],
                 None => vec![],
             },
             DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
-                vec![("systole_s", "Systole duration", Unit::Time, *systole_s)]
+                vec![(systole, *systole_s)]
             }
-            DriverShape::RaisedCosine { coefficient } => {
-                vec![("coefficient", "Bazett coefficient k", Unit::Ratio, *coefficient)]
-            }
+            DriverShape::RaisedCosine { coefficient: k } => vec![(coefficient, *k)],
             DriverShape::Off => vec![],
         }
     }

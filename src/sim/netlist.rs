@@ -131,9 +131,21 @@ pub struct ModelError {
 }
 
 impl ModelError {
-    /// Builds an error.
+    /// Builds an error. Each part is cut to [`MAX_ERROR_CHARS`] characters, so
+    /// a message quoting a huge name or value from a file stays one short line.
     pub fn new(element: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { element: element.into(), message: message.into() }
+        Self { element: shorten(element.into()), message: shorten(message.into()) }
+    }
+}
+
+/// Longest element name or message of a [`ModelError`] \[characters\].
+pub const MAX_ERROR_CHARS: usize = 240;
+
+fn shorten(text: String) -> String {
+    let text = if text.contains(['\n', '\r']) { text.replace(['\n', '\r'], " ") } else { text };
+    match text.char_indices().nth(MAX_ERROR_CHARS) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text,
     }
 }
 
@@ -145,13 +157,39 @@ impl fmt::Display for ModelError {
 
 impl std::error::Error for ModelError {}
 
+/// Largest initial volume a compartment may be given \[ml\].
+pub const MAX_INITIAL_VOLUME_ML: f64 = 1e5;
+
+/// Largest model file or link payload \[bytes\] (the presets are about 10 kB).
+pub const MAX_NETLIST_BYTES: usize = 1 << 20;
+/// Most compartments, connections, external pressures or couplings in a model.
+pub const MAX_ELEMENTS: usize = 1000;
+
 /// Names that parameters use for model-wide settings; no element may take them.
 pub const RESERVED_NAMES: &[&str] = &["heart_rate", "stressed_volume", "driver", "blood", "heart"];
 
 impl Netlist {
     /// Parses a netlist from JSON and validates it.
+    /// A file or link over [`MAX_NETLIST_BYTES`] is refused before it is
+    /// parsed; a parse error names the field where it failed
+    /// (`compartments[2].law: missing field `compliance``).
     pub fn from_json(text: &str) -> Result<Self, ModelError> {
-        let netlist: Netlist = serde_json::from_str(text).map_err(|e| ModelError::new("model file", e.to_string()))?;
+        if text.len() > MAX_NETLIST_BYTES {
+            return Err(ModelError::new(
+                "model file",
+                format!(
+                    "is {:.1} kB; a HaemoLab model is at most {} kB",
+                    text.len() as f64 / 1024.0,
+                    MAX_NETLIST_BYTES / 1024
+                ),
+            ));
+        }
+        let mut json = serde_json::Deserializer::from_str(text);
+        let netlist: Netlist = serde_path_to_error::deserialize(&mut json).map_err(|e| {
+            let path = e.path().to_string();
+            let field = if path.is_empty() || path == "." { "model file".to_string() } else { format!("field {path}") };
+            ModelError::new(field, e.into_inner().to_string())
+        })?;
         netlist.validate()?;
         Ok(netlist)
     }
@@ -180,17 +218,24 @@ impl Netlist {
         if self.connections.is_empty() {
             return Err(ModelError::new(model, "has no connections (empty loop)"));
         }
-        if !(self.heart_rate_bpm > 0.0 && self.heart_rate_bpm <= 400.0) {
-            return Err(ModelError::new(
-                "heart_rate_bpm",
-                format!("must be in (0, 400] bpm, got {}", self.heart_rate_bpm),
-            ));
+        for (what, n) in [
+            ("compartments", self.compartments.len()),
+            ("connections", self.connections.len()),
+            ("external pressures", self.external_pressures.len()),
+            ("couplings", self.couplings.len()),
+        ] {
+            if n > MAX_ELEMENTS {
+                return Err(ModelError::new(model, format!("has {n} {what}; at most {MAX_ELEMENTS} are allowed")));
+            }
         }
+        super::network::HEART_RATE
+            .check(self.heart_rate_bpm)
+            .map_err(|m| ModelError::new("heart_rate_bpm", m.replacen("heart_rate", "heart rate", 1)))?;
         self.driver.validate().map_err(|m| ModelError::new("driver", m))?;
-        if let Some(v) = self.stressed_volume_ml
-            && !(v > 0.0 && v.is_finite())
-        {
-            return Err(ModelError::new("stressed_volume_ml", format!("must be a positive volume, got {v}")));
+        if let Some(v) = self.stressed_volume_ml {
+            super::network::STRESSED_VOLUME.check(v).map_err(|m| {
+                ModelError::new("stressed_volume_ml", m.replacen("stressed_volume", "stressed volume", 1))
+            })?;
         }
 
         let mut names = BTreeSet::new();
@@ -226,9 +271,12 @@ impl Netlist {
                 info.check(value).map_err(|m| ModelError::new(&element, m))?;
             }
             if let Some(v) = c.initial_volume_ml
-                && !(v >= 0.0 && v.is_finite())
+                && !(0.0..=MAX_INITIAL_VOLUME_ML).contains(&v)
             {
-                return Err(ModelError::new(element, format!("initial_volume_ml must be ≥ 0, got {v}")));
+                return Err(ModelError::new(
+                    element,
+                    format!("initial_volume_ml must be within [0, {MAX_INITIAL_VOLUME_ML}] ml, got {v}"),
+                ));
             }
         }
 

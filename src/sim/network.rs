@@ -67,9 +67,28 @@ pub struct ParamDesc {
     pub unit: Unit,
     /// Admissible values.
     pub scale: ParamScale,
+    /// Smallest allowed value (the parameter table's range).
+    pub min: f64,
+    /// Largest allowed value.
+    pub max: f64,
     /// Current value.
     pub value: f64,
 }
+
+impl ParamDesc {
+    /// The parameter-table entry this description comes from (key = path).
+    pub fn info(&self) -> ParamInfo {
+        ParamInfo { key: "", label: self.label, unit: self.unit, scale: self.scale, min: self.min, max: self.max }
+    }
+}
+
+/// Heart rate (model-wide `heart_rate`): 10–300 bpm. Below 10 bpm one beat
+/// lasts longer than six seconds and a run of "ten beats" minutes; above 300
+/// the activation no longer fits its beat.
+pub const HEART_RATE: ParamInfo = ParamInfo::new("heart_rate", "Heart rate", Unit::HeartRate, ParamScale::Positive);
+/// Stressed volume (model-wide `stressed_volume`) \[ml\].
+pub const STRESSED_VOLUME: ParamInfo =
+    ParamInfo::new("stressed_volume", "Stressed volume", Unit::Volume, ParamScale::Positive).range(10.0, 6000.0);
 
 /// The assembled model.
 #[derive(Clone, Debug)]
@@ -313,62 +332,47 @@ impl Network {
 
     /// Every settable parameter with its current value, model-wide ones first.
     pub fn params(&self) -> Vec<ParamDesc> {
-        let mut out = vec![ParamDesc {
-            path: "heart_rate".into(),
-            element: "Heart".into(),
-            label: "Heart rate",
-            unit: Unit::HeartRate,
-            scale: ParamScale::Positive,
-            value: self.netlist.heart_rate_bpm,
-        }];
-        if let Some(v) = self.netlist.stressed_volume_ml {
-            out.push(ParamDesc {
-                path: "stressed_volume".into(),
-                element: "Blood".into(),
-                label: "Stressed volume",
-                unit: Unit::Volume,
-                scale: ParamScale::Positive,
-                value: v,
-            });
-        }
-        for (key, label, unit, value) in self.netlist.driver.params() {
-            out.push(ParamDesc {
-                path: format!("driver.{key}"),
-                element: "Activation".into(),
-                label,
-                unit,
-                scale: ParamScale::Positive,
-                value,
-            });
-        }
-        let describe = |name: &str, label: &str, info: &ParamInfo, value: f64| ParamDesc {
-            path: format!("{name}.{}", info.key),
-            element: if label.is_empty() { name.to_string() } else { label.to_string() },
+        let describe = |path: String, element: String, info: &ParamInfo, value: f64| ParamDesc {
+            path,
+            element,
             label: info.label,
             unit: info.unit,
             scale: info.scale,
+            min: info.min,
+            max: info.max,
             value,
+        };
+        let mut out = vec![describe("heart_rate".into(), "Heart".into(), &HEART_RATE, self.netlist.heart_rate_bpm)];
+        if let Some(v) = self.netlist.stressed_volume_ml {
+            out.push(describe("stressed_volume".into(), "Blood".into(), &STRESSED_VOLUME, v));
+        }
+        for (info, value) in self.netlist.driver.params() {
+            out.push(describe(format!("driver.{}", info.key), "Activation".into(), &info, value));
+        }
+        let element = |name: &str, label: &str, info: &ParamInfo, value: f64| {
+            let element = if label.is_empty() { name.to_string() } else { label.to_string() };
+            describe(format!("{name}.{}", info.key), element, info, value)
         };
         for c in &self.netlist.compartments {
             for (info, value) in c.law.values() {
-                out.push(describe(&c.name, &c.label, &info, value));
+                out.push(element(&c.name, &c.label, &info, value));
             }
         }
         for c in &self.netlist.connections {
             for info in c.law.params() {
                 if let Some(value) = c.law.param(info.key) {
-                    out.push(describe(&c.name, &c.label, info, value));
+                    out.push(element(&c.name, &c.label, info, value));
                 }
             }
         }
         for x in &self.netlist.external_pressures {
             for info in super::elements::ExternalPressure::PARAMS {
-                out.push(describe(&x.name, &x.label, info, x.law.pressure));
+                out.push(element(&x.name, &x.label, info, x.law.pressure));
             }
         }
         for x in &self.netlist.couplings {
             for (info, value) in x.law.values() {
-                out.push(describe(&x.name, &x.label, &info, value));
+                out.push(element(&x.name, &x.label, &info, value));
             }
         }
         out
@@ -392,18 +396,14 @@ impl Network {
     pub fn set_param(&mut self, path: &str, value: f64, state: &mut State) -> Result<(), ModelError> {
         let desc = self.params().into_iter().find(|p| p.path == path).ok_or_else(|| self.unknown_param(path))?;
         let element = format!("parameter \"{path}\"");
-        let info = ParamInfo::new("value", desc.label, desc.unit, desc.scale);
+        // The range check of the parameter table, named by its path.
+        let info = desc.info();
         let allows_infinity = path.ends_with(".backflow_factor");
         if !(allows_infinity && value == f64::INFINITY) {
-            info.check(value).map_err(|m| ModelError::new(&element, m.replacen("value", desc.label, 1)))?;
+            info.check(value).map_err(|m| ModelError::new(&element, format!("{}{m}", desc.label)))?;
         }
         match path {
-            "heart_rate" => {
-                if !(value > 0.0 && value <= 400.0) {
-                    return Err(ModelError::new(element, format!("heart rate must be in (0, 400] bpm, got {value}")));
-                }
-                self.netlist.heart_rate_bpm = value;
-            }
+            "heart_rate" => self.netlist.heart_rate_bpm = value,
             "stressed_volume" => {
                 let delta = value - self.stressed_volume(state);
                 self.add_volume(state, delta);

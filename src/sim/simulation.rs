@@ -9,6 +9,7 @@
 use std::fmt;
 
 use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
+use super::limits::{check_dt, check_dt_range};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
@@ -61,18 +62,22 @@ pub struct Simulation {
     last_beat: Option<BeatSummary>,
     steps: u64,
     good: Option<(Network, State)>,
+    /// The last beat that passed the checks (the read-outs of `good`).
+    good_beat: Option<BeatSummary>,
     instability: Option<SimError>,
 }
 
 impl Simulation {
     /// Assembles a netlist and starts it at its initial state.
     pub fn new(netlist: Netlist, scheme: Scheme, dt: f64) -> Result<Self, ModelError> {
-        check_dt(dt)?;
+        check_dt_range(dt)?;
         let network = Network::new(netlist)?;
         let state = network.initial_state();
+        check_dt(dt, scheme, &network, &state)?;
         let analyzer = BeatAnalyzer::new(&network, &state);
         Ok(Self {
             good: Some((network.clone(), state.clone())),
+            good_beat: None,
             network,
             state,
             integrator: Integrator::new(scheme),
@@ -105,6 +110,7 @@ impl Simulation {
         self.network.refresh_algebraic(&mut self.state);
         self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         self.last_beat = None;
+        self.good_beat = None;
         Ok(())
     }
 
@@ -125,7 +131,7 @@ impl Simulation {
 
     /// Changes the step size \[s\].
     pub fn set_dt(&mut self, dt: f64) -> Result<(), ModelError> {
-        check_dt(dt)?;
+        check_dt(dt, self.integrator.scheme, &self.network, &self.state)?;
         self.dt = dt;
         Ok(())
     }
@@ -195,12 +201,18 @@ impl Simulation {
 
     fn after_step(&mut self, report: StepReport) -> Option<&BeatSummary> {
         let beat = self.analyzer.record(&self.network, &self.state, report)?;
+        let physical = beat.check_physical_in(&self.network);
         self.last_beat = Some(beat);
-        if let Err(e) = self.check_health() {
+        let healthy = match physical {
+            Ok(()) => self.check_health(),
+            Err(what) => Err(self.roll_back(format!("an implausible read-out: {what}"))),
+        };
+        if let Err(e) = healthy {
             self.instability = Some(e);
             return None;
         }
         self.good = Some((self.network.clone(), self.state.clone()));
+        self.good_beat = self.last_beat.clone();
         self.last_beat.as_ref()
     }
 
@@ -217,19 +229,26 @@ impl Simulation {
             .copied()
             .or_else(|| self.state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied());
         let Some(bad) = bad else { return Ok(()) };
-        let time = self.state.time;
         let reason = if bad.is_finite() {
             format!("a value reached {bad:.3e}")
         } else {
             "a value became NaN or infinite".into()
         };
+        Err(self.roll_back(reason))
+    }
+
+    /// Restores the last good state, its parameters and its beat's read-outs
+    /// (none before the first good beat), so nothing of the failed beat is shown.
+    fn roll_back(&mut self, reason: String) -> SimError {
+        let time = self.state.time;
         if let Some((network, state)) = self.good.clone() {
             self.network = network;
             self.integrator.invalidate();
             self.state = state;
             self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         }
-        Err(SimError::Unstable { time, reason })
+        self.last_beat = self.good_beat.clone();
+        SimError::Unstable { time, reason }
     }
 
     /// Runs whole beats (the first beat counted from now). Stops early on instability.
@@ -271,13 +290,5 @@ impl Simulation {
     /// [`Self::run_to_steady_state`] with the default tolerance.
     pub fn settle(&mut self, max_beats: u64) -> Result<bool, SimError> {
         self.run_to_steady_state(max_beats, STEADY_STATE_TOLERANCE)
-    }
-}
-
-fn check_dt(dt: f64) -> Result<(), ModelError> {
-    if dt > 0.0 && dt <= 0.1 && dt.is_finite() {
-        Ok(())
-    } else {
-        Err(ModelError::new("dt", format!("the time step must be in (0, 0.1] s, got {dt}")))
     }
 }

@@ -95,8 +95,8 @@ impl ElastanceChamber {
     /// Parameters of a chamber with an exponential EDPVR.
     pub const PARAMS_EXPONENTIAL: &'static [ParamInfo] = &[
         ParamInfo::new("ees", "Ees (contractility)", Unit::Elastance, ParamScale::Positive),
-        ParamInfo::new("p0", "P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive),
-        ParamInfo::new("lambda", "λ (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("p0", "P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive).range(1e-3, 10.0),
+        ParamInfo::new("lambda", "λ (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive).range(1e-3, 0.08),
         ParamInfo::new("vd", "Vd (ESPVR intercept)", Unit::Volume, ParamScale::Any),
         ParamInfo::new("v0", "V0 (EDPVR intercept)", Unit::Volume, ParamScale::Any),
     ];

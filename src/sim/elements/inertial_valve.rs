@@ -51,7 +51,8 @@ impl InertialValve {
     pub const PARAMS: &'static [ParamInfo] = &[
         ParamInfo::new("resistance", "Resistance", Unit::Resistance, ParamScale::Positive),
         ParamInfo::new("inertance", "Inertance", Unit::Inertance, ParamScale::Positive),
-        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive),
+        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive)
+            .range(1.0, 1e6),
     ];
 
     /// A competent valve.

@@ -26,7 +26,8 @@ impl LeakyValve {
     /// Parameters a user may set, with units.
     pub const PARAMS: &'static [ParamInfo] = &[
         ParamInfo::new("resistance", "Resistance", Unit::Resistance, ParamScale::Positive),
-        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive),
+        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive)
+            .range(1.0, 1e6),
     ];
 
     /// Q \[ml/s\]; `open` means forward (ΔP > 0).

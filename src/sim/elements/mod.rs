@@ -46,6 +46,13 @@ pub enum ParamScale {
 }
 
 /// Description of one settable parameter of an element.
+///
+/// Its allowed range `[min, max]` (clinical units) is stated here, in the
+/// element's parameter table, and nowhere else: [`ParamInfo::check`] enforces it
+/// for netlist files, share links, sliders, the scripting hook and `--set`
+/// alike, and the sliders span it. [`ParamInfo::new`] gives the range of
+/// [`default_range`] for the unit and scale; an element narrows or widens it with
+/// [`ParamInfo::range`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ParamInfo {
     /// Key within the element, e.g. `resistance`.
@@ -56,32 +63,83 @@ pub struct ParamInfo {
     pub unit: Unit,
     /// Admissible values.
     pub scale: ParamScale,
+    /// Smallest allowed value (clinical unit).
+    pub min: f64,
+    /// Largest allowed value (clinical unit).
+    pub max: f64,
+}
+
+/// The allowed range of a parameter of a unit and scale, unless its element
+/// states another: physiological values with a wide margin (about a decade
+/// beyond the presets and scenarios, which sit well inside), cut where the
+/// numbers stop meaning anything (a zero resistance, a negative compliance).
+pub const fn default_range(unit: Unit, scale: ParamScale) -> (f64, f64) {
+    match (unit, scale) {
+        (Unit::Resistance, _) => (1e-4, 100.0),
+        (Unit::Compliance, _) => (0.01, 1e4),
+        (Unit::Elastance, _) => (1e-5, 1e3),
+        (Unit::Inertance, _) => (1e-7, 1.0),
+        (Unit::Stiffness, _) => (1e-4, 1.0),
+        (Unit::Pressure, ParamScale::Any) => (-100.0, 300.0),
+        (Unit::Pressure, _) => (1e-4, 100.0),
+        (Unit::Volume, ParamScale::Any) => (-500.0, 2000.0),
+        (Unit::Volume, ParamScale::NonNegative) => (0.0, 5000.0),
+        (Unit::Volume, ParamScale::Positive) => (1.0, 10000.0),
+        (Unit::Time, _) => (1e-3, 10.0),
+        (Unit::PerSecondSquared, _) => (0.1, 1e5),
+        (Unit::HeartRate, _) => (10.0, 300.0),
+        (_, ParamScale::NonNegative) => (0.0, 1e6),
+        (_, ParamScale::Positive) => (1e-6, 1e6),
+        (_, ParamScale::Any) => (-1e6, 1e6),
+    }
 }
 
 impl ParamInfo {
-    /// Builds a parameter description.
+    /// Builds a parameter description with the [`default_range`] of its unit and scale.
     pub const fn new(key: &'static str, label: &'static str, unit: Unit, scale: ParamScale) -> Self {
-        Self { key, label, unit, scale }
+        let (min, max) = default_range(unit, scale);
+        Self { key, label, unit, scale, min, max }
     }
 
-    /// Checks a value against this parameter's admissible range.
+    /// The same parameter with the allowed range `[min, max]`.
+    pub const fn range(self, min: f64, max: f64) -> Self {
+        Self { min, max, ..self }
+    }
+
+    /// The allowed range as text with its unit, e.g. `[10, 300] bpm`.
+    pub fn range_text(&self) -> String {
+        range_text(self.min, self.max, self.unit)
+    }
+
+    /// True for a valve's backflow factor, where +∞ (a competent valve) is allowed too.
+    pub fn allows_infinity(&self) -> bool {
+        self.key == "backflow_factor"
+    }
+
+    /// Checks a value against this parameter's allowed range; the message
+    /// names the parameter, the range and the unit.
     pub fn check(&self, value: f64) -> Result<(), String> {
-        let ok = match self.scale {
-            ParamScale::Positive => value > 0.0 && (value.is_finite() || self.key == "backflow_factor"),
-            ParamScale::NonNegative => value >= 0.0 && value.is_finite(),
-            ParamScale::Any => value.is_finite(),
-        };
+        let ok = (value >= self.min && value <= self.max) || (self.allows_infinity() && value == f64::INFINITY);
         if ok {
             Ok(())
         } else {
-            let want = match self.scale {
-                ParamScale::Positive => "a positive number",
-                ParamScale::NonNegative => "zero or a positive number",
-                ParamScale::Any => "a finite number",
-            };
-            Err(format!("{} must be {want}, got {value}", self.key))
+            let competent = if self.allows_infinity() { " (or inf: a competent valve)" } else { "" };
+            Err(format!("{} must be within {}{competent}, got {}", self.key, self.range_text(), show_value(value)))
         }
     }
+}
+
+/// `[min, max] unit` as printed in messages and by `haemolab models`.
+pub fn range_text(min: f64, max: f64, unit: Unit) -> String {
+    let unit = unit.symbol();
+    let sep = if unit.is_empty() { "" } else { " " };
+    format!("[{}, {}]{sep}{unit}", show_value(min), show_value(max))
+}
+
+/// A number as a message shows it: plainly between 10⁻⁴ and 10⁷, else in
+/// exponent form (`8e-5`, `1e-300`), so a tiny or huge value stays short.
+pub fn show_value(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&v.abs()) { format!("{v}") } else { format!("{v:e}") }
 }
 
 /// A compartment's pressure–volume law.

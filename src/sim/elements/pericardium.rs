@@ -43,7 +43,7 @@ impl Pericardium {
     /// Parameters a user may set, with units.
     pub const PARAMS: &'static [ParamInfo] = &[
         ParamInfo::new("p0", "Pericardium P0", Unit::Pressure, ParamScale::Positive),
-        ParamInfo::new("lambda", "Pericardium λ (stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("lambda", "Pericardium λ (stiffness)", Unit::Stiffness, ParamScale::Positive).range(1e-3, 0.06),
         ParamInfo::new("v0", "Pericardium V0", Unit::Volume, ParamScale::Any),
     ];
 

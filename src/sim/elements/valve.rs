@@ -25,7 +25,8 @@ impl Valve {
     /// into a [`super::LeakyValve`].
     pub const PARAMS: &'static [ParamInfo] = &[
         ParamInfo::new("resistance", "Resistance", Unit::Resistance, ParamScale::Positive),
-        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive),
+        ParamInfo::new("backflow_factor", "Backflow factor k (inf = competent)", Unit::Ratio, ParamScale::Positive)
+            .range(1.0, 1e6),
     ];
 
     /// Q \[ml/s\] with the valve open or shut.
