@@ -10,7 +10,7 @@
 //!    read-outs, every parameter within its range, slider ranges well formed,
 //!    model and scenario known).
 //!
-//! Short run: 1,000 link cases and 60 command sequences of 6 commands (each
+//! Short run: 1,000 link cases and 250 command sequences of 6 commands (each
 //! model or scenario change settles the circulation, which dominates the time);
 //! long: `bash .ci/fuzz-long`.
 
@@ -214,7 +214,7 @@ fn check_consistent(app: &HaemoApp, what: &str) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(fuzz_common::config(60))]
+    #![proptest_config(fuzz_common::config(250))]
 
     #[test]
     fn random_command_sequences_keep_the_app_consistent(
