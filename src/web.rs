@@ -193,6 +193,22 @@ pub fn install_panic_hook() {
     }));
 }
 
+/// What the page says when the browser offers no WebGL.
+pub const NO_WEBGL: &str = "this browser offers no WebGL, which HaemoLab draws with. \
+     Turn on hardware acceleration (graphics) in the browser's settings, or try another browser; \
+     the command-line version (`haemolab simulate`) needs no graphics.";
+
+/// True if a throwaway canvas gets a WebGL 2 or WebGL context (the app's own
+/// canvas is left for eframe to configure).
+fn has_webgl(document: &web_sys::Document) -> bool {
+    let Some(canvas) =
+        document.create_element("canvas").ok().and_then(|e| e.dyn_into::<web_sys::HtmlCanvasElement>().ok())
+    else {
+        return true;
+    };
+    ["webgl2", "webgl"].iter().any(|kind| matches!(canvas.get_context(kind), Ok(Some(_))))
+}
+
 /// Starts the web app on the `haemolab_canvas` canvas and installs `window.haemolab`.
 pub fn start() {
     let runner = eframe::WebRunner::new();
@@ -213,6 +229,9 @@ async fn run(runner: eframe::WebRunner) -> Result<(), String> {
         .map_err(|_| format!("#{CANVAS_ID} is not a canvas"))?;
     let core = Core::new("three", presets::HEALTHY, false)?.shared();
     install_hook(core.clone()).map_err(|e| format!("{e:?}"))?;
+    if !has_webgl(&document) {
+        return Err(NO_WEBGL.into());
+    }
     runner
         .start(
             canvas,

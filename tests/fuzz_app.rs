@@ -48,7 +48,7 @@ fn damage_link(link: &str, op: u8, index: usize, u: f64) -> String {
         0 => link[..at((u * n as f64) as usize)].to_string(),
         1 => {
             // Mail wrap: a line break every 76 characters, maybe with quoting.
-            let quote = if index % 2 == 0 { "\n" } else { "=\r\n> " };
+            let quote = if index.is_multiple_of(2) { "\n" } else { "=\r\n> " };
             link.as_bytes().chunks(76).map(|c| String::from_utf8_lossy(c).into_owned()).collect::<Vec<_>>().join(quote)
         }
         2 => format!("{}{}", &link[..at(index)], &link[at(index + 1)..]),
@@ -127,7 +127,7 @@ fn command(app: &HaemoApp, op: u8, index: usize, selector: u8, u: f64) -> Option
             let link = fragment_for(app.core.borrow().sim.network().netlist());
             Command::LoadLink(damage_link(&link, selector, index, u))
         }
-        5 => Command::LoadScenarioText(if index % 2 == 0 {
+        5 => Command::LoadScenarioText(if index.is_multiple_of(2) {
             app.core.borrow().sim.network().netlist().to_json()
         } else {
             "{\"name\": 3}".into()
@@ -145,16 +145,16 @@ fn command(app: &HaemoApp, op: u8, index: usize, selector: u8, u: f64) -> Option
         15 => Command::ClearBaseline,
         16 => Command::StartOcclusion,
         17 => Command::CancelOcclusion,
-        18 => Command::AfterloadStep(if index % 2 == 0 { 1.5 } else { 1.0 / 1.5 }),
+        18 => Command::AfterloadStep(if index.is_multiple_of(2) { 1.5 } else { 1.0 / 1.5 }),
         19 => Command::Inotrope(1.5),
         20 => Command::UndoStep,
         21 => Command::OpenCompare,
         22 => Command::CloseCompare,
         23 => Command::SwapCompare,
         24 => Command::SetCompareChoice {
-            side: if index % 2 == 0 { Side::A } else { Side::B },
+            side: if index.is_multiple_of(2) { Side::A } else { Side::B },
             choice: match scenarios.get(index % scenarios.len().max(1)) {
-                Some(s) if selector % 3 != 0 => Choice::Scenario(s.name.clone()),
+                Some(s) if !selector.is_multiple_of(3) => Choice::Scenario(s.name.clone()),
                 _ => Choice::Current,
             },
         },

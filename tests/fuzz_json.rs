@@ -96,7 +96,7 @@ fn mutate(text: &str, op: u8, index: usize, kind: u8, u: f64) -> String {
             {
                 let n = 2000 + (u * 50_000.0) as usize;
                 match a.first().cloned() {
-                    Some(first) if kind % 2 == 0 => a.extend(std::iter::repeat_n(first, n.min(5000))),
+                    Some(first) if kind.is_multiple_of(2) => a.extend(std::iter::repeat_n(first, n.min(5000))),
                     _ => a.extend((0..n).map(|i| serde_json::json!(i))),
                 }
             }
@@ -119,7 +119,7 @@ fn mutate(text: &str, op: u8, index: usize, kind: u8, u: f64) -> String {
             {
                 let n = conns.len();
                 if let Some(Value::Object(c)) = conns.get_mut(index % n) {
-                    let end = if kind % 2 == 0 { "from" } else { "to" };
+                    let end = if kind.is_multiple_of(2) { "from" } else { "to" };
                     c.insert(end.into(), Value::String("nowhere".into()));
                 }
             }

@@ -1,0 +1,175 @@
+// Browser failure paths (issue 12, points 5–6) in headless Chromium, on the built page:
+//
+//   HAEMOLAB_URL=http://127.0.0.1:PORT/ node tests/e2e/hardening.test.mjs
+//
+// `bash .ci/e2e` runs it after app.test.mjs. Each check opens its own browser context:
+// - storage blocked (private mode, blocked site data): localStorage/sessionStorage throw
+//   on access — the app must still start, run and take parameters (settings just do not
+//   persist), with no error box;
+// - WebGL unavailable: getContext("webgl"/"webgl2") returns null — the page must show a
+//   readable message in place of the canvas, never a blank page;
+// - out-of-range values through the hook (the issue's hang: heart rate 1e-9) and an
+//   oversized link are refused at once with a message, and the tab stays responsive;
+// - a second tab on the same storage starts and runs as well.
+// Prints "e2e-hardening: N passed, N failed" last.
+
+import { createRequire } from "node:module";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+
+const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
+const require = createRequire(join(ROOT, "web", "package.json"));
+const { chromium } = require("playwright-core");
+
+const URL_ = process.env.HAEMOLAB_URL ?? "http://127.0.0.1:8080/";
+const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
+const results = [];
+
+async function check(name, fn) {
+  const t0 = Date.now();
+  try {
+    const detail = await fn();
+    results.push({ name, ok: true });
+    console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
+  } catch (err) {
+    results.push({ name, ok: false });
+    console.log(`FAIL ${name} — ${err?.stack ?? err}`);
+  }
+}
+function assert(cond, msg) {
+  if (!cond) throw new Error(msg);
+}
+const waitForHook = (page) =>
+  page.waitForFunction(() => typeof window.haemolab === "object" && window.haemolab !== null
+    && typeof window.haemolab.metrics === "function", null, { timeout: START_TIMEOUT });
+const errorBox = (page) =>
+  page.evaluate(() => { const e = document.getElementById("haemolab_error"); return e && !e.hidden ? e.textContent : ""; });
+
+/** Blocked site data, as in private mode with storage disabled: any access throws. */
+function blockStorage() {
+  for (const name of ["localStorage", "sessionStorage", "indexedDB"]) {
+    Object.defineProperty(window, name, {
+      configurable: true,
+      get() { throw new DOMException(`${name} is blocked`, "SecurityError"); },
+    });
+  }
+}
+/** No WebGL (blocklisted GPU, disabled acceleration). */
+function noWebGl() {
+  const original = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, ...rest) {
+    return /webgl/i.test(String(type)) ? null : original.call(this, type, ...rest);
+  };
+  window.WebGLRenderingContext = undefined;
+  window.WebGL2RenderingContext = undefined;
+}
+
+let browser;
+const watchdog = setTimeout(() => {
+  console.log("FAIL e2e-hardening watchdog: the test took longer than 6 minutes");
+  browser?.close().finally(() => process.exit(1));
+}, 360_000);
+
+async function openPage(init) {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, serviceWorkers: "block" });
+  if (init) await context.addInitScript(init);
+  const page = await context.newPage();
+  const errors = [];
+  page.on("pageerror", (err) => errors.push(err.message));
+  return { context, page, errors };
+}
+
+try {
+  browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+    headless: true,
+    args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync",
+      "--disable-dev-shm-usage"],
+  });
+
+  await check("storage blocked: the app starts, runs and takes parameters", async () => {
+    const { context, page, errors } = await openPage(blockStorage);
+    await page.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(page);
+    assert(await page.evaluate(() => { try { localStorage.length; return false; } catch { return true; } }), "storage not blocked");
+    await page.evaluate(() => window.haemolab.setParam("lv.ees", 1.0));
+    await page.evaluate(() => window.haemolab.steadyState());
+    const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+    assert(Number.isFinite(m.sv_ml) && m.sv_ml > 0, `no stroke volume: ${JSON.stringify(m).slice(0, 200)}`);
+    const box = await errorBox(page);
+    assert(box === "", `error box shown: ${box}`);
+    assert(errors.length === 0, `page errors: ${errors.join("; ")}`);
+    await context.close();
+    return `SV ${m.sv_ml.toFixed(1)} ml without storage`;
+  });
+
+  await check("WebGL unavailable: a readable message instead of a blank page", async () => {
+    const { context, page } = await openPage(noWebGl);
+    await page.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await page.waitForFunction(() => { const e = document.getElementById("haemolab_error"); return e && !e.hidden && e.textContent.trim() !== ""; }, null, { timeout: START_TIMEOUT });
+    const box = await errorBox(page);
+    assert(/webgl/i.test(box), `the message does not say WebGL is missing: ${box}`);
+    await context.close();
+    return box.split("\n")[0].slice(0, 120);
+  });
+
+  await check("out-of-range values and oversized links are refused at once", async () => {
+    const { context, page, errors } = await openPage(null);
+    await page.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(page);
+    const refused = await page.evaluate(() => {
+      const out = [];
+      for (const [path, value] of [["heart_rate", 1e-9], ["heart_rate", 0.001], ["heart_rate", 1e308], ["mv.backflow_factor", 1e-9], ["lv.ees", -1]]) {
+        const t0 = performance.now();
+        try { window.haemolab.setParam(path, value); out.push({ path, value, accepted: true }); }
+        catch (e) { out.push({ path, value, accepted: false, message: String(e), ms: performance.now() - t0 }); }
+      }
+      return out;
+    });
+    for (const r of refused) {
+      assert(!r.accepted, `${r.path} = ${r.value} accepted`);
+      assert(r.ms < 1000, `${r.path} took ${r.ms} ms`);
+    }
+    assert(/\[10, 300\] bpm/.test(refused[0].message), `no range in: ${refused[0].message}`);
+    // The hook still answers, the heart still beats at 80 bpm.
+    const t0 = Date.now();
+    await page.evaluate(() => window.haemolab.steadyState());
+    const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+    assert(Math.abs(m.hr_bpm - 80) < 1e-6, `heart rate ${m.hr_bpm}`);
+    // A 3 MB fragment: refused with a message, the app keeps running.
+    await page.evaluate(() => { location.hash = `scenario=${"A".repeat(3 << 20)}`; });
+    await page.waitForTimeout(500);
+    const still = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+    assert(Number.isFinite(still.sv_ml), "the app stopped after a huge link");
+    assert(errors.length === 0, `page errors: ${errors.join("; ")}`);
+    await context.close();
+    return `${refused.length} values refused; steady state in ${Date.now() - t0} ms`;
+  });
+
+  await check("a second tab on the same storage starts and runs", async () => {
+    const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, serviceWorkers: "block" });
+    const [a, b] = [await context.newPage(), await context.newPage()];
+    await a.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(a);
+    await a.evaluate(() => window.haemolab.setModel("six"));
+    await b.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(b);
+    for (const p of [a, b]) {
+      const m = JSON.parse(await p.evaluate(() => window.haemolab.metrics()));
+      assert(Number.isFinite(m.sv_ml) || Object.keys(m).length === 0, "a tab shows no read-outs");
+      assert(await errorBox(p) === "", "error box in a tab");
+    }
+    await context.close();
+  });
+} catch (err) {
+  results.push({ name: "e2e-hardening harness", ok: false });
+  console.log(`FAIL e2e-hardening harness — ${err?.stack ?? err}`);
+} finally {
+  clearTimeout(watchdog);
+  await browser?.close().catch(() => {});
+}
+
+const passed = results.filter((r) => r.ok).length, failed = results.length - passed;
+console.log(`e2e-hardening: ${passed} passed, ${failed} failed`);
+process.exit(failed === 0 && passed > 0 ? 0 : 1);
