@@ -180,12 +180,10 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
             return Err(failed(e));
         }
         if let Some(t) = trace.as_mut() {
-            // A row is written only from a finite state (as the app records its traces).
-            let s = sim.state();
-            if !s.pressures.iter().chain(&s.volumes).chain(&s.flows).all(|x| x.is_finite())
-                && let Err(e) = sim.check_health()
-            {
-                return Err(failed(e));
+            // A row is written only from a healthy state (finite, |P| ≤ 10⁵ mmHg): a
+            // diverging run stops at the first bad row instead of at the beat's end.
+            if t.due(sim) {
+                sim.check_health().map_err(failed)?;
             }
             t.record(sim)?;
         }
@@ -299,8 +297,13 @@ impl Trace {
             .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
     }
 
+    /// True on the steps a row is written.
+    fn due(&self, sim: &Simulation) -> bool {
+        sim.steps().is_multiple_of(self.stride)
+    }
+
     fn record(&mut self, sim: &Simulation) -> Result<(), CliError> {
-        if !sim.steps().is_multiple_of(self.stride) {
+        if !self.due(sim) {
             return Ok(());
         }
         let s = sim.state();

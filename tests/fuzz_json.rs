@@ -20,6 +20,9 @@ use haemolab::sim::{Netlist, Scheme, Simulation};
 use proptest::prelude::*;
 use serde_json::Value;
 
+/// Size \[bytes\] beyond which a mutation no longer grows the document (> the 1 MiB cap).
+const GROW_LIMIT: usize = 12 << 20;
+
 /// Every JSON pointer of a document (the root included).
 fn pointers(v: &Value, at: String, out: &mut Vec<String>) {
     out.push(at.clone());
@@ -59,6 +62,11 @@ fn wrong_type(kind: u8) -> Value {
 
 /// Applies mutation `op` (with its parameters `index`, `kind`, `u`) to the document text.
 fn mutate(text: &str, op: u8, index: usize, kind: u8, u: f64) -> String {
+    // Keep the test's own memory bounded: a document already past the product's
+    // 1 MiB cap is refused whole, so growing it further tests nothing.
+    if text.len() > GROW_LIMIT && matches!(op % 10, 3 | 6) {
+        return text.to_string();
+    }
     let mut doc: Value = match serde_json::from_str(text) {
         Ok(d) => d,
         Err(_) => return text.to_string(),
@@ -96,7 +104,11 @@ fn mutate(text: &str, op: u8, index: usize, kind: u8, u: f64) -> String {
             {
                 let n = 2000 + (u * 50_000.0) as usize;
                 match a.first().cloned() {
-                    Some(first) if kind.is_multiple_of(2) => a.extend(std::iter::repeat_n(first, n.min(5000))),
+                    Some(first) if kind.is_multiple_of(2) => {
+                        // At most GROW_LIMIT bytes of copies.
+                        let size = serde_json::to_string(&first).map_or(1, |t| t.len().max(1));
+                        a.extend(std::iter::repeat_n(first, n.min(5000).min(GROW_LIMIT / size)));
+                    }
                     _ => a.extend((0..n).map(|i| serde_json::json!(i))),
                 }
             }

@@ -291,3 +291,21 @@ fn the_page_keeps_its_strict_content_security_policy() {
         assert!(head.contains("src=") && !head.contains("http"), "inline or foreign script: <script{head}>");
     }
 }
+
+/// A diverging run's trace stops at the first unhealthy row (finite, within the
+/// health check's limits), not at the end of the beat with 10⁵-mmHg rows in the file.
+#[test]
+fn a_diverging_runs_trace_holds_only_healthy_rows() {
+    let path = std::env::temp_dir().join(format!("haemolab-diverging-{}.csv", std::process::id()));
+    let p = path.to_string_lossy().to_string();
+    let out = haemolab(&["simulate", "--model", "single-passive", "--dt", "0.1", "--duration", "20", "--trace", &p]);
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unstable"));
+    for line in text.lines().skip(1) {
+        for x in line.split(',').map(|v| v.parse::<f64>().unwrap()) {
+            assert!(x.is_finite() && x.abs() <= 1e6, "trace row {line}");
+        }
+    }
+}
