@@ -23,8 +23,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
+use crate::sim::elements::show_value;
 use crate::sim::presets;
-use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation};
+use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits};
 
 /// Beats run at most when waiting for the steady state.
 pub const MAX_SETTLE_BEATS: u64 = 2000;
@@ -140,16 +141,19 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
             "--beats" => {
                 let text = value("a number of beats")?;
                 let n: u64 = text.parse().map_err(|_| usage(format!("--beats: \"{text}\" is not a whole number")))?;
-                if n == 0 {
-                    return Err(usage("--beats must be at least 1"));
+                if n == 0 || n > limits::MAX_BEATS {
+                    return Err(usage(format!("--beats must be within [1, {}], got {n}", limits::MAX_BEATS)));
                 }
                 out.beats = Some(n);
             }
             "--duration" => {
                 let text = value("seconds")?;
                 let s: f64 = text.parse().map_err(|_| usage(format!("--duration: \"{text}\" is not a number")))?;
-                if !(s > 0.0 && s.is_finite()) {
-                    return Err(usage("--duration must be a positive number of seconds"));
+                if !(s > 0.0 && s <= limits::MAX_DURATION_S) {
+                    return Err(usage(format!(
+                        "--duration must be a positive number of seconds up to {} (one week), got {s}",
+                        limits::MAX_DURATION_S
+                    )));
                 }
                 out.duration = Some(s);
             }
@@ -205,6 +209,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     // The stressed-volume change above rebuilt the initial state: restart the analysis from it.
     let start = sim.state().clone();
     sim.set_state(start).map_err(|e| usage(e.to_string()))?;
+    check_run_length(&args, &sim).map_err(usage)?;
     let initial_volume = sim.network().total_volume(sim.state());
     let closed_loop = !sim.network().compartment_laws().iter().any(|l| l.is_boundary());
 
@@ -221,6 +226,11 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
             return Err(failed(e));
         }
         if let Some(t) = trace.as_mut() {
+            // A row is written only from a healthy state (finite, |P| ≤ 10⁵ mmHg): a
+            // diverging run stops at the first bad row instead of at the beat's end.
+            if t.due(sim) {
+                sim.check_health().map_err(failed)?;
+            }
             t.record(sim)?;
         }
         Ok(())
@@ -284,6 +294,20 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
 }
 
+/// Refuses, before it starts, a run longer than the caps of [`limits`] in
+/// simulated time or steps (a message, never a run of days).
+fn check_run_length(args: &SimulateArgs, sim: &Simulation) -> Result<(), String> {
+    let period = 60.0 / sim.network().heart_rate_bpm();
+    let (what, seconds) = match (args.beats, args.duration) {
+        (Some(beats), _) => (format!("--beats {beats}"), beats as f64 * period),
+        (None, Some(duration)) => ("--duration".to_string(), duration),
+        (None, None) => {
+            (format!("the steady-state run (at most {MAX_SETTLE_BEATS} beats)"), MAX_SETTLE_BEATS as f64 * period)
+        }
+    };
+    limits::check_run_length(&what, seconds, sim.dt())
+}
+
 /// Every compartment's pressure and volume and every connection's flow, by name.
 pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<String, f64> {
     let mut out = BTreeMap::new();
@@ -334,8 +358,13 @@ impl Trace {
             .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
     }
 
+    /// True on the steps a row is written.
+    fn due(&self, sim: &Simulation) -> bool {
+        sim.steps().is_multiple_of(self.stride)
+    }
+
     fn record(&mut self, sim: &Simulation) -> Result<(), CliError> {
-        if !sim.steps().is_multiple_of(self.stride) {
+        if !self.due(sim) {
             return Ok(());
         }
         let s = sim.state();
@@ -372,15 +401,16 @@ pub fn models_text() -> String {
             scenarios.join(", ")
         );
         let Ok(network) = Network::new(netlist) else { continue };
-        let _ = writeln!(out, "  parameters (--set NAME=VALUE):");
+        let _ = writeln!(out, "  parameters (--set NAME=VALUE; value, unit, allowed range):");
         for p in network.params() {
             let unit = p.unit.symbol();
             let _ = writeln!(
                 out,
-                "    {:<28} {:>12.6} {:<11} {} — {}",
+                "    {:<28} {:>12.6} {:<11} {:<20} {} — {}",
                 p.path,
                 p.value,
                 if unit.is_empty() { "-" } else { unit },
+                format!("[{}, {}]", show_value(p.min), show_value(p.max)),
                 p.element,
                 p.label
             );

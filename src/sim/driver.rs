@@ -27,6 +27,21 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::sim::elements::{ParamInfo, ParamScale};
+use crate::sim::units::Unit;
+
+/// The shapes' settable parameters (`driver.KEY`) and their allowed ranges:
+/// Gaussian A, B, C; systole duration (sin², sine); Bazett coefficient k.
+pub const DRIVER_PARAMS: [ParamInfo; 6] = [
+    ParamInfo::new("a", "Activation amplitude A", Unit::Ratio, ParamScale::Positive).range(0.05, 5.0),
+    ParamInfo::new("b", "Activation width B", Unit::PerSecondSquared, ParamScale::Positive).range(1.0, 1e4),
+    ParamInfo::new("c", "Activation peak time C", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
+    ParamInfo::new("systole_s", "Systole duration", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
+    ParamInfo::new("coefficient", "Bazett coefficient k", Unit::Ratio, ParamScale::Positive).range(0.01, 2.0),
+    ParamInfo::new("k_sys", "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)", Unit::TimeSquared, ParamScale::NonNegative)
+        .range(0.0, 0.2),
+];
+
 /// Reference beat period \[s\] at which shape times are given (80 bpm).
 pub const REFERENCE_PERIOD_S: f64 = 0.75;
 
@@ -156,33 +171,27 @@ impl DriverShape {
         }
     }
 
-    /// Checks the shape's parameters.
+    /// Checks the shape's parameters against their allowed ranges ([`DRIVER_PARAMS`]).
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("driver: {name} must be positive, got {v}")) }
-        };
+        let check = |info: &ParamInfo, v: f64| info.check(v).map_err(|m| format!("driver: {m}"));
         match self {
             DriverShape::Gaussian { terms, .. } => {
                 if terms.is_empty() {
                     return Err("driver: a gaussian needs at least one term".into());
                 }
                 for t in terms {
-                    positive("a", t.a)?;
-                    positive("b", t.b)?;
-                    positive("c", t.c)?;
+                    check(&DRIVER_PARAMS[0], t.a)?;
+                    check(&DRIVER_PARAMS[1], t.b)?;
+                    check(&DRIVER_PARAMS[2], t.c)?;
                 }
                 Ok(())
             }
             DriverShape::SinSquared { systole_s, k_sys, .. } => {
-                positive("systole_s", *systole_s)?;
-                if k_sys.is_finite() && *k_sys >= 0.0 {
-                    Ok(())
-                } else {
-                    Err(format!("driver: k_sys must be zero or positive, got {k_sys}"))
-                }
+                check(&DRIVER_PARAMS[3], *systole_s)?;
+                check(&DRIVER_PARAMS[5], *k_sys)
             }
-            DriverShape::Sine { systole_s, .. } => positive("systole_s", *systole_s),
-            DriverShape::RaisedCosine { coefficient } => positive("coefficient", *coefficient),
+            DriverShape::Sine { systole_s, .. } => check(&DRIVER_PARAMS[3], *systole_s),
+            DriverShape::RaisedCosine { coefficient } => check(&DRIVER_PARAMS[4], *coefficient),
             DriverShape::Off => Ok(()),
         }
     }
@@ -198,28 +207,21 @@ impl DriverShape {
         }
     }
 
-    /// Settable parameters: (key, label, unit) with their values.
-    pub fn params(&self) -> Vec<(&'static str, &'static str, crate::sim::units::Unit, f64)> {
-        use crate::sim::units::Unit;
+    /// Settable parameters (their [`DRIVER_PARAMS`] entries) with their values.
+    pub fn params(&self) -> Vec<(ParamInfo, f64)> {
+        let [a, b, c, systole, coefficient, shortening] = DRIVER_PARAMS;
         match self {
             DriverShape::Gaussian { terms, .. } => match terms.first() {
-                Some(t) => vec![
-                    ("a", "Activation amplitude A", Unit::Ratio, t.a),
-                    ("b", "Activation width B", Unit::PerSecondSquared, t.b),
-                    ("c", "Activation peak time C", Unit::Time, t.c),
-                ],
+                Some(t) => vec![(a, t.a), (b, t.b), (c, t.c)],
                 None => vec![],
             },
-            DriverShape::SinSquared { systole_s, k_sys, .. } if *k_sys != 0.0 => vec![
-                ("systole_s", "Systole duration T_sys,0", Unit::Time, *systole_s),
-                ("k_sys", "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)", Unit::TimeSquared, *k_sys),
-            ],
+            DriverShape::SinSquared { systole_s, k_sys, .. } if *k_sys != 0.0 => {
+                vec![(systole, *systole_s), (shortening, *k_sys)]
+            }
             DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
-                vec![("systole_s", "Systole duration", Unit::Time, *systole_s)]
+                vec![(systole, *systole_s)]
             }
-            DriverShape::RaisedCosine { coefficient } => {
-                vec![("coefficient", "Bazett coefficient k", Unit::Ratio, *coefficient)]
-            }
+            DriverShape::RaisedCosine { coefficient: k } => vec![(coefficient, *k)],
             DriverShape::Off => vec![],
         }
     }

@@ -9,6 +9,7 @@
 use std::fmt;
 
 use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
+use super::limits::{check_dt, check_dt_range};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
@@ -69,18 +70,22 @@ pub struct Simulation {
     last_beat: Option<BeatSummary>,
     steps: u64,
     good: Option<(Network, State)>,
+    /// The last beat that passed the checks (the read-outs of `good`).
+    good_beat: Option<BeatSummary>,
     instability: Option<SimError>,
 }
 
 impl Simulation {
     /// Assembles a netlist and starts it at its initial state.
     pub fn new(netlist: Netlist, scheme: Scheme, dt: f64) -> Result<Self, ModelError> {
-        check_dt(dt)?;
+        check_dt_range(dt)?;
         let network = Network::new(netlist)?;
         let state = network.initial_state();
+        check_dt(dt, scheme, &network, &state)?;
         let analyzer = BeatAnalyzer::new(&network, &state);
         Ok(Self {
             good: Some((network.clone(), state.clone())),
+            good_beat: None,
             network,
             state,
             integrator: Integrator::new(scheme),
@@ -114,6 +119,7 @@ impl Simulation {
         self.network.refresh_algebraic(&mut self.state);
         self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         self.last_beat = None;
+        self.good_beat = None;
         Ok(())
     }
 
@@ -134,7 +140,7 @@ impl Simulation {
 
     /// Changes the step size \[s\].
     pub fn set_dt(&mut self, dt: f64) -> Result<(), ModelError> {
-        check_dt(dt)?;
+        check_dt(dt, self.integrator.scheme, &self.network, &self.state)?;
         self.dt = dt;
         Ok(())
     }
@@ -223,12 +229,18 @@ impl Simulation {
         if let Some(previous) = self.last_beat.as_ref().filter(|_| self.network.has_controllers()) {
             beat.periodicity_error = beat.periodicity_error.max(reflex_change(previous, &beat));
         }
+        let physical = beat.check_physical_in(&self.network);
         self.last_beat = Some(beat);
-        if let Err(e) = self.check_health() {
+        let healthy = match physical {
+            Ok(()) => self.check_health(),
+            Err(what) => Err(self.roll_back(format!("an implausible read-out: {what}"))),
+        };
+        if let Err(e) = healthy {
             self.instability = Some(e);
             return None;
         }
         self.good = Some((self.network.clone(), self.state.clone()));
+        self.good_beat = self.last_beat.clone();
         self.last_beat.as_ref()
     }
 
@@ -236,23 +248,25 @@ impl Simulation {
     /// good state and parameters and returns why.
     pub fn check_health(&mut self) -> Result<(), SimError> {
         let Some(bad) = unhealthy_value(&self.state) else { return Ok(()) };
-        let time = self.state.time;
         let reason = if bad.is_finite() {
             format!("a value reached {bad:.3e}")
         } else {
             "a value became NaN or infinite".into()
         };
-        Err(self.restore_good(time, reason))
+        Err(self.roll_back(reason))
     }
 
-    /// Restores the last good state and parameters; the error to report.
-    fn restore_good(&mut self, time: f64, reason: String) -> SimError {
+    /// Restores the last good state, its parameters and its beat's read-outs
+    /// (none before the first good beat), so nothing of the failed beat is shown.
+    fn roll_back(&mut self, reason: String) -> SimError {
+        let time = self.state.time;
         if let Some((network, state)) = self.good.clone() {
             self.network = network;
             self.integrator.invalidate();
             self.state = state;
             self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
         }
+        self.last_beat = self.good_beat.clone();
         SimError::Unstable { time, reason }
     }
 
@@ -415,7 +429,7 @@ impl Simulation {
         let options = ShootingOptions { max_beats, ..ShootingOptions::default() };
         let shot = match shoot(&self.network, self.integrator.scheme, self.dt, &self.state, options) {
             Ok(shot) => shot,
-            Err(reason) => return Err(self.restore_good(self.state.time, reason)),
+            Err(reason) => return Err(self.roll_back(reason)),
         };
         self.steps += shot.report.steps;
         self.state = shot.state;
@@ -450,12 +464,4 @@ fn reflex_change(previous: &BeatSummary, beat: &BeatSummary) -> f64 {
         change = change.max(relative(*a, *b));
     }
     if change.is_nan() { f64::INFINITY } else { change }
-}
-
-fn check_dt(dt: f64) -> Result<(), ModelError> {
-    if dt > 0.0 && dt <= 0.1 && dt.is_finite() {
-        Ok(())
-    } else {
-        Err(ModelError::new("dt", format!("the time step must be in (0, 0.1] s, got {dt}")))
-    }
 }

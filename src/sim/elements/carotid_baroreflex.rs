@@ -41,7 +41,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ParamInfo, ParamScale};
+use super::{ParamInfo, ParamScale, default_range};
 use crate::sim::units::Unit;
 
 /// Spacing of the delay history's time grid \[s\].
@@ -149,29 +149,25 @@ pub struct CarotidBaroreflex {
 
 /// The controller-wide parameters: (key, label, unit, scale).
 const GLOBAL: &[ParamInfo] = &[
-    ParamInfo::new("enabled", "Reflex on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative),
-    ParamInfo::new("open_loop", "Open loop (1: carotid pressure clamped)", Unit::Switch, ParamScale::NonNegative),
-    ParamInfo::new("carotid_pressure", "Clamped carotid sinus pressure (open loop)", Unit::Pressure, ParamScale::Any),
-    ParamInfo::new(
-        "heart_period_on",
-        "Heart period control on (1) / frozen (0)",
-        Unit::Switch,
-        ParamScale::NonNegative,
-    ),
-    ParamInfo::new("p_n", "Set point P_n", Unit::Pressure, ParamScale::Any),
-    ParamInfo::new("f_min", "Afferent f_min", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("f_max", "Afferent f_max", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("k_a", "Afferent slope k_a", Unit::Pressure, ParamScale::Positive),
-    ParamInfo::new("tau_z", "Afferent zero τ_z", Unit::Time, ParamScale::NonNegative),
-    ParamInfo::new("tau_p", "Afferent pole τ_p", Unit::Time, ParamScale::Positive),
-    ParamInfo::new("f_es_inf", "Sympathetic f_es,∞", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("f_es_0", "Sympathetic f_es,0", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("k_es", "Sympathetic k_es", Unit::SecondsPerSpike, ParamScale::Any),
-    ParamInfo::new("f_es_min", "Sympathetic threshold f_es,min", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("f_ev_0", "Vagal f_ev,0", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("f_ev_inf", "Vagal f_ev,∞", Unit::SpikeRate, ParamScale::Any),
-    ParamInfo::new("k_ev", "Vagal slope k_ev", Unit::SpikeRate, ParamScale::Positive),
-    ParamInfo::new("f_cs_0", "Vagal centre f_cs,0", Unit::SpikeRate, ParamScale::Any),
+    ParamInfo::new("enabled", "Reflex on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative).range(0.0, 1.0),
+    ParamInfo::new("open_loop", "Open loop (1: carotid pressure clamped)", Unit::Switch, ParamScale::NonNegative).range(0.0, 1.0),
+    ParamInfo::new("carotid_pressure", "Clamped carotid sinus pressure (open loop)", Unit::Pressure, ParamScale::Any).range(0.0, 300.0),
+    ParamInfo::new("heart_period_on", "Heart period control on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative)
+        .range(0.0, 1.0),
+    ParamInfo::new("p_n", "Set point P_n", Unit::Pressure, ParamScale::Any).range(20.0, 250.0),
+    ParamInfo::new("f_min", "Afferent f_min", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("f_max", "Afferent f_max", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("k_a", "Afferent slope k_a", Unit::Pressure, ParamScale::Positive).range(0.1, 100.0),
+    ParamInfo::new("tau_z", "Afferent zero τ_z", Unit::Time, ParamScale::NonNegative).range(0.0, 100.0),
+    ParamInfo::new("tau_p", "Afferent pole τ_p", Unit::Time, ParamScale::Positive).range(0.01, 100.0),
+    ParamInfo::new("f_es_inf", "Sympathetic f_es,∞", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("f_es_0", "Sympathetic f_es,0", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("k_es", "Sympathetic k_es", Unit::SecondsPerSpike, ParamScale::Any).range(0.0, 10.0),
+    ParamInfo::new("f_es_min", "Sympathetic threshold f_es,min", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("f_ev_0", "Vagal f_ev,0", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("f_ev_inf", "Vagal f_ev,∞", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
+    ParamInfo::new("k_ev", "Vagal slope k_ev", Unit::SpikeRate, ParamScale::Positive).range(0.01, 200.0),
+    ParamInfo::new("f_cs_0", "Vagal centre f_cs,0", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
 ];
 
 /// One parameter of the controller as `Network::params` lists it.
@@ -185,6 +181,10 @@ pub struct ControllerParam {
     pub unit: Unit,
     /// Admissible values.
     pub scale: ParamScale,
+    /// Allowed range \[min, max\] in `unit`.
+    pub min: f64,
+    /// Upper end of the allowed range.
+    pub max: f64,
     /// Current value.
     pub value: f64,
 }
@@ -203,6 +203,8 @@ impl CarotidBaroreflex {
                     label: info.label,
                     unit: info.unit,
                     scale: info.scale,
+                    min: info.min,
+                    max: info.max,
                     value,
                 })
             })
@@ -213,16 +215,19 @@ impl CarotidBaroreflex {
                 Drive::Sympathetic => unit,
                 Drive::Vagal => Unit::SecondsPerSpikeRate,
             };
-            let mut push = |field: &str, label: &'static str, unit: Unit, scale: ParamScale, value: f64| {
-                out.push(ControllerParam { key: format!("{}_{field}", e.name), label, unit, scale, value });
+            let mut push = |field: &str, label: &'static str, unit: Unit, scale: ParamScale, range: (f64, f64), value: f64| {
+                let key = format!("{}_{field}", e.name);
+                out.push(ControllerParam { key, label, unit, scale, min: range.0, max: range.1, value });
             };
-            push("gain", "Gain G", gain_unit, ParamScale::Any, e.gain);
-            push("tau", "Time constant τ", Unit::Time, ParamScale::Positive, e.tau_s);
-            push("delay", "Delay D", Unit::Time, ParamScale::NonNegative, e.delay_s);
+            // Gains take either sign (a venous unstressed volume and the
+            // sympathetic heart period fall as f_es rises).
+            push("gain", "Gain G", gain_unit, ParamScale::Any, (-1e4, 1e4), e.gain);
+            push("tau", "Time constant τ", Unit::Time, ParamScale::Positive, (0.01, 1000.0), e.tau_s);
+            push("delay", "Delay D", Unit::Time, ParamScale::NonNegative, (0.0, MAX_DELAY_S), e.delay_s);
             if let Some(b) = e.basal {
-                push("basal", "Basal value θ0", unit, ParamScale::Any, b);
+                push("basal", "Basal value θ0", unit, ParamScale::Positive, default_range(unit, ParamScale::Positive), b);
             }
-            push("on", "Effector on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative, e.on);
+            push("on", "Effector on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative, (0.0, 1.0), e.on);
         }
         out
     }
@@ -269,9 +274,10 @@ impl CarotidBaroreflex {
     /// within [0, [`MAX_DELAY_S`]]).
     pub fn validate(&self) -> Result<(), String> {
         for p in self.params(|_| Unit::Ratio) {
-            ParamInfo::new("value", p.label, p.unit, p.scale)
+            ParamInfo::new("", p.label, p.unit, p.scale)
+                .range(p.min, p.max)
                 .check(p.value)
-                .map_err(|m| m.replacen("value", &p.key, 1))?;
+                .map_err(|m| format!("{}{m}", p.key))?;
             if p.unit == Unit::Switch && p.value != 0.0 && p.value != 1.0 {
                 return Err(format!("{} is a switch: 0 or 1, got {}", p.key, p.value));
             }
