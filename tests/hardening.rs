@@ -30,11 +30,12 @@ fn slider_max(network: &Network, path: &str) -> f64 {
 fn tiny_heart_rates_are_refused_with_the_range_and_unit() {
     for model in presets::model_names() {
         let mut s = sim(model);
+        let before = s.network().heart_rate_bpm();
         for bad in [8e-5, 1e-300, 0.001, 9.99, 300.01, 1e308, 0.0, -80.0, f64::NAN, f64::INFINITY] {
             let err = s.set_param("heart_rate", bad).expect_err("accepted");
             let text = err.to_string();
             assert!(text.contains("heart_rate") && text.contains("[10, 300] bpm"), "{model} {bad}: {text}");
-            assert_eq!(s.network().heart_rate_bpm(), 80.0, "{model}: last good value kept");
+            assert_eq!(s.network().heart_rate_bpm(), before, "{model}: last good value kept");
         }
         s.set_param("heart_rate", 10.0).unwrap();
         s.set_param("heart_rate", 300.0).unwrap();
@@ -75,8 +76,15 @@ fn models_prints_every_range() {
     assert!(text.contains("heart_rate") && text.contains("[10, 300]"), "no heart-rate range");
     for model in presets::model_names() {
         let network = Network::new(presets::model(model).unwrap()).unwrap();
+        // The model's own section: from its heading line to the next unindented one.
+        let section: Vec<&str> = text
+            .lines()
+            .skip_while(|l| !l.starts_with(&format!("{model} ")))
+            .skip(1)
+            .take_while(|l| l.is_empty() || l.starts_with(' '))
+            .collect();
         for p in network.params() {
-            let line = text.lines().find(|l| l.trim_start().starts_with(&format!("{} ", p.path))).unwrap();
+            let line = section.iter().find(|l| l.trim_start().starts_with(&format!("{} ", p.path))).unwrap();
             let range = format!("[{}, {}]", show_value(p.min), show_value(p.max));
             assert!(line.contains(&range), "{model} {}: {line}", p.path);
         }

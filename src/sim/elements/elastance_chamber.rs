@@ -135,11 +135,11 @@ impl ElastanceChamber {
     /// Parameters of a Voigt chamber (exponential EDPVR, `k_r` > 0).
     pub const PARAMS_VOIGT: &'static [ParamInfo] = &[
         ParamInfo::new("ees", "Emax (contractility)", Unit::Elastance, ParamScale::Positive),
-        ParamInfo::new("p0", "P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive),
-        ParamInfo::new("lambda", "k_E (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive),
+        ParamInfo::new("p0", "P0 (EDPVR scale)", Unit::Pressure, ParamScale::Positive).range(1e-3, 10.0),
+        ParamInfo::new("lambda", "k_E (EDPVR stiffness)", Unit::Stiffness, ParamScale::Positive).range(1e-3, 0.08),
         ParamInfo::new("vd", "Vu (unstressed volume, ESPVR intercept)", Unit::Volume, ParamScale::Any),
         ParamInfo::new("v0", "V0 (EDPVR intercept)", Unit::Volume, ParamScale::Any),
-        ParamInfo::new("k_r", "k_R (wall viscosity)", Unit::Viscosity, ParamScale::Positive),
+        ParamInfo::new("k_r", "k_R (wall viscosity)", Unit::Viscosity, ParamScale::Positive).range(1e-5, 0.02),
     ];
 
     /// Parameters of this chamber.
