@@ -10,6 +10,12 @@
 //! Each criterion iteration runs 7500 analysed steps. The table: best of 5
 //! runs of 150 000 steps each, from the periodic steady state; written to
 //! `$CARGO_TARGET_DIR/ursino-bench-report.md` (else `target/`).
+//!
+//! Instruction counts (stable on a loaded machine): `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`
+//! (CASE 0 = six, 1 = ursino) runs only that case's analysed steps inside
+//! `analysed`, after a settle, and exits; under
+//! `valgrind --tool=callgrind --toggle-collect='*analysed*'` the difference
+//! of two STEPS gives instructions per step.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -95,7 +101,21 @@ fn summary() {
     common::write_report("ursino-bench-report.md", &text);
 }
 
+/// `HAEMOLAB_BENCH_MEASURE=CASE:STEPS`: runs one case for callgrind and exits.
+fn measure_only() -> bool {
+    let Some((case, steps)) = common::measure_request() else { return false };
+    let model = ["six", "ursino"][case.min(1)];
+    let mut sim = settled(model);
+    let start = Instant::now();
+    analysed(&mut sim, steps);
+    println!("{model}: {:.1} ns/step over {steps} analysed steps", start.elapsed().as_secs_f64() * 1e9 / steps as f64);
+    true
+}
+
 fn main() {
+    if measure_only() {
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();
