@@ -294,3 +294,22 @@ fn every_scheme_reaches_the_same_operating_point() {
         }
     }
 }
+
+#[test]
+fn a_controlled_parameter_set_by_hand_moves_at_once_then_the_reflex_takes_over() {
+    let mut sim = ursino(Scheme::GaussSeidel, DT);
+    let before = settled(&mut sim);
+    sim.set_param("sp.resistance", 5.0).unwrap();
+    sim.set_param("heart_rate", 100.0).unwrap();
+    sim.run_for(0.01).unwrap();
+    // Within the delay the effectors have not answered yet: the values hold.
+    let now = effectors(&sim);
+    assert!((now["r_sp"] - 5.0).abs() < 0.01, "R_sp {}", now["r_sp"]);
+    assert!((now["heart_period_s"] - 0.6).abs() < 0.01, "T {}", now["heart_period_s"]);
+    // Then the reflex brings them back to its operating point.
+    let after = settled(&mut sim);
+    for key in ["r_sp", "heart_period_s", "map_mmhg"] {
+        let (a, b) = (get(&before, key), get(&after, key));
+        assert!((b - a).abs() <= 1e-3 * a.abs(), "{key}: {a} before, {b} after");
+    }
+}

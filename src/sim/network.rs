@@ -697,6 +697,8 @@ impl Network {
                     return Err(ModelError::new(element, format!("heart rate must be in (0, 400] bpm, got {value}")));
                 }
                 self.netlist.heart_rate_bpm = value;
+                // A controlled heart period moves now and relaxes from there.
+                self.resync_controllers(state);
             }
             "stressed_volume" => {
                 let delta = value - self.stressed_volume(state);
