@@ -279,3 +279,37 @@ fn controller_delays_are_times_whatever_the_heart_rate_or_step() {
         assert!(lag <= delay + grid + 2.0 * dt, "responded too late: {lag} s");
     }
 }
+
+#[test]
+fn every_scheme_reaches_the_same_operating_point() {
+    let mut reference = ursino(Scheme::GaussSeidel, DT);
+    let gs = settled(&mut reference);
+    for (scheme, dt) in [(Scheme::Jacobi, 1e-4), (Scheme::Rk4, 1e-3)] {
+        let mut sim = ursino(scheme, dt);
+        let m = settled(&mut sim);
+        for key in ["hr_bpm", "map_mmhg", "co_l_min", "edv_ml", "esv_ml", "emax_lv", "r_sp", "vu_sv_ml", "vu_ev_ml"] {
+            let (a, b) = (get(&gs, key), get(&m, key));
+            println!("{scheme:?} {key:10} {b:10.4} (GS {a:10.4}, {:+.3} %)", 100.0 * (b - a) / a);
+            assert!((b - a).abs() <= 5e-3 * a.abs(), "{scheme:?} {key}: {b} vs Gauss–Seidel {a}");
+        }
+    }
+}
+
+#[test]
+fn a_controlled_parameter_set_by_hand_moves_at_once_then_the_reflex_takes_over() {
+    let mut sim = ursino(Scheme::GaussSeidel, DT);
+    let before = settled(&mut sim);
+    sim.set_param("sp.resistance", 5.0).unwrap();
+    sim.set_param("heart_rate", 100.0).unwrap();
+    sim.run_for(0.01).unwrap();
+    // Within the delay the effectors have not answered yet: the values hold.
+    let now = effectors(&sim);
+    assert!((now["r_sp"] - 5.0).abs() < 0.01, "R_sp {}", now["r_sp"]);
+    assert!((now["heart_period_s"] - 0.6).abs() < 0.01, "T {}", now["heart_period_s"]);
+    // Then the reflex brings them back to its operating point.
+    let after = settled(&mut sim);
+    for key in ["r_sp", "heart_period_s", "map_mmhg"] {
+        let (a, b) = (get(&before, key), get(&after, key));
+        assert!((b - a).abs() <= 1e-3 * a.abs(), "{key}: {a} before, {b} after");
+    }
+}
