@@ -58,7 +58,9 @@ const HEALTHY: &[Range] = &[
 /// Healthy read-outs the published parameters put just outside the adult
 /// range (not calibrated: they are the published model's): the CLINICAL.md
 /// range, and a band around the value `ursino` gives, so a change shows.
-const HEALTHY_OUTSIDE: &[(&str, (f64, f64), (f64, f64), &str)] = &[
+/// (read-out, adult range, band around ursino's value, why).
+type Outside = (&'static str, (f64, f64), (f64, f64), &'static str);
+const HEALTHY_OUTSIDE: &[Outside] = &[
     ("sbp_mmhg", (100.0, 130.0), (130.0, 132.5), "131 mmHg, 1 above the range"),
     ("dbp_mmhg", (60.0, 85.0), (86.5, 89.0), "88 mmHg, 3 above the range"),
     ("map_mmhg", (70.0, 100.0), (99.5, 101.0), "100.2 mmHg, at the top"),
