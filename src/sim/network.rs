@@ -698,7 +698,11 @@ impl Network {
                     self.netlist.stressed_volume_ml = Some(self.stressed_volume(state));
                 }
             }
-            "heart_rate" => self.netlist.heart_rate_bpm = value,
+            "heart_rate" => {
+                self.netlist.heart_rate_bpm = value;
+                // A controlled heart period moves now and relaxes from there.
+                self.resync_controllers(state);
+            }
             "stressed_volume" => {
                 let delta = value - self.stressed_volume(state);
                 self.add_volume(state, delta);
