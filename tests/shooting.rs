@@ -17,7 +17,7 @@ use std::sync::Mutex;
 
 use haemolab::cli::final_values;
 use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
-use haemolab::sim::{Netlist, Scheme, SettleMethod, Simulation, presets};
+use haemolab::sim::{Netlist, Network, Scheme, SettleMethod, Simulation, presets};
 
 const DT: f64 = 1e-4;
 /// The CLI's beat budget.
@@ -71,12 +71,18 @@ fn at_rest(r: &Readouts) -> bool {
 /// Read-outs divided by the stroke volume or a valve's forward volume.
 fn is_ratio_to_ejection(key: &str) -> bool {
     ["ea_mmhg_per_ml", "ees_ea", "_rf", "regurgitant_fraction"].iter().any(|s| key.ends_with(s))
+        // Transvalvular gradients are defined while a valve is open: never at
+        // the exact rest state, for a few steps of residual flow in the reference.
+        || key.contains("_gradient_")
 }
 
 /// Every model × (healthy and every scenario that applies to it).
 fn pairs() -> Vec<(String, String)> {
     let mut out = Vec::new();
-    for model in presets::model_names() {
+    // Models with a reflex keep delay lines outside the beat map: they settle
+    // by `settle_reflex` (tests/ursino.rs), not by shooting.
+    let shootable = |m: &str| presets::model(m).ok().and_then(|n| Network::new(n).ok()).is_some_and(|n| n.is_shootable());
+    for model in presets::model_names().into_iter().filter(|m| shootable(m)) {
         out.push((model.to_string(), presets::HEALTHY.to_string()));
         for s in presets::scenarios_for(model) {
             out.push((model.to_string(), s.name));
@@ -287,4 +293,13 @@ fn analysing_only_the_last_beat_changes_nothing() {
             }
         }
     }
+}
+
+#[test]
+fn a_model_with_a_reflex_is_settled_by_its_own_method() {
+    let mut sim = Simulation::new(netlist("ursino", presets::HEALTHY), Scheme::GaussSeidel, DT).unwrap();
+    assert!(!sim.network().is_shootable());
+    let r = sim.reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE).unwrap();
+    assert!(r.converged && r.method == SettleMethod::Reflex && r.beats > 0, "{r:?}");
+    assert!(r.residual <= STEADY_STATE_TOLERANCE, "{r:?}");
 }

@@ -288,7 +288,9 @@ impl Simulation {
     /// at every beat end. (The RK4 scheme, which steps onto beat ends, and a
     /// single beat take [`Self::run_beats`].)
     pub fn run_beats_analysing_last(&mut self, beats: u64) -> Result<(), SimError> {
-        if beats < 2 || self.integrator.scheme == Scheme::Rk4 {
+        // A reflex moves the heart period within the run (so no fixed beat
+        // length to batch to) and its read-outs compare consecutive beats.
+        if beats < 2 || self.integrator.scheme == Scheme::Rk4 || self.network.has_controllers() {
             return self.run_beats(beats);
         }
         let hr = self.network.heart_rate_bpm();
