@@ -70,6 +70,20 @@ fn without_length_it_runs_to_steady_state() {
     let v = json(&["simulate", "--model", "three"]);
     assert_eq!(v["converged"], true);
     assert!(v["volume_drift_rel"].as_f64().is_some_and(|d| d.abs() < 1e-12));
+    // It says how: shooting, a few iterations, fewer beats than beat by beat.
+    let settle = &v["settle"];
+    assert_eq!(settle["method"], "shooting");
+    assert!(settle["residual"].as_f64().is_some_and(|r| r <= 1e-11), "{settle}");
+    assert!(settle["iterations"].as_u64().is_some_and(|i| i >= 1));
+    let beats = json(&["simulate", "--model", "three", "--settle", "beats"]);
+    assert_eq!(beats["settle"]["method"], "beats");
+    assert_eq!(beats["converged"], true);
+    assert!(settle["beats"].as_u64() < beats["settle"]["beats"].as_u64(), "{settle} vs {}", beats["settle"]);
+    assert_eq!(beats["settle"]["beats"], beats["beats"]);
+    let sv = |v: &serde_json::Value| v["metrics"]["sv_ml"].as_f64().unwrap_or(f64::NAN);
+    assert!((sv(&v) - sv(&beats)).abs() < 1e-4 * sv(&v), "SV {} vs {}", sv(&v), sv(&beats));
+    // A run of given length does not settle.
+    assert!(json(&["simulate", "--model", "three", "--beats", "2"])["settle"].is_null());
 }
 
 #[test]
@@ -86,6 +100,9 @@ fn bad_arguments_exit_2_with_one_line_and_no_json() {
         vec!["simulate", "--model", "three", "--dt", "-1"],
         vec!["simulate", "--model", "three", "--scenario", "flu"],
         vec!["simulate", "--model", "three", "--beats", "2", "--duration", "1"],
+        vec!["simulate", "--model", "three", "--settle", "newton"],
+        vec!["simulate", "--model", "three", "--settle", "beats", "--beats", "3"],
+        vec!["simulate", "--model", "three", "--settle", "shooting", "--trace", "x.csv"],
         vec!["frobnicate"],
     ] {
         let out = haemolab(&args);

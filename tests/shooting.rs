@@ -10,6 +10,7 @@
 //!   relative, volumes to 1e-9 of the loop volume);
 //! - degenerate and awkward cases end with a clear result, never a NaN.
 
+#![cfg(not(target_arch = "wasm32"))] // the CLI's read-outs (`cli::final_values`) are native
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::collections::BTreeMap;
