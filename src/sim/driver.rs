@@ -210,11 +210,11 @@ impl DriverShape {
                 ],
                 None => vec![],
             },
-            DriverShape::SinSquared { systole_s, k_sys, .. } if *k_sys != 0.0 => vec![
+            DriverShape::SinSquared { systole_s, k_sys, .. } => vec![
                 ("systole_s", "Systole duration T_sys,0", Unit::Time, *systole_s),
                 ("k_sys", "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)", Unit::TimeSquared, *k_sys),
             ],
-            DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
+            DriverShape::Sine { systole_s, .. } => {
                 vec![("systole_s", "Systole duration", Unit::Time, *systole_s)]
             }
             DriverShape::RaisedCosine { coefficient } => {
@@ -232,7 +232,7 @@ impl DriverShape {
             (DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. }, "systole_s") => {
                 Some(systole_s)
             }
-            (DriverShape::SinSquared { k_sys, .. }, "k_sys") if *k_sys != 0.0 => Some(k_sys),
+            (DriverShape::SinSquared { k_sys, .. }, "k_sys") => Some(k_sys),
             (DriverShape::RaisedCosine { coefficient }, "coefficient") => Some(coefficient),
             _ => None,
         }

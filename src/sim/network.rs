@@ -602,7 +602,8 @@ impl Network {
                 element: "Activation".into(),
                 label,
                 unit,
-                scale: ParamScale::Positive,
+                // Ursino's systole shortening may be switched off (0).
+                scale: if key == "k_sys" { ParamScale::NonNegative } else { ParamScale::Positive },
                 value,
             });
         }
