@@ -240,6 +240,7 @@ impl Simulation {
             .iter()
             .chain(&self.state.volumes)
             .chain(&self.state.flows)
+            .chain(self.state.controllers.iter().flat_map(|c| c.delta.iter().chain([&c.filter])))
             .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
             .copied()
             .or_else(|| self.state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied());
