@@ -215,10 +215,8 @@ impl DriverShape {
                 Some(t) => vec![(a, t.a), (b, t.b), (c, t.c)],
                 None => vec![],
             },
-            DriverShape::SinSquared { systole_s, k_sys, .. } if *k_sys != 0.0 => {
-                vec![(systole, *systole_s), (shortening, *k_sys)]
-            }
-            DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. } => {
+            DriverShape::SinSquared { systole_s, k_sys, .. } => vec![(systole, *systole_s), (shortening, *k_sys)],
+            DriverShape::Sine { systole_s, .. } => {
                 vec![(systole, *systole_s)]
             }
             DriverShape::RaisedCosine { coefficient: k } => vec![(coefficient, *k)],
@@ -234,7 +232,7 @@ impl DriverShape {
             (DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. }, "systole_s") => {
                 Some(systole_s)
             }
-            (DriverShape::SinSquared { k_sys, .. }, "k_sys") if *k_sys != 0.0 => Some(k_sys),
+            (DriverShape::SinSquared { k_sys, .. }, "k_sys") => Some(k_sys),
             (DriverShape::RaisedCosine { coefficient }, "coefficient") => Some(coefficient),
             _ => None,
         }

@@ -450,6 +450,7 @@ pub(crate) fn unhealthy_value(state: &State) -> Option<f64> {
         .iter()
         .chain(&state.volumes)
         .chain(&state.flows)
+        .chain(state.controllers.iter().flat_map(|c| c.delta.iter().chain([&c.filter])))
         .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
         .copied()
         .or_else(|| state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied())
