@@ -309,3 +309,24 @@ fn a_diverging_runs_trace_holds_only_healthy_rows() {
         }
     }
 }
+
+/// Found by the long run (`.ci/long-run`): `single-active` stopped as "unstable" after
+/// 1029 s because its fixed-pressure boundaries' volumes — the running sum of what
+/// they gave or took, not blood in the loop — passed the health check's 10⁶ limit.
+#[test]
+fn boundary_volumes_do_not_trip_the_health_check() {
+    let mut s = sim("single-active");
+    s.run_beats(2).unwrap();
+    let mut state = s.state().clone();
+    for (v, law) in state.volumes.iter_mut().zip(s.network().compartment_laws()) {
+        if law.is_boundary() {
+            *v = if *v < 0.0 { -5e7 } else { 5e7 };
+        }
+    }
+    s.set_state(state).unwrap();
+    s.check_health().unwrap();
+    s.run_beats(2).unwrap();
+    // And through the CLI, past the point where the long run stopped.
+    let out = haemolab(&["simulate", "--model", "single-active", "--duration", "1100"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

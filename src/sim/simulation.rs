@@ -219,11 +219,15 @@ impl Simulation {
     /// Checks the state; if it is not finite or physical, restores the last
     /// good state and parameters and returns why.
     pub fn check_health(&mut self) -> Result<(), SimError> {
+        // A fixed-pressure boundary's volume is only the running sum of what it gave
+        // or took (not blood in the loop): it grows without bound in a long run.
+        let laws = self.network.compartment_laws();
+        let loop_volumes = self.state.volumes.iter().zip(laws).filter(|(_, l)| !l.is_boundary()).map(|(v, _)| v);
         let bad = self
             .state
             .pressures
             .iter()
-            .chain(&self.state.volumes)
+            .chain(loop_volumes)
             .chain(&self.state.flows)
             .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
             .copied()
