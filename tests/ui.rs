@@ -223,8 +223,14 @@ fn extreme_slider_values_never_give_nan_or_panic() {
 fn instability_is_reported_and_the_state_restored() {
     let mut app = app("three");
     run(&mut app, 2.0);
-    // A tiny aortic compliance makes the explicit scheme unstable at dt = 1e-4.
+    // Out of its range (issue 12), a tiny aortic compliance is refused with the range.
     app.apply(None, Command::SetParam { path: "ao.compliance".into(), value: 1e-6 });
+    let refused = app.core.borrow().status.clone().expect("a message");
+    assert!(refused.error && refused.text.contains("[0.01, 10000] ml/mmHg"), "{refused:?}");
+    // In range, the stiffest aorta behind the smallest systemic resistance makes the
+    // explicit scheme unstable at dt = 1e-4.
+    app.apply(None, Command::SetParam { path: "sys.resistance".into(), value: 1e-4 });
+    app.apply(None, Command::SetParam { path: "ao.compliance".into(), value: 0.01 });
     run(&mut app, 4.0);
     let core = app.core.borrow();
     let status = core.status.clone().expect("an instability message");
