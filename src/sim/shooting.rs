@@ -240,7 +240,7 @@ impl<'a> BeatMap<'a> {
             self.steps_taken += self.steps;
         }
         self.time_taken += s.time - from.time;
-        unhealthy_value(&s).is_none().then_some(s)
+        unhealthy_value(self.network, &s).is_none().then_some(s)
     }
 
     /// Loads x onto `template`, integrates a beat, and measures F.

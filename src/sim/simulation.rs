@@ -247,7 +247,7 @@ impl Simulation {
     /// Checks the state; if it is not finite or physical, restores the last
     /// good state and parameters and returns why.
     pub fn check_health(&mut self) -> Result<(), SimError> {
-        let Some(bad) = unhealthy_value(&self.state) else { return Ok(()) };
+        let Some(bad) = unhealthy_value(&self.network, &self.state) else { return Ok(()) };
         let reason = if bad.is_finite() {
             format!("a value reached {bad:.3e}")
         } else {
@@ -444,11 +444,15 @@ impl Simulation {
 
 /// The first value of a state that is not finite or physical (|P| above
 /// [`PRESSURE_LIMIT_MMHG`], anything above ten times that), if any.
-pub(crate) fn unhealthy_value(state: &State) -> Option<f64> {
+pub(crate) fn unhealthy_value(network: &Network, state: &State) -> Option<f64> {
+    // A fixed-pressure boundary's volume is only the running sum of what it gave
+    // or took (not blood in the loop): it grows without bound in a long run.
+    let laws = network.compartment_laws();
+    let loop_volumes = state.volumes.iter().zip(laws).filter(|(_, l)| !l.is_boundary()).map(|(v, _)| v);
     state
         .pressures
         .iter()
-        .chain(&state.volumes)
+        .chain(loop_volumes)
         .chain(&state.flows)
         .chain(state.controllers.iter().flat_map(|c| c.delta.iter().chain([&c.filter])))
         .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
