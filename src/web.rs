@@ -15,9 +15,9 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::app::{Command, HaemoApp};
 use crate::app::clock::now_ms;
 use crate::app::core::{Core, DT, SharedCore};
+use crate::app::{Command, HaemoApp};
 use crate::sim::{Scheme, Simulation, presets};
 
 /// Id of the canvas eframe draws on.
@@ -162,11 +162,8 @@ impl HaemoLabHook {
         self.with(|c| {
             let last = |r: &crate::app::traces::Ring| r.last().map(|p| p.y).filter(|y| y.is_finite());
             let t = &c.trend;
-            let effectors: Vec<serde_json::Value> = t
-                .effectors
-                .iter()
-                .map(|s| serde_json::json!({ "label": s.label, "percent": last(&s.ring) }))
-                .collect();
+            let effectors: Vec<serde_json::Value> =
+                t.effectors.iter().map(|s| serde_json::json!({ "label": s.label, "percent": last(&s.ring) })).collect();
             serde_json::json!({
                 "samples": t.len(),
                 "hr_bpm": last(&t.hr),

@@ -41,7 +41,7 @@ fn the_panel_and_the_trend_appear_on_ursino_and_not_on_six() {
     assert!(h.query_by_label("Reflex on").is_some());
     assert!(h.query_by_label("Open loop: clamp the sinus pressure").is_some());
     assert!(h.query_by_label_contains("Trend, last").is_some());
-    assert!(h.query_by_label("Effectors [% of basal]").is_some());
+    assert!(h.query_by_label("Effectors, % of basal").is_some());
     // One switch per effector, each named after what it moves (the trend's key
     // repeats the labels of the targets).
     for e in effectors(h.state().core.borrow().sim.network()) {
@@ -139,7 +139,7 @@ fn after_a_haemorrhage_the_trend_shows_the_heart_rate_rise() {
     println!("haemorrhage −10 %: HR {hr0:.1} → {hr:.1} bpm over {finished} beats");
     assert!(hr > hr0 + 3.0, "HR {hr0:.1} → {hr:.1} bpm after −10 % blood volume");
     // Sympathetic: the splanchnic resistance rises above where it was.
-    let r_sp = trend.effectors.iter().find(|s| s.label.contains("Splanchnic peripheral")).unwrap();
+    let r_sp = trend.effectors.iter().find(|s| s.label == "R splanchnic").unwrap();
     let first = r_sp.ring.as_slice().first().unwrap().y;
     assert!(r_sp.ring.last().unwrap().y > first + 1.0, "R_sp {first:.1} → {:.1} %", r_sp.ring.last().unwrap().y);
     // Beat ends, oldest first, inside the run.
@@ -168,7 +168,7 @@ fn the_trend_keeps_its_capacity_and_the_percentages_refer_to_basal() {
     let period = core.trend.effectors.iter().find(|s| s.label == "Heart period").unwrap();
     // Basal: the model's resting values (Tables 2.9–2.10), where the closed loop settles.
     assert_eq!(period.basal, 60.0 / core.default_of("heart_rate").unwrap());
-    let emax = core.trend.effectors.iter().find(|s| s.label == "Emax, left ventricle").unwrap();
+    let emax = core.trend.effectors.iter().find(|s| s.label == "Emax LV").unwrap();
     assert_eq!(emax.basal, core.default_of("lv.ees").unwrap());
     for s in &core.trend.effectors {
         let pct = s.ring.last().unwrap().y;

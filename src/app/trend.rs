@@ -82,6 +82,39 @@ pub fn effectors(network: &Network) -> Vec<EffectorInfo> {
     out
 }
 
+/// A controlled parameter's short name for the trend's key: the quantity and
+/// a chamber's name ("Emax LV") or the element label's first word
+/// ("R splanchnic", "Vu extrasplanchnic").
+pub fn short_target_label(network: &Network, target: &str) -> String {
+    if target == "heart_period" {
+        return "Heart period".into();
+    }
+    let netlist = network.netlist();
+    let (element, key) = target.split_once('.').unwrap_or((target, ""));
+    let quantity = match key {
+        "ees" => "Emax",
+        "resistance" => "R",
+        "unstressed_volume" => "Vu",
+        other => other,
+    };
+    let chamber = netlist
+        .compartment_index(element)
+        .is_some_and(|i| network.compartment_laws().get(i).is_some_and(|l| l.is_chamber()));
+    let word = if chamber {
+        element.to_uppercase()
+    } else {
+        let label = netlist
+            .compartments
+            .iter()
+            .find(|c| c.name == element)
+            .map(|c| c.label.as_str())
+            .or_else(|| netlist.connections.iter().find(|c| c.name == element).map(|c| c.label.as_str()))
+            .unwrap_or(element);
+        label.split_whitespace().next().unwrap_or(element).to_lowercase()
+    };
+    format!("{quantity} {word}")
+}
+
 /// A controlled parameter's name for the screen: the quantity, then the
 /// element's label ("Emax, left ventricle", "Vu, splanchnic veins"); a
 /// resistance's connection label already says what it is.
@@ -125,7 +158,7 @@ fn lower_first(text: &str) -> String {
 /// One trended target: its label, the θ0 it is a percentage of, its samples.
 #[derive(Clone, Debug)]
 pub struct TrendSeries {
-    /// Legend label.
+    /// Key label ([`short_target_label`]).
     pub label: String,
     /// Its basal value (target unit, see the module doc); the samples are a percentage of it.
     pub basal: f64,
@@ -161,7 +194,7 @@ impl Trend {
         let effectors = targets
             .into_iter()
             .map(|(_, target)| TrendSeries {
-                label: target_label(network, &target),
+                label: short_target_label(network, &target),
                 basal: basal_value(network, &target),
                 ring: Ring::new(TREND_CAPACITY),
             })
@@ -210,85 +243,69 @@ impl Trend {
 }
 
 impl HaemoApp {
-    /// The trend strip as a bottom panel, on models with a reflex (call before
-    /// the central panel).
+    /// The trend strip as a bottom panel across the window, on models with a
+    /// reflex (call before the side panels; not while comparing).
     pub(super) fn trend_panel(&mut self, ui: &mut Ui) {
-        let shown = self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
+        let shown = self.compare.is_none() && self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
         if shown {
             let height = (ui.available_height() * 0.2).clamp(TREND_PLOT_HEIGHT.0, TREND_PLOT_HEIGHT.1);
             egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui, height));
         }
     }
 
-    /// HR and MAP (left) and the effectors in % of basal (right), last
-    /// [`TREND_WINDOW_S`], each with its key above it.
+    /// One row: the HR/MAP key with the newest values, their plot, the
+    /// effectors' plot in % of basal and its key; the last [`TREND_WINDOW_S`].
     fn trend_strip(&self, ui: &mut Ui, height: f32) {
         let Ok(core) = self.core.try_borrow() else { return };
         let trend = &core.trend;
         let now = core.sim.state().time;
         let x0 = now - TREND_WINDOW_S;
         let unit = self.settings.pressure_unit.symbol();
-        let dark = ui.visuals().dark_mode;
-        let ink = if dark { Color32::from_gray(200) } else { Color32::from_gray(60) };
-        let width = (ui.available_width() - 16.0) / 2.0;
+        let ink = if ui.visuals().dark_mode { Color32::from_gray(200) } else { Color32::from_gray(60) };
+        let (left_key, right_key) = (150.0, 200.0);
+        let plot_width = ((ui.available_width() - left_key - right_key - 40.0) / 2.0).max(120.0);
+        let plot = |id: &'static str, y_label: &str| {
+            nice_axes(Plot::new(id))
+                .width(plot_width)
+                .height(height)
+                .y_axis_label(y_label.to_string())
+                .x_axis_label("time [s]")
+                .y_axis_min_width(40.0)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .allow_scroll(false)
+        };
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
-                ui.set_width(width);
-                ui.horizontal_wrapped(|ui| {
-                    ui.strong(format!("Trend, last {TREND_WINDOW_S:.0} s"));
-                    key(ui, HR_COLOR, &format!("HR [bpm] {}", last_text(&trend.hr, 0)));
-                    key(ui, MAP_COLOR, &format!("MAP [{unit}] {}", last_text(&trend.map, 1)));
-                });
-                nice_axes(Plot::new("trend_hr_map"))
-                    .width(width)
-                    .height(height)
-                    .y_axis_label(format!("HR [bpm] · MAP [{unit}]"))
-                    .x_axis_label("time [s]")
-                    .y_axis_min_width(48.0)
-                    .allow_drag(false)
-                    .allow_zoom(false)
-                    .allow_scroll(false)
-                    .include_y(0.0)
-                    .show(ui, |plot| {
-                        plot.set_plot_bounds_x(x0..=now);
-                        plot.line(
-                            Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0),
-                        );
-                        plot.line(
-                            Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0),
-                        );
-                    });
+                ui.set_width(left_key);
+                ui.strong(format!("Trend, last {TREND_WINDOW_S:.0} s"));
+                key(ui, HR_COLOR, &format!("HR {} bpm", last_text(&trend.hr, 0)));
+                key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
+                ui.small("one point per beat");
+            });
+            plot("trend_hr_map", &format!("bpm · {unit}")).include_y(0.0).show(ui, |plot| {
+                plot.set_plot_bounds_x(x0..=now);
+                plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
+                plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
+            });
+            plot("trend_effectors", "% of basal").include_y(90.0).include_y(110.0).show(ui, |plot| {
+                plot.set_plot_bounds_x(x0..=now);
+                plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
+                for (k, s) in trend.effectors.iter().enumerate() {
+                    plot.line(
+                        Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
+                            .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
+                            .width(2.5),
+                    );
+                }
             });
             ui.vertical(|ui| {
-                ui.set_width(width);
-                ui.horizontal_wrapped(|ui| {
-                    ui.strong("Effectors [% of basal]");
-                    for (k, s) in trend.effectors.iter().enumerate() {
-                        key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
-                    }
-                });
-                nice_axes(Plot::new("trend_effectors"))
-                    .width(width)
-                    .height(height)
-                    .y_axis_label("% of basal")
-                    .x_axis_label("time [s]")
-                    .y_axis_min_width(48.0)
-                    .allow_drag(false)
-                    .allow_zoom(false)
-                    .allow_scroll(false)
-                    .include_y(90.0)
-                    .include_y(110.0)
-                    .show(ui, |plot| {
-                        plot.set_plot_bounds_x(x0..=now);
-                        plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
-                        for (k, s) in trend.effectors.iter().enumerate() {
-                            plot.line(
-                                Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
-                                    .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
-                                    .width(2.5),
-                            );
-                        }
-                    });
+                ui.set_width(right_key);
+                ui.spacing_mut().item_spacing.y = 1.0;
+                ui.strong("Effectors, % of basal");
+                for (k, s) in trend.effectors.iter().enumerate() {
+                    key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
+                }
             });
         });
     }

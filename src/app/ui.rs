@@ -165,6 +165,7 @@ impl HaemoApp {
     pub fn draw(&mut self, ui: &mut Ui) {
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        self.trend_panel(ui);
         // The side panels take at most 22 % (sliders, whose labels wrap) and 30 %
         // (read-outs, a table that does not) of the width, so the plots keep about
         // half of it in presenter mode and in narrow windows.
@@ -184,7 +185,6 @@ impl HaemoApp {
         egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
-        self.trend_panel(ui);
         egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
     }
 
