@@ -283,7 +283,8 @@ impl HaemoApp {
                 key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
                 ui.small("one point per beat");
             });
-            plot("trend_hr_map", &format!("bpm · {unit}")).include_y(0.0).show(ui, |plot| {
+            // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.
+            plot("trend_hr_map", &format!("bpm · {unit}")).show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
                 plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
@@ -318,7 +319,9 @@ fn last_text(ring: &Ring, decimals: usize) -> String {
 
 /// A key entry: a thick line in the series' colour, then its name, body size.
 fn key(ui: &mut Ui, color: Color32, name: &str) {
-    let (rect, _) = ui.allocate_exact_size(egui::vec2(22.0, 14.0), egui::Sense::hover());
-    ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(4.0, color));
-    ui.label(name);
+    ui.horizontal(|ui| {
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(22.0, 14.0), egui::Sense::hover());
+        ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(4.0, color));
+        ui.label(name);
+    });
 }

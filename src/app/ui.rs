@@ -107,6 +107,8 @@ pub fn slider_range(path: &str, scale: ParamScale, default: f64) -> (f64, f64, b
     }
     match scale {
         ParamScale::Positive if default > 0.0 && default.is_finite() => (default / 10.0, default * 10.0, true),
+        // An ideal (0) Voigt outflow valve (ursino's av, pulv): linear from 0.
+        ParamScale::Positive if default == 0.0 => (0.0, 0.1, false),
         ParamScale::Positive => (1e-3, 1e3, true),
         ParamScale::NonNegative => (0.0, (2.0 * default).max(10.0), false),
         ParamScale::Any => {
