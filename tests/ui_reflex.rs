@@ -176,7 +176,7 @@ fn the_trend_keeps_its_capacity_and_the_percentages_refer_to_basal() {
     }
     drop(core);
     // A window of 120 s even at 300 bpm fits; beyond, the oldest go.
-    assert!(TREND_CAPACITY >= 120 * 300 / 60);
+    const { assert!(TREND_CAPACITY >= 120 * 300 / 60) };
 }
 
 #[test]
