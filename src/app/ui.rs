@@ -107,6 +107,8 @@ pub fn slider_range(path: &str, scale: ParamScale, default: f64) -> (f64, f64, b
     }
     match scale {
         ParamScale::Positive if default > 0.0 && default.is_finite() => (default / 10.0, default * 10.0, true),
+        // An ideal (0) Voigt outflow valve (ursino's av, pulv): linear from 0.
+        ParamScale::Positive if default == 0.0 => (0.0, 0.1, false),
         ParamScale::Positive => (1e-3, 1e3, true),
         ParamScale::NonNegative => (0.0, (2.0 * default).max(10.0), false),
         ParamScale::Any => {
@@ -167,6 +169,7 @@ impl HaemoApp {
     pub fn draw(&mut self, ui: &mut Ui) {
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        self.trend_panel(ui);
         // The side panels take at most 22 % (sliders, whose labels wrap) and 30 %
         // (read-outs, a table that does not) of the width, so the plots keep about
         // half of it in presenter mode and in narrow windows.
@@ -186,7 +189,6 @@ impl HaemoApp {
         egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
-        self.trend_panel(ui);
         egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
     }
 
