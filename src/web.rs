@@ -6,6 +6,7 @@
 //!
 //! ```js
 //! haemolab.setScenario("aortic-stenosis"); // loads, runs to steady state
+//! JSON.parse(haemolab.current()).scenario;  // "aortic-stenosis" (and the status line)
 //! JSON.parse(haemolab.metrics()).sbp_mmhg;
 //! haemolab.setParam("lv.ees", 1.2);        // applies at once; metrics() updates after the next beat
 //! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation
@@ -88,6 +89,17 @@ impl HaemoLabHook {
             c.settle().map(|_| ())
         })?
         .map_err(js_err)
+    }
+
+    /// `{"model", "scenario", "status", "error"}`: what is on screen (the
+    /// status line's text and whether it is an error).
+    pub fn current(&self) -> String {
+        self.with(|c| {
+            let (status, error) = c.status.as_ref().map_or((String::new(), false), |s| (s.text.clone(), s.error));
+            serde_json::json!({ "model": c.model, "scenario": c.scenario, "status": status, "error": error })
+                .to_string()
+        })
+        .unwrap_or_else(|_| "{}".into())
     }
 
     /// Runs to the periodic steady state now; returns the metrics JSON.

@@ -59,6 +59,8 @@ const MODEL_SPECIFIC: &[(&str, &str, &str, Direction)] = &[
     ("right-heart-failure", "smith", "vc_p_mean_mmhg", Direction::Increase),
     ("right-heart-failure", "smith-2004", "vc_p_mean_mmhg", Direction::Increase),
     ("hfref", "smith", "edp_mmhg", Direction::Increase),
+    // Barely (a fraction of a mmHg): three's nearly flat linear EDPVR.
+    ("hfref", "three", "edp_mmhg", Direction::Increase),
     ("hfref", "smith", "pu_p_mean_mmhg", Direction::Increase),
     ("mitral-regurgitation", "smith", "pu_p_max_mmhg", Direction::Increase),
     ("mitral-regurgitation", "smith-2004", "pu_p_max_mmhg", Direction::Increase),
@@ -67,8 +69,7 @@ const MODEL_SPECIFIC: &[(&str, &str, &str, Direction)] = &[
 ];
 
 /// Claims that a read-out does not rise (scenario ≤ base + 0.1 %).
-const NOT_RISING: &[(&str, &str, &str)] =
-    &[("right-heart-failure", "six", "vc_p_mean_mmhg"), ("hfref", "three", "edp_mmhg")];
+const NOT_RISING: &[(&str, &str, &str)] = &[("right-heart-failure", "six", "vc_p_mean_mmhg")];
 
 /// ACC/AHA grading by regurgitant fraction: [lo, hi) of `metric` in the scenario.
 /// `ar_rf` = backflow / forward volume through the aortic valve; `mr_rf`,

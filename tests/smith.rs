@@ -287,17 +287,18 @@ impl Reference {
             let last = beat + 1 == beats;
             let mut st = Stats::default();
             let a0 = self.algebraic(&s.v, self.activation(0.0));
-            st.sample(s, &a0, 0.0, None);
+            st.sample(s, &a0, 0.0);
             for n in 0..steps {
-                let before = s.open;
                 self.step(s, n as f64 * h, h);
                 if last {
                     let a = self.algebraic(&s.v, self.activation((n + 1) as f64 * h));
-                    st.sample(s, &a, h, Some(before));
+                    st.sample(s, &a, h);
                 }
             }
             if last {
                 out = st.finish();
+                // EDP: the relaxed LV's pressure (activation 0) at the volumes of EDV.
+                out.insert("edp_mmhg", self.algebraic(&st.v_at_vmax, 0.0).pressure[0]);
             }
         }
         out
@@ -325,13 +326,13 @@ struct Stats {
     spt_max: f64,
     peri_int: f64,
     forward: f64,
-    edp: Option<f64>,
-    p_at_vmax: f64,
+    /// Every volume at the LV's EDV (its relaxed pressure there is the EDP).
+    v_at_vmax: [f64; 6],
     time: f64,
 }
 
 impl Stats {
-    fn sample(&mut self, s: &RefState, a: &Algebraic, w: f64, before: Option<[bool; 4]>) {
+    fn sample(&mut self, s: &RefState, a: &Algebraic, w: f64) {
         let [lv, _, _, rv, _, _] = s.v;
         let [_, ao, vc, _, pa, pu] = a.pressure;
         if self.lv_max.is_none() {
@@ -341,8 +342,10 @@ impl Stats {
                 (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
             (self.spt_min, self.spt_max) = (f64::INFINITY, f64::NEG_INFINITY);
         }
-        if lv >= self.lv_max.unwrap_or(f64::NEG_INFINITY) {
-            self.p_at_vmax = a.pressure[0];
+        // The first moment of the largest volume (it stays there through the
+        // isovolumic contraction, while the other volumes move on).
+        if lv > self.lv_max.unwrap_or(f64::NEG_INFINITY) {
+            self.v_at_vmax = s.v;
         }
         self.lv_max = self.lv_max.map(|m| m.max(lv));
         self.lv_min = self.lv_min.min(lv);
@@ -363,13 +366,6 @@ impl Stats {
         self.peri_int += a.p_peri * w;
         self.forward += s.q[3] * w;
         self.time += w;
-        if let Some(before) = before
-            && before[2]
-            && !s.open[2]
-            && self.edp.is_none()
-        {
-            self.edp = Some(a.pressure[0]);
-        }
     }
 
     fn finish(&self) -> BTreeMap<&'static str, f64> {
@@ -382,7 +378,6 @@ impl Stats {
             ("co_l_min", self.forward * 60.0 / t / 1000.0),
             ("edv_ml", edv),
             ("esv_ml", self.lv_min),
-            ("edp_mmhg", self.edp.unwrap_or(self.p_at_vmax)),
             ("sbp_mmhg", self.ao_max),
             ("dbp_mmhg", self.ao_min),
             ("map_mmhg", self.ao_int / t),
@@ -472,7 +467,9 @@ fn check_agreement(name: &str, p: P) {
     let mut worst = (0.0, "");
     for key in COMPARED {
         let (a, b) = (ours[*key], theirs[key]);
-        let rel = (a - b).abs() / b.abs();
+        // A pressure near 0 (EDP with the thorax at −4 mmHg) is compared per mmHg.
+        let scale = if key.ends_with("_mmhg") { b.abs().max(1.0) } else { b.abs() };
+        let rel = (a - b).abs() / scale;
         eprintln!("{name:>10} {key:<18} engine {a:>12.5} reference {b:>12.5} rel {rel:.2e}");
         if rel > worst.0 {
             worst = (rel, key);
@@ -906,8 +903,9 @@ fn phase_readouts_survive_diastasis_at_slow_rates() {
             assert!((total - period).abs() < 1e-9, "{name}: {side}phases tile the beat: {total} s");
             assert!(phases.iter().flatten().all(|&p| p > 0.0), "{name}: {side}phases {phases:?}");
         }
-        // EDP at the closure, not a pressure from elsewhere in the beat: the
-        // LV is passive and full then, a few mmHg.
-        assert!(m["edp_mmhg"] > 0.5 && m["edp_mmhg"] < 5.0, "{name}: EDP {}", m["edp_mmhg"]);
+        // EDP is the relaxed LV's pressure at EDV: within the loop's diastolic
+        // pressures (thorax −4 mmHg), a few mmHg at most.
+        let edp = m["edp_mmhg"];
+        assert!(edp > m["lv_p_min_mmhg"] && edp < 5.0, "{name}: EDP {edp}: {m:?}");
     }
 }

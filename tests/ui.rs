@@ -8,7 +8,7 @@ use egui_kittest::kittest::Queryable;
 use haemolab::app::commands::Command;
 use haemolab::app::readouts::readouts;
 use haemolab::app::settings::{PressureUnit, Settings};
-use haemolab::app::share::{base64_encode, fragment_for};
+use haemolab::app::share::{base64_encode, compact_fragment, fragment_for};
 use haemolab::app::ui::{ParamGroup, param_rows};
 use haemolab::app::{HaemoApp, core::CUSTOM};
 use haemolab::sim::presets;
@@ -131,11 +131,13 @@ fn links_round_trip_and_bad_links_are_rejected() {
     app.apply(None, Command::CopyLink);
     let link = app.last_link.clone().unwrap();
     let netlist = app.core.borrow().sim.network().netlist().clone();
-    assert!(link.ends_with(&fragment_for(&netlist)));
+    // A built-in scenario travels as its name and the changed parameters.
+    assert_eq!(link, compact_fragment("three", presets::HEALTHY, &[("lv.ees".into(), 1.234_567_890_123)]));
 
     let mut other = self::app("six");
     other.load_link(&link);
-    assert_eq!(other.core.borrow().scenario, CUSTOM);
+    assert_eq!(other.core.borrow().model, "three");
+    assert_eq!(other.core.borrow().scenario, presets::HEALTHY);
     assert_eq!(other.core.borrow().sim.network().netlist(), &netlist, "restored exactly");
     assert_eq!(other.core.borrow().param("lv.ees"), Some(1.234_567_890_123));
 

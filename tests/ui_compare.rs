@@ -93,8 +93,11 @@ fn healthy_vs_aortic_stenosis_matches_direct_simulations() {
         }
         if let (Some(a), Some(b), Some(d)) = (r.baseline, r.value, r.delta) {
             assert!(close(d, b - a), "Δ {} = B − A", r.key);
-            let p = r.percent.unwrap();
-            assert!(close(p, 100.0 * (b - a) / a.abs()), "Δ % {}", r.key);
+            // A percentage's Δ is in points, with no relative change.
+            match r.percent {
+                Some(p) => assert!(close(p, 100.0 * (b - a) / a.abs()), "Δ % {}", r.key),
+                None => assert!(r.points, "Δ % {}", r.key),
+            }
         }
     }
     // Directions a cardiologist expects from aortic stenosis at fixed contractility.

@@ -225,7 +225,7 @@ fn smith_shows_septal_volume_and_pericardial_pressure_and_three_does_not() {
             assert!(peri.value.unwrap().is_finite() && peri.unit == "mmHg", "{peri:?}");
         }
         let h = harness(app);
-        assert_eq!(h.query_by_label("Pericardial pressure (mean)").is_some(), smith, "{model}");
+        assert_eq!(h.query_by_label("Pericardial P").is_some(), smith, "{model}");
     }
 }
 

@@ -748,7 +748,6 @@ mod reference {
         pub period: f64,
         lv: usize,
         av: usize,
-        mv: usize,
         artery: usize,
     }
 
@@ -808,8 +807,8 @@ mod reference {
                 other => panic!("no reference for {other}"),
             };
             let find = |n: &str| edges.iter().position(|e| e.name == n).unwrap_or(usize::MAX);
-            let (av, mv) = (find("av"), find("mv"));
-            Self { lv: 0, artery: edges[av].to, av, mv, nodes, edges, period: 0.75 }
+            let av = find("av");
+            Self { lv: 0, artery: edges[av].to, av, nodes, edges, period: 0.75 }
         }
 
         /// The preset netlist holds the same parameters, in the same order.
@@ -1036,9 +1035,6 @@ mod reference {
                 }
                 if let Some(j) = flipped {
                     open[j] = !open[j];
-                    if j == self.mv && !open[j] && beat.edp.is_nan() {
-                        beat.edp = p[self.lv];
-                    }
                     if j == self.av && !open[j] && beat.esp.is_nan() {
                         beat.esp = p[self.lv];
                     }
@@ -1052,6 +1048,8 @@ mod reference {
             beat.p_mean = (0..n).map(|i| y[n + 1 + i] / self.period).collect();
             beat.v_mean = (0..n).map(|i| y[2 * n + 1 + i] / self.period).collect();
             beat.stroke_work = y[3 * n + 1];
+            // EDP: the relaxed LV's pressure (activation 0) at EDV, the EDPVR there.
+            beat.edp = self.nodes[self.lv].eed * beat.v_max[self.lv];
             beat
         }
 

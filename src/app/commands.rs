@@ -4,6 +4,7 @@
 
 use super::scenario_compare::{Choice, Side};
 use super::settings::PressureUnit;
+use super::traces::{Group, Heart};
 
 /// One user action.
 #[derive(Clone, Debug, PartialEq)]
@@ -46,6 +47,10 @@ pub enum Command {
     ToggleHelp,
     /// Beats in the Wiggers diagram.
     SetBeatsShown(u32),
+    /// Whose Wiggers diagram is shown.
+    SetWiggers(Heart),
+    /// The plot shown below the pressures when there is room for two only.
+    SetWiggersTab(Group),
     /// Put the scenario in the URL fragment and on the clipboard.
     CopyLink,
     /// Load a scenario from a link or fragment.

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use egui_plot::PlotPoint;
 
 use super::core::Core;
-use super::traces::Group;
+use super::traces::{Group, Heart};
 use crate::sim::units::{kpa_to_mmhg, mmhg_to_kpa};
 
 /// A pinned beat.
@@ -16,10 +16,10 @@ pub struct Baseline {
     pub metrics: BTreeMap<String, Option<f64>>,
     /// PV loops (same order as the live ones).
     pub pv: Vec<Vec<PlotPoint>>,
-    /// Time traces, time from the beat's start, with their plot group.
-    pub traces: Vec<(Group, Vec<PlotPoint>)>,
+    /// Time traces, time from the beat's start, with their plot group and diagram.
+    pub traces: Vec<(Group, Option<Heart>, Vec<PlotPoint>)>,
     /// The traces shifted onto the beats on screen (rebuilt once per beat, not per frame).
-    pub shifted: Vec<(Group, Vec<PlotPoint>)>,
+    pub shifted: Vec<(Group, Option<Heart>, Vec<PlotPoint>)>,
     /// Pressures stored in kPa.
     kpa: bool,
     aligned_to: Option<f64>,
@@ -36,7 +36,7 @@ impl Baseline {
             .iter()
             .map(|c| {
                 let pts = c.ring.as_slice().get(a..b).unwrap_or(&[]);
-                (c.group, pts.iter().map(|p| PlotPoint::new(p.x - start, p.y)).collect())
+                (c.group, c.heart, pts.iter().map(|p| PlotPoint::new(p.x - start, p.y)).collect())
             })
             .collect();
         let pv = core.traces.pv.iter().map(|c| c.ring.as_slice().get(a..b).unwrap_or(&[]).to_vec()).collect();
@@ -58,9 +58,9 @@ impl Baseline {
         self.shifted = self
             .traces
             .iter()
-            .flat_map(|(group, pts)| {
+            .flat_map(|(group, heart, pts)| {
                 starts.iter().map(move |offset| {
-                    (*group, pts.iter().map(|p| PlotPoint::new(p.x + offset, p.y)).collect::<Vec<_>>())
+                    (*group, *heart, pts.iter().map(|p| PlotPoint::new(p.x + offset, p.y)).collect::<Vec<_>>())
                 })
             })
             .collect();
@@ -75,7 +75,7 @@ impl Baseline {
         for loop_ in &mut self.pv {
             loop_.iter_mut().for_each(|p| p.y = f(p.y));
         }
-        for (group, pts) in self.traces.iter_mut().chain(self.shifted.iter_mut()) {
+        for (group, _, pts) in self.traces.iter_mut().chain(self.shifted.iter_mut()) {
             if *group == Group::Pressure {
                 pts.iter_mut().for_each(|p| p.y = f(p.y));
             }

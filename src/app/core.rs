@@ -39,8 +39,10 @@ pub struct BeatMark {
     pub start: f64,
     /// Its duration \[s\].
     pub duration: f64,
-    /// Valve events, seconds from the start.
+    /// The left heart's valve events, seconds from the start.
     pub times: Option<ValveTimes>,
+    /// The right heart's.
+    pub right_times: Option<ValveTimes>,
 }
 
 /// A status-line message.
@@ -133,6 +135,29 @@ impl Core {
         let fresh = Self::new(model, scenario, self.traces.kpa)?;
         self.replace(fresh);
         Ok(())
+    }
+
+    /// Replaces the running model and scenario and sets parameters on it (a
+    /// compact link); on error nothing changes and the message names the
+    /// parameter in plain words.
+    pub fn load_changed(&mut self, model: &str, scenario: &str, params: &[(String, f64)]) -> Result<(), String> {
+        let mut fresh = Self::new(model, scenario, self.traces.kpa)?;
+        for (path, value) in params {
+            fresh.sim.set_param(path, *value).map_err(|e| {
+                if fresh.param(path).is_none() {
+                    format!("the link sets \"{path}\", which the model {model} does not have")
+                } else {
+                    format!("the link's value for {path} cannot be used: {e}")
+                }
+            })?;
+        }
+        self.replace(fresh);
+        Ok(())
+    }
+
+    /// The parameters changed from the scenario's values, as (path, value).
+    pub fn changed_params(&self) -> Vec<(String, f64)> {
+        self.overrides().into_iter().map(|o| (o.path.clone(), o.number())).collect()
     }
 
     /// Replaces the running netlist (a file or link); on error nothing changes.
@@ -228,7 +253,12 @@ impl Core {
             if occluding {
                 finished = Some(b.clone());
             }
-            BeatMark { start: b.start_time, duration: b.duration, times: b.left.as_ref().map(|s| s.times) }
+            BeatMark {
+                start: b.start_time,
+                duration: b.duration,
+                times: b.left.as_ref().map(|s| s.times),
+                right_times: b.right.as_ref().map(|s| s.times),
+            }
         });
         if let Some(mark) = ended {
             self.beats.push_back(mark);

@@ -56,6 +56,12 @@ pub struct HaemoApp {
     pub paste_text: String,
     /// The last link made by "copy link".
     pub last_link: Option<String>,
+    /// The plot below the pressures when the Wiggers diagram has room for two.
+    pub wiggers_tab: Option<traces::Group>,
+    /// Where the last frame put its panels.
+    pub layout: ui::Layout,
+    /// The read-outs panel's width \[points\] (what its table needs, steadied).
+    readout_panel_width: f32,
     queue: Vec<Command>,
     inbox: Inbox,
     scenario_cache: Option<(String, Vec<presets::Scenario>)>,
@@ -85,6 +91,9 @@ impl HaemoApp {
             compare: None,
             paste_text: String::new(),
             last_link: None,
+            wiggers_tab: None,
+            layout: ui::Layout::default(),
+            readout_panel_width: 0.0,
             queue: Vec::new(),
             inbox: Inbox::default(),
             scenario_cache: None,
@@ -102,7 +111,9 @@ impl HaemoApp {
     pub fn from_creation_context(cc: &eframe::CreationContext<'_>) -> Result<Self, String> {
         let settings =
             cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
-        Self::new(settings)
+        let app = Self::new(settings)?;
+        platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
+        Ok(app)
     }
 
     /// The app for the web, sharing `core` with the scripting hook.
@@ -114,7 +125,9 @@ impl HaemoApp {
             *c = restored;
             c.frame = frame;
         }
-        Self::with_core(core, settings)
+        let app = Self::with_core(core, settings);
+        platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
+        app
     }
 
     /// The scenarios offered for a model (parsed once per model, not per frame).
@@ -172,6 +185,7 @@ impl HaemoApp {
                     open_settled(&mut core);
                     drop(core);
                     self.baseline = None;
+                    self.settings.wiggers = traces::Heart::Left;
                 }
             }
             Command::SetScenario(scenario) => {
@@ -180,6 +194,8 @@ impl HaemoApp {
                     Ok(()) => {
                         core.status = None;
                         open_settled(&mut core);
+                        drop(core);
+                        self.show_scenario_panels(&model, &scenario);
                     }
                     Err(e) => core.error(e),
                 }
@@ -237,8 +253,16 @@ impl HaemoApp {
             Command::SetPresenter(on) => self.settings.presenter = on,
             Command::ToggleHelp => self.settings.show_help = !self.settings.show_help,
             Command::SetBeatsShown(n) => self.settings.beats_shown = n.clamp(1, 3),
+            Command::SetWiggers(heart) => self.settings.wiggers = heart,
+            Command::SetWiggersTab(group) => self.wiggers_tab = Some(group),
             Command::CopyLink => {
-                let fragment = share::fragment_for(core.sim.network().netlist());
+                // A built-in scenario travels as its name and the changed
+                // parameters; only a file's netlist needs the long form.
+                let fragment = if core.scenario == core::CUSTOM {
+                    share::fragment_for(core.sim.network().netlist())
+                } else {
+                    share::compact_fragment(&core.model, &core.scenario, &core.changed_params())
+                };
                 platform::set_url_fragment(&fragment);
                 let link = format!("{}{fragment}", platform::page_url());
                 if let Some(ctx) = ctx {
@@ -310,11 +334,34 @@ impl HaemoApp {
         }
     }
 
+    /// Opens the panels a scenario asks for: the right heart's Wiggers diagram
+    /// for a right-heart scenario, the left heart's otherwise.
+    pub fn show_scenario_panels(&mut self, model: &str, scenario: &str) {
+        let right = self
+            .scenarios(model)
+            .iter()
+            .find(|s| s.name == scenario)
+            .is_some_and(|s| s.panels.iter().any(|p| p == presets::PANEL_RIGHT_HEART));
+        self.settings.wiggers = if right { traces::Heart::Right } else { traces::Heart::Left };
+    }
+
     /// Loads a link or fragment; a malformed one shows why and changes nothing.
     pub fn load_link(&mut self, text: &str) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
-        match share::netlist_from_link(text) {
-            Ok(Some(netlist)) => {
+        match share::parse_link(text) {
+            Ok(Some(share::Link::Named(link))) => {
+                match core.load_changed(&link.model, &link.scenario, &link.params) {
+                    Ok(()) => {
+                        core.info("scenario opened from the link");
+                        open_settled(&mut core);
+                        drop(core);
+                        self.baseline = None;
+                        self.show_scenario_panels(&link.model, &link.scenario);
+                    }
+                    Err(e) => core.error(e),
+                }
+            }
+            Ok(Some(share::Link::Netlist(netlist))) => {
                 let model = netlist.name.clone();
                 match core.load_netlist(netlist, &model, core::CUSTOM) {
                     Ok(()) => {
@@ -417,7 +464,7 @@ impl HaemoApp {
         }
         self.style_applied = Some(want);
         ctx.set_theme(if want.0 { egui::Theme::Dark } else { egui::Theme::Light });
-        ctx.all_styles_mut(ui::apply_text_sizes);
+        ctx.all_styles_mut(|style| ui::apply_text_sizes(style, want.1));
         ctx.set_zoom_factor(zoom);
     }
 

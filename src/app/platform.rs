@@ -69,11 +69,35 @@ pub fn page_url() -> String {
     }
 }
 
-/// Sets the page's URL fragment without reloading (no-op natively).
+/// Sets the page's URL fragment without reloading and without a `hashchange`
+/// event (the app already shows what the link says; no-op natively).
 pub fn set_url_fragment(_fragment: &str) {
     #[cfg(target_arch = "wasm32")]
-    if let Some(w) = web_sys::window() {
-        let _ = w.location().set_hash(_fragment);
+    if let Some(history) = web_sys::window().and_then(|w| w.history().ok()) {
+        let _ = history.replace_state_with_url(&wasm_bindgen::JsValue::NULL, "", Some(_fragment));
+    }
+}
+
+/// Follows later changes of the page's URL fragment (a second link of a
+/// course page opened in the same tab): each one arrives as a
+/// [`Command::LoadLink`] through `inbox` and wakes the app (no-op natively).
+pub fn follow_hash_changes(_inbox: &Inbox, _ctx: &egui::Context) {
+    #[cfg(target_arch = "wasm32")]
+    {
+        use wasm_bindgen::JsCast;
+        use wasm_bindgen::prelude::Closure;
+        let Some(window) = web_sys::window() else { return };
+        let (inbox, ctx) = (_inbox.clone(), _ctx.clone());
+        let handler = Closure::<dyn FnMut()>::new(move || {
+            let hash = web_sys::window().and_then(|w| w.location().hash().ok()).unwrap_or_default();
+            if !hash.is_empty() {
+                inbox.borrow_mut().push(Command::LoadLink(hash));
+                ctx.request_repaint();
+            }
+        });
+        window.set_onhashchange(Some(handler.as_ref().unchecked_ref()));
+        // The page's lifetime: the handler stays registered until it closes.
+        handler.forget();
     }
 }
 

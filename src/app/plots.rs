@@ -7,7 +7,8 @@ use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoint
 
 use super::HaemoApp;
 use super::core::{BeatMark, Core};
-use super::traces::{Channel, Group, SAMPLE_INTERVAL_S, Source};
+use super::commands::Command;
+use super::traces::{Channel, Group, Heart, SAMPLE_INTERVAL_S, Source};
 use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
@@ -87,10 +88,20 @@ impl HaemoApp {
                 ui.label("This model has no ventricle: no pressure–volume loop.");
             }
         });
-        self.wiggers(ui, &core);
+        let (commands, heights) = self.wiggers(ui, &core);
+        drop(core);
+        self.queue.extend(commands);
+        self.layout.wiggers_heights = heights;
     }
 
-    fn wiggers(&self, ui: &mut Ui, core: &Core) {
+    /// The stacked Wiggers plots of the heart chosen ([`Heart`]); returns the
+    /// commands its selectors queued and the plots' heights.
+    fn wiggers(&self, ui: &mut Ui, core: &Core) -> (Vec<Command>, Vec<f32>) {
+        let mut queue = Vec::new();
+        let mut heights = Vec::new();
+        let heart = self.settings.wiggers;
+        let has_right = core.traces.channels.iter().any(|c| c.heart == Some(Heart::Right));
+        let heart = if has_right { heart } else { Heart::Left };
         let now = core.sim.state().time;
         let period = core.sim.state().clock.beat_period;
         let window = f64::from(self.settings.beats_shown) * period;
@@ -107,9 +118,17 @@ impl HaemoApp {
             (Group::Septum, "V_spt [ml]".to_string()),
         ]
         .into_iter()
-        .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group))
+        .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group && c.shown_in(heart)))
         .collect();
         ui.horizontal_wrapped(|ui| {
+            if has_right {
+                for (h, name) in [(Heart::Left, "Left heart"), (Heart::Right, "Right heart")] {
+                    if ui.selectable_label(heart == h, name).clicked() && heart != h {
+                        queue.push(Command::SetWiggers(h));
+                    }
+                }
+                ui.separator();
+            }
             ui.small("Phases:");
             for (name, color) in PHASES {
                 let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
@@ -124,7 +143,7 @@ impl HaemoApp {
         let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
         ui.horizontal_wrapped(|ui| {
             let mut key: Vec<(Color32, Vec<&str>)> = Vec::new();
-            for (c, &color) in core.traces.channels.iter().zip(&colors) {
+            for (c, &color) in core.traces.channels.iter().zip(&colors).filter(|(c, _)| c.shown_in(heart)) {
                 match key.iter_mut().find(|(k, _)| *k == color) {
                     Some((_, names)) if !names.contains(&c.label.as_str()) => names.push(&c.label),
                     Some(_) => {}
@@ -138,23 +157,69 @@ impl HaemoApp {
                 key_entry(ui, color, false, &names.join(" / "));
             }
         });
+        // Too little height for every plot at a readable size: the pressures and
+        // one more plot picked by tabs, or (shorter still) one plot picked by tabs.
+        let room = ui.available_height() - 40.0;
+        let fit = (room / MIN_WIGGERS_PLOT_PT).floor().max(1.0) as usize;
+        let groups = if groups.len() > fit {
+            let single = fit < 2;
+            let offered: Vec<&(Group, String)> =
+                groups.iter().filter(|(g, _)| single || *g != Group::Pressure).collect();
+            let default = if single { Group::Pressure } else { Group::Volume };
+            let picked = self.wiggers_tab.filter(|t| offered.iter().any(|(g, _)| g == t)).unwrap_or(default);
+            ui.horizontal_wrapped(|ui| {
+                ui.small(if single { "Plot:" } else { "Below the pressures:" });
+                for (g, _) in offered {
+                    if ui.selectable_label(*g == picked, group_name(*g)).clicked() && *g != picked {
+                        queue.push(Command::SetWiggersTab(*g));
+                    }
+                }
+            });
+            groups.into_iter().filter(|(g, _)| *g == picked || (!single && *g == Group::Pressure)).collect()
+        } else {
+            groups
+        };
         let n_plots = groups.len().max(1);
         let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(60.0);
-        let marks = phase_marks(core, x0, now);
+        let marks = phase_marks(core, x0, now, heart);
         let dark = ui.visuals().dark_mode;
         for (g, (group, label)) in groups.into_iter().enumerate() {
-            let channels: Vec<_> = core.traces.channels.iter().zip(&colors).filter(|(c, _)| c.group == group).collect();
+            let channels: Vec<_> = core
+                .traces
+                .channels
+                .iter()
+                .zip(&colors)
+                .filter(|(c, _)| c.group == group && c.shown_in(heart))
+                .collect();
             if channels.is_empty() {
                 continue;
             }
             let baseline: Vec<&[PlotPoint]> = self
                 .baseline
                 .as_ref()
-                .map(|b| b.shifted.iter().filter(|(gr, _)| *gr == group).map(|(_, p)| p.as_slice()).collect())
+                .map(|b| {
+                    b.shifted
+                        .iter()
+                        .filter(|(gr, h, _)| *gr == group && h.is_none_or(|h| h == heart))
+                        .map(|(_, _, p)| p.as_slice())
+                        .collect()
+                })
                 .unwrap_or_default();
+            // A flat trace (a stopped heart) would autoscale to a sliver and its
+            // axis to a dozen digits: keep a minimum span.
+            let values = channels.iter().flat_map(|(c, _)| c.ring.tail(samples)).map(|p| p.y);
+            let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+            let min_span = min_axis_span(group, core.traces.kpa);
+            let mid = 0.5 * (lo + hi);
             let last = g + 1 == n_plots;
-            nice_axes(Plot::new(("wiggers", g)))
-                .height(plot_height)
+            let mut plot = nice_axes(Plot::new(("wiggers", g)));
+            if hi - lo < min_span && mid.is_finite() {
+                plot = plot.include_y(mid - 0.5 * min_span).include_y(mid + 0.5 * min_span);
+            }
+            heights.push(plot_height);
+            plot.height(plot_height)
                 .link_axis(link, [true, false])
                 .link_cursor(link, [true, false])
                 .y_axis_label(label)
@@ -191,6 +256,31 @@ impl HaemoApp {
                     }
                 });
         }
+        (queue, heights)
+    }
+}
+
+/// The height below which a Wiggers plot is too small to read on a projector
+/// \[points\]: fewer plots are stacked (tabs pick the second).
+pub const MIN_WIGGERS_PLOT_PT: f32 = 110.0;
+
+/// A Wiggers plot's name on its tab.
+fn group_name(group: Group) -> &'static str {
+    match group {
+        Group::Pressure => "Pressures",
+        Group::Volume => "Volume",
+        Group::Flow => "Flows",
+        Group::Septum => "Septum",
+    }
+}
+
+/// The smallest y span a Wiggers plot shows (flat traces keep a readable axis).
+fn min_axis_span(group: Group, kpa: bool) -> f64 {
+    match group {
+        Group::Pressure if kpa => 0.5,
+        Group::Pressure => 4.0,
+        Group::Volume | Group::Septum => 4.0,
+        Group::Flow => 20.0,
     }
 }
 
@@ -417,14 +507,15 @@ pub fn nice_grid(input: GridInput, label_factor: f64) -> Vec<GridMark> {
 /// `[x0, now]`, from the recorded beats' valve events; the beat in progress
 /// repeats the last beat's timing. A beat starts during filling, so its first
 /// interval begins at the beat boundary, not at a valve event.
-fn phase_marks(core: &Core, x0: f64, now: f64) -> Vec<(f64, f64, usize, bool)> {
+fn phase_marks(core: &Core, x0: f64, now: f64, heart: Heart) -> Vec<(f64, f64, usize, bool)> {
     let mut beats: Vec<BeatMark> = core.beats.iter().copied().collect();
     if let Some(last) = beats.last().copied() {
         beats.push(BeatMark { start: last.start + last.duration, ..last });
     }
     let mut out = Vec::new();
     for b in beats {
-        let Some(t) = b.times else { continue };
+        let times = if heart == Heart::Right { b.right_times } else { b.times };
+        let Some(t) = times else { continue };
         for (a, z, phase, valve) in beat_phase_spans(t, b.duration) {
             let (a, z) = ((b.start + a).max(x0), (b.start + z).min(now));
             if z > a {

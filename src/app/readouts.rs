@@ -8,42 +8,59 @@ use super::core::Core;
 use super::settings::PressureUnit;
 use super::share::traces_csv;
 use super::traces::Group;
-use crate::sim::units::{Unit, mmhg_to_kpa};
+use crate::sim::units::Unit;
 
 /// How a read-out is shown.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
-    /// A pressure: follows the mmHg/kPa toggle.
-    Pressure,
-    /// A fraction shown in %.
+    /// A quantity in its clinical unit; pressure-bearing units (pressure,
+    /// elastance, stroke work) follow the mmHg/kPa toggle.
+    Unit(Unit),
+    /// A fraction shown in %; its Δ is in percentage points.
     Percent,
-    /// A fixed clinical unit.
-    Fixed(Unit),
 }
 
-/// The read-outs shown: (label, metric key, kind).
+/// A pressure read-out.
+const PRESSURE: Kind = Kind::Unit(Unit::Pressure);
+/// A volume read-out.
+const VOLUME: Kind = Kind::Unit(Unit::Volume);
+
+/// The left heart's read-outs: (label, metric key, kind).
 pub const READOUTS: &[(&str, &str, Kind)] = &[
-    ("HR", "hr_bpm", Kind::Fixed(Unit::HeartRate)),
-    ("SV", "sv_ml", Kind::Fixed(Unit::Volume)),
+    ("HR", "hr_bpm", Kind::Unit(Unit::HeartRate)),
+    ("SV", "sv_ml", VOLUME),
     ("EF", "ef", Kind::Percent),
-    ("CO", "co_l_min", Kind::Fixed(Unit::CardiacOutput)),
-    ("SBP", "sbp_mmhg", Kind::Pressure),
-    ("DBP", "dbp_mmhg", Kind::Pressure),
-    ("MAP", "map_mmhg", Kind::Pressure),
-    ("EDV", "edv_ml", Kind::Fixed(Unit::Volume)),
-    ("ESV", "esv_ml", Kind::Fixed(Unit::Volume)),
-    ("EDP", "edp_mmhg", Kind::Pressure),
-    ("ESP", "esp_mmhg", Kind::Pressure),
-    ("Stroke work", "stroke_work_mmhg_ml", Kind::Fixed(Unit::StrokeWork)),
-    ("Ea", "ea_mmhg_per_ml", Kind::Fixed(Unit::Elastance)),
-    ("Ees/Ea", "ees_ea", Kind::Fixed(Unit::Ratio)),
+    ("CO", "co_l_min", Kind::Unit(Unit::CardiacOutput)),
+    ("SBP", "sbp_mmhg", PRESSURE),
+    ("DBP", "dbp_mmhg", PRESSURE),
+    ("MAP", "map_mmhg", PRESSURE),
+    ("EDV", "edv_ml", VOLUME),
+    ("ESV", "esv_ml", VOLUME),
+    ("EDP", "edp_mmhg", PRESSURE),
+    ("ESP", "esp_mmhg", PRESSURE),
+    ("Stroke work", "stroke_work_mmhg_ml", Kind::Unit(Unit::StrokeWork)),
+    ("Ea", "ea_mmhg_per_ml", Kind::Unit(Unit::Elastance)),
+    ("Ees/Ea", "ees_ea", Kind::Unit(Unit::Ratio)),
+];
+
+/// The right heart and pulmonary circulation (models with a right ventricle).
+pub const RIGHT_READOUTS: &[(&str, &str, Kind)] = &[
+    ("RV systolic", "rv_p_max_mmhg", PRESSURE),
+    ("RV EDP", "rv_edp_mmhg", PRESSURE),
+    ("RV EF", "rv_ef", Kind::Percent),
+    ("RV SV", "rv_sv_ml", VOLUME),
+    ("PA systolic", "rv_sbp_mmhg", PRESSURE),
+    ("PA diastolic", "rv_dbp_mmhg", PRESSURE),
+    ("PA mean", "rv_map_mmhg", PRESSURE),
+    ("CVP", "cvp_mmhg", PRESSURE),
+    ("Wedge / LA", "pawp_mmhg", PRESSURE),
 ];
 
 /// Read-outs shown only for models that have them (Smith's septum and pericardium).
 pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
-    ("Pericardial pressure (mean)", "peri_p_mean_mmhg", Kind::Pressure),
-    ("V_spt min", "spt_v_min_ml", Kind::Fixed(Unit::Volume)),
-    ("V_spt max", "spt_v_max_ml", Kind::Fixed(Unit::Volume)),
+    ("Pericardial P", "peri_p_mean_mmhg", PRESSURE),
+    ("V_spt min", "spt_v_min_ml", VOLUME),
+    ("V_spt max", "spt_v_max_ml", VOLUME),
     // Regurgitant fractions (clinical definitions, src/sim/beat.rs): shown only
     // while a valve leaks, in this beat or the baseline.
     ("Aortic RF", "ar_rf", Kind::Percent),
@@ -52,12 +69,45 @@ pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
     ("Pulmonary RF", "pr_rf", Kind::Percent),
 ];
 
+/// The thesis's numerical test beds (one compartment `c` between fixed
+/// pressures): what the thesis checks, no clinical read-outs.
+pub const TEST_READOUTS: &[(&str, &str, Kind)] = &[
+    ("P mean", "c_p_mean_mmhg", PRESSURE),
+    ("P min", "c_p_min_mmhg", PRESSURE),
+    ("P max", "c_p_max_mmhg", PRESSURE),
+    ("V mean", "c_v_mean_ml", VOLUME),
+    ("V min", "c_v_min_ml", VOLUME),
+    ("V max", "c_v_max_ml", VOLUME),
+    ("Cycle", "hr_bpm", Kind::Unit(Unit::HeartRate)),
+];
+
+/// A ventricle that moves less than this between EDV and ESV \[ml\] has not
+/// ejected (heart block): its EF, Ea and ESP are not defined.
+pub const MIN_EJECTION_ML: f64 = 0.5;
+
+/// The text of a read-out that is not defined because the ventricle did not eject.
+pub const NO_EJECTION: &str = "no ejection";
+
 /// Whether an optional read-out applies: the model has it and, for a
 /// regurgitant fraction, a valve actually leaks (here or in the baseline).
 fn applies(key: &str, metrics: &BTreeMap<String, Option<f64>>, base: Option<&BTreeMap<String, Option<f64>>>) -> bool {
     let leaks = |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > 1e-4);
     if key.ends_with("_rf") { leaks(metrics) || base.is_some_and(leaks) } else { metrics.contains_key(key) }
 }
+
+/// Whether the ventricle whose metrics carry `prefix` (`""` left, `"rv_"`
+/// right) ejected in the beat: its outflow valve opened and it moved at
+/// least [`MIN_EJECTION_ML`].
+pub fn ejects(metrics: &BTreeMap<String, Option<f64>>, prefix: &str) -> bool {
+    let get = |k: &str| metrics.get(&format!("{prefix}{k}")).copied().flatten();
+    let opened = metrics.get(&format!("{prefix}outflow_open_s")).is_none_or(|t| t.is_some());
+    opened && get("sv_ml").is_some_and(|sv| sv >= MIN_EJECTION_ML)
+}
+
+/// Read-outs that mean nothing without ejection (shown as [`NO_EJECTION`]),
+/// and those that are then exactly zero.
+const UNDEFINED_WITHOUT_EJECTION: &[&str] = &["ef", "esp_mmhg", "ea_mmhg_per_ml", "ees_ea"];
+const ZERO_WITHOUT_EJECTION: &[&str] = &["sv_ml", "co_l_min", "stroke_work_mmhg_ml"];
 
 /// One row of the table, in display units.
 #[derive(Clone, Debug, PartialEq)]
@@ -74,58 +124,155 @@ pub struct Readout {
     pub baseline: Option<f64>,
     /// value − baseline.
     pub delta: Option<f64>,
-    /// Δ in % of the baseline.
+    /// Δ in % of the baseline (None for a percentage, whose Δ is in points).
     pub percent: Option<f64>,
+    /// Most decimals the quantity is shown with ([`max_decimals`]).
+    pub decimals: usize,
+    /// Shown instead of a missing value, or after the value (`no ejection`, `set`).
+    pub note: Option<&'static str>,
+    /// A percentage: Δ in percentage points.
+    pub points: bool,
 }
 
 impl Readout {
-    /// The value as text (`—` when missing).
+    /// The value as text (`—` or the note when missing), without the unit.
     pub fn value_text(&self) -> String {
-        fmt(self.value)
+        match (self.value, self.note) {
+            (None, Some(note)) => note.to_string(),
+            (v, _) => fmt_with(v, self.decimals),
+        }
     }
 
-    /// `Δ +1.2 (+3.4 %)`, or empty without a baseline.
+    /// Value, unit and note as shown: `72.4 ml`, `no ejection`, `80 bpm (set)`.
+    pub fn text(&self) -> String {
+        match (self.value, self.note) {
+            (None, Some(note)) => note.to_string(),
+            (None, None) => "—".into(),
+            (Some(_), note) => {
+                let mut t = self.value_text();
+                if !self.unit.is_empty() {
+                    t = format!("{t} {}", self.unit);
+                }
+                note.map_or(t.clone(), |n| format!("{t} ({n})"))
+            }
+        }
+    }
+
+    /// `Δ +1.2 (+3.4 %)`, `Δ +3 pts` for a percentage, or empty without a baseline.
     pub fn delta_text(&self) -> String {
-        let signed = |d: f64| if d >= 0.0 { format!("+{}", fmt(Some(d))) } else { format!("-{}", fmt(Some(-d))) };
-        match (self.delta, self.percent) {
-            (Some(d), Some(p)) => format!("Δ {} ({p:+.1} %)", signed(d)),
-            (Some(d), None) => format!("Δ {}", signed(d)),
-            _ => String::new(),
+        let Some(d) = self.delta else { return String::new() };
+        // A change in a percentage is in points, with one more decimal than its value.
+        let decimals = if self.points { self.decimals + 1 } else { self.decimals };
+        let signed = signed_text(d, decimals);
+        if self.points {
+            return format!("Δ {signed} pts");
+        }
+        match self.percent {
+            Some(p) => format!("Δ {signed} ({} %)", signed_text(p, 1)),
+            None => format!("Δ {signed}"),
         }
     }
 }
 
-/// A number for the screen: finite values with 3–4 significant digits, else `—`.
+/// A number for the screen with 3 significant digits and at most `max_decimals`
+/// decimals (`—` if missing or not finite); zero is "0", never "-0.000".
+pub fn fmt_with(value: Option<f64>, max_decimals: usize) -> String {
+    let Some(v) = value.filter(|v| v.is_finite()) else { return "—".into() };
+    let magnitude = if v == 0.0 { 0.0 } else { v.abs().log10().floor() };
+    let decimals = (2.0 - magnitude).clamp(0.0, max_decimals as f64) as usize;
+    let text = format!("{v:.decimals$}");
+    // Zero is "0", whatever its sign or its decimals.
+    if text.chars().all(|c| matches!(c, '0' | '.' | '-')) { "0".into() } else { text }
+}
+
+/// A number for the screen: 3 significant digits, at most 3 decimals (see [`fmt_with`]).
 pub fn fmt(value: Option<f64>) -> String {
-    match value.filter(|v| v.is_finite()) {
-        Some(v) if v.abs() >= 1000.0 => format!("{v:.0}"),
-        Some(v) if v.abs() >= 10.0 => format!("{v:.1}"),
-        Some(v) if v.abs() >= 1.0 => format!("{v:.2}"),
-        Some(v) => format!("{v:.3}"),
-        None => "—".into(),
+    fmt_with(value, 3)
+}
+
+/// `+1.2`, `-0.4`, or `0` when it rounds to zero at `decimals`.
+pub fn signed_text(value: f64, decimals: usize) -> String {
+    let text = fmt_with(Some(value.abs()), decimals);
+    if text == "0" {
+        text
+    } else if value > 0.0 {
+        format!("+{text}")
+    } else {
+        format!("-{text}")
     }
 }
 
-fn convert(kind: Kind, unit: PressureUnit, value: Option<f64>) -> Option<f64> {
+/// The most decimals a quantity is shown with: what a clinician reads
+/// (EF 58 %, SBP 118 mmHg, EDP 7.4 mmHg, CO 5.12 L/min, Ea 1.52 mmHg/ml).
+pub fn max_decimals(kind: Kind, unit: PressureUnit) -> usize {
+    let kpa = unit == PressureUnit::Kpa;
+    match kind {
+        Kind::Percent => 0,
+        Kind::Unit(Unit::HeartRate | Unit::StrokeWork) => 0,
+        Kind::Unit(Unit::Volume | Unit::Flow) => 1,
+        Kind::Unit(Unit::Pressure) => 1 + usize::from(kpa),
+        Kind::Unit(Unit::CardiacOutput | Unit::Ratio) => 2,
+        Kind::Unit(Unit::Elastance) => 2 + usize::from(kpa),
+        Kind::Unit(_) => 3,
+    }
+}
+
+/// A metric in display units (kPa-based when the toggle says so, % for a fraction).
+pub fn convert(kind: Kind, unit: PressureUnit, value: Option<f64>) -> Option<f64> {
     let v = value.filter(|v| v.is_finite())?;
     Some(match kind {
-        Kind::Pressure if unit == PressureUnit::Kpa => mmhg_to_kpa(v),
+        Kind::Unit(u) if unit == PressureUnit::Kpa => u.to_kpa_based(v),
         Kind::Percent => v * 100.0,
-        _ => v,
+        Kind::Unit(_) => v,
     })
 }
 
-fn symbol(kind: Kind, unit: PressureUnit) -> &'static str {
+/// The unit symbol a read-out is shown with.
+pub fn symbol(kind: Kind, unit: PressureUnit) -> &'static str {
     match kind {
-        Kind::Pressure => unit.symbol(),
+        Kind::Unit(u) if unit == PressureUnit::Kpa => u.kpa_symbol(),
+        Kind::Unit(u) => u.symbol(),
         Kind::Percent => "%",
-        Kind::Fixed(u) => u.symbol(),
     }
 }
 
-/// The table's rows for the current beat (and baseline).
+/// The table's rows for the current beat (and baseline): every block of
+/// [`readout_blocks`], in order.
 pub fn readouts(core: &Core, baseline: Option<&Baseline>, unit: PressureUnit) -> Vec<Readout> {
-    readouts_of(&core.metrics(), baseline.map(|b| &b.metrics), unit)
+    readout_blocks(core, baseline, unit).into_iter().flat_map(|(_, rows)| rows).collect()
+}
+
+/// The read-outs in titled blocks: the left heart's, then (on a model with a
+/// right ventricle) the right heart's and the lungs'; a numerical test bed
+/// gets its compartment's statistics only.
+pub fn readout_blocks(
+    core: &Core,
+    baseline: Option<&Baseline>,
+    unit: PressureUnit,
+) -> Vec<(&'static str, Vec<Readout>)> {
+    let metrics = core.metrics();
+    let base = baseline.map(|b| &b.metrics);
+    if core.sim.network().netlist().is_numerical_test() {
+        return vec![("Test compartment", rows_of(TEST_READOUTS, &metrics, base, unit))];
+    }
+    let mut blocks = vec![("Left heart", readouts_of(&metrics, base, unit))];
+    let right = right_readouts(&metrics, base, unit);
+    if !right.is_empty() {
+        blocks.push(("Right heart and lungs", right));
+    }
+    blocks
+}
+
+/// The right heart's rows (empty on a model without a right ventricle).
+pub fn right_readouts(
+    metrics: &BTreeMap<String, Option<f64>>,
+    base: Option<&BTreeMap<String, Option<f64>>>,
+    unit: PressureUnit,
+) -> Vec<Readout> {
+    if !metrics.contains_key("rv_sv_ml") {
+        return Vec::new();
+    }
+    rows_of(RIGHT_READOUTS, metrics, base, unit)
 }
 
 /// The table's rows for any beat's metrics, with Δ against `base` (the
@@ -135,16 +282,54 @@ pub fn readouts_of(
     base: Option<&BTreeMap<String, Option<f64>>>,
     unit: PressureUnit,
 ) -> Vec<Readout> {
-    let present = OPTIONAL_READOUTS.iter().filter(|(_, key, _)| applies(key, metrics, base));
-    READOUTS
+    let present: Vec<(&str, &str, Kind)> =
+        OPTIONAL_READOUTS.iter().copied().filter(|(_, key, _)| applies(key, metrics, base)).collect();
+    let table: Vec<(&'static str, &'static str, Kind)> = READOUTS.iter().copied().chain(present).collect();
+    rows_of(&table, metrics, base, unit)
+}
+
+/// One metric as the table shows it: SV, CO and stroke work are 0 and EF, ESP,
+/// Ea and Ees/Ea undefined when the ventricle did not eject ([`ejects`]).
+fn shown_value(key: &str, metrics: &BTreeMap<String, Option<f64>>) -> (Option<f64>, Option<&'static str>) {
+    let value = metrics.get(key).copied().flatten();
+    let (prefix, bare) = key.strip_prefix("rv_").map_or(("", key), |rest| ("rv_", rest));
+    if !metrics.contains_key(&format!("{prefix}sv_ml")) || ejects(metrics, prefix) {
+        return (value, None);
+    }
+    if UNDEFINED_WITHOUT_EJECTION.contains(&bare) {
+        (None, Some(NO_EJECTION))
+    } else if ZERO_WITHOUT_EJECTION.contains(&bare) {
+        (value.map(|_| 0.0), None)
+    } else if key == "hr_bpm" {
+        // The driver's rate: the ventricles do not beat at it.
+        (value, Some("set; no ejection"))
+    } else {
+        (value, None)
+    }
+}
+
+fn rows_of(
+    table: &[(&'static str, &'static str, Kind)],
+    metrics: &BTreeMap<String, Option<f64>>,
+    base: Option<&BTreeMap<String, Option<f64>>>,
+    unit: PressureUnit,
+) -> Vec<Readout> {
+    table
         .iter()
-        .chain(present)
+        .filter(|(_, key, _)| metrics.contains_key(*key))
         .map(|&(label, key, kind)| {
-            let value = convert(kind, unit, metrics.get(key).copied().flatten());
-            let base = base.and_then(|b| convert(kind, unit, b.get(key).copied().flatten()));
+            let (raw, note) = shown_value(key, metrics);
+            let value = convert(kind, unit, raw);
+            let base = base.and_then(|b| convert(kind, unit, shown_value(key, b).0));
             let delta = value.zip(base).map(|(v, b)| v - b);
-            let percent = delta.zip(base).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()));
-            Readout { label, key, value, unit: symbol(kind, unit), baseline: base, delta, percent }
+            let points = kind == Kind::Percent;
+            let percent = if points {
+                None
+            } else {
+                delta.zip(base).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()))
+            };
+            let decimals = max_decimals(kind, unit);
+            Readout { label, key, value, unit: symbol(kind, unit), baseline: base, delta, percent, decimals, note, points }
         })
         .collect()
 }
@@ -156,7 +341,11 @@ pub fn csv_export(core: &Core, unit: PressureUnit) -> Result<String, String> {
     let mut out = String::from("readout,value,unit\n");
     for r in readouts(core, None, unit) {
         // Keys name their unit: a kPa export says so (`sbp_kpa`).
-        let key = if r.unit == PressureUnit::Kpa.symbol() { r.key.replace("_mmhg", "_kpa") } else { r.key.to_string() };
+        let key = if unit == PressureUnit::Kpa {
+            r.key.replace("_mmhg_ml", "_mj").replace("_mmhg", "_kpa")
+        } else {
+            r.key.to_string()
+        };
         let _ = writeln!(out, "{key},{},{}", r.value.map_or(String::new(), |v| v.to_string()), r.unit);
     }
     out.push('\n');

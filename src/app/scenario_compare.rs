@@ -21,7 +21,7 @@ use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
 use super::platform;
 use super::plots::{nice_axes, pv_plot};
-use super::readouts::{Readout, fmt, readouts_of};
+use super::readouts::{Kind, Readout, max_decimals, readouts_of, signed_text};
 use super::settings::PressureUnit;
 use super::share;
 use super::traces::SAMPLE_INTERVAL_S;
@@ -31,8 +31,11 @@ use crate::sim::presets;
 use crate::sim::units::{kpa_to_mmhg, mmhg_to_kpa};
 use crate::sim::{Netlist, Scheme, Simulation};
 
-/// Colour of side A (blue; distinguishable from B in every common colour-vision deficiency).
-pub const COLOR_A: Color32 = Color32::from_rgb(0x1f, 0x66, 0xc4);
+/// Colour of side A (violet: blue means the right ventricle everywhere else;
+/// distinguishable from B's orange in every common colour-vision deficiency).
+pub const COLOR_A: Color32 = Color32::from_rgb(0x7b, 0x3f, 0xb0);
+/// The kind of the ventricles' peak-pressure rows.
+const PRESSURE_KIND: Kind = Kind::Unit(crate::sim::units::Unit::Pressure);
 /// Colour of side B (orange).
 pub const COLOR_B: Color32 = Color32::from_rgb(0xe8, 0x6a, 0x00);
 /// Wall time the comparison may use per frame while computing \[ms\].
@@ -440,7 +443,18 @@ impl Comparison {
             let baseline = conv(a.metrics.get(key).copied().flatten());
             let delta = value.zip(baseline).map(|(v, b)| v - b);
             let percent = delta.zip(baseline).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()));
-            Readout { label, key, value, unit: unit.symbol(), baseline, delta, percent }
+            Readout {
+                label,
+                key,
+                value,
+                unit: unit.symbol(),
+                baseline,
+                delta,
+                percent,
+                decimals: max_decimals(PRESSURE_KIND, unit),
+                note: None,
+                points: false,
+            }
         });
         let tail = rows.split_off(at);
         rows.extend(peaks);
@@ -899,13 +913,14 @@ fn compare_table(ui: &mut Ui, rows: &[Readout], busy: bool) {
         for r in rows {
             ui.label(RichText::new(r.label).strong());
             ui.label(r.unit);
-            ui.label(RichText::new(fmt(r.baseline)).monospace());
-            ui.label(RichText::new(fmt(r.value)).monospace());
-            let signed = r.delta.map_or("—".to_string(), |d| {
-                if d >= 0.0 { format!("+{}", fmt(Some(d))) } else { format!("-{}", fmt(Some(-d))) }
-            });
+            let side = |v: Option<f64>| Readout { value: v, ..r.clone() }.value_text();
+            ui.label(RichText::new(side(r.baseline)).monospace());
+            ui.label(RichText::new(r.value_text()).monospace());
+            let decimals = if r.points { r.decimals + 1 } else { r.decimals };
+            let signed = r.delta.map_or("—".to_string(), |d| signed_text(d, decimals));
+            let signed = if r.points && r.delta.is_some() { format!("{signed} pts") } else { signed };
             ui.label(RichText::new(signed).monospace());
-            let pct = r.percent.map_or("—".to_string(), |p| format!("{p:+.1} %"));
+            let pct = r.percent.map_or("—".to_string(), |p| format!("{} %", signed_text(p, 1)));
             // Large changes stand out on a projector.
             let big = r.percent.is_some_and(|p| p.abs() >= 10.0);
             let pct = RichText::new(pct).monospace();

@@ -4,10 +4,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::traces::Heart;
+
 /// Key under which [`Settings`] are stored.
 pub const STORAGE_KEY: &str = "haemolab_settings";
 /// The current settings layout.
-pub const SETTINGS_VERSION: u32 = 1;
+pub const SETTINGS_VERSION: u32 = 2;
 
 /// Pressure display unit.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -83,6 +85,8 @@ pub struct Settings {
     pub presenter: bool,
     /// Help panel open.
     pub show_help: bool,
+    /// Whose Wiggers diagram is shown (version 2).
+    pub wiggers: Heart,
 }
 
 impl Default for Settings {
@@ -100,6 +104,7 @@ impl Default for Settings {
             dark: false,
             presenter: false,
             show_help: false,
+            wiggers: Heart::Left,
         }
     }
 }

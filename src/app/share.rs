@@ -1,6 +1,8 @@
-//! Sharing and export: URL-safe base64 for `#scenario=` links, netlist
-//! parsing with readable errors, CSV of the last beat, and PNG encoding of
-//! screenshots (the `png` crate, deflate-compressed).
+//! Sharing and export: compact links (`#m=six&s=aortic-stenosis&p=lv.ees:1.2`,
+//! a named model and scenario and the parameters changed from it), the long
+//! `#scenario=` links of a whole netlist (URL-safe base64; files and old
+//! links), netlist parsing with readable errors, CSV of the last beat, and PNG
+//! encoding of screenshots (the `png` crate, deflate-compressed).
 
 use std::fmt::Write as _;
 
@@ -8,8 +10,119 @@ use egui_plot::PlotPoint;
 
 use crate::sim::Netlist;
 
-/// The URL fragment key of a shared scenario.
+/// The URL fragment key of a whole shared netlist (the long form).
 pub const FRAGMENT_KEY: &str = "scenario=";
+/// Compact link: the model's key.
+pub const MODEL_KEY: &str = "m=";
+/// Compact link: the scenario's key (absent: the model as it is).
+pub const SCENARIO_KEY: &str = "s=";
+/// Compact link: the changed parameters, `path:value` joined by commas.
+pub const PARAMS_KEY: &str = "p=";
+
+/// What a compact link names: a built-in model and scenario and the
+/// parameters changed from the scenario's values (clinical units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkScenario {
+    /// Model name (`six`).
+    pub model: String,
+    /// Scenario name (`healthy` when the link names none).
+    pub scenario: String,
+    /// (parameter path, value); +∞ for a competent valve.
+    pub params: Vec<(String, f64)>,
+}
+
+/// What a link carries.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Link {
+    /// A built-in scenario with changes.
+    Named(LinkScenario),
+    /// A whole netlist (a file's scenario, or an old link).
+    Netlist(Netlist),
+}
+
+/// The compact fragment of a built-in scenario with changed parameters:
+/// `#m=MODEL[&s=SCENARIO][&p=PATH:VALUE,...]`; values are the shortest text
+/// that reads back to the same number (`inf` for +∞).
+pub fn compact_fragment(model: &str, scenario: &str, params: &[(String, f64)]) -> String {
+    let mut out = format!("#{MODEL_KEY}{model}");
+    if scenario != crate::sim::presets::HEALTHY {
+        let _ = write!(out, "&{SCENARIO_KEY}{scenario}");
+    }
+    if !params.is_empty() {
+        let list: Vec<String> = params.iter().map(|(path, v)| format!("{path}:{}", number_text(*v))).collect();
+        let _ = write!(out, "&{PARAMS_KEY}{}", list.join(","));
+    }
+    out
+}
+
+fn number_text(v: f64) -> String {
+    if v == f64::INFINITY { "inf".into() } else { format!("{v}") }
+}
+
+/// `%XX` escapes decoded (a browser or a chat program may add them).
+fn percent_decode(text: &str) -> String {
+    let bytes = text.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = bytes.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
+        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
+            (b'%', Some(b)) => {
+                out.push(b);
+                i += 3;
+            }
+            (c, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Reads a link, a fragment or bare base64: a compact link (checked against
+/// the built-in models and scenarios), a long `#scenario=` link, or `Ok(None)`
+/// when the text carries no scenario at all. Errors are in plain words.
+pub fn parse_link(text: &str) -> Result<Option<Link>, String> {
+    let text = text.trim();
+    let fragment = text.split_once('#').map_or(text, |(_, f)| f);
+    let parts: Vec<&str> = fragment.split('&').collect();
+    let field = |key: &str| parts.iter().find_map(|part| part.strip_prefix(key));
+    if let Some(model) = field(MODEL_KEY) {
+        let model = percent_decode(model);
+        let scenario = field(SCENARIO_KEY).map_or(crate::sim::presets::HEALTHY.to_string(), percent_decode);
+        return named_link(model, scenario, field(PARAMS_KEY).map(percent_decode).as_deref()).map(Some);
+    }
+    netlist_from_link(text).map(|n| n.map(Link::Netlist))
+}
+
+fn named_link(model: String, scenario: String, params: Option<&str>) -> Result<Link, String> {
+    use crate::sim::presets;
+    if !presets::model_names().contains(&model.as_str()) {
+        return Err(format!(
+            "the link is for a model called \"{model}\", which this version of HaemoLab does not have (it has {})",
+            presets::model_names().join(", ")
+        ));
+    }
+    let known = scenario == presets::HEALTHY || presets::scenarios_for(&model).iter().any(|s| s.name == scenario);
+    if !known {
+        return Err(format!("the link asks for a scenario \"{scenario}\" that the model {model} does not offer"));
+    }
+    let mut list = Vec::new();
+    for item in params.unwrap_or_default().split(',').filter(|i| !i.is_empty()) {
+        let Some((path, value)) = item.split_once(':') else {
+            return Err(format!("the link is damaged: \"{item}\" should read name:value"));
+        };
+        let v = match value {
+            "inf" => f64::INFINITY,
+            _ => value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                format!("the link is damaged: the value of {path} (\"{value}\") is not a number")
+            })?,
+        };
+        list.push((path.to_string(), v));
+    }
+    Ok(Link::Named(LinkScenario { model, scenario, params: list }))
+}
 /// File name of a saved scenario (native: in the working directory).
 pub const SCENARIO_FILE: &str = "haemolab-scenario.json";
 
@@ -63,9 +176,19 @@ pub fn base64_decode(text: &str) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// A netlist from JSON text, with a message a person can act on.
+/// A netlist from JSON text, with a message a person can act on (no parser jargon).
 pub fn parse_netlist(text: &str) -> Result<Netlist, String> {
-    let netlist = Netlist::from_json(text).map_err(|e| format!("not a HaemoLab scenario: {e}"))?;
+    if let Err(e) = serde_json::from_str::<serde_json::Value>(text) {
+        return Err(if e.is_eof() {
+            "it is incomplete: the end is missing (was it cut off when copied?)".into()
+        } else {
+            "it is not a HaemoLab scenario: its text is garbled".into()
+        });
+    }
+    let netlist = Netlist::from_json(text).map_err(|e| {
+        let detail = e.message.split(" at line ").next().unwrap_or_default().to_string();
+        format!("it is not a HaemoLab scenario this version can read ({detail})")
+    })?;
     crate::sim::Network::new(netlist.clone()).map_err(|e| format!("the scenario is not a valid model: {e}"))?;
     Ok(netlist)
 }
@@ -84,12 +207,12 @@ pub fn netlist_from_link(text: &str) -> Result<Option<Netlist>, String> {
         return if text.contains('#') || text.is_empty() {
             Ok(None)
         } else {
-            Err("this is not a HaemoLab link (it has no #scenario=...)".into())
+            Err("this is not a HaemoLab link (it has no #m=... or #scenario=...)".into())
         };
     };
     let bytes = base64_decode(data)?;
     let json = String::from_utf8(bytes).map_err(|_| "the link is damaged: its data is not text".to_string())?;
-    parse_netlist(&json).map(Some).map_err(|e| format!("the link is damaged: {e}"))
+    parse_netlist(&json).map(Some).map_err(|e| format!("the link does not work: {e}"))
 }
 
 /// A CSV table: one `time_s` column and one column per trace, one row per sample.
@@ -162,6 +285,30 @@ mod tests {
         assert_eq!(base64_encode(b"Man"), "TWFu");
         assert_eq!(base64_encode(b"Ma"), "TWE");
         assert!(base64_decode("ab$c").is_err());
+    }
+
+    #[test]
+    fn compact_links_round_trip_and_errors_are_plain() {
+        let params = vec![("lv.ees".to_string(), 1.234_567_890_123), ("av.backflow_factor".to_string(), f64::INFINITY)];
+        let fragment = compact_fragment("six", "aortic-stenosis", &params);
+        assert_eq!(fragment, "#m=six&s=aortic-stenosis&p=lv.ees:1.234567890123,av.backflow_factor:inf");
+        let want = Link::Named(LinkScenario { model: "six".into(), scenario: "aortic-stenosis".into(), params });
+        assert_eq!(parse_link(&format!("https://example.org/app/{fragment}")), Ok(Some(want.clone())));
+        // Percent-escaped by a chat program: the same.
+        assert_eq!(parse_link(&fragment.replace(',', "%2C").replace(':', "%3A")), Ok(Some(want)));
+        assert_eq!(compact_fragment("three", "healthy", &[]), "#m=three");
+        for (bad, says) in [
+            ("#m=nine", "does not have"),
+            ("#m=three&s=tamponade", "does not offer"),
+            ("#m=three&p=lv.ees:abc", "not a number"),
+            ("#m=three&p=lv.ees", "name:value"),
+            ("#scenario=eyJuYW1lIjog", "cut off"),
+        ] {
+            let e = parse_link(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+            assert!(!e.contains("line") && !e.contains("column") && !e.contains("EOF"), "{bad}: {e}");
+        }
+        assert_eq!(parse_link("#other=1"), Ok(None));
     }
 
     #[test]

@@ -124,6 +124,17 @@ pub enum Group {
     Septum,
 }
 
+/// Which heart's Wiggers diagram a trace belongs to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Heart {
+    /// The left heart and the aorta (the default view).
+    #[default]
+    Left,
+    /// The right heart and the pulmonary artery.
+    Right,
+}
+
 /// One time trace (x = simulated time).
 #[derive(Clone, Debug)]
 pub struct Channel {
@@ -135,8 +146,17 @@ pub struct Channel {
     pub source: Source,
     /// Its plot.
     pub group: Group,
+    /// Its diagram (`None`: both, as the septum and the pericardium).
+    pub heart: Option<Heart>,
     /// The samples.
     pub ring: Ring,
+}
+
+impl Channel {
+    /// Whether the trace is drawn in `heart`'s Wiggers diagram.
+    pub fn shown_in(&self, heart: Heart) -> bool {
+        self.heart.is_none_or(|h| h == heart)
+    }
 }
 
 /// One pressure–volume loop (x = volume, y = pressure).
@@ -259,9 +279,10 @@ impl LoopFamily {
 }
 
 impl Traces {
-    /// The traces a model shows: the left heart's pressures (artery, ventricle,
-    /// atrial side), its volume and valve flows; every compartment and
-    /// connection for a model without a ventricle.
+    /// The traces a model shows: each heart's pressures (artery, ventricle,
+    /// atrial side), its ventricle's volume and valve flows (the right heart's
+    /// for its own Wiggers view); every compartment and connection for a model
+    /// without a ventricle.
     pub fn for_network(network: &Network, kpa: bool) -> Self {
         let roles = network.roles();
         let mut channels = Vec::new();
@@ -276,7 +297,7 @@ impl Traces {
             let label = network.netlist().connections.get(j).map(|c| c.label.clone()).unwrap_or_default();
             if label.is_empty() { network.connection_name(j).to_string() } else { label }
         };
-        let mut add = |source: Source, group: Group| {
+        let mut add = |source: Source, group: Group, heart: Option<Heart>| {
             let (label, key) = match source {
                 Source::Pressure(i) => (comp(i), format!("{}_p", network.compartment_name(i))),
                 Source::Volume(i) => (comp(i), format!("{}_v_ml", network.compartment_name(i))),
@@ -284,42 +305,48 @@ impl Traces {
                 Source::SeptalVolume => ("Septum (V_spt)".to_string(), "spt_v_ml".to_string()),
                 Source::PericardialPressure => ("Pericardium".to_string(), "peri_p".to_string()),
             };
-            channels.push(Channel { label, key, source, group, ring: Ring::new(RING_CAPACITY) });
+            channels.push(Channel { label, key, source, group, heart, ring: Ring::new(RING_CAPACITY) });
         };
         match roles.left {
             Some(left) => {
-                if let Some(a) = left.artery {
-                    add(Source::Pressure(a), Group::Pressure);
-                }
-                add(Source::Pressure(left.ventricle), Group::Pressure);
-                if let Some(a) = left.atrium {
-                    add(Source::Pressure(a), Group::Pressure);
-                }
-                add(Source::Volume(left.ventricle), Group::Volume);
-                if let Some(j) = left.inflow {
-                    add(Source::Flow(j), Group::Flow);
-                }
-                if let Some(j) = left.outflow {
-                    add(Source::Flow(j), Group::Flow);
+                // Each heart: its artery, ventricle and atrial side, the ventricle's
+                // volume and its valves' flows.
+                for (side, heart) in [(Some(left), Heart::Left), (roles.right, Heart::Right)] {
+                    let Some(side) = side else { continue };
+                    let h = Some(heart);
+                    if let Some(a) = side.artery {
+                        add(Source::Pressure(a), Group::Pressure, h);
+                    }
+                    add(Source::Pressure(side.ventricle), Group::Pressure, h);
+                    if let Some(a) = side.atrium {
+                        add(Source::Pressure(a), Group::Pressure, h);
+                    }
+                    add(Source::Volume(side.ventricle), Group::Volume, h);
+                    if let Some(j) = side.inflow {
+                        add(Source::Flow(j), Group::Flow, h);
+                    }
+                    if let Some(j) = side.outflow {
+                        add(Source::Flow(j), Group::Flow, h);
+                    }
                 }
                 // Smith's interaction: what the septum and the pericardium do over the beat.
                 let couplings = &network.netlist().couplings;
                 if couplings.iter().any(|c| matches!(c.law, CouplingLaw::Pericardium(_))) {
-                    add(Source::PericardialPressure, Group::Pressure);
+                    add(Source::PericardialPressure, Group::Pressure, None);
                 }
                 if couplings.iter().any(|c| matches!(c.law, CouplingLaw::Septum(_))) {
-                    add(Source::SeptalVolume, Group::Septum);
+                    add(Source::SeptalVolume, Group::Septum, None);
                 }
             }
             None => {
                 for i in 0..network.compartment_count() {
                     if network.compartment_laws().get(i).is_some_and(|l| !l.is_boundary()) {
-                        add(Source::Pressure(i), Group::Pressure);
-                        add(Source::Volume(i), Group::Volume);
+                        add(Source::Pressure(i), Group::Pressure, None);
+                        add(Source::Volume(i), Group::Volume, None);
                     }
                 }
                 for j in 0..network.connection_count() {
-                    add(Source::Flow(j), Group::Flow);
+                    add(Source::Flow(j), Group::Flow, None);
                 }
             }
         }

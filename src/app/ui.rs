@@ -6,12 +6,11 @@ use egui::{Color32, RichText, Ui};
 use super::HaemoApp;
 use super::commands::Command;
 use super::core::{CUSTOM, Core};
-use super::readouts::{Readout, fmt, readouts};
+use super::readouts::{Readout, fmt, fmt_with, readout_blocks};
 use super::settings::{PressureUnit, SPEED_RANGE};
 use crate::sim::elements::ParamScale;
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
-use crate::sim::units::{Unit, kpa_to_mmhg, mmhg_to_kpa};
 
 /// Keyboard shortcuts (key, description), listed in the help panel.
 pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
@@ -30,15 +29,21 @@ pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
     (egui::Key::F1, "F1", "this help"),
 ];
 
-/// Text sizes readable on a projector even without presenter mode.
-pub fn apply_text_sizes(style: &mut egui::Style) {
+/// Smallest text in presenter mode \[points\]: with its zoom of at least
+/// 1.15 at 1280 pixels wide, every text is ≥ 18 pixels on a projector.
+pub const PRESENTER_SMALL_PT: f32 = 16.0;
+
+/// Text sizes readable on a projector even without presenter mode; presenter
+/// mode (zoomed as well) raises the small text to [`PRESENTER_SMALL_PT`].
+pub fn apply_text_sizes(style: &mut egui::Style, presenter: bool) {
     use egui::{FontFamily, FontId, TextStyle};
+    let small = if presenter { PRESENTER_SMALL_PT } else { 13.0 };
     style.text_styles = [
         (TextStyle::Heading, FontId::new(24.0, FontFamily::Proportional)),
         (TextStyle::Body, FontId::new(17.0, FontFamily::Proportional)),
         (TextStyle::Monospace, FontId::new(16.0, FontFamily::Monospace)),
         (TextStyle::Button, FontId::new(17.0, FontFamily::Proportional)),
-        (TextStyle::Small, FontId::new(13.0, FontFamily::Proportional)),
+        (TextStyle::Small, FontId::new(small, FontFamily::Proportional)),
     ]
     .into();
     style.spacing.slider_width = 150.0;
@@ -164,19 +169,62 @@ impl HaemoApp {
         // (read-outs, a table that does not) of the width, so the plots keep about
         // half of it in presenter mode and in narrow windows.
         let width = ui.available_width();
-        let (sliders, readouts) = (200.0..=(width * 0.22).max(200.0), 240.0..=(width * 0.30).max(240.0));
-        egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
+        self.layout = Layout::default();
+        let sliders = 200.0..=(width * 0.22).max(200.0);
+        let left = egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.param_panel(ui));
         });
+        self.layout.panels.push(("params", left.response.rect));
         // Compare (H4): its table replaces the read-outs, its plots the live ones.
         if self.compare.is_some() {
-            egui::CentralPanel::default().show(ui, |ui| self.compare_view(ui));
+            let central = egui::CentralPanel::default().show(ui, |ui| self.compare_view(ui));
+            self.layout.panels.push(("central", central.response.rect));
             return;
         }
-        egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
+        // The read-outs table never wraps: the panel is as wide as its widest
+        // row (up to 40 % of the window; beyond, Δ goes below the value).
+        // In steps of 20 points, grown at once but shrunk only by a clear margin,
+        // so the panel does not twitch as the numbers change.
+        let measured = (self.readout_width(ui) / 20.0).ceil() * 20.0;
+        if measured > self.readout_panel_width || measured < self.readout_panel_width - 40.0 {
+            self.readout_panel_width = measured;
+        }
+        let needed = self.readout_panel_width;
+        let cap = (width * 0.40).max(240.0);
+        self.layout.readouts_two_line = needed > cap;
+        let readouts = needed.clamp(240.0, cap)..=(width * 0.30).max(needed.clamp(240.0, cap));
+        let right = egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
         });
-        egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
+        self.layout.panels.push(("readouts", right.response.rect));
+        let central = egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
+        self.layout.panels.push(("central", central.response.rect));
+    }
+
+    /// The width the read-outs table needs in one line per row \[points\]: its
+    /// widest label, value and Δ, with the grid's spacing and the panel's margins.
+    fn readout_width(&self, ui: &Ui) -> f32 {
+        let Ok(core) = self.core.try_borrow() else { return 0.0 };
+        let rows: Vec<Readout> = readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit)
+            .into_iter()
+            .flat_map(|(_, rows)| rows)
+            .collect();
+        let style = ui.style();
+        let font = |s: egui::TextStyle| style.text_styles.get(&s).cloned().unwrap_or_default();
+        let (body, mono, small) = (font(egui::TextStyle::Body), font(egui::TextStyle::Monospace), font(egui::TextStyle::Small));
+        let measure = |text: String, font: &egui::FontId| {
+            ui.ctx().fonts_mut(|f| f.layout_no_wrap(text, font.clone(), Color32::WHITE).size().x)
+        };
+        let widest = |f: &dyn Fn(&Readout) -> (String, egui::FontId)| {
+            rows.iter().map(|r| f(r)).map(|(t, font)| measure(t, &font)).fold(0.0, f32::max)
+        };
+        let label = widest(&|r| (r.label.to_string(), body.clone())) * 1.08; // strong text is wider
+        let value = widest(&|r| (r.text(), mono.clone()));
+        let delta = if self.baseline.is_some() { widest(&|r| (r.delta_text(), small.clone())) } else { 0.0 };
+        let columns = if self.baseline.is_some() { 3.0 } else { 2.0 };
+        let spacing = style.spacing.item_spacing.x * (columns - 1.0);
+        // Panel margins, the scroll bar and the grid's stripes.
+        label + value + delta + spacing + 2.0 * style.spacing.window_margin.leftf() + 28.0
     }
 
     fn top_bar(&mut self, ui: &mut Ui) {
@@ -187,27 +235,8 @@ impl HaemoApp {
         ui.horizontal_wrapped(|ui| {
             ui.heading("HaemoLab");
             ui.separator();
-            egui::ComboBox::new("model", "model").selected_text(&model).show_ui(ui, |ui| {
-                for name in presets::model_names() {
-                    if ui.selectable_label(name == model, name).clicked() && name != model {
-                        self.queue.push(Command::SetModel(name.to_string()));
-                    }
-                }
-            });
-            let titles: Vec<(String, String)> = std::iter::once((presets::HEALTHY.to_string(), "Healthy".to_string()))
-                .chain(self.scenarios(&model).iter().map(|s| (s.name.clone(), plain(&s.title))))
-                .collect();
-            let shown = titles.iter().find(|(n, _)| *n == scenario).map_or_else(
-                || if scenario == CUSTOM { "Custom (file/link)".into() } else { scenario.clone() },
-                |(_, t)| t.clone(),
-            );
-            egui::ComboBox::new("scenario", "scenario").selected_text(shown).show_ui(ui, |ui| {
-                for (name, title) in &titles {
-                    if ui.selectable_label(*name == scenario, title).clicked() {
-                        self.queue.push(Command::SetScenario(name.clone()));
-                    }
-                }
-            });
+            self.model_menu(ui, &model);
+            self.scenario_menu(ui, &model, &scenario);
             if ui.button("Reset").on_hover_text("back to the scenario's values (R)").clicked() {
                 self.queue.push(Command::Reset);
             }
@@ -246,6 +275,66 @@ impl HaemoApp {
             ui.menu_button("View", |ui| self.view_menu(ui));
             if ui.selectable_label(self.settings.show_help, "Help").clicked() {
                 self.queue.push(Command::ToggleHelp);
+            }
+        });
+    }
+
+    /// The model menu: models by group (the thesis's numerical test beds last),
+    /// each with its one-line summary.
+    fn model_menu(&mut self, ui: &mut Ui, model: &str) {
+        egui::ComboBox::new("model", "model").selected_text(model).width(150.0).height(700.0).show_ui(ui, |ui| {
+            ui.set_min_width(420.0);
+            let mut group = String::new();
+            for entry in presets::model_menu() {
+                if entry.group != group {
+                    group.clone_from(&entry.group);
+                    ui.label(RichText::new(&group).strong());
+                }
+                let text = format!("{}  ·  {}", entry.name, plain(&entry.summary));
+                if ui.selectable_label(entry.name == model, text).clicked() && entry.name != model {
+                    self.queue.push(Command::SetModel(entry.name.to_string()));
+                }
+            }
+        });
+    }
+
+    /// The scenario menu: the plain model first, then the scenarios by group,
+    /// sorted, each with its one-line summary.
+    fn scenario_menu(&mut self, ui: &mut Ui, model: &str, scenario: &str) {
+        let test_bed = self.core.try_borrow().is_ok_and(|c| c.sim.network().netlist().is_numerical_test());
+        let plain_title = plain_model_title(test_bed);
+        let list: Vec<presets::Scenario> = self.scenarios(model).to_vec();
+        let shown = if scenario == presets::HEALTHY {
+            plain_title.to_string()
+        } else if let Some(s) = list.iter().find(|s| s.name == scenario) {
+            plain(&s.title)
+        } else if scenario == CUSTOM {
+            "Custom (file/link)".into()
+        } else {
+            scenario.to_string()
+        };
+        // A fixed width: the toolbar does not jump as the names change.
+        let combo = egui::ComboBox::new("scenario", "scenario").selected_text(shown).width(230.0).height(700.0);
+        combo.show_ui(ui, |ui| {
+            ui.set_min_width(460.0);
+            if ui.selectable_label(scenario == presets::HEALTHY, plain_title).clicked() {
+                self.queue.push(Command::SetScenario(presets::HEALTHY.into()));
+            }
+            let mut group = "";
+            for s in &list {
+                if s.menu_group() != group {
+                    group = s.menu_group();
+                    ui.separator();
+                    ui.label(RichText::new(group).strong());
+                }
+                let text = if s.summary.is_empty() {
+                    plain(&s.title)
+                } else {
+                    format!("{}  ·  {}", plain(&s.title), plain(&s.summary))
+                };
+                if ui.selectable_label(s.name == scenario, text).clicked() {
+                    self.queue.push(Command::SetScenario(s.name.clone()));
+                }
             }
         });
     }
@@ -310,30 +399,31 @@ impl HaemoApp {
 
     fn status_line(&mut self, ui: &mut Ui) {
         let Ok(core) = self.core.try_borrow() else { return };
-        ui.horizontal_wrapped(|ui| {
-            match &core.status {
-                Some(s) if s.error => {
-                    ui.colored_label(
-                        Color32::from_rgb(0xd0, 0x30, 0x30),
-                        RichText::new(format!("Error: {}", s.text)).strong(),
-                    );
+        // The timing on the right; the message wraps in the room left of it
+        // (a long error never runs under the timing).
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+            let f = core.frame;
+            ui.small(format!(
+                "t = {:.2} s · sim {:.2} ms/frame · {:.0} fps · speed {:.2}×",
+                core.sim.state().time,
+                f.sim_ms,
+                f.fps,
+                self.settings.speed
+            ));
+            ui.separator();
+            ui.with_layout(egui::Layout::left_to_right(egui::Align::Center).with_main_wrap(true), |ui| {
+                match &core.status {
+                    Some(s) if s.error => {
+                        let text = RichText::new(format!("Error: {}", s.text)).strong();
+                        ui.add(egui::Label::new(text.color(Color32::from_rgb(0xd0, 0x30, 0x30))).wrap());
+                    }
+                    Some(s) => {
+                        ui.add(egui::Label::new(s.text.as_str()).wrap());
+                    }
+                    None => {
+                        ui.label(if self.settings.playing { "running" } else { "paused" });
+                    }
                 }
-                Some(s) => {
-                    ui.label(&s.text);
-                }
-                None => {
-                    ui.label(if self.settings.playing { "running" } else { "paused" });
-                }
-            }
-            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                let f = core.frame;
-                ui.small(format!(
-                    "t = {:.2} s · sim {:.2} ms/frame · {:.0} fps · speed {:.2}×",
-                    core.sim.state().time,
-                    f.sim_ms,
-                    f.fps,
-                    self.settings.speed
-                ));
             });
         });
     }
@@ -358,11 +448,12 @@ impl HaemoApp {
 
     fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
         let d = &row.desc;
-        // Pressure parameters follow the mmHg/kPa toggle; the core always gets mmHg.
-        let kpa = d.unit == Unit::Pressure && self.settings.pressure_unit == PressureUnit::Kpa;
-        let shown = |v: f64| if kpa { mmhg_to_kpa(v) } else { v };
-        let stored = |v: f64| if kpa { kpa_to_mmhg(v) } else { v };
-        let unit = if kpa { PressureUnit::Kpa.symbol() } else { d.unit.symbol() };
+        // Pressure-bearing units (pressure, elastance, compliance, resistance)
+        // follow the mmHg/kPa toggle; the core always gets clinical units.
+        let kpa = d.unit.pressure_power() != 0 && self.settings.pressure_unit == PressureUnit::Kpa;
+        let shown = |v: f64| if kpa { d.unit.to_kpa_based(v) } else { v };
+        let stored = |v: f64| if kpa { d.unit.from_kpa_based(v) } else { v };
+        let unit = if kpa { d.unit.kpa_symbol() } else { d.unit.symbol() };
         let title = if unit.is_empty() {
             format!("{} · {}", d.element, d.label)
         } else {
@@ -384,10 +475,20 @@ impl HaemoApp {
                 return;
             }
         }
-        ui.horizontal(|ui| {
-            // The slider shrinks with the panel; the number beside it keeps its room.
-            ui.spacing_mut().slider_width = (ui.available_width() - 90.0).clamp(60.0, 150.0);
+        // The number at the right edge first, then the slider in what is left:
+        // both always fit the panel, whatever the text size (presenter mode).
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
             let current = shown(d.value);
+            let mut typed = current;
+            let speed = (current.abs() * 0.005).max(1e-6);
+            // Three significant digits on screen (typing keeps what is typed).
+            let number = egui::DragValue::new(&mut typed).speed(speed).custom_formatter(|v, _| fmt_with(Some(v), 6));
+            let field = ui.add(number).on_hover_text(format!(
+                "{} — type a value; scenario default {}",
+                d.path,
+                fmt(row.default.map(shown))
+            ));
+            ui.spacing_mut().slider_width = (ui.available_width() - 8.0).clamp(40.0, 150.0);
             let mut value = current;
             let slider = ui.add(
                 egui::Slider::new(&mut value, shown(row.min)..=shown(row.max))
@@ -399,13 +500,6 @@ impl HaemoApp {
             if let Some(def) = row.default.filter(|v| v.is_finite()) {
                 mark_default(ui, &slider, row, def);
             }
-            let mut typed = current;
-            let speed = (current.abs() * 0.005).max(1e-6);
-            let field = ui.add(egui::DragValue::new(&mut typed).speed(speed).max_decimals(6)).on_hover_text(format!(
-                "{} — type a value; scenario default {}",
-                d.path,
-                fmt(row.default.map(shown))
-            ));
             if slider.changed() && value != current {
                 self.queue.push(Command::SetParam { path: d.path.clone(), value: stored(value) });
             } else if field.changed() && typed != current {
@@ -422,8 +516,13 @@ impl HaemoApp {
         let current = self.scenarios(&model).iter().find(|s| s.name == scenario).cloned();
         let Ok(core) = self.core.try_borrow() else { return };
         ui.heading("Read-outs");
-        let rows = readouts(&core, self.baseline.as_ref(), self.settings.pressure_unit);
-        readout_grid(ui, &rows, self.baseline.is_some());
+        let two_line = self.layout.readouts_two_line;
+        for (k, (title, rows)) in
+            readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit).into_iter().enumerate()
+        {
+            ui.label(RichText::new(title).strong().underline());
+            readout_grid(ui, ("readouts", k), &rows, self.baseline.is_some(), two_line);
+        }
         let steady = core.is_steady();
         let err = core.sim.last_beat().map(|b| b.periodicity_error);
         let text = match (steady, err) {
@@ -448,9 +547,12 @@ impl HaemoApp {
             }
         } else {
             let netlist = core.sim.network().netlist();
-            ui.heading(if core.scenario == CUSTOM { "Custom scenario" } else { "Healthy" });
+            let test_bed = netlist.is_numerical_test();
+            ui.heading(if core.scenario == CUSTOM { "Custom scenario" } else { plain_model_title(test_bed) });
             ui.label(plain(&netlist.description));
-            if core.scenario != CUSTOM {
+            if test_bed {
+                ui.label("A numerical test of the thesis (no heart, no clinical read-outs): its pressures and volumes are what the thesis checks.");
+            } else if core.scenario != CUSTOM {
                 ui.label("Pick a scenario above to see a disease; drag the sliders to explore.");
             }
         }
@@ -461,13 +563,40 @@ impl HaemoApp {
     }
 }
 
-fn readout_grid(ui: &mut Ui, rows: &[Readout], with_baseline: bool) {
-    egui::Grid::new("readouts").striped(true).num_columns(if with_baseline { 3 } else { 2 }).show(ui, |ui| {
+/// The scenario menu's first entry: the model as it is.
+fn plain_model_title(test_bed: bool) -> &'static str {
+    if test_bed { "Test case (thesis)" } else { "Healthy" }
+}
+
+/// Where the last frame put its panels (the layout tests check that nothing
+/// spills out of them).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Layout {
+    /// (panel, rectangle in points).
+    pub panels: Vec<(&'static str, egui::Rect)>,
+    /// The read-outs' Δ went below the values (no room for a third column).
+    pub readouts_two_line: bool,
+    /// Heights of the Wiggers plots drawn \[points\].
+    pub wiggers_heights: Vec<f32>,
+}
+
+fn readout_grid(ui: &mut Ui, id: impl egui::AsIdSalt, rows: &[Readout], with_baseline: bool, two_line: bool) {
+    let columns = if with_baseline && !two_line { 3 } else { 2 };
+    // Grey that keeps its contrast on both themes.
+    let grey = ui.visuals().weak_text_color();
+    egui::Grid::new(id).striped(true).num_columns(columns).show(ui, |ui| {
         for r in rows {
             ui.label(RichText::new(r.label).strong());
-            ui.label(RichText::new(format!("{} {}", r.value_text(), r.unit)).monospace());
-            if with_baseline {
-                ui.label(RichText::new(r.delta_text()).small().color(Color32::GRAY));
+            if with_baseline && two_line {
+                ui.vertical(|ui| {
+                    ui.label(RichText::new(r.text()).monospace());
+                    ui.label(RichText::new(r.delta_text()).small().color(grey));
+                });
+            } else {
+                ui.label(RichText::new(r.text()).monospace());
+                if with_baseline {
+                    ui.label(RichText::new(r.delta_text()).small().color(grey));
+                }
             }
             ui.end_row();
         }
@@ -485,7 +614,24 @@ fn help(ui: &mut Ui) {
     });
     ui.label("Sliders: drag, or click the number to type a value. The small tick marks the scenario's value.");
     ui.label("Plots: drag to pan, scroll to zoom, double-click to reset.");
+    ui.heading("Read-outs");
+    for (term, meaning) in READOUT_HELP {
+        ui.label(format!("{term}: {meaning}"));
+    }
 }
+
+/// How the read-outs are read (the help panel).
+pub const READOUT_HELP: &[(&str, &str)] = &[
+    ("EDV, ESV", "largest and smallest ventricular volume of the beat; SV = EDV - ESV, EF = SV / EDV."),
+    (
+        "EDP",
+        "ventricular pressure at the start of contraction (the beat's activation onset): the loop's lower right corner, on the EDPVR. The thesis models have no atrium, so their mitral valve shuts later, when the contracting ventricle passes the venous pressure.",
+    ),
+    ("ESP", "ventricular pressure when the outflow valve closes; Ea = ESP / SV."),
+    ("no ejection", "the outflow valve did not open (heart block): SV and CO are 0, EF, ESP and Ea are not defined."),
+    ("Δ", "change from the pinned baseline; for EF and the regurgitant fractions in percentage points (pts)."),
+    ("CVP, wedge", "mean pressure before the tricuspid and the mitral valve (models with a right heart)."),
+];
 
 /// A tick under the slider at the scenario's default.
 fn mark_default(ui: &Ui, slider: &egui::Response, row: &ParamRow, default: f64) {

@@ -7,14 +7,21 @@
 //! SV         EDV − ESV;   EF = SV / EDV
 //! forward SV net volume through the outflow valve (forward − backflow)
 //! CO         forward SV × HR                         \[L/min\]
-//! EDP        ventricular pressure when the inflow valve closes before ejection
-//!            (the last closure before it; else the last one after it, where
-//!            the valve shut in diastasis before the beat began; else at EDV)
+//! EDP        pressure of the relaxed ventricle at EDV: every pressure law
+//!            evaluated at the volumes of the moment of EDV with the activation
+//!            at 0 (septum and pericardium included), i.e. the EDPVR at EDV,
+//!            the loop's lower right corner. Not at the inflow valve's
+//!            closure: without an atrium (`three`, `six`) that valve shuts
+//!            only once the contracting ventricle passes the venous pressure
+//!            (activation already rising), so its closure reads the veins
+//!            (≈ 11 mmHg) while the loop's filling limb and the EDPVR sit near 0.
 //! Pes        ventricular pressure when the outflow valve closes (else at ESV)
 //! SBP/DBP/MAP max, min, time-mean pressure of the artery downstream
 //! stroke work  −∮ P dV, the PV-loop area             \[mmHg·ml\]
 //! Ea         Pes / SV;   coupling Ees / Ea
 //! PP         SBP − DBP (pulse pressure)
+//! CVP, PAWP  (models with a right ventricle) time-mean pressure upstream of
+//!            the tricuspid and of the mitral valve (`cvp_mmhg`, `pawp_mmhg`)
 //! RF         clinical regurgitant fractions (`mr_rf`, `ar_rf`, `tr_rf`, `pr_rf`):
 //!            inflow valve  backflow / (forward through the outflow + backflow through the inflow)
 //!            outflow valve backflow / forward through the valve
@@ -94,7 +101,7 @@ pub struct SideMetrics {
     pub ef: f64,
     /// CO \[L/min\], net of backflow.
     pub co_l_min: f64,
-    /// EDP \[mmHg\].
+    /// EDP \[mmHg\]: the relaxed ventricle's pressure at EDV (on the EDPVR).
     pub edp: f64,
     /// End-systolic pressure \[mmHg\].
     pub esp: f64,
@@ -225,6 +232,14 @@ impl BeatSummary {
         };
         side("", &self.left);
         side("rv_", &self.right);
+        // With a right heart: the mean pressures upstream of the two inflow
+        // valves, what a right-heart catheter reads as CVP and as wedge (LA).
+        let roles = network.roles();
+        if let Some(right) = roles.right {
+            let mean = |a: Option<usize>| a.and_then(|a| self.sites.get(a)).and_then(|s| finite(s.p_mean));
+            m.insert("cvp_mmhg".to_string(), mean(right.atrium));
+            m.insert("pawp_mmhg".to_string(), mean(roles.left.and_then(|l| l.atrium)));
+        }
         self.insert_regurgitant_fractions(network, &mut m);
         for (i, s) in self.sites.iter().enumerate() {
             if network.compartment_laws()[i].is_boundary() {
@@ -290,6 +305,8 @@ pub struct BeatAnalyzer {
     prev_open: Vec<bool>,
     left: SideTracker,
     right: SideTracker,
+    /// Every compartment's volume at each ventricle's EDV so far (left, right).
+    edv_volumes: [Vec<f64>; 2],
     samples: u64,
     coupling: CouplingTracker,
 }
@@ -304,7 +321,8 @@ struct SideTracker {
     prev_v: f64,
     max_v_pressure: f64,
     min_v_pressure: f64,
-    edp: Option<f64>,
+    /// The ventricular volume at which the EDV volumes were last captured.
+    edv_captured: f64,
     esp: Option<f64>,
     times: ValveTimes,
     /// The last inflow closure after ejection began (time, pressure): the
@@ -393,7 +411,7 @@ impl BeatAnalyzer {
         self.samples = 0;
         let roles = network.roles();
         for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
-            *tracker = SideTracker::default();
+            *tracker = SideTracker { edv_captured: f64::NEG_INFINITY, ..SideTracker::default() };
             if let Some(side) = side {
                 tracker.prev_p = state.pressures[side.ventricle];
                 tracker.prev_drops = [side.inflow, side.outflow].map(|j| j.map_or(0.0, |j| drop(network, state, j)));
@@ -467,7 +485,9 @@ impl BeatAnalyzer {
         }
         let roles = network.roles();
         let t_in_beat = state.time - self.start_time;
-        for (tracker, side) in [(&mut self.left, roles.left), (&mut self.right, roles.right)] {
+        for ((tracker, side), edv_volumes) in
+            [(&mut self.left, roles.left), (&mut self.right, roles.right)].into_iter().zip(&mut self.edv_volumes)
+        {
             let Some(side) = side else { continue };
             let (p, v) = (state.pressures[side.ventricle], state.volumes[side.ventricle]);
             // Valve events inside the last step, located by linear interpolation
@@ -491,6 +511,13 @@ impl BeatAnalyzer {
             if v >= site.v_max {
                 tracker.max_v_pressure = p;
             }
+            // The first moment of the largest volume (it stays there through
+            // the isovolumic contraction while the other volumes move on).
+            if v > tracker.edv_captured {
+                tracker.edv_captured = v;
+                edv_volumes.clear();
+                edv_volumes.extend_from_slice(&state.volumes);
+            }
             if v <= site.v_min {
                 tracker.min_v_pressure = p;
             }
@@ -506,7 +533,6 @@ impl BeatAnalyzer {
                 if !now_open {
                     if tracker.times.outflow_open.is_none() {
                         tracker.times.inflow_close = Some(t);
-                        tracker.edp = Some(p);
                     } else {
                         tracker.late_inflow_close = Some((t, p));
                     }
@@ -543,7 +569,18 @@ impl BeatAnalyzer {
             }
         }
         let roles = network.roles();
-        let side_metrics = |tracker: &SideTracker, side: Option<HeartSide>| -> Option<SideMetrics> {
+        // The relaxed pressures at each ventricle's EDV (activation 0).
+        let mut relaxed = vec![0.0; network.compartment_count()];
+        let mut edps = [f64::NAN; 2];
+        for ((edp, side), volumes) in edps.iter_mut().zip([roles.left, roles.right]).zip(&self.edv_volumes) {
+            if let Some(side) = side
+                && volumes.len() == relaxed.len()
+            {
+                network.compute_pressures(volumes, 0.0, &mut relaxed);
+                *edp = relaxed[side.ventricle];
+            }
+        }
+        let side_metrics = |tracker: &SideTracker, side: Option<HeartSide>, edp: f64| -> Option<SideMetrics> {
             let side = side?;
             let site = sites[side.ventricle];
             let edv = site.v_max;
@@ -567,7 +604,7 @@ impl BeatAnalyzer {
                 forward_sv,
                 ef: if edv > 0.0 { sv / edv } else { f64::NAN },
                 co_l_min: forward_sv * hr / 1000.0,
-                edp: tracker.edp.or(tracker.late_inflow_close.map(|c| c.1)).unwrap_or(tracker.max_v_pressure),
+                edp,
                 esp,
                 stroke_work: -tracker.stroke_integral,
                 ea,
@@ -617,8 +654,8 @@ impl BeatAnalyzer {
             index: self.index,
             start_time: self.start_time,
             duration,
-            left: side_metrics(&self.left, roles.left),
-            right: side_metrics(&self.right, roles.right),
+            left: side_metrics(&self.left, roles.left, edps[0]),
+            right: side_metrics(&self.right, roles.right, edps[1]),
             sites,
             flows,
             start_volumes: self.start_volumes.clone(),

@@ -98,6 +98,13 @@ pub struct Netlist {
     /// One line on what it is.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
+    /// Model menu group (`Clinical models`; the thesis's test beds:
+    /// [`super::presets::TEST_GROUP`], which get no clinical read-outs).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub group: String,
+    /// One line for the model menu (else the description).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub summary: String,
     /// Heart rate \[bpm\].
     pub heart_rate_bpm: f64,
     /// Cardiac activation shape.
@@ -119,6 +126,13 @@ pub struct Netlist {
     /// Couplings between compartments (septum, pericardium).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub couplings: Vec<CouplingSpec>,
+}
+
+impl Netlist {
+    /// True for the thesis's numerical test beds ([`super::presets::TEST_GROUP`]).
+    pub fn is_numerical_test(&self) -> bool {
+        self.group == super::presets::TEST_GROUP
+    }
 }
 
 /// A netlist error, naming the element at fault.

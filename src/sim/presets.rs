@@ -52,6 +52,69 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
 /// Name of the unchanged model, offered beside the scenarios.
 pub const HEALTHY: &str = "healthy";
 
+/// Scenario menu groups in menu order; scenarios of a group not listed
+/// (a new model's own) follow, then those without a group ([`OTHER_GROUP`]).
+pub const SCENARIO_GROUPS: &[&str] = &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium"];
+/// The menu group of a scenario or model that names none.
+pub const OTHER_GROUP: &str = "Other";
+/// Model menu group of the thesis's numerical test beds (no clinical read-outs).
+pub const TEST_GROUP: &str = "Numerical tests";
+/// The panel showing the right heart's read-outs and Wiggers diagram.
+pub const PANEL_RIGHT_HEART: &str = "right-heart";
+
+/// A built-in model as the model menu lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelEntry {
+    /// Name (`six`).
+    pub name: &'static str,
+    /// Menu group (`Clinical models`, [`TEST_GROUP`], ...).
+    pub group: String,
+    /// One line on what it is.
+    pub summary: String,
+}
+
+/// The model menu: every built-in model with its group and one-line summary
+/// (from the model files' `group` and `summary`), grouped, groups in order of
+/// first appearance but [`TEST_GROUP`] last.
+pub fn model_menu() -> Vec<ModelEntry> {
+    let mut entries: Vec<ModelEntry> = MODEL_FILES
+        .iter()
+        .filter_map(|(name, _)| {
+            let netlist = model(name).ok()?;
+            let group = if netlist.group.is_empty() { OTHER_GROUP.to_string() } else { netlist.group };
+            let summary = if netlist.summary.is_empty() { netlist.description } else { netlist.summary };
+            Some(ModelEntry { name, group, summary })
+        })
+        .collect();
+    let mut order: Vec<String> = Vec::new();
+    for e in &entries {
+        if !order.contains(&e.group) {
+            order.push(e.group.clone());
+        }
+    }
+    let rank = |g: &str| (g == TEST_GROUP, order.iter().position(|o| o == g).unwrap_or(usize::MAX));
+    entries.sort_by_key(|e| rank(&e.group));
+    entries
+}
+
+/// Scenarios in menu order: by group ([`SCENARIO_GROUPS`], then other named
+/// groups alphabetically, then [`OTHER_GROUP`]) and by title within a group.
+pub fn sort_for_menu(scenarios: &mut [Scenario]) {
+    let rank = |s: &Scenario| {
+        let known = SCENARIO_GROUPS.iter().position(|g| *g == s.group);
+        let unnamed = s.group.is_empty() || s.group == OTHER_GROUP;
+        (unnamed, known.is_none(), known.unwrap_or(0), s.group.clone(), s.title.to_lowercase())
+    };
+    scenarios.sort_by_key(rank);
+}
+
+impl Scenario {
+    /// The menu group (`Other` when the file names none).
+    pub fn menu_group(&self) -> &str {
+        if self.group.is_empty() { OTHER_GROUP } else { &self.group }
+    }
+}
+
 /// Names of the built-in models.
 pub fn model_names() -> Vec<&'static str> {
     MODEL_FILES.iter().map(|(n, _)| *n).collect()
@@ -137,6 +200,16 @@ pub struct Scenario {
     pub name: String,
     /// Title shown in the app.
     pub title: String,
+    /// Menu group (`Valves`, `Heart failure`, ...; see [`SCENARIO_GROUPS`]
+    /// for their order; a group not listed there comes after them).
+    #[serde(default)]
+    pub group: String,
+    /// One line for the menu.
+    #[serde(default)]
+    pub summary: String,
+    /// Panels the app opens with this scenario ([`PANEL_RIGHT_HEART`], ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub panels: Vec<String>,
     /// Base models it applies to.
     pub models: Vec<String>,
     /// The physiology in plain language.
@@ -197,9 +270,11 @@ pub fn scenarios() -> Vec<Scenario> {
     SCENARIO_FILES.iter().filter_map(|(_, text)| serde_json::from_str(text).ok()).collect()
 }
 
-/// The scenarios that apply to a model.
+/// The scenarios that apply to a model, in menu order ([`sort_for_menu`]).
 pub fn scenarios_for(model: &str) -> Vec<Scenario> {
-    scenarios().into_iter().filter(|s| s.models.iter().any(|m| m == model)).collect()
+    let mut list: Vec<Scenario> = scenarios().into_iter().filter(|s| s.models.iter().any(|m| m == model)).collect();
+    sort_for_menu(&mut list);
+    list
 }
 
 /// A model with a scenario applied (`healthy` or `None` = the model itself).
@@ -244,6 +319,40 @@ mod tests {
             let listed = |models: &[String]| models.iter().all(|m| s.models.contains(m));
             assert!(s.changes.iter().all(|c| listed(&c.models)), "{}: change for an unlisted model", s.name);
             assert!(s.expect.iter().all(|e| listed(&e.models)), "{}: claim for an unlisted model", s.name);
+            // The menu needs a group and a one-line summary.
+            assert!(SCENARIO_GROUPS.contains(&s.group.as_str()), "{}: group {:?}", s.name, s.group);
+            assert!(!s.summary.is_empty() && s.summary.len() <= 90, "{}: summary {:?}", s.name, s.summary);
         }
+    }
+
+    #[test]
+    fn menus_are_grouped_and_sorted() {
+        let menu = model_menu();
+        assert_eq!(menu.len(), MODEL_FILES.len());
+        let tests: Vec<&str> = menu.iter().filter(|e| e.group == TEST_GROUP).map(|e| e.name).collect();
+        assert_eq!(tests, ["single-passive", "single-inertia", "single-active"]);
+        assert!(menu.iter().rev().take(3).all(|e| e.group == TEST_GROUP), "the test beds come last");
+        assert!(menu.iter().all(|e| !e.summary.is_empty() && e.summary.len() <= 90), "{menu:?}");
+        let list = scenarios_for("smith");
+        let groups: Vec<&str> = list.iter().map(|s| s.menu_group()).collect();
+        let mut expected = groups.clone();
+        expected.dedup();
+        assert_eq!(expected, SCENARIO_GROUPS, "groups in order, each once");
+        for pair in list.windows(2) {
+            if pair[0].group == pair[1].group {
+                assert!(pair[0].title.to_lowercase() <= pair[1].title.to_lowercase(), "{pair:?}");
+            }
+        }
+        // A new group (a new model's) slots in after the known ones, ungrouped last.
+        let mut extra = list.clone();
+        let mut reflex = list[0].clone();
+        reflex.group = "Reflex".into();
+        let mut loose = list[0].clone();
+        loose.group = String::new();
+        extra.push(loose);
+        extra.push(reflex);
+        sort_for_menu(&mut extra);
+        let tail: Vec<&str> = extra.iter().rev().take(2).map(|s| s.menu_group()).collect();
+        assert_eq!(tail, [OTHER_GROUP, "Reflex"]);
     }
 }

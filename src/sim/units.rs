@@ -118,6 +118,39 @@ impl Unit {
             Unit::StrokeWork => "mmHg·ml",
         }
     }
+
+    /// The power of pressure in the unit (mmHg¹ in an elastance, mmHg⁻¹ in a
+    /// compliance): what the mmHg/kPa display toggle converts.
+    pub fn pressure_power(self) -> i32 {
+        match self {
+            Unit::Pressure | Unit::Elastance | Unit::Resistance | Unit::Inertance | Unit::StrokeWork => 1,
+            Unit::Compliance => -1,
+            _ => 0,
+        }
+    }
+
+    /// The unit as printed when pressures are shown in kPa (kPa·ml = mJ).
+    pub fn kpa_symbol(self) -> &'static str {
+        match self {
+            Unit::Pressure => "kPa",
+            Unit::Elastance => "kPa/ml",
+            Unit::Compliance => "ml/kPa",
+            Unit::Resistance => "kPa·s/ml",
+            Unit::Inertance => "kPa·s²/ml",
+            Unit::StrokeWork => "mJ",
+            other => other.symbol(),
+        }
+    }
+
+    /// A value in this (clinical, mmHg-based) unit expressed in its kPa-based unit.
+    pub fn to_kpa_based(self, value: f64) -> f64 {
+        value * KPA_PER_MMHG.powi(self.pressure_power())
+    }
+
+    /// A value in the kPa-based unit back in the clinical unit.
+    pub fn from_kpa_based(self, value: f64) -> f64 {
+        value / KPA_PER_MMHG.powi(self.pressure_power())
+    }
 }
 
 #[cfg(test)]
@@ -132,5 +165,19 @@ mod tests {
         assert!((stiffness_from_si(33000.0) - 0.033).abs() < 1e-15);
         assert!((kpa_to_mmhg(mmhg_to_kpa(93.0)) - 93.0).abs() < 1e-12);
         assert!((ml_per_s_to_l_per_min(100.0) - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_kpa_toggle_converts_every_pressure_bearing_unit() {
+        // 1 mmHg·ml = 0.133322 mJ; 1 mmHg/ml = 0.133322 kPa/ml; 1 ml/mmHg = 7.5006 ml/kPa.
+        assert!((Unit::StrokeWork.to_kpa_based(1000.0) - 133.322).abs() < 1e-9);
+        assert!((Unit::Elastance.to_kpa_based(2.0) - 0.266_644).abs() < 1e-12);
+        assert!((Unit::Compliance.to_kpa_based(1.0) - 1.0 / 0.133_322).abs() < 1e-9);
+        assert_eq!(Unit::Volume.to_kpa_based(70.0), 70.0);
+        assert_eq!(Unit::Pressure.to_kpa_based(120.0), mmhg_to_kpa(120.0));
+        for unit in [Unit::Pressure, Unit::Elastance, Unit::Compliance, Unit::Resistance, Unit::StrokeWork] {
+            assert!((unit.from_kpa_based(unit.to_kpa_based(3.7)) - 3.7).abs() < 1e-12, "{unit:?}");
+            assert!(!unit.kpa_symbol().contains("mmHg"), "{unit:?}");
+        }
     }
 }

@@ -5,8 +5,11 @@
 // `bash .ci/e2e` serves dist/ and runs this. Playwright (npm playwright-core, installed in
 // web/ by .ci/setup) drives Debian's /usr/bin/chromium; it never downloads a browser.
 // egui draws everything on one canvas, so the app is driven through its scripting hook
-// `window.haemolab`. Writes target/e2e-report.json (measured numbers) and
-// target/screenshot.png (1400×900). Prints "e2e: N passed, N failed" last.
+// `window.haemolab` (and its keyboard shortcuts). Writes, into $CARGO_TARGET_DIR (else
+// target/), e2e-report.json (measured numbers), screenshot.png (1400×900) and
+// layout-WxH-MODE-BASELINE-THEME.png for every lecture layout (1280×720, 1366×768,
+// 1920×1080, 1400×900; normal/presenter; with/without a baseline; light/dark).
+// Prints "e2e: N passed, N failed" last.
 
 import { createRequire } from "node:module";
 import { mkdirSync, writeFileSync } from "node:fs";
@@ -20,7 +23,8 @@ const { chromium } = require("playwright-core");
 
 const URL_ = process.env.HAEMOLAB_URL ?? "http://127.0.0.1:8080/";
 const SERVER_PID = process.env.HAEMOLAB_SERVER_PID ? Number(process.env.HAEMOLAB_SERVER_PID) : null;
-const OUT = join(ROOT, "target");
+const OUT = process.env.CARGO_TARGET_DIR ?? join(ROOT, "target");
+const LAYOUT_SIZES = [[1280, 720], [1366, 768], [1920, 1080], [1400, 900]];
 const VIEWPORT = { width: 1400, height: 900 };
 const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
 const DRAG_MS = 5_000;
@@ -157,6 +161,55 @@ try {
       await page.waitForTimeout(3000); // let the traces fill a few beats
       mkdirSync(OUT, { recursive: true });
       await page.screenshot({ path: join(OUT, "screenshot.png") });
+    });
+
+    await check("links: a second link in the same tab opens (hashchange); damaged ones say why plainly", async () => {
+      const current = () => page.evaluate(() => JSON.parse(window.haemolab.current()));
+      const open = async (hash, scenario) => {
+        await page.evaluate((h) => { location.hash = h; }, hash);
+        await page.waitForFunction((s) => JSON.parse(window.haemolab.current()).scenario === s, scenario, { timeout: 60_000 });
+      };
+      await open("#m=six&s=aortic-stenosis&p=heart_rate:95", "aortic-stenosis");
+      const first = await current();
+      assert(first.model === "six" && !first.error, `first link: ${JSON.stringify(first)}`);
+      await open("#m=smith&s=pulmonary-hypertension", "pulmonary-hypertension");
+      const second = await current();
+      assert(second.model === "smith", `second link: ${JSON.stringify(second)}`);
+      await page.evaluate(() => { location.hash = "#m=nine"; });
+      await page.waitForFunction(() => JSON.parse(window.haemolab.current()).error === true, null, { timeout: 30_000 });
+      const bad = await current();
+      assert(bad.scenario === "pulmonary-hypertension", "a damaged link changes nothing");
+      assert(!/line \d|column|EOF/.test(bad.status), `jargon in: ${bad.status}`);
+      report.links = { second_link_opened: true, damaged_message: bad.status };
+      return `two links in one tab; damaged: "${bad.status}"`;
+    });
+
+    await check("layouts: a screenshot of every lecture layout (4 sizes × normal/presenter × baseline × theme)", async () => {
+      await page.evaluate(() => { window.haemolab.setModel("smith"); });
+      const canvas = page.locator("#haemolab_canvas");
+      const key = async (k) => { await canvas.focus(); await page.keyboard.press(k); await page.waitForTimeout(150); };
+      mkdirSync(OUT, { recursive: true });
+      const shots = [];
+      for (const [width, height] of LAYOUT_SIZES) {
+        await page.setViewportSize({ width, height });
+        for (const presenter of [false, true]) {
+          for (const baseline of [false, true]) {
+            for (const dark of [false, true]) {
+              await page.waitForTimeout(900);
+              const name = `layout-${width}x${height}-${presenter ? "presenter" : "normal"}-${baseline ? "baseline" : "nobaseline"}-${dark ? "dark" : "light"}.png`;
+              await page.screenshot({ path: join(OUT, name) });
+              shots.push(name);
+              await key("t"); // theme back and forth
+            }
+            await key("b"); // pin / clear the baseline
+          }
+          await key("f"); // presenter on / off
+        }
+      }
+      await page.setViewportSize(VIEWPORT);
+      report.layout_screenshots = shots;
+      assert(shots.length === 32, `${shots.length} screenshots`);
+      return `${shots.length} screenshots in ${OUT}`;
     });
 
     let healthy;
