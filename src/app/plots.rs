@@ -654,13 +654,22 @@ mod tests {
             let traces = super::super::traces::Traces::for_network(&network, false);
             let roles = network.roles();
             let all = channel_colors(roles, &traces.channels);
-            for group in [Group::Pressure, Group::Volume, Group::Flow, Group::Septum] {
-                let colors: Vec<Color32> =
-                    traces.channels.iter().zip(&all).filter(|(c, _)| c.group == group).map(|(_, &k)| k).collect();
+            // Within each plot of each heart's Wiggers diagram.
+            for (group, heart) in [Group::Pressure, Group::Volume, Group::Flow, Group::Septum]
+                .into_iter()
+                .flat_map(|g| [(g, Heart::Left), (g, Heart::Right)])
+            {
+                let colors: Vec<Color32> = traces
+                    .channels
+                    .iter()
+                    .zip(&all)
+                    .filter(|(c, _)| c.group == group && c.shown_in(heart))
+                    .map(|(_, &k)| k)
+                    .collect();
                 let mut unique = colors.clone();
                 unique.sort_by_key(|c| c.to_array());
                 unique.dedup();
-                assert_eq!(unique.len(), colors.len(), "{model} {group:?}: one colour per trace");
+                assert_eq!(unique.len(), colors.len(), "{model} {group:?} {heart:?}: one colour per trace");
             }
             if let Some(left) = roles.left {
                 // The LV's traces are the colour of the LV loop (COLORS[0]).
