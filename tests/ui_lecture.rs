@@ -121,7 +121,8 @@ fn the_kpa_toggle_switches_every_unit() {
     assert_eq!(sw.unit, "mJ");
     assert!((sw.value.unwrap() - sw_mmhg * 0.133_322).abs() < 1e-6 * sw_mmhg);
     // The sliders' labels and values too.
-    let mut harness = Harness::builder().with_size([1600.0, 3000.0]).build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
+    let mut harness =
+        Harness::builder().with_size([1600.0, 3000.0]).build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
     harness.run_steps(2);
     assert!(harness.query_all_by_label_contains("Ees (contractility) [kPa/ml]").next().is_some());
     assert!(harness.query_all_by_label_contains("Compliance [ml/kPa]").next().is_some());
@@ -259,7 +260,8 @@ fn layouts_fit_every_projector_size_mode_and_theme() {
                         if presenter {
                             // Text ≥ 18 pixels: the smallest style × the zoom.
                             let ctx = &harness.ctx;
-                            let smallest = ctx.global_style().text_styles.values().map(|f| f.size).fold(f32::MAX, f32::min);
+                            let smallest =
+                                ctx.global_style().text_styles.values().map(|f| f.size).fold(f32::MAX, f32::min);
                             let px = smallest * ctx.zoom_factor();
                             assert!(px >= 18.0, "{what}: smallest text {px} px");
                         }

@@ -349,18 +349,16 @@ impl HaemoApp {
     pub fn load_link(&mut self, text: &str) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match share::parse_link(text) {
-            Ok(Some(share::Link::Named(link))) => {
-                match core.load_changed(&link.model, &link.scenario, &link.params) {
-                    Ok(()) => {
-                        core.info("scenario opened from the link");
-                        open_settled(&mut core);
-                        drop(core);
-                        self.baseline = None;
-                        self.show_scenario_panels(&link.model, &link.scenario);
-                    }
-                    Err(e) => core.error(e),
+            Ok(Some(share::Link::Named(link))) => match core.load_changed(&link.model, &link.scenario, &link.params) {
+                Ok(()) => {
+                    core.info("scenario opened from the link");
+                    open_settled(&mut core);
+                    drop(core);
+                    self.baseline = None;
+                    self.show_scenario_panels(&link.model, &link.scenario);
                 }
-            }
+                Err(e) => core.error(e),
+            },
             Ok(Some(share::Link::Netlist(netlist))) => {
                 let model = netlist.name.clone();
                 match core.load_netlist(netlist, &model, core::CUSTOM) {

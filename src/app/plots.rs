@@ -6,8 +6,8 @@ use egui::{Color32, Ui};
 use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
 
 use super::HaemoApp;
-use super::core::{BeatMark, Core};
 use super::commands::Command;
+use super::core::{BeatMark, Core};
 use super::traces::{Channel, Group, Heart, SAMPLE_INTERVAL_S, Source};
 use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
@@ -30,6 +30,9 @@ const PHASES: [(&str, Color32); 4] = [
     ("isovolumic relaxation", Color32::from_rgba_premultiplied(0, 20, 60, 40)),
     ("filling", Color32::from_rgba_premultiplied(0, 50, 10, 40)),
 ];
+
+/// The names of phases 0 and 2 while a valve leaks (they are not isovolumic then).
+const LEAKING_PHASES: [&str; 2] = ["contraction, valves shut (leaking)", "relaxation, valves shut (leaking)"];
 
 impl HaemoApp {
     /// Draws the PV loops above the stacked Wiggers plots.
@@ -130,10 +133,16 @@ impl HaemoApp {
                 ui.separator();
             }
             ui.small("Phases:");
-            for (name, color) in PHASES {
+            // With a leaking valve the "isovolumic" phases are not: the volume
+            // moves through the leak while both valves are shut.
+            let metrics = core.metrics();
+            let keys = if heart == Heart::Right { ["tr_rf", "pr_rf"] } else { ["mr_rf", "ar_rf"] };
+            let leaks = keys.map(|k| metrics.get(k).copied().flatten().is_some_and(|v| v > 1e-3));
+            for (k, (name, color)) in PHASES.into_iter().enumerate() {
                 let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
                 ui.painter().rect_filled(rect, 2.0, color.gamma_multiply(2.5));
-                ui.small(name);
+                let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);
+                ui.small(if leaking { LEAKING_PHASES[k / 2] } else { name });
             }
             ui.small("· dashed lines: valves open or close");
         });
@@ -208,9 +217,9 @@ impl HaemoApp {
             // A flat trace (a stopped heart) would autoscale to a sliver and its
             // axis to a dozen digits: keep a minimum span.
             let values = channels.iter().flat_map(|(c, _)| c.ring.tail(samples)).map(|p| p.y);
-            let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(v), b.max(v))
-            });
+            let (lo, hi) = values
+                .filter(|v| v.is_finite())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
             let min_span = min_axis_span(group, core.traces.kpa);
             let mid = 0.5 * (lo + hi);
             let last = g + 1 == n_plots;

@@ -329,7 +329,18 @@ fn rows_of(
                 delta.zip(base).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()))
             };
             let decimals = max_decimals(kind, unit);
-            Readout { label, key, value, unit: symbol(kind, unit), baseline: base, delta, percent, decimals, note, points }
+            Readout {
+                label,
+                key,
+                value,
+                unit: symbol(kind, unit),
+                baseline: base,
+                delta,
+                percent,
+                decimals,
+                note,
+                points,
+            }
         })
         .collect()
 }

@@ -115,9 +115,11 @@ fn named_link(model: String, scenario: String, params: Option<&str>) -> Result<L
         };
         let v = match value {
             "inf" => f64::INFINITY,
-            _ => value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                format!("the link is damaged: the value of {path} (\"{value}\") is not a number")
-            })?,
+            _ => value
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("the link is damaged: the value of {path} (\"{value}\") is not a number"))?,
         };
         list.push((path.to_string(), v));
     }

@@ -211,7 +211,8 @@ impl HaemoApp {
             .collect();
         let style = ui.style();
         let font = |s: egui::TextStyle| style.text_styles.get(&s).cloned().unwrap_or_default();
-        let (body, mono, small) = (font(egui::TextStyle::Body), font(egui::TextStyle::Monospace), font(egui::TextStyle::Small));
+        let (body, mono, small) =
+            (font(egui::TextStyle::Body), font(egui::TextStyle::Monospace), font(egui::TextStyle::Small));
         let measure = |text: String, font: &egui::FontId| {
             ui.ctx().fonts_mut(|f| f.layout_no_wrap(text, font.clone(), Color32::WHITE).size().x)
         };
@@ -252,12 +253,12 @@ impl HaemoApp {
                 self.queue.push(Command::Settle);
             }
             let mut speed = self.settings.speed;
-            let r = ui.add(
-                egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1)
-                    .logarithmic(true)
-                    .text("speed ×")
-                    .max_decimals(2),
-            );
+            // The label is its own widget, so the bar wraps before it rather than
+            // letting it run off the right edge.
+            let speed_label = ui.label("speed ×");
+            let r = ui
+                .add(egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1).logarithmic(true).max_decimals(2))
+                .labelled_by(speed_label.id);
             if r.changed() {
                 self.queue.push(Command::SetSpeed(speed));
             }
@@ -477,7 +478,8 @@ impl HaemoApp {
         }
         // The number at the right edge first, then the slider in what is left:
         // both always fit the panel, whatever the text size (presenter mode).
-        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+        let row_size = egui::vec2(ui.available_width(), ui.spacing().interact_size.y);
+        ui.allocate_ui_with_layout(row_size, egui::Layout::right_to_left(egui::Align::Center), |ui| {
             let current = shown(d.value);
             let mut typed = current;
             let speed = (current.abs() * 0.005).max(1e-6);
