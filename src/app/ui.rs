@@ -255,10 +255,13 @@ impl HaemoApp {
             let mut speed = self.settings.speed;
             // The label is its own widget, so the bar wraps before it rather than
             // letting it run off the right edge.
-            let speed_label = ui.label("speed ×");
+            // Label, slider and value as separate widgets, so the bar wraps
+            // between them rather than cutting the value off at the edge.
+            let speed_label = ui.label("speed");
             let r = ui
-                .add(egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1).logarithmic(true).max_decimals(2))
+                .add(egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1).logarithmic(true).show_value(false))
                 .labelled_by(speed_label.id);
+            ui.label(format!("{:.2}×", self.settings.speed));
             if r.changed() {
                 self.queue.push(Command::SetSpeed(speed));
             }
@@ -400,19 +403,22 @@ impl HaemoApp {
 
     fn status_line(&mut self, ui: &mut Ui) {
         let Ok(core) = self.core.try_borrow() else { return };
-        // The timing on the right; the message wraps in the room left of it
-        // (a long error never runs under the timing).
-        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-            let f = core.frame;
-            ui.small(format!(
-                "t = {:.2} s · sim {:.2} ms/frame · {:.0} fps · speed {:.2}×",
-                core.sim.state().time,
-                f.sim_ms,
-                f.fps,
-                self.settings.speed
-            ));
-            ui.separator();
-            ui.with_layout(egui::Layout::left_to_right(egui::Align::Center).with_main_wrap(true), |ui| {
+        // The message wraps in the room left of the timing (a long error never
+        // runs under it); the bar is as tall as its text.
+        let f = core.frame;
+        let timing = format!(
+            "t = {:.2} s · sim {:.2} ms/frame · {:.0} fps · speed {:.2}×",
+            core.sim.state().time,
+            f.sim_ms,
+            f.fps,
+            self.settings.speed
+        );
+        let font = ui.style().text_styles.get(&egui::TextStyle::Small).cloned().unwrap_or_default();
+        let timing_width = ui.ctx().fonts_mut(|f| f.layout_no_wrap(timing.clone(), font, Color32::WHITE).size().x);
+        ui.horizontal(|ui| {
+            let message_width = (ui.available_width() - timing_width - 24.0).max(120.0);
+            ui.allocate_ui(egui::vec2(message_width, 0.0), |ui| {
+                ui.set_max_width(message_width);
                 match &core.status {
                     Some(s) if s.error => {
                         let text = RichText::new(format!("Error: {}", s.text)).strong();
@@ -426,6 +432,7 @@ impl HaemoApp {
                     }
                 }
             });
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| ui.small(timing));
         });
     }
 
