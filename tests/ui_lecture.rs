@@ -272,11 +272,14 @@ fn layouts_fit_every_projector_size_mode_and_theme() {
     }
 }
 
+/// (model, scenario, parameters changed) of a typical link.
+type LinkCase = (&'static str, &'static str, &'static [(&'static str, f64)]);
+
 #[test]
 fn compact_links_are_short_keep_the_scenario_and_old_links_still_work() {
     let base = "https://haemolab.example.org/";
     let mut lengths = Vec::new();
-    let cases: [(&str, &str, &[(&str, f64)]); 4] = [
+    let cases: [LinkCase; 4] = [
         ("three", "healthy", &[]),
         ("six", "aortic-stenosis", &[("heart_rate", 95.0)]),
         ("smith", "pulmonary-hypertension", &[("pul.resistance", 0.3), ("rv.ees", 0.45)]),

@@ -217,7 +217,7 @@ impl HaemoApp {
             ui.ctx().fonts_mut(|f| f.layout_no_wrap(text, font.clone(), Color32::WHITE).size().x)
         };
         let widest = |f: &dyn Fn(&Readout) -> (String, egui::FontId)| {
-            rows.iter().map(|r| f(r)).map(|(t, font)| measure(t, &font)).fold(0.0, f32::max)
+            rows.iter().map(f).map(|(t, font)| measure(t, &font)).fold(0.0, f32::max)
         };
         let label = widest(&|r| (r.label.to_string(), body.clone())) * 1.08; // strong text is wider
         let value = widest(&|r| (r.text(), mono.clone()));

@@ -319,7 +319,6 @@ struct SideTracker {
     /// Pressure drops across the inflow and outflow valves at the previous sample.
     prev_drops: [f64; 2],
     prev_v: f64,
-    max_v_pressure: f64,
     min_v_pressure: f64,
     /// The ventricular volume at which the EDV volumes were last captured.
     edv_captured: f64,
@@ -507,10 +506,6 @@ impl BeatAnalyzer {
             }
             tracker.prev_p = p;
             tracker.prev_v = v;
-            let site = &self.sites[side.ventricle];
-            if v >= site.v_max {
-                tracker.max_v_pressure = p;
-            }
             // The first moment of the largest volume (it stays there through
             // the isovolumic contraction while the other volumes move on).
             if v > tracker.edv_captured {
@@ -518,6 +513,7 @@ impl BeatAnalyzer {
                 edv_volumes.clear();
                 edv_volumes.extend_from_slice(&state.volumes);
             }
+            let site = &self.sites[side.ventricle];
             if v <= site.v_min {
                 tracker.min_v_pressure = p;
             }
