@@ -82,7 +82,8 @@ fn pairs() -> Vec<(String, String)> {
     let mut out = Vec::new();
     // Models with a reflex keep delay lines outside the beat map: they settle
     // by `settle_reflex` (tests/ursino.rs), not by shooting.
-    let shootable = |m: &str| presets::model(m).ok().and_then(|n| Network::new(n).ok()).is_some_and(|n| n.is_shootable());
+    let shootable =
+        |m: &str| presets::model(m).ok().and_then(|n| Network::new(n).ok()).is_some_and(|n| n.is_shootable());
     for model in presets::model_names().into_iter().filter(|m| shootable(m)) {
         out.push((model.to_string(), presets::HEALTHY.to_string()));
         for s in presets::scenarios_for(model) {

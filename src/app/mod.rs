@@ -369,7 +369,7 @@ impl HaemoApp {
             },
             Ok(Some(share::Link::Netlist(netlist))) => {
                 let model = netlist.name.clone();
-                match core.load_netlist(netlist, &model, core::CUSTOM) {
+                match core.load_netlist(*netlist, &model, core::CUSTOM) {
                     Ok(()) => {
                         core.info("scenario restored from the link");
                         open_settled(&mut core);

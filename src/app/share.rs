@@ -36,8 +36,9 @@ pub struct LinkScenario {
 pub enum Link {
     /// A built-in scenario with changes.
     Named(LinkScenario),
-    /// A whole netlist (a file's scenario, or an old link).
-    Netlist(Netlist),
+    /// A whole netlist (a file's scenario, or an old link); boxed, as it is
+    /// far larger than a named scenario's few changes.
+    Netlist(Box<Netlist>),
 }
 
 /// The compact fragment of a built-in scenario with changed parameters:
@@ -93,7 +94,7 @@ pub fn parse_link(text: &str) -> Result<Option<Link>, String> {
         let scenario = field(SCENARIO_KEY).map_or(crate::sim::presets::HEALTHY.to_string(), percent_decode);
         return named_link(model, scenario, field(PARAMS_KEY).map(percent_decode).as_deref()).map(Some);
     }
-    netlist_from_link(text).map(|n| n.map(Link::Netlist))
+    netlist_from_link(text).map(|n| n.map(|n| Link::Netlist(Box::new(n))))
 }
 
 fn named_link(model: String, scenario: String, params: Option<&str>) -> Result<Link, String> {

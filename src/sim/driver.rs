@@ -38,8 +38,13 @@ pub const DRIVER_PARAMS: [ParamInfo; 6] = [
     ParamInfo::new("c", "Activation peak time C", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
     ParamInfo::new("systole_s", "Systole duration", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
     ParamInfo::new("coefficient", "Bazett coefficient k", Unit::Ratio, ParamScale::Positive).range(0.01, 2.0),
-    ParamInfo::new("k_sys", "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)", Unit::TimeSquared, ParamScale::NonNegative)
-        .range(0.0, 0.2),
+    ParamInfo::new(
+        "k_sys",
+        "Systole shortening k_sys (T_sys = T_sys,0 − k_sys/T)",
+        Unit::TimeSquared,
+        ParamScale::NonNegative,
+    )
+    .range(0.0, 0.2),
 ];
 
 /// Reference beat period \[s\] at which shape times are given (80 bpm).

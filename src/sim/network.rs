@@ -94,7 +94,8 @@ impl ParamDesc {
 pub const HEART_RATE: ParamInfo = ParamInfo::new("heart_rate", "Heart rate", Unit::HeartRate, ParamScale::Positive);
 /// Total blood volume (model-wide `blood.total_volume`, models with unstressed volumes) \[ml\].
 pub const TOTAL_VOLUME: ParamInfo =
-    ParamInfo::new("blood.total_volume", "Total blood volume", Unit::Volume, ParamScale::Positive).range(500.0, 12000.0);
+    ParamInfo::new("blood.total_volume", "Total blood volume", Unit::Volume, ParamScale::Positive)
+        .range(500.0, 12000.0);
 /// Stressed volume (model-wide `stressed_volume`) \[ml\].
 pub const STRESSED_VOLUME: ParamInfo =
     ParamInfo::new("stressed_volume", "Stressed volume", Unit::Volume, ParamScale::Positive).range(10.0, 6000.0);

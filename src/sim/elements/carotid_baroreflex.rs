@@ -150,10 +150,17 @@ pub struct CarotidBaroreflex {
 /// The controller-wide parameters: (key, label, unit, scale).
 const GLOBAL: &[ParamInfo] = &[
     ParamInfo::new("enabled", "Reflex on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative).range(0.0, 1.0),
-    ParamInfo::new("open_loop", "Open loop (1: carotid pressure clamped)", Unit::Switch, ParamScale::NonNegative).range(0.0, 1.0),
-    ParamInfo::new("carotid_pressure", "Clamped carotid sinus pressure (open loop)", Unit::Pressure, ParamScale::Any).range(0.0, 300.0),
-    ParamInfo::new("heart_period_on", "Heart period control on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative)
+    ParamInfo::new("open_loop", "Open loop (1: carotid pressure clamped)", Unit::Switch, ParamScale::NonNegative)
         .range(0.0, 1.0),
+    ParamInfo::new("carotid_pressure", "Clamped carotid sinus pressure (open loop)", Unit::Pressure, ParamScale::Any)
+        .range(0.0, 300.0),
+    ParamInfo::new(
+        "heart_period_on",
+        "Heart period control on (1) / frozen (0)",
+        Unit::Switch,
+        ParamScale::NonNegative,
+    )
+    .range(0.0, 1.0),
     ParamInfo::new("p_n", "Set point P_n", Unit::Pressure, ParamScale::Any).range(20.0, 250.0),
     ParamInfo::new("f_min", "Afferent f_min", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
     ParamInfo::new("f_max", "Afferent f_max", Unit::SpikeRate, ParamScale::Any).range(0.0, 200.0),
@@ -215,17 +222,25 @@ impl CarotidBaroreflex {
                 Drive::Sympathetic => unit,
                 Drive::Vagal => Unit::SecondsPerSpikeRate,
             };
-            let mut push = |field: &str, label: &'static str, unit: Unit, scale: ParamScale, range: (f64, f64), value: f64| {
-                let key = format!("{}_{field}", e.name);
-                out.push(ControllerParam { key, label, unit, scale, min: range.0, max: range.1, value });
-            };
+            let mut push =
+                |field: &str, label: &'static str, unit: Unit, scale: ParamScale, range: (f64, f64), value: f64| {
+                    let key = format!("{}_{field}", e.name);
+                    out.push(ControllerParam { key, label, unit, scale, min: range.0, max: range.1, value });
+                };
             // Gains take either sign (a venous unstressed volume and the
             // sympathetic heart period fall as f_es rises).
             push("gain", "Gain G", gain_unit, ParamScale::Any, (-1e4, 1e4), e.gain);
             push("tau", "Time constant τ", Unit::Time, ParamScale::Positive, (0.01, 1000.0), e.tau_s);
             push("delay", "Delay D", Unit::Time, ParamScale::NonNegative, (0.0, MAX_DELAY_S), e.delay_s);
             if let Some(b) = e.basal {
-                push("basal", "Basal value θ0", unit, ParamScale::Positive, default_range(unit, ParamScale::Positive), b);
+                push(
+                    "basal",
+                    "Basal value θ0",
+                    unit,
+                    ParamScale::Positive,
+                    default_range(unit, ParamScale::Positive),
+                    b,
+                );
             }
             push("on", "Effector on (1) / frozen (0)", Unit::Switch, ParamScale::NonNegative, (0.0, 1.0), e.on);
         }
