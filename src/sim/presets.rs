@@ -60,7 +60,8 @@ pub const HEALTHY: &str = "healthy";
 
 /// Scenario menu groups in menu order; scenarios of a group not listed
 /// (a new model's own) follow, then those without a group ([`OTHER_GROUP`]).
-pub const SCENARIO_GROUPS: &[&str] = &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium"];
+pub const SCENARIO_GROUPS: &[&str] =
+    &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium", "Reflex"];
 /// The menu group of a scenario or model that names none.
 pub const OTHER_GROUP: &str = "Other";
 /// Model menu group of the thesis's numerical test beds (no clinical read-outs).
@@ -343,7 +344,10 @@ mod tests {
         let groups: Vec<&str> = list.iter().map(|s| s.menu_group()).collect();
         let mut expected = groups.clone();
         expected.dedup();
-        assert_eq!(expected, SCENARIO_GROUPS, "groups in order, each once");
+        // Smith has every group but the reflex's (its scenarios are ursino's).
+        let known: Vec<&str> = SCENARIO_GROUPS.iter().copied().filter(|g| *g != "Reflex").collect();
+        assert_eq!(expected, known, "groups in order, each once");
+        assert!(scenarios_for("ursino").iter().any(|s| s.group == "Reflex"), "ursino lists its reflex scenarios");
         for pair in list.windows(2) {
             if pair[0].group == pair[1].group {
                 assert!(pair[0].title.to_lowercase() <= pair[1].title.to_lowercase(), "{pair:?}");
