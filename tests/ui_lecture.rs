@@ -327,3 +327,21 @@ fn compact_links_are_short_keep_the_scenario_and_old_links_still_work() {
     assert!(!status.text.contains("line") && !status.text.contains("column"), "{status:?}");
     assert_eq!(b.core.borrow().sim.network().netlist(), &netlist);
 }
+
+#[test]
+fn valve_gradients_are_read_out_where_a_valve_narrows() {
+    // Severe aortic stenosis and mitral stenosis on ursino: the clinical
+    // gradients are in the table; a healthy valve's few mmHg are not.
+    let mut app = app("ursino");
+    let r = rows(&app, PressureUnit::Mmhg);
+    assert!(!r.iter().any(|x| x.key.contains("_gradient_")), "healthy: {r:?}");
+    app.apply(None, Command::SetScenario("aortic-stenosis".into()));
+    let r = rows(&app, PressureUnit::Mmhg);
+    let mean = row(&r, "av_gradient_mean_mmhg").value.unwrap();
+    let peak = row(&r, "av_gradient_peak_mmhg").value.unwrap();
+    assert!(mean >= 40.0 && peak >= 64.0 && peak > mean, "severe AS: peak {peak}, mean {mean}");
+    app.apply(None, Command::SetScenario("mitral-stenosis".into()));
+    let r = rows(&app, PressureUnit::Mmhg);
+    assert!(row(&r, "mv_gradient_mean_mmhg").value.unwrap() >= 10.0, "{r:?}");
+    assert!(!r.iter().any(|x| x.key.starts_with("av_gradient")), "MS: no aortic gradient row");
+}

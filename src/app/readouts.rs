@@ -67,7 +67,16 @@ pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
     ("Mitral RF", "mr_rf", Kind::Percent),
     ("Tricuspid RF", "tr_rf", Kind::Percent),
     ("Pulmonary RF", "pr_rf", Kind::Percent),
+    // Transvalvular gradients (src/sim/beat.rs): shown only where a valve
+    // narrows the flow by a clinically visible pressure drop.
+    ("AV gradient peak", "av_gradient_peak_mmhg", PRESSURE),
+    ("AV gradient mean", "av_gradient_mean_mmhg", PRESSURE),
+    ("MV gradient mean", "mv_gradient_mean_mmhg", PRESSURE),
 ];
+
+/// A mean transvalvular gradient below this is not shown \[mmHg\]: a healthy
+/// valve's few mmHg would only crowd the table.
+pub const MIN_SHOWN_GRADIENT_MMHG: f64 = 5.0;
 
 /// The thesis's numerical test beds (one compartment `c` between fixed
 /// pressures): what the thesis checks, no clinical read-outs.
@@ -89,10 +98,24 @@ pub const MIN_EJECTION_ML: f64 = 0.5;
 pub const NO_EJECTION: &str = "no ejection";
 
 /// Whether an optional read-out applies: the model has it and, for a
-/// regurgitant fraction, a valve actually leaks (here or in the baseline).
+/// regurgitant fraction, a valve actually leaks (for a gradient, narrows),
+/// here or in the baseline.
 fn applies(key: &str, metrics: &BTreeMap<String, Option<f64>>, base: Option<&BTreeMap<String, Option<f64>>>) -> bool {
-    let leaks = |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > 1e-4);
-    if key.ends_with("_rf") { leaks(metrics) || base.is_some_and(leaks) } else { metrics.contains_key(key) }
+    let above = |limit: f64| {
+        move |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > limit)
+    };
+    if key.ends_with("_rf") {
+        above(1e-4)(metrics) || base.is_some_and(above(1e-4))
+    } else if key.contains("_gradient_") {
+        // The valve's mean gradient decides for its peak too.
+        let mean = key.replace("_peak_", "_mean_");
+        let narrows = |m: &BTreeMap<String, Option<f64>>| {
+            m.get(&mean).copied().flatten().is_some_and(|v| v > MIN_SHOWN_GRADIENT_MMHG)
+        };
+        narrows(metrics) || base.is_some_and(narrows)
+    } else {
+        metrics.contains_key(key)
+    }
 }
 
 /// Whether the ventricle whose metrics carry `prefix` (`""` left, `"rv_"`
