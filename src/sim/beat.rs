@@ -659,11 +659,17 @@ impl BeatAnalyzer {
             if weight > 0.0 {
                 tracker.stroke_integral += 0.5 * (p + tracker.prev_p) * (v - tracker.prev_v);
             }
+            let rising = v > tracker.prev_v;
             tracker.prev_p = p;
             tracker.prev_v = v;
-            // The first moment of the largest volume (it stays there through
-            // the isovolumic contraction while the other volumes move on).
-            if v > tracker.edv_captured {
+            // The moment filling ends at the largest volume (it stays there
+            // through the isovolumic contraction while the other volumes move
+            // on). When that plateau spans the beat boundary (Smith: the
+            // mitral valve shuts late in the beat), the beat's first sample is
+            // already at it; filling that rises back to it (within rounding)
+            // takes the moment over, so the exact periodic orbit and a nearly
+            // periodic one read the same moment.
+            if v > tracker.edv_captured || (rising && v >= tracker.edv_captured - 1e-9 * v.abs()) {
                 tracker.edv_captured = v;
                 edv_volumes.clear();
                 edv_volumes.extend_from_slice(&state.volumes);
