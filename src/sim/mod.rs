@@ -24,4 +24,4 @@ pub use netlist::{ModelError, Netlist};
 pub use network::{Network, State};
 pub use schemes::Scheme;
 pub use shooting::{SettleMethod, SettleReport};
-pub use simulation::{SimError, Simulation};
+pub use simulation::{SettleJob, SimError, Simulation};

@@ -442,6 +442,193 @@ impl Simulation {
     }
 }
 
+/// Where a [`SettleJob`] stands.
+#[derive(Clone, Debug, PartialEq)]
+enum SettlePhase {
+    /// Nothing run yet.
+    Start,
+    /// The reflex's coarse phase ([`REFLEX_SETTLE_DT`]): beats run so far.
+    ReflexCoarse { beats: u64 },
+    /// The reflex's run at the configured step: beats run so far.
+    ReflexFine { beats: u64 },
+    /// Beat by beat after (or instead of) shooting: beats run so far of `limit`.
+    Beats { beats: u64, limit: u64, analysed: bool },
+    /// Finished (the report was handed out).
+    Done,
+}
+
+/// A resumable [`Simulation::reach_steady_state`]: made by
+/// [`Simulation::start_settle`], advanced by [`Simulation::continue_settle`]
+/// a bounded number of steps at a time, so a caller with a frame budget
+/// can settle without blocking. It ends on the same state, bit for bit, as
+/// the blocking call: it runs the same beats in the same order and only
+/// pauses between beats.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SettleJob {
+    method: SettleMethod,
+    max_beats: u64,
+    tolerance: f64,
+    phase: SettlePhase,
+    start_steps: u64,
+    start_beats: u64,
+    report: SettleReport,
+}
+
+impl SettleJob {
+    /// Whether the job has handed out its report.
+    pub fn is_done(&self) -> bool {
+        self.phase == SettlePhase::Done
+    }
+
+    /// Simulated beats run so far.
+    pub fn beats_run(&self, sim: &Simulation) -> u64 {
+        sim.state.clock.beats.saturating_sub(self.start_beats)
+    }
+}
+
+impl Simulation {
+    /// Starts a resumable [`Self::reach_steady_state`] (nothing runs yet).
+    pub fn start_settle(&self, method: SettleMethod, max_beats: u64, tolerance: f64) -> SettleJob {
+        SettleJob {
+            method,
+            max_beats,
+            tolerance,
+            phase: SettlePhase::Start,
+            start_steps: self.steps,
+            start_beats: self.state.clock.beats,
+            report: SettleReport::default(),
+        }
+    }
+
+    /// Advances `job` by whole beats until about `max_steps` steps have run
+    /// (at least one beat; shooting, milliseconds, runs within one call).
+    /// Returns the report of [`Self::reach_steady_state`] when the job ends,
+    /// `None` while it goes on. After an error or the report the job is done
+    /// (a further call returns `Ok(None)`).
+    pub fn continue_settle(&mut self, job: &mut SettleJob, max_steps: u64) -> Result<Option<SettleReport>, SimError> {
+        let result = self.advance_settle(job, max_steps);
+        if !matches!(result, Ok(None)) {
+            job.phase = SettlePhase::Done;
+        }
+        result
+    }
+
+    fn advance_settle(&mut self, job: &mut SettleJob, max_steps: u64) -> Result<Option<SettleReport>, SimError> {
+        let chunk_start = self.steps;
+        let spent = |sim: &Simulation| sim.steps - chunk_start >= max_steps;
+        loop {
+            match job.phase.clone() {
+                SettlePhase::Done => return Ok(None),
+                SettlePhase::Start => {
+                    if self.network.has_controllers() {
+                        let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
+                        job.report = SettleReport {
+                            method: SettleMethod::Reflex,
+                            note: Some("a reflex keeps delay lines the beat map cannot see: coarse step for the slow effectors, then the model's step".into()),
+                            ..SettleReport::default()
+                        };
+                        job.phase = if explicit && self.dt < REFLEX_SETTLE_DT {
+                            SettlePhase::ReflexCoarse { beats: 0 }
+                        } else {
+                            SettlePhase::ReflexFine { beats: 0 }
+                        };
+                        continue;
+                    }
+                    let shootable = self.network.is_shootable();
+                    job.report = if job.method == SettleMethod::Shooting && shootable {
+                        self.shoot(job.max_beats.saturating_sub(1))?
+                    } else {
+                        let note = (!shootable).then(|| "the model has state the beat map cannot see: settled beat by beat".into());
+                        SettleReport { method: SettleMethod::Beats, note, ..SettleReport::default() }
+                    };
+                    let analysed = job.report.method == SettleMethod::Shooting;
+                    if analysed {
+                        self.run_beats(1)?;
+                    }
+                    if analysed && self.is_steady(job.tolerance) {
+                        return Ok(Some(self.finish_settle(job)));
+                    }
+                    let limit = job.max_beats.saturating_sub(self.state.clock.beats - job.start_beats);
+                    job.phase = SettlePhase::Beats { beats: 0, limit, analysed };
+                }
+                SettlePhase::ReflexCoarse { beats } => {
+                    // As settle_reflex: the coarse step only while running.
+                    let dt = self.dt;
+                    self.dt = REFLEX_SETTLE_DT;
+                    let outcome = self.settle_beats(beats, MAX_REFLEX_SETTLE_BEATS, REFLEX_COARSE_TOLERANCE, &spent);
+                    self.dt = dt;
+                    match outcome {
+                        Ok((_, None)) | Err(SimError::Unstable { .. }) => job.phase = SettlePhase::ReflexFine { beats: 0 },
+                        Ok((run, Some(_))) => {
+                            job.phase = SettlePhase::ReflexCoarse { beats: run };
+                            return Ok(None);
+                        }
+                        Err(e) => return Err(e),
+                    }
+                }
+                SettlePhase::ReflexFine { beats } => {
+                    match self.settle_beats(beats, MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE, &spent)? {
+                        (run, Some(_)) => {
+                            job.phase = SettlePhase::ReflexFine { beats: run };
+                            return Ok(None);
+                        }
+                        (_, None) => {
+                            job.report.converged = self.is_steady(STEADY_STATE_TOLERANCE);
+                            job.report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
+                            return Ok(Some(self.finish_settle(job)));
+                        }
+                    }
+                }
+                SettlePhase::Beats { beats, limit, analysed } => match self.settle_beats(beats, limit, job.tolerance, &spent)? {
+                    (run, Some(_)) => {
+                        job.phase = SettlePhase::Beats { beats: run, limit, analysed };
+                        return Ok(None);
+                    }
+                    (_, None) => {
+                        if analysed {
+                            job.report.note.get_or_insert_with(|| "the shot orbit repeats only approximately (a beat that is not a whole number of steps): finished beat by beat".into());
+                        }
+                        job.report.method = SettleMethod::Beats;
+                        job.report.converged = self.is_steady(job.tolerance);
+                        job.report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
+                        return Ok(Some(self.finish_settle(job)));
+                    }
+                },
+            }
+        }
+    }
+
+    /// [`Self::run_to_steady_state`]'s loop from beat `beats` of `max_beats`,
+    /// paused when `spent`: returns the beats run and `Some(())` if paused,
+    /// `None` if the loop ended (converged or out of beats).
+    fn settle_beats(
+        &mut self,
+        mut beats: u64,
+        max_beats: u64,
+        tolerance: f64,
+        spent: &dyn Fn(&Simulation) -> bool,
+    ) -> Result<(u64, Option<()>), SimError> {
+        while beats < max_beats {
+            self.run_beats(1)?;
+            beats += 1;
+            if self.is_steady(tolerance) {
+                return Ok((beats, None));
+            }
+            if spent(self) && beats < max_beats {
+                return Ok((beats, Some(())));
+            }
+        }
+        Ok((beats, None))
+    }
+
+    fn finish_settle(&self, job: &SettleJob) -> SettleReport {
+        let mut report = job.report.clone();
+        report.steps = self.steps - job.start_steps;
+        report.beats = self.state.clock.beats - job.start_beats;
+        report
+    }
+}
+
 /// The first value of a state that is not finite or physical (|P| above
 /// [`PRESSURE_LIMIT_MMHG`], anything above ten times that), if any.
 pub(crate) fn unhealthy_value(network: &Network, state: &State) -> Option<f64> {
