@@ -33,6 +33,8 @@ pub enum Command {
     StepBeat,
     /// Jump to the periodic steady state.
     Settle,
+    /// Stop a running settle job where it is (Esc).
+    CancelSettle,
     /// Keep the current loop, traces and read-outs as a grey baseline.
     PinBaseline,
     /// Forget the baseline.

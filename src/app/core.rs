@@ -9,13 +9,37 @@ use std::rc::Rc;
 use crate::sim::beat::{STEADY_STATE_TOLERANCE, ValveTimes};
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
-use crate::sim::{Netlist, Scheme, SettleMethod, SettleReport, SimError, Simulation};
+use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, SettleReport, SimError, Simulation};
 
 use super::clock::now_ms;
 use super::manoeuvres::ManoeuvreState;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
 use super::trend::Trend;
+
+/// The status line while a settle job runs.
+pub const SETTLING_TEXT: &str = "settling…";
+
+/// What the Steady-state command says when a settle ends.
+pub fn settle_message(converged: bool) -> String {
+    if converged {
+        "steady state reached".into()
+    } else {
+        format!("not yet periodic after {SETTLE_MAX_BEATS} beats; showing the latest beat")
+    }
+}
+
+/// A settle job in progress and what to restore after it.
+#[derive(Debug)]
+struct Settling {
+    job: SettleJob,
+    /// Simulated time when it started \[s\].
+    start_time: f64,
+    /// The status line before it.
+    status: Option<Status>,
+    /// Say how it ended (the Steady-state command).
+    announce: bool,
+}
 
 /// Step size of the live simulation \[s\].
 pub const DT: f64 = 1e-4;
@@ -105,6 +129,8 @@ pub struct Core {
     pub script: Vec<super::Command>,
     /// How the last jump to the steady state went.
     pub last_settle: Option<SettleReport>,
+    /// The settle in progress, advanced frame by frame ([`Self::advance_settling`]).
+    settling: Option<Settling>,
     steps_per_sample: u64,
     sim_time_debt: f64,
 }
@@ -135,6 +161,7 @@ impl Core {
             manoeuvre: ManoeuvreState::default(),
             script: Vec::new(),
             last_settle: None,
+            settling: None,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
             sim_time_debt: 0.0,
         };
@@ -359,11 +386,80 @@ impl Core {
 
     /// Jumps to the periodic steady state (shooting; beat by beat where that
     /// cannot finish it, at most [`SETTLE_MAX_BEATS`] beats), then runs
-    /// recorded beats so the plots show it.
+    /// recorded beats so the plots show it. Blocking: the frame-by-frame
+    /// form is [`Self::start_settling`].
     pub fn settle(&mut self) -> Result<bool, String> {
+        self.settling = None;
         // The steady state of the unoccluded circulation.
         self.cancel_occlusion();
         let settled = self.sim.reach_steady_state(SettleMethod::Shooting, SETTLE_MAX_BEATS, STEADY_STATE_TOLERANCE);
+        self.settled(settled)
+    }
+
+    /// Starts [`Self::settle`] as a job that [`Self::advance_settling`] runs a
+    /// step budget at a time (the tab stays responsive). `announce`: on
+    /// success say whether it converged (the Steady-state command); otherwise
+    /// the status from before comes back.
+    pub fn start_settling(&mut self, announce: bool) {
+        self.cancel_occlusion();
+        let job = self.sim.start_settle(SettleMethod::Shooting, SETTLE_MAX_BEATS, STEADY_STATE_TOLERANCE);
+        let status = self.status.take();
+        self.settling = Some(Settling { job, start_time: self.sim.state().time, status, announce });
+        self.frame.open_ms = 0.0;
+        self.info(SETTLING_TEXT);
+    }
+
+    /// Whether a settle job is running.
+    pub fn is_settling(&self) -> bool {
+        self.settling.is_some()
+    }
+
+    /// Stops the settle job where it is: the simulation goes on from there
+    /// (the traces start afresh, the skipped time is not plotted).
+    pub fn cancel_settling(&mut self) {
+        if let Some(settling) = self.settling.take() {
+            self.status = settling.status;
+            self.restart_traces();
+        }
+    }
+
+    /// Advances the settle job by about `max_steps` steps (whole beats).
+    /// `None` while it goes on (the status says how far); when it ends, what
+    /// [`Self::settle`] returns, its messages set on the status line.
+    pub fn advance_settling(&mut self, max_steps: u64) -> Option<Result<bool, String>> {
+        let mut settling = self.settling.take()?;
+        let start = now_ms();
+        let steps = self.sim.steps();
+        let outcome = self.sim.continue_settle(&mut settling.job, max_steps);
+        self.frame.sim_ms = now_ms() - start;
+        self.frame.steps = self.sim.steps() - steps;
+        self.frame.open_ms += self.frame.sim_ms;
+        let done = match outcome {
+            Ok(None) => {
+                let simulated = (self.sim.state().time - settling.start_time).max(0.0);
+                self.info(format!("{SETTLING_TEXT} ({simulated:.0} s simulated)"));
+                self.settling = Some(settling);
+                return None;
+            }
+            Ok(Some(report)) => Ok(report),
+            Err(e) => Err(e),
+        };
+        self.status = settling.status;
+        let result = self.settled(done);
+        match &result {
+            Ok(converged) if settling.announce => {
+                let text = settle_message(*converged);
+                self.info(text);
+            }
+            Ok(_) => {}
+            Err(e) => self.error(format!("could not reach a steady state: {e}")),
+        }
+        Some(result)
+    }
+
+    /// After a settle: keeps its report, shows the steady state from a fresh
+    /// plot (two recorded beats).
+    fn settled(&mut self, settled: Result<SettleReport, SimError>) -> Result<bool, String> {
         let converged = match settled {
             Ok(report) => {
                 let converged = report.converged;
@@ -376,13 +472,17 @@ impl Core {
                 return Err(e.to_string());
             }
         };
+        self.restart_traces();
+        self.step_beat()?;
+        self.step_beat()?;
+        Ok(converged)
+    }
+
+    fn restart_traces(&mut self) {
         self.traces.clear();
         self.trend.clear();
         self.beats.clear();
         self.traces.record(self.sim.network(), self.sim.state());
-        self.step_beat()?;
-        self.step_beat()?;
-        Ok(converged)
     }
 
     /// Indices `[a, b)` into the time traces' [`super::traces::Ring::as_slice`]

@@ -42,6 +42,10 @@ use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
 pub const MAX_FRAME_WALL_S: f64 = 0.1;
 /// Wall-time budget for stepping in one frame \[ms\].
 pub const FRAME_BUDGET_MS: f64 = 8.0;
+/// Wall-time budget for a settle job in one frame \[ms\].
+pub const SETTLE_FRAME_BUDGET_MS: f64 = 4.0;
+/// Steps a settle job takes per frame before the frame timing knows the rate.
+pub const SETTLE_FRAME_STEPS: u64 = 20_000;
 /// Presenter mode zooms no further than leaves this many points of width.
 const PRESENTER_WIDTH_PT: f32 = 1100.0;
 
@@ -71,14 +75,27 @@ pub struct HaemoApp {
     last_logic_ms: Option<f64>,
     screenshot: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
     style_applied: Option<(bool, bool, u32)>,
+    /// Opens, resets and the Steady-state command settle frame by frame
+    /// ([`Core::start_settling`]) rather than in one blocking call.
+    settle_in_frames: bool,
 }
 
 impl HaemoApp {
     /// An app restored from settings (unknown or broken saved state falls back
     /// to the `three` model, healthy).
     pub fn new(settings: Settings) -> Result<Self, String> {
-        let core = restore_core(&settings)?;
+        let core = restore_core(&settings, false)?;
         Ok(Self::with_core(core.shared(), settings))
+    }
+
+    /// [`Self::new`], but opening, resets and the Steady-state command settle
+    /// frame by frame in [`Self::tick`] (the tab stays responsive), as the
+    /// desktop and web app do.
+    pub fn new_settling_in_frames(settings: Settings) -> Result<Self, String> {
+        let core = restore_core(&settings, true)?;
+        let mut app = Self::with_core(core.shared(), settings);
+        app.settle_in_frames = true;
+        Ok(app)
     }
 
     /// An app around an existing shared core (the web hook keeps a clone).
@@ -103,6 +120,7 @@ impl HaemoApp {
             last_logic_ms: None,
             screenshot: Arc::default(),
             style_applied: None,
+            settle_in_frames: false,
         };
         if let Some(fragment) = platform::url_fragment() {
             app.load_link(&fragment);
@@ -114,7 +132,7 @@ impl HaemoApp {
     pub fn from_creation_context(cc: &eframe::CreationContext<'_>) -> Result<Self, String> {
         let settings =
             cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
-        let app = Self::new(settings)?;
+        let app = Self::new_settling_in_frames(settings)?;
         platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
         Ok(app)
     }
@@ -123,12 +141,13 @@ impl HaemoApp {
     pub fn from_creation_context_shared(cc: &eframe::CreationContext<'_>, core: SharedCore) -> Self {
         let settings =
             cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
-        if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings)) {
+        if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings, true)) {
             let frame = core::FrameStats { open_ms: restored.frame.open_ms, ..c.frame };
             *c = restored;
             c.frame = frame;
         }
-        let app = Self::with_core(core, settings);
+        let mut app = Self::with_core(core, settings);
+        app.settle_in_frames = true;
         platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
         app
     }
@@ -164,7 +183,17 @@ impl HaemoApp {
     pub fn tick(&mut self, wall_dt_s: f64) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         core.frame.speed = self.settings.speed;
-        if self.settings.playing {
+        if core.is_settling() {
+            // Settling replaces real-time stepping, paused or not: a budget
+            // of steps from the last frame's rate, a fixed one before that.
+            let rate = core.frame.steps as f64 / core.frame.sim_ms;
+            let budget = if rate.is_finite() && rate > 0.0 {
+                (rate * SETTLE_FRAME_BUDGET_MS) as u64
+            } else {
+                SETTLE_FRAME_STEPS
+            };
+            core.advance_settling(budget.clamp(1000, 10 * SETTLE_FRAME_STEPS));
+        } else if self.settings.playing {
             let wall = if wall_dt_s.is_finite() { wall_dt_s.clamp(0.0, MAX_FRAME_WALL_S) } else { 0.0 };
             if !core.advance(wall * f64::from(self.settings.speed), FRAME_BUDGET_MS) {
                 self.settings.playing = false;
@@ -183,13 +212,28 @@ impl HaemoApp {
     /// Applies one command.
     pub fn apply(&mut self, ctx: Option<&egui::Context>, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
+        let split = self.settle_in_frames;
+        // Stepping by hand, pausing or a parameter change ends a settle job
+        // where it is (a parameter's transient is the lesson).
+        if core.is_settling()
+            && matches!(
+                command,
+                Command::SetParam { .. } | Command::TogglePlay | Command::StepBeat | Command::CancelSettle
+            )
+        {
+            core.cancel_settling();
+            if matches!(command, Command::TogglePlay | Command::CancelSettle) {
+                return;
+            }
+        }
         match command {
+            Command::CancelSettle => {}
             Command::SetModel(model) => {
                 if let Err(e) = core.load(&model, presets::HEALTHY) {
                     core.error(e);
                 } else {
                     core.status = None;
-                    open_settled(&mut core);
+                    open_settled(&mut core, split);
                     drop(core);
                     self.baseline = None;
                     self.settings.wiggers = traces::Heart::Left;
@@ -200,7 +244,7 @@ impl HaemoApp {
                 match core.load(&model, &scenario) {
                     Ok(()) => {
                         core.status = None;
-                        open_settled(&mut core);
+                        open_settled(&mut core, split);
                         drop(core);
                         self.show_scenario_panels(&model, &scenario);
                     }
@@ -210,7 +254,7 @@ impl HaemoApp {
             Command::Reset => match core.reset() {
                 Ok(()) => {
                     core.info("reset to the scenario's values");
-                    open_settled(&mut core);
+                    open_settled(&mut core, split);
                 }
                 Err(e) => core.error(e),
             },
@@ -231,10 +275,9 @@ impl HaemoApp {
                     core.error(e);
                 }
             }
+            Command::Settle if split => core.start_settling(true),
             Command::Settle => match core.settle() {
-                Ok(true) => core.info("steady state reached"),
-                Ok(false) => core
-                    .info(format!("not yet periodic after {} beats; showing the latest beat", core::SETTLE_MAX_BEATS)),
+                Ok(converged) => core.info(core::settle_message(converged)),
                 Err(e) => core.error(e),
             },
             Command::PinBaseline => match Baseline::capture(&core) {
@@ -355,12 +398,13 @@ impl HaemoApp {
 
     /// Loads a link or fragment; a malformed one shows why and changes nothing.
     pub fn load_link(&mut self, text: &str) {
+        let split = self.settle_in_frames;
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match share::parse_link(text) {
             Ok(Some(share::Link::Named(link))) => match core.load_changed(&link.model, &link.scenario, &link.params) {
                 Ok(()) => {
                     core.info("scenario opened from the link");
-                    open_settled(&mut core);
+                    open_settled(&mut core, split);
                     drop(core);
                     self.baseline = None;
                     self.show_scenario_panels(&link.model, &link.scenario);
@@ -372,7 +416,7 @@ impl HaemoApp {
                 match core.load_netlist(*netlist, &model, core::CUSTOM) {
                     Ok(()) => {
                         core.info("scenario restored from the link");
-                        open_settled(&mut core);
+                        open_settled(&mut core, split);
                     }
                     Err(e) => core.error(format!("the link's scenario cannot run: {e}")),
                 }
@@ -384,6 +428,7 @@ impl HaemoApp {
 
     /// Loads a JSON netlist; a malformed one shows why and changes nothing.
     pub fn load_scenario_text(&mut self, text: &str) {
+        let split = self.settle_in_frames;
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         let netlist = match share::parse_netlist(text) {
             Ok(n) => n,
@@ -393,7 +438,7 @@ impl HaemoApp {
         match core.load_netlist(netlist, &model, core::CUSTOM) {
             Ok(()) => {
                 core.info("scenario loaded from the file");
-                open_settled(&mut core);
+                open_settled(&mut core, split);
             }
             Err(e) => core.error(format!("could not load the file: {e}")),
         }
@@ -427,6 +472,7 @@ impl HaemoApp {
         for key in pressed {
             let command = match key {
                 Key::Space => Command::TogglePlay,
+                Key::Escape => Command::CancelSettle,
                 Key::ArrowRight => Command::StepBeat,
                 Key::S => Command::Settle,
                 Key::B => {
@@ -507,13 +553,13 @@ impl HaemoApp {
 
 /// A core from saved settings; anything that fails falls back step by step
 /// (saved scenario → its model's healthy → `three`).
-fn restore_core(settings: &Settings) -> Result<Core, String> {
+fn restore_core(settings: &Settings, split: bool) -> Result<Core, String> {
     let kpa = settings.pressure_unit == PressureUnit::Kpa;
     if let Some(json) = &settings.custom_netlist
         && let Ok(netlist) = share::parse_netlist(json)
         && let Ok(mut core) = Core::from_netlist(netlist, &settings.model, core::CUSTOM, kpa)
     {
-        open_settled(&mut core);
+        open_settled(&mut core, split);
         return Ok(core);
     }
     let mut core = Core::new(&settings.model, &settings.scenario, kpa)
@@ -524,7 +570,7 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
             core.error(format!("a saved value for {} no longer applies; it was skipped", o.path));
         }
     }
-    open_settled(&mut core);
+    open_settled(&mut core, split);
     Ok(core)
 }
 
@@ -532,8 +578,13 @@ fn restore_core(settings: &Settings) -> Result<Core, String> {
 /// the first frame, not an empty plot and a settling first beat in front of a
 /// lecture hall), and so does every model, scenario, link or file it loads and
 /// a reset (parameter changes do not settle: their transient is the lesson);
-/// if it cannot settle, it opens as it is and says why.
-fn open_settled(core: &mut Core) {
+/// if it cannot settle, it opens as it is and says why. `split`: as a job
+/// the frames advance ([`Core::start_settling`]).
+fn open_settled(core: &mut Core, split: bool) {
+    if split {
+        core.start_settling(false);
+        return;
+    }
     let start = clock::now_ms();
     if let Err(e) = core.settle() {
         core.error(format!("could not reach a steady state: {e}"));

@@ -101,9 +101,8 @@ pub const NO_EJECTION: &str = "no ejection";
 /// regurgitant fraction, a valve actually leaks (for a gradient, narrows),
 /// here or in the baseline.
 fn applies(key: &str, metrics: &BTreeMap<String, Option<f64>>, base: Option<&BTreeMap<String, Option<f64>>>) -> bool {
-    let above = |limit: f64| {
-        move |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > limit)
-    };
+    let above =
+        |limit: f64| move |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > limit);
     if key.ends_with("_rf") {
         above(1e-4)(metrics) || base.is_some_and(above(1e-4))
     } else if key.contains("_gradient_") {

@@ -17,6 +17,7 @@ pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
     (egui::Key::Space, "Space", "play / pause"),
     (egui::Key::ArrowRight, "Right arrow", "step one beat"),
     (egui::Key::S, "S", "jump to steady state"),
+    (egui::Key::Escape, "Esc", "stop settling"),
     (egui::Key::B, "B", "pin / clear the baseline"),
     (egui::Key::R, "R", "reset to the scenario"),
     (egui::Key::Plus, "+", "faster"),

@@ -538,7 +538,8 @@ impl Simulation {
                     job.report = if job.method == SettleMethod::Shooting && shootable {
                         self.shoot(job.max_beats.saturating_sub(1))?
                     } else {
-                        let note = (!shootable).then(|| "the model has state the beat map cannot see: settled beat by beat".into());
+                        let note = (!shootable)
+                            .then(|| "the model has state the beat map cannot see: settled beat by beat".into());
                         SettleReport { method: SettleMethod::Beats, note, ..SettleReport::default() }
                     };
                     let analysed = job.report.method == SettleMethod::Shooting;
@@ -558,7 +559,9 @@ impl Simulation {
                     let outcome = self.settle_beats(beats, MAX_REFLEX_SETTLE_BEATS, REFLEX_COARSE_TOLERANCE, &spent);
                     self.dt = dt;
                     match outcome {
-                        Ok((_, None)) | Err(SimError::Unstable { .. }) => job.phase = SettlePhase::ReflexFine { beats: 0 },
+                        Ok((_, None)) | Err(SimError::Unstable { .. }) => {
+                            job.phase = SettlePhase::ReflexFine { beats: 0 }
+                        }
                         Ok((run, Some(_))) => {
                             job.phase = SettlePhase::ReflexCoarse { beats: run };
                             return Ok(None);
@@ -579,21 +582,23 @@ impl Simulation {
                         }
                     }
                 }
-                SettlePhase::Beats { beats, limit, analysed } => match self.settle_beats(beats, limit, job.tolerance, &spent)? {
-                    (run, Some(_)) => {
-                        job.phase = SettlePhase::Beats { beats: run, limit, analysed };
-                        return Ok(None);
-                    }
-                    (_, None) => {
-                        if analysed {
-                            job.report.note.get_or_insert_with(|| "the shot orbit repeats only approximately (a beat that is not a whole number of steps): finished beat by beat".into());
+                SettlePhase::Beats { beats, limit, analysed } => {
+                    match self.settle_beats(beats, limit, job.tolerance, &spent)? {
+                        (run, Some(_)) => {
+                            job.phase = SettlePhase::Beats { beats: run, limit, analysed };
+                            return Ok(None);
                         }
-                        job.report.method = SettleMethod::Beats;
-                        job.report.converged = self.is_steady(job.tolerance);
-                        job.report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
-                        return Ok(Some(self.finish_settle(job)));
+                        (_, None) => {
+                            if analysed {
+                                job.report.note.get_or_insert_with(|| "the shot orbit repeats only approximately (a beat that is not a whole number of steps): finished beat by beat".into());
+                            }
+                            job.report.method = SettleMethod::Beats;
+                            job.report.converged = self.is_steady(job.tolerance);
+                            job.report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
+                            return Ok(Some(self.finish_settle(job)));
+                        }
                     }
-                },
+                }
             }
         }
     }
