@@ -46,6 +46,9 @@ impl HaemoLabHook {
 
     fn with<R>(&self, f: impl FnOnce(&mut Core) -> R) -> Result<R, JsValue> {
         let mut core = self.core.try_borrow_mut().map_err(|_| js_err("haemolab is busy (called during a frame)"))?;
+        // A script sees the app settled: a settle job the frames are running
+        // (the app's open, reset, Steady-state) finishes first.
+        core.finish_settling();
         Ok(f(&mut core))
     }
 }

@@ -74,3 +74,15 @@ fn a_parameter_change_while_settling_cancels_it_and_takes_effect() {
     settle_frames(&mut app, 1000);
     assert_eq!(status(&app), "steady state reached");
 }
+
+#[test]
+fn finishing_a_settle_at_once_gives_the_blocking_steady_state() {
+    // What the web scripting hook does before any call.
+    let app = settling_app("ursino");
+    app.core.borrow_mut().finish_settling();
+    assert!(!app.core.borrow().is_settling());
+    let blocking = common::app("ursino");
+    let (a, b) = (app.core.borrow(), blocking.core.borrow());
+    assert_eq!(format!("{:?}", a.sim.state()), format!("{:?}", b.sim.state()));
+    assert!(a.frame.open_ms > 0.0, "the settle time is reported");
+}

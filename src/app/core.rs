@@ -457,6 +457,14 @@ impl Core {
         Some(result)
     }
 
+    /// Runs a settle job to its end at once (the scripting hook sees a
+    /// settled app); nothing if none runs.
+    pub fn finish_settling(&mut self) {
+        while self.is_settling() {
+            self.advance_settling(u64::MAX);
+        }
+    }
+
     /// After a settle: keeps its report, shows the steady state from a fresh
     /// plot (two recorded beats).
     fn settled(&mut self, settled: Result<SettleReport, SimError>) -> Result<bool, String> {
