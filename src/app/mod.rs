@@ -613,7 +613,8 @@ impl eframe::App for HaemoApp {
         let dt = self.last_logic_ms.map_or(0.0, |t| (now - t) / 1000.0);
         self.last_logic_ms = Some(now);
         self.tick(dt);
-        if self.settings.playing || self.compare_busy() {
+        let settling = self.core.try_borrow().is_ok_and(|c| c.is_settling());
+        if self.settings.playing || self.compare_busy() || settling {
             ctx.request_repaint();
         }
     }
