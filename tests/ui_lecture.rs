@@ -179,7 +179,10 @@ fn menus_list_models_and_scenarios_with_summaries() {
     harness.run_steps(1);
     harness.get_by_label("scenario").click();
     harness.run_steps(2);
-    for group in presets::SCENARIO_GROUPS {
+    // Every group smith has a scenario in (the reflex's are ursino's alone).
+    for group in
+        presets::SCENARIO_GROUPS.iter().filter(|g| presets::scenarios_for("smith").iter().any(|s| s.group == **g))
+    {
         assert!(harness.query_all_by_label(group).next().is_some(), "group heading {group}");
     }
     assert!(harness.query_all_by_label_contains("Aortic insufficiency (thesis, k = 20)").next().is_some());
