@@ -118,6 +118,7 @@ try {
     const { context, page, errors } = await openPage(null);
     await page.goto(`${URL_}?dev`, { waitUntil: "load" });
     await waitForHook(page);
+    const before = JSON.parse(await page.evaluate(() => window.haemolab.metrics())).hr_bpm;
     const refused = await page.evaluate(() => {
       const out = [];
       for (const [path, value] of [["heart_rate", 1e-9], ["heart_rate", 0.001], ["heart_rate", 1e308], ["mv.backflow_factor", 1e-9], ["lv.ees", -1]]) {
@@ -132,11 +133,12 @@ try {
       assert(r.ms < 1000, `${r.path} took ${r.ms} ms`);
     }
     assert(/\[10, 300\] bpm/.test(refused[0].message), `no range in: ${refused[0].message}`);
-    // The hook still answers, the heart still beats at 80 bpm.
+    // The hook still answers, the heart still beats at the rate it had (the
+    // model the app opens on sets its own rate: ursino's reflex, ≈ 71 bpm).
     const t0 = Date.now();
     await page.evaluate(() => window.haemolab.steadyState());
     const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
-    assert(Math.abs(m.hr_bpm - 80) < 1e-6, `heart rate ${m.hr_bpm}`);
+    assert(Number.isFinite(before) && before > 30 && Math.abs(m.hr_bpm - before) < 0.05, `heart rate ${before} → ${m.hr_bpm}`);
     // A 3 MB fragment: refused with a message, the app keeps running.
     await page.evaluate(() => { location.hash = `scenario=${"A".repeat(3 << 20)}`; });
     await page.waitForTimeout(500);
