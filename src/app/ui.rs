@@ -267,19 +267,24 @@ impl HaemoApp {
                 self.queue.push(Command::Settle);
             }
             let mut speed = self.settings.speed;
-            // The label is its own widget, so the bar wraps before it rather than
-            // letting it run off the right edge.
-            // Label, slider and value as separate widgets, so the bar wraps
-            // between them rather than cutting the value off at the edge.
-            let speed_label = ui.label("speed");
-            let r = ui
-                .add(egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1).logarithmic(true).show_value(false))
-                .labelled_by(speed_label.id);
-            ui.label(format!("{:.2}×", self.settings.speed));
-            if r.changed() {
-                self.queue.push(Command::SetSpeed(speed));
-            }
-            self.speed_presets(ui);
+            // Label, slider, value and presets as one group: when the bar is
+            // too narrow the whole speed control moves to the next row
+            // instead of splitting its ×1 … ×10 buttons across two.
+            ui.horizontal(|ui| {
+                let speed_label = ui.label("speed");
+                let r = ui
+                    .add(
+                        egui::Slider::new(&mut speed, SPEED_RANGE.0..=SPEED_RANGE.1)
+                            .logarithmic(true)
+                            .show_value(false),
+                    )
+                    .labelled_by(speed_label.id);
+                ui.label(format!("{:.2}×", self.settings.speed));
+                if r.changed() {
+                    self.queue.push(Command::SetSpeed(speed));
+                }
+                self.speed_presets(ui);
+            });
             ui.separator();
             let pinned = self.baseline.is_some();
             if ui
