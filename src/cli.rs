@@ -24,6 +24,7 @@ use serde::Serialize;
 
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::elements::show_value;
+use crate::sim::fit::{FitJob, FitSpec, Target};
 use crate::sim::presets;
 use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits};
 
@@ -107,6 +108,7 @@ pub fn run(args: &[String]) -> Result<String, CliError> {
     match args.first().map(String::as_str) {
         Some("simulate") => simulate(parse_simulate(&args[1..])?),
         Some("models") => Ok(models_text()),
+        Some("fit") => fit(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
         Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate or models)"))),
     }
@@ -118,6 +120,13 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                     [--beats N | --duration S] [--dt S]
                     [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
                     [--settle shooting|beats]
+  haemolab fit --model NAME [--scenario NAME] [--set PARAM=VALUE]...
+               --target METRIC=VALUE... [--fit PARAM,PARAM,...]
+               [--max-iterations N] [--max-evaluations N]
+                       fit parameters so that the steady state shows the targets
+                       (sbp_mmhg, dbp_mmhg, map_mmhg, sv_ml, edv_ml, esv_ml, ef,
+                       co_l_min, edp_mmhg, cvp_mmhg, pa_p_mean_mmhg, pawp_mmhg,
+                       hr_bpm, or any metric key of simulate)
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -455,3 +464,156 @@ const METRIC_KEYS: &[(&str, &str)] = &[
         "reflex models: beat means of the controlled unstressed volumes [ml], heart period [s]",
     ),
 ];
+
+/// The JSON `fit` prints.
+#[derive(Serialize)]
+struct FitOutput {
+    model: String,
+    scenario: String,
+    verdict: &'static str,
+    message: String,
+    params: Vec<FitParamOutput>,
+    targets: Vec<FitTargetOutput>,
+    iterations: u32,
+    evaluations: u32,
+    steps: u64,
+    wall_time_s: f64,
+    /// The time step the fit ran at (with `hr_bpm`: a beat of whole steps); give it to simulate as `--dt`.
+    dt_s: f64,
+    singular_values: Vec<f64>,
+    flat_directions: Vec<Vec<String>>,
+    /// `--set` arguments reproducing the fitted model (with the same `--model`/`--scenario`).
+    set_args: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct FitParamOutput {
+    path: String,
+    unit: &'static str,
+    initial: f64,
+    fitted: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    at_bound: Option<&'static str>,
+}
+
+#[derive(Serialize)]
+struct FitTargetOutput {
+    metric: String,
+    target: f64,
+    achieved: Option<f64>,
+    rel_error: Option<f64>,
+    met: bool,
+}
+
+fn fit(args: &[String]) -> Result<String, CliError> {
+    let (mut model, mut scenario) = (None, None);
+    let mut sets: Vec<(String, f64)> = Vec::new();
+    let mut targets: Vec<Target> = Vec::new();
+    let mut params: Vec<String> = Vec::new();
+    let (mut max_iterations, mut max_evaluations) = (None, None);
+    let pair = |flag: &str, text: &str| -> Result<(String, f64), CliError> {
+        let (name, v) =
+            text.split_once('=').ok_or_else(|| usage(format!("{flag} expects NAME=VALUE, got \"{text}\"")))?;
+        let v: f64 = v.trim().parse().map_err(|_| usage(format!("{flag} {name}: \"{v}\" is not a number")))?;
+        if !v.is_finite() {
+            return Err(usage(format!("{flag} {name}: the value must be finite")));
+        }
+        Ok((name.trim().to_string(), v))
+    };
+    let count = |flag: &str, text: &str| -> Result<u32, CliError> {
+        match text.parse::<u32>() {
+            Ok(n) if (1..=100_000).contains(&n) => Ok(n),
+            _ => Err(usage(format!("{flag} must be a whole number within [1, 100000], got \"{text}\""))),
+        }
+    };
+    let mut it = args.iter();
+    while let Some(flag) = it.next() {
+        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
+        match flag.as_str() {
+            "--model" => model = Some(value("a model name")?),
+            "--scenario" => scenario = Some(value("a scenario name")?),
+            "--set" => sets.push(pair("--set", &value("NAME=VALUE")?)?),
+            "--target" => {
+                let (k, v) = pair("--target", &value("METRIC=VALUE")?)?;
+                targets.push(Target::new(k, v));
+            }
+            "--fit" => params.extend(
+                value("a comma-separated parameter list")?
+                    .split(',')
+                    .map(|p| p.trim().to_string())
+                    .filter(|p| !p.is_empty()),
+            ),
+            "--max-iterations" => max_iterations = Some(count(flag, &value("a number")?)?),
+            "--max-evaluations" => max_evaluations = Some(count(flag, &value("a number")?)?),
+            other => return Err(usage(format!("unknown option \"{other}\" for fit"))),
+        }
+    }
+    let model = model.ok_or_else(|| usage(format!("fit needs --model ({})", presets::model_names().join("|"))))?;
+    if targets.is_empty() {
+        return Err(usage("fit needs at least one --target METRIC=VALUE (e.g. --target sbp_mmhg=150)"));
+    }
+    let scenario = scenario.unwrap_or_else(|| presets::HEALTHY.to_string());
+    let netlist = presets::model_with_scenario(&model, Some(&scenario)).map_err(|e| usage(e.to_string()))?;
+    let scheme = Scheme::default();
+    let mut sim = Simulation::new(netlist, scheme, scheme.default_dt()).map_err(|e| usage(e.to_string()))?;
+    for (name, value) in &sets {
+        sim.set_param(name, *value).map_err(|e| usage(e.to_string()))?;
+    }
+    let start = sim.state().clone();
+    sim.set_state(start).map_err(|e| usage(e.to_string()))?;
+    let mut spec = FitSpec::new(targets);
+    spec.params = params;
+    if let Some(n) = max_iterations {
+        spec.max_iterations = n;
+    }
+    if let Some(n) = max_evaluations {
+        spec.max_evaluations = n;
+    }
+    let began = Instant::now();
+    let job = FitJob::new(&sim, spec).map_err(usage)?;
+    let result = job.run();
+    let wall_time_s = began.elapsed().as_secs_f64();
+    let finite = |v: f64| v.is_finite().then_some(v);
+    // The --set arguments given (not fitted) come first: together they rebuild the fitted model.
+    let fitted: Vec<&str> = result.params.iter().map(|p| p.path.as_str()).collect();
+    let mut set_args: Vec<String> =
+        sets.iter().filter(|(n, _)| !fitted.contains(&n.as_str())).map(|(n, v)| format!("{n}={v}")).collect();
+    set_args.extend(result.set_args());
+    let output = FitOutput {
+        model,
+        scenario,
+        verdict: result.verdict.name(),
+        message: result.message.clone(),
+        params: result
+            .params
+            .iter()
+            .map(|p| FitParamOutput {
+                path: p.path.clone(),
+                unit: p.unit.symbol(),
+                initial: p.initial,
+                fitted: p.value,
+                at_bound: p.at_bound,
+            })
+            .collect(),
+        targets: result
+            .targets
+            .iter()
+            .map(|t| FitTargetOutput {
+                metric: t.key.clone(),
+                target: t.target,
+                achieved: finite(t.achieved),
+                rel_error: finite(t.rel_error),
+                met: t.met,
+            })
+            .collect(),
+        iterations: result.iterations,
+        evaluations: result.evaluations,
+        steps: result.steps,
+        wall_time_s,
+        dt_s: result.dt,
+        singular_values: result.singular_values.clone(),
+        flat_directions: result.flat_directions.clone(),
+        set_args,
+    };
+    serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+}

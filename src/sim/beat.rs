@@ -266,6 +266,8 @@ impl BeatSummary {
                 ("v_max_ml", s.v_max),
                 ("v_min_ml", s.v_min),
                 ("v_mean_ml", s.v_mean),
+                ("p_amp_mmhg", s.p_max - s.p_min),
+                ("v_amp_ml", s.v_max - s.v_min),
             ] {
                 m.insert(format!("{name}_{k}"), finite(v));
             }

@@ -9,6 +9,7 @@
 pub mod beat;
 pub mod driver;
 pub mod elements;
+pub mod fit;
 pub mod limits;
 pub mod manoeuvre;
 pub mod netlist;
