@@ -1,0 +1,207 @@
+//! The fitter (src/sim/fit.rs): it recovers known parameters from their own
+//! read-outs, says honestly when targets cannot be met or parameters not told
+//! apart, refuses what it cannot fit, and runs in resumable chunks.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use haemolab::sim::fit::{FitJob, FitProgress, FitSpec, Target, Verdict, default_params, fit};
+use haemolab::sim::{Scheme, Simulation, presets};
+
+fn sim(model: &str) -> Simulation {
+    let netlist = presets::model(model).unwrap();
+    Simulation::new(netlist, Scheme::default(), Scheme::default().default_dt()).unwrap()
+}
+
+/// The steady-state read-outs of `sim` for `keys`.
+fn readouts(sim: &Simulation, keys: &[&str]) -> Vec<Target> {
+    let mut s = sim.clone();
+    s.reach_steady_state(haemolab::sim::SettleMethod::Shooting, 2000, 1e-6).unwrap();
+    let m = s.last_beat().unwrap().metrics(s.network());
+    keys.iter().map(|k| Target::new(*k, m[*k].unwrap())).collect()
+}
+
+/// A fixed-seed xorshift: the perturbations are the same on every run.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+const SIX_PARAMS: [&str; 5] = ["lv.ees", "lv.eed", "sys.resistance", "ao.compliance", "stressed_volume"];
+const SIX_TARGETS: [&str; 6] = ["sbp_mmhg", "dbp_mmhg", "map_mmhg", "edv_ml", "esv_ml", "edp_mmhg"];
+
+#[test]
+fn recovers_six_from_its_own_readouts_after_20_random_perturbations() {
+    let truth = sim("six");
+    let targets = readouts(&truth, &SIX_TARGETS);
+    let true_values: Vec<f64> = SIX_PARAMS.iter().map(|p| truth.network().param(p).unwrap()).collect();
+    let mut rng = Rng(0x5eed_1234_abcd_0001);
+    let mut worst_param: f64 = 0.0;
+    let mut worst_target: f64 = 0.0;
+    for case in 0..20 {
+        // 4 or 5 of the five parameters, each by a factor within ±30 %.
+        let count = if rng.next() < 0.5 { 4 } else { 5 };
+        let skip = if count == 4 { (rng.next() * 5.0) as usize } else { usize::MAX };
+        let mut start = truth.clone();
+        let mut factors = Vec::new();
+        for (k, p) in SIX_PARAMS.iter().enumerate() {
+            let f = if k == skip { 1.0 } else { 0.7 + 0.6 * rng.next() };
+            factors.push(f);
+            start.set_param(p, true_values[k] * f).unwrap();
+        }
+        let state = start.state().clone();
+        start.set_state(state).unwrap();
+        let mut spec = FitSpec::new(targets.clone());
+        spec.params = SIX_PARAMS.iter().map(|s| s.to_string()).collect();
+        let result = fit(&start, spec).unwrap();
+        assert_eq!(result.verdict, Verdict::Converged, "case {case} {factors:?}: {}", result.message);
+        for (p, truth) in result.params.iter().zip(&true_values) {
+            let e = (p.value - truth).abs() / truth;
+            worst_param = worst_param.max(e);
+            assert!(e < 0.01, "case {case} {factors:?}: {} = {} (true {truth}, {:.3} %)", p.path, p.value, 100.0 * e);
+        }
+        for t in &result.targets {
+            worst_target = worst_target.max(t.rel_error.abs());
+            assert!(t.rel_error.abs() < 0.005, "case {case}: {} {} vs {}", t.key, t.achieved, t.target);
+        }
+        assert!(result.iterations <= 30, "case {case}: {} iterations", result.iterations);
+    }
+    println!("worst parameter error {worst_param:.2e}, worst target error {worst_target:.2e}");
+}
+
+#[test]
+fn unreachable_targets_end_with_a_clear_verdict_and_no_nan() {
+    // EF 90 % and SV 20 ml cannot both hold with EDV 160 ml (EF · EDV = 144 ml).
+    let targets = vec![Target::new("ef", 0.9), Target::new("sv_ml", 20.0), Target::new("edv_ml", 160.0)];
+    let result = fit(&sim("six"), FitSpec::new(targets)).unwrap();
+    assert_eq!(result.verdict, Verdict::TargetsNotMet, "{}", result.message);
+    assert!(result.message.contains("targets not all met"), "{}", result.message);
+    assert!(result.targets.iter().any(|t| !t.met));
+    for t in &result.targets {
+        assert!(t.achieved.is_finite() && t.rel_error.is_finite(), "{t:?}");
+        if !t.met {
+            assert!(result.message.contains(&t.key), "{} not named in: {}", t.key, result.message);
+        }
+    }
+    assert!(result.params.iter().all(|p| p.value.is_finite() && p.value > 0.0));
+    assert!(result.iterations <= haemolab::sim::fit::MAX_ITERATIONS);
+    assert!(result.evaluations <= haemolab::sim::fit::MAX_EVALUATIONS + 1);
+}
+
+#[test]
+fn a_tight_budget_is_kept() {
+    let targets = vec![Target::new("sbp_mmhg", 180.0), Target::new("dbp_mmhg", 110.0)];
+    let mut spec = FitSpec::new(targets);
+    spec.max_iterations = 2;
+    let result = fit(&sim("six"), spec).unwrap();
+    assert!(result.iterations <= 2, "{}", result.iterations);
+    assert_eq!(result.verdict, Verdict::TargetsNotMet, "two iterations cannot get there: {}", result.message);
+    assert!(result.message.contains("within the budget"), "{}", result.message);
+}
+
+#[test]
+fn more_parameters_than_targets_are_reported_not_identifiable() {
+    let targets = vec![Target::new("sbp_mmhg", 140.0), Target::new("dbp_mmhg", 90.0)];
+    let mut spec = FitSpec::new(targets);
+    spec.params = SIX_PARAMS.iter().map(|s| s.to_string()).collect();
+    let result = fit(&sim("six"), spec).unwrap();
+    assert_eq!(result.verdict, Verdict::NotIdentifiable, "{}", result.message);
+    assert!(result.targets.iter().all(|t| t.met));
+    // Two targets fix at most two directions of five parameters.
+    assert!(result.flat_directions.len() >= 3, "{:?}", result.flat_directions);
+    assert!(result.message.contains("not every parameter is identifiable"), "{}", result.message);
+    assert!(SIX_PARAMS.iter().any(|p| result.message.contains(p)), "{}", result.message);
+}
+
+#[test]
+fn a_well_posed_fit_is_converged_and_its_set_args_reproduce_it() {
+    let targets = vec![
+        Target::new("hr_bpm", 72.0),
+        Target::new("sbp_mmhg", 150.0),
+        Target::new("dbp_mmhg", 95.0),
+        Target::new("edv_ml", 160.0),
+        Target::new("ef", 0.35),
+    ];
+    let result = fit(&sim("six"), FitSpec::new(targets.clone())).unwrap();
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    assert_eq!(result.params[0].path, "heart_rate");
+    assert_eq!(result.params[0].value, 72.0);
+    assert!(result.singular_values.iter().all(|s| *s > 0.0));
+    // The fitted values applied to a fresh six at the fit's dt give the targets.
+    let mut check = Simulation::new(presets::model("six").unwrap(), Scheme::default(), result.dt).unwrap();
+    for arg in result.set_args() {
+        let (name, value) = arg.split_once('=').unwrap();
+        check.set_param(name, value.parse().unwrap()).unwrap();
+    }
+    let state = check.state().clone();
+    check.set_state(state).unwrap();
+    let keys: Vec<&str> = targets.iter().map(|t| t.key.as_str()).collect();
+    for (got, want) in readouts(&check, &keys).iter().zip(&targets) {
+        assert!((got.value - want.value).abs() <= 1e-3 * want.value, "{}: {} vs {}", want.key, got.value, want.value);
+    }
+}
+
+#[test]
+fn resumable_chunks_end_exactly_where_one_run_ends() {
+    let targets = vec![Target::new("sbp_mmhg", 130.0), Target::new("dbp_mmhg", 85.0), Target::new("sv_ml", 60.0)];
+    let whole = fit(&sim("six"), FitSpec::new(targets.clone())).unwrap();
+    let mut job = FitJob::new(&sim("six"), FitSpec::new(targets)).unwrap();
+    let mut chunks = 0;
+    let chunked = loop {
+        chunks += 1;
+        match job.advance(50_000) {
+            FitProgress::Done(r) => break *r,
+            FitProgress::Running { evaluations, .. } => assert!(evaluations > 0),
+        }
+        assert!(chunks < 10_000);
+    };
+    assert!(chunks > 10, "the fit should take many chunks, took {chunks}");
+    assert_eq!(chunked, whole);
+    assert!(job.is_done());
+}
+
+#[test]
+fn refuses_what_it_cannot_fit_with_a_message() {
+    let six = sim("six");
+    let bad = |targets: Vec<Target>, params: &[&str]| {
+        let mut spec = FitSpec::new(targets);
+        spec.params = params.iter().map(|s| s.to_string()).collect();
+        FitJob::new(&six, spec).err().unwrap()
+    };
+    let e = bad(vec![Target::new("sbp_mmhg", 1000.0)], &[]);
+    assert!(e.contains("plausible range"), "{e}");
+    let e = bad(vec![Target::new("no_such_mmhg", 10.0)], &[]);
+    assert!(e.contains("no read-out"), "{e}");
+    let e = bad(vec![Target::new("sbp_mmhg", 120.0)], &["lv.vd"]);
+    assert!(e.contains("zero or negative"), "{e}");
+    let e = bad(vec![Target::new("sbp_mmhg", 120.0)], &["nope.ees"]);
+    assert!(e.contains("no parameter"), "{e}");
+    let e = bad(vec![], &[]);
+    assert!(e.contains("at least one target"), "{e}");
+    let e = bad(vec![Target::new("sbp_mmhg", f64::NAN)], &[]);
+    assert!(e.contains("not a number"), "{e}");
+    let e = FitJob::new(&sim("ursino"), FitSpec::new(vec![Target::new("sbp_mmhg", 120.0)])).err().unwrap();
+    assert!(e.contains("reflex"), "{e}");
+}
+
+#[test]
+fn default_sets_follow_the_targets() {
+    let six = sim("six");
+    let t = |keys: &[&str]| keys.iter().map(|k| Target::new(*k, 1.0)).collect::<Vec<_>>();
+    assert_eq!(
+        default_params(six.network(), &t(&["hr_bpm", "sbp_mmhg", "dbp_mmhg", "edv_ml", "ef"])),
+        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance"]
+    );
+    assert_eq!(
+        default_params(six.network(), &t(&["sbp_mmhg", "dbp_mmhg", "edv_ml", "ef", "edp_mmhg"])),
+        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance", "lv.eed"]
+    );
+    // Smith's exponential EDPVR: its scale P0 instead of Eed.
+    let smith = sim("smith");
+    let p = default_params(smith.network(), &t(&["sbp_mmhg", "dbp_mmhg", "edv_ml", "ef", "edp_mmhg"]));
+    assert_eq!(p.last().map(String::as_str), Some("lv.p0"), "{p:?}");
+}
