@@ -205,3 +205,50 @@ fn default_sets_follow_the_targets() {
     let p = default_params(smith.network(), &t(&["sbp_mmhg", "dbp_mmhg", "edv_ml", "ef", "edp_mmhg"]));
     assert_eq!(p.last().map(String::as_str), Some("lv.p0"), "{p:?}");
 }
+
+/// Smith's Wiggers targets (thesis Table 2.5, MODEL.md §3.4).
+const TABLE_2_5: [(&str, f64); 10] = [
+    ("ao_p_amp_mmhg", 40.0),
+    ("ao_p_mean_mmhg", 100.0),
+    ("pa_p_amp_mmhg", 17.0),
+    ("pa_p_mean_mmhg", 16.5),
+    ("lv_v_amp_ml", 70.0),
+    ("lv_v_mean_ml", 80.0),
+    ("rv_v_amp_ml", 70.0),
+    ("rv_v_mean_ml", 80.0),
+    ("pu_p_mean_mmhg", 2.0),
+    ("vc_p_mean_mmhg", 2.0),
+];
+
+#[test]
+fn smith_fitted_meets_table_2_5_and_is_what_the_fit_finds() {
+    let netlist = presets::model_with_scenario("smith", Some("smith-fitted")).unwrap();
+    let preset = Simulation::new(netlist, Scheme::default(), Scheme::default().default_dt()).unwrap();
+    let keys: Vec<&str> = TABLE_2_5.iter().map(|(k, _)| *k).collect();
+    for (got, (key, want)) in readouts(&preset, &keys).iter().zip(TABLE_2_5) {
+        assert!((got.value - want).abs() <= 1e-6 * want, "{key}: {} vs {want}", got.value);
+    }
+    // The README's fit, from the thesis set, lands on the shipped values.
+    let targets = TABLE_2_5.iter().map(|(k, v)| Target::new(*k, *v)).collect();
+    let mut spec = FitSpec::new(targets);
+    spec.params = [
+        "ao.compliance",
+        "sys.resistance",
+        "pa.compliance",
+        "pul.resistance",
+        "lv.ees",
+        "lv.p0",
+        "rv.ees",
+        "rv.p0",
+        "stressed_volume",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let result = fit(&sim("smith"), spec).unwrap();
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    for p in &result.params {
+        let shipped = preset.network().param(&p.path).unwrap();
+        assert!((p.value - shipped).abs() <= 1e-6 * shipped, "{}: fit {} vs shipped {shipped}", p.path, p.value);
+    }
+}

@@ -53,6 +53,7 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("mitral-regurgitation-severe", include_str!("../../assets/scenarios/mitral-regurgitation-severe.json")),
     ("carotid-sinus-low", include_str!("../../assets/scenarios/carotid-sinus-low.json")),
     ("carotid-sinus-high", include_str!("../../assets/scenarios/carotid-sinus-high.json")),
+    ("smith-fitted", include_str!("../../assets/scenarios/smith-fitted.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.
