@@ -5,8 +5,12 @@
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
 //!                   [--settle shooting|beats]
+//! haemolab fit --model <M> [--scenario NAME] [--set NAME=VALUE]... --target METRIC=VALUE...
+//!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N]
 //! haemolab models
 //! ```
+//! `fit` prints the fit's JSON ([`crate::sim::fit`]): verdict, parameters,
+//! targets with their errors, `set_args` reproducing the fitted model.
 //! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
 //! to the periodic steady state (at most 2000 beats): by shooting
 //! ([`crate::sim::shooting`]) and one analysed beat of the orbit, or with

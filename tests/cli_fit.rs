@@ -17,12 +17,34 @@ fn json(args: &[&str]) -> serde_json::Value {
 #[test]
 fn fit_prints_the_fit_and_its_set_args_rebuild_it() {
     let v = json(&[
-        "fit", "--model", "six", "--target", "sbp_mmhg=150", "--target", "dbp_mmhg=95", "--target", "hr_bpm=72",
-        "--target", "edv_ml=160", "--target", "ef=0.35",
+        "fit",
+        "--model",
+        "six",
+        "--target",
+        "sbp_mmhg=150",
+        "--target",
+        "dbp_mmhg=95",
+        "--target",
+        "hr_bpm=72",
+        "--target",
+        "edv_ml=160",
+        "--target",
+        "ef=0.35",
     ]);
     for key in [
-        "model", "scenario", "verdict", "message", "params", "targets", "iterations", "evaluations", "wall_time_s",
-        "dt_s", "set_args", "singular_values", "flat_directions",
+        "model",
+        "scenario",
+        "verdict",
+        "message",
+        "params",
+        "targets",
+        "iterations",
+        "evaluations",
+        "wall_time_s",
+        "dt_s",
+        "set_args",
+        "singular_values",
+        "flat_directions",
     ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
@@ -52,8 +74,19 @@ fn fit_prints_the_fit_and_its_set_args_rebuild_it() {
 #[test]
 fn fit_takes_a_scenario_a_parameter_list_and_sets() {
     let v = json(&[
-        "fit", "--model", "six", "--scenario", "hfref", "--set", "av.resistance=0.05", "--target", "sbp_mmhg=110",
-        "--target", "dbp_mmhg=70", "--fit", "sys.resistance,ao.compliance",
+        "fit",
+        "--model",
+        "six",
+        "--scenario",
+        "hfref",
+        "--set",
+        "av.resistance=0.05",
+        "--target",
+        "sbp_mmhg=110",
+        "--target",
+        "dbp_mmhg=70",
+        "--fit",
+        "sys.resistance,ao.compliance",
     ]);
     assert_eq!(v["scenario"], "hfref");
     assert_eq!(v["verdict"], "converged", "{}", v["message"]);
@@ -64,7 +97,8 @@ fn fit_takes_a_scenario_a_parameter_list_and_sets() {
 
 #[test]
 fn unreachable_targets_say_so_without_nan() {
-    let out = haemolab(&["fit", "--model", "six", "--target", "ef=0.9", "--target", "sv_ml=20", "--target", "edv_ml=160"]);
+    let out =
+        haemolab(&["fit", "--model", "six", "--target", "ef=0.9", "--target", "sv_ml=20", "--target", "edv_ml=160"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(!text.contains("NaN") && !text.contains("null"), "{text}");

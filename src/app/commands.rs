@@ -100,4 +100,9 @@ pub enum Command {
     ExportCompareCsv,
     /// Save a picture of the comparison as PNG.
     ExportComparePng,
+    // Fit to patient
+    /// Fit the running model to these measurements (frame by frame).
+    StartFit(Vec<crate::sim::fit::Target>),
+    /// Stop the fit; the best model so far keeps running.
+    CancelFit,
 }

@@ -409,6 +409,18 @@ impl Core {
         self.info(SETTLING_TEXT);
     }
 
+    /// Replaces the running simulation by `sim` (same model: a fit's point)
+    /// and shows it from a fresh plot (two recorded beats).
+    pub fn show_simulation(&mut self, sim: Simulation) {
+        self.settling = None;
+        self.cancel_occlusion();
+        self.sim = sim;
+        self.restart_traces();
+        if let Err(e) = self.step_beat().and_then(|()| self.step_beat()) {
+            self.error(e);
+        }
+    }
+
     /// Whether a settle job is running.
     pub fn is_settling(&self) -> bool {
         self.settling.is_some()

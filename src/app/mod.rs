@@ -13,6 +13,7 @@ pub mod clock;
 pub mod commands;
 pub mod compare;
 pub mod core;
+pub mod fit;
 pub mod manoeuvres;
 pub mod platform;
 pub mod plots;
@@ -78,6 +79,8 @@ pub struct HaemoApp {
     /// Opens, resets and the Steady-state command settle frame by frame
     /// ([`Core::start_settling`]) rather than in one blocking call.
     settle_in_frames: bool,
+    /// The "Fit to patient" panel: form, fit in progress, last result.
+    pub fit: fit::FitPanel,
 }
 
 impl HaemoApp {
@@ -121,6 +124,7 @@ impl HaemoApp {
             screenshot: Arc::default(),
             style_applied: None,
             settle_in_frames: false,
+            fit: fit::FitPanel::new(),
         };
         if let Some(fragment) = platform::url_fragment() {
             app.load_link(&fragment);
@@ -181,6 +185,11 @@ impl HaemoApp {
 
     /// Advances the simulation by a wall-clock interval × speed (if playing).
     pub fn tick(&mut self, wall_dt_s: f64) {
+        if self.is_fitting() {
+            // A fit replaces real-time stepping while it lasts.
+            self.advance_fit();
+            return;
+        }
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         core.frame.speed = self.settings.speed;
         if core.is_settling() {
@@ -211,6 +220,24 @@ impl HaemoApp {
 
     /// Applies one command.
     pub fn apply(&mut self, ctx: Option<&egui::Context>, command: Command) {
+        match command {
+            Command::StartFit(targets) => return self.start_fit(targets),
+            Command::CancelFit => return self.cancel_fit(),
+            // Anything that changes the model ends a fit in progress.
+            Command::SetModel(_)
+            | Command::SetScenario(_)
+            | Command::Reset
+            | Command::SetParam { .. }
+            | Command::LoadLink(_)
+            | Command::LoadScenarioText(_)
+            | Command::Settle
+            | Command::StepBeat
+                if self.is_fitting() =>
+            {
+                self.cancel_fit()
+            }
+            _ => {}
+        }
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         let split = self.settle_in_frames;
         // Stepping by hand, pausing or a parameter change ends a settle job
@@ -382,6 +409,8 @@ impl HaemoApp {
                 drop(core);
                 self.apply_compare(ctx, c);
             }
+            // Handled above.
+            Command::StartFit(_) | Command::CancelFit => {}
         }
     }
 

@@ -566,6 +566,8 @@ impl HaemoApp {
         drop(core);
         self.manoeuvre_panel(ui);
         ui.separator();
+        self.fit_panel(ui);
+        ui.separator();
         let Ok(core) = self.core.try_borrow() else { return };
         if let Some(s) = current {
             ui.heading(plain(&s.title));

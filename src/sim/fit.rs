@@ -85,7 +85,13 @@ pub const TARGETS: &[TargetKind] = &[
     TargetKind { key: "ef", label: "Ejection fraction", unit: "", min: 0.05, max: 0.95 },
     TargetKind { key: "co_l_min", label: "Cardiac output", unit: "L/min", min: 0.5, max: 25.0 },
     TargetKind { key: "edp_mmhg", label: "End-diastolic pressure", unit: "mmHg", min: 0.1, max: 50.0 },
-    TargetKind { key: "cvp_mmhg", label: "Mean right-atrial / central venous pressure", unit: "mmHg", min: 0.5, max: 30.0 },
+    TargetKind {
+        key: "cvp_mmhg",
+        label: "Mean right-atrial / central venous pressure",
+        unit: "mmHg",
+        min: 0.5,
+        max: 30.0,
+    },
     TargetKind { key: "pa_p_mean_mmhg", label: "Mean pulmonary artery pressure", unit: "mmHg", min: 5.0, max: 80.0 },
     TargetKind { key: "pawp_mmhg", label: "Pulmonary wedge (left-atrial) pressure", unit: "mmHg", min: 1.0, max: 50.0 },
 ];
@@ -114,9 +120,7 @@ impl Target {
 /// The scale a relative residual divides by: |target|, at least a floor of
 /// its unit (so a target of 0 mmHg still has a scale).
 fn residual_scale(key: &str, value: f64) -> f64 {
-    let floor = if key.ends_with("_mmhg") {
-        1.0
-    } else if key.ends_with("_ml") {
+    let floor = if key.ends_with("_mmhg") || key.ends_with("_ml") {
         1.0
     } else if key == "ef" || key.ends_with("_rf") || key.ends_with("_ef") {
         0.01
@@ -413,7 +417,10 @@ impl FitJob {
                 return Err(format!("parameter {path} is listed twice"));
             }
             let d = descs.iter().find(|d| &d.path == path).ok_or_else(|| {
-                format!("model \"{}\" has no parameter \"{path}\" (`haemolab models` lists them)", network.netlist().name)
+                format!(
+                    "model \"{}\" has no parameter \"{path}\" (`haemolab models` lists them)",
+                    network.netlist().name
+                )
             })?;
             if d.scale != ParamScale::Positive || d.min <= 0.0 || d.value <= 0.0 {
                 return Err(format!(
@@ -559,8 +566,8 @@ impl FitJob {
         let (a, g) = normal_equations(&j, &p.r, n);
         let mut m = a.clone();
         let largest = (0..n).map(|k| a[k][k]).fold(0.0, f64::max).max(1e-300);
-        for k in 0..n {
-            m[k][k] += lambda * a[k][k].max(1e-12 * largest);
+        for (k, row) in m.iter_mut().enumerate() {
+            row[k] += lambda * a[k][k].max(1e-12 * largest);
         }
         let neg_g: Vec<f64> = g.iter().map(|v| -v).collect();
         let Some(mut delta) = solve(&m, &neg_g) else {
@@ -570,8 +577,7 @@ impl FitJob {
         if longest > MAX_LOG_STEP {
             delta.iter_mut().for_each(|d| *d *= MAX_LOG_STEP / longest);
         }
-        let u: Vec<f64> =
-            (0..n).map(|k| (p.u[k] + delta[k]).clamp(self.lower[k], self.upper[k])).collect();
+        let u: Vec<f64> = (0..n).map(|k| (p.u[k] + delta[k]).clamp(self.lower[k], self.upper[k])).collect();
         let moved = u.iter().zip(&p.u).fold(0.0, |s: f64, (a, b)| s.max((a - b).abs()));
         if moved <= 1e-12 {
             // Nothing left to move (at the bounds, or at a minimum).
@@ -646,7 +652,13 @@ impl FitJob {
             targets: self
                 .targets
                 .iter()
-                .map(|t| TargetResult { key: t.key.clone(), target: t.value, achieved: f64::NAN, rel_error: f64::NAN, met: false })
+                .map(|t| TargetResult {
+                    key: t.key.clone(),
+                    target: t.value,
+                    achieved: f64::NAN,
+                    rel_error: f64::NAN,
+                    met: false,
+                })
                 .collect(),
             iterations: self.iterations,
             evaluations: self.evaluations,
@@ -672,7 +684,13 @@ impl FitJob {
                 None
             };
             let value = u[k].exp().clamp(self.lower[k].exp(), self.upper[k].exp());
-            out.push(FittedParam { path: path.clone(), unit: self.units[k], initial: self.initial[k], value, at_bound });
+            out.push(FittedParam {
+                path: path.clone(),
+                unit: self.units[k],
+                initial: self.initial[k],
+                value,
+                at_bound,
+            });
         }
         out
     }
@@ -729,10 +747,7 @@ impl FitJob {
                 ),
             )
         } else {
-            (
-                Verdict::Converged,
-                format!("converged: every target within {} %", 100.0 * MET_TOLERANCE),
-            )
+            (Verdict::Converged, format!("converged: every target within {} %", 100.0 * MET_TOLERANCE))
         };
         if verdict == Verdict::TargetsNotMet && !flats.is_empty() {
             message.push_str(&format!("; also not identifiable: {}", flats.join("; ")));
@@ -811,6 +826,7 @@ fn transpose(columns: &[Vec<f64>], rows: usize) -> Vec<Vec<f64>> {
 }
 
 /// JᵀJ and Jᵀr.
+#[allow(clippy::needless_range_loop)] // index arithmetic reads as the formulas
 fn normal_equations(j: &[Vec<f64>], r: &[f64], n: usize) -> (Vec<Vec<f64>>, Vec<f64>) {
     let mut a = vec![vec![0.0; n]; n];
     let mut g = vec![0.0; n];
@@ -826,6 +842,7 @@ fn normal_equations(j: &[Vec<f64>], r: &[f64], n: usize) -> (Vec<Vec<f64>>, Vec<
 }
 
 /// Solves A x = b (Gaussian elimination, partial pivoting); `None` if singular.
+#[allow(clippy::needless_range_loop)] // index arithmetic reads as the formulas
 fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
     let n = b.len();
     let mut m: Vec<Vec<f64>> = a.iter().zip(b).map(|(row, &v)| row.iter().copied().chain([v]).collect()).collect();
@@ -854,12 +871,16 @@ fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
 }
 
 /// Eigenvalues and eigenvectors (columns) of a symmetric matrix by cyclic Jacobi rotations.
+#[allow(clippy::needless_range_loop)] // index arithmetic reads as the formulas
 fn symmetric_eigen(a: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = a.len();
     let mut m = a.to_vec();
     let mut v: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|k| if i == k { 1.0 } else { 0.0 }).collect()).collect();
     for _ in 0..100 {
-        let off: f64 = (0..n).flat_map(|i| (0..n).filter(move |&k| k != i).map(move |k| (i, k))).map(|(i, k)| m[i][k] * m[i][k]).sum();
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&k| k != i).map(move |k| (i, k)))
+            .map(|(i, k)| m[i][k] * m[i][k])
+            .sum();
         let diag: f64 = (0..n).map(|i| m[i][i] * m[i][i]).sum();
         if off <= 1e-30 * diag.max(1e-300) {
             break;

@@ -59,6 +59,16 @@ pub fn ml_per_s_to_l_per_min(ml_per_s: f64) -> f64 {
     ml_per_s * 60.0 / 1000.0
 }
 
+/// A percentage (EF typed as 35 %) as a fraction (0.35).
+pub fn percent_to_fraction(percent: f64) -> f64 {
+    percent / 100.0
+}
+
+/// A fraction (0.35) as a percentage (35 %).
+pub fn fraction_to_percent(fraction: f64) -> f64 {
+    fraction * 100.0
+}
+
 /// Heart rate bpm → beat period s.
 pub fn period_from_bpm(bpm: f64) -> f64 {
     60.0 / bpm

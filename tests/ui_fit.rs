@@ -1,0 +1,131 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! The "Fit to patient" panel (issue 14): typed measurements, the Fit button,
+//! the fit spread over frames with the loop following it, the table, Cancel,
+//! range checks, pinning the fitted patient and sharing it.
+#![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
+#![allow(missing_docs)]
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use haemolab::app::HaemoApp;
+use haemolab::app::commands::Command;
+use haemolab::sim::fit::{TARGETS, Target};
+
+mod common;
+use common::{app, frame_harness};
+
+fn status(app: &HaemoApp) -> (String, bool) {
+    app.core.borrow().status.as_ref().map(|s| (s.text.clone(), s.error)).unwrap_or_default()
+}
+
+fn field(key: &str) -> usize {
+    TARGETS.iter().position(|t| t.key == key).unwrap()
+}
+
+fn harness(app: HaemoApp) -> Harness<'static, HaemoApp> {
+    let mut h = frame_harness(app, [1600.0, 1400.0]);
+    h.run_steps(2);
+    h
+}
+
+#[test]
+fn the_panel_fits_six_over_frames_and_the_patient_can_be_pinned_and_shared() {
+    let mut app = app("six");
+    for (key, text) in [("sbp_mmhg", "150"), ("dbp_mmhg", "95"), ("hr_bpm", "72"), ("edv_ml", "160"), ("ef", "35")] {
+        app.fit.form.fields[field(key)] = text.into();
+    }
+    let mut h = harness(app);
+    h.get_by_label("Fit to patient").click();
+    h.run_steps(2);
+    h.get_by_label("Fit").click();
+    h.run_steps(1);
+    let mut app = h.into_state();
+    assert!(app.is_fitting(), "status: {:?}", status(&app));
+    // Frames: each advances a budget of steps, and the loop on screen follows the best point.
+    let mut frames = 0;
+    let mut shown_models = Vec::new();
+    while app.is_fitting() {
+        app.tick(1.0 / 60.0);
+        frames += 1;
+        let r = app.core.borrow().sim.network().param("sys.resistance").unwrap();
+        if shown_models.last() != Some(&r) {
+            shown_models.push(r);
+        }
+        assert!(frames < 5000, "the fit does not end");
+    }
+    assert!(frames > 5, "the fit should be spread over frames, took {frames}");
+    assert!(shown_models.len() > 2, "the loop should move as the fit proceeds: {shown_models:?}");
+    let (text, error) = status(&app);
+    assert!(text.contains("converged") && !error, "{text}");
+    // The running model shows the measurements (EF typed in %, fitted as a fraction).
+    let m = app.core.borrow().metrics();
+    for (key, want) in [("sbp_mmhg", 150.0), ("dbp_mmhg", 95.0), ("edv_ml", 160.0), ("ef", 0.35)] {
+        let got = m[key].unwrap();
+        assert!((got - want).abs() <= 2e-3 * want, "{key}: {got} vs {want}");
+    }
+    assert!((m["hr_bpm"].unwrap() - 72.0).abs() < 1e-6);
+    // The fitted patient is the running scenario with changed parameters: a link carries them.
+    let changed = app.core.borrow().changed_params();
+    for p in ["heart_rate", "sys.resistance", "lv.ees", "stressed_volume", "ao.compliance"] {
+        assert!(changed.iter().any(|(path, _)| path == p), "{p} not in {changed:?}");
+    }
+    // The table and the pin button.
+    let mut h = harness(app);
+    h.get_by_label("Fit to patient").click();
+    h.run_steps(2);
+    h.get_by_label("measured");
+    assert_eq!(h.get_all_by_label("Systolic pressure").count(), 2, "the form's row and the table's");
+    h.get_by_label("Pin as baseline").click();
+    h.run_steps(1);
+    let app = h.into_state();
+    assert!(app.baseline.is_some(), "pinned: {:?}", status(&app));
+}
+
+#[test]
+fn out_of_range_or_garbled_measurements_are_refused_with_their_name() {
+    let mut app = app("six");
+    app.fit.form.fields[field("sbp_mmhg")] = "900".into();
+    let mut h = harness(app);
+    h.get_by_label("Fit to patient").click();
+    h.run_steps(2);
+    h.get_by_label("Fit").click();
+    h.run_steps(1);
+    let mut app = h.into_state();
+    assert!(!app.is_fitting());
+    let (text, error) = status(&app);
+    assert!(error && text.contains("Systolic pressure must be within 40–300 mmHg"), "{text}");
+    app.fit.form.fields[field("sbp_mmhg")] = "1x0".into();
+    let e = haemolab::app::fit::parse_form(&app.fit.form).unwrap_err();
+    assert!(e.contains("not a number"), "{e}");
+    app.fit.form.fields[field("sbp_mmhg")] = String::new();
+    app.fit.form.fields[field("ef")] = "35".into();
+    assert_eq!(haemolab::app::fit::parse_form(&app.fit.form).unwrap(), [Target::new("ef", 0.35)]);
+    // A reflex model: a clear message, nothing runs.
+    let mut ursino = common::app("ursino");
+    ursino.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 130.0)]));
+    assert!(!ursino.is_fitting());
+    let (text, error) = status(&ursino);
+    assert!(error && text.contains("reflex"), "{text}");
+}
+
+#[test]
+fn cancel_keeps_the_best_model_so_far_and_a_model_change_ends_the_fit() {
+    let mut app = app("six");
+    let before = app.core.borrow().sim.network().param("sys.resistance").unwrap();
+    app.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 170.0), Target::new("dbp_mmhg", 110.0)]));
+    assert!(app.is_fitting());
+    for _ in 0..20 {
+        app.tick(1.0 / 60.0);
+    }
+    assert!(app.is_fitting(), "still running after 20 frames");
+    app.apply(None, Command::CancelFit);
+    assert!(!app.is_fitting());
+    assert!(status(&app).0.contains("fit cancelled"));
+    let after = app.core.borrow().sim.network().param("sys.resistance").unwrap();
+    assert!(after > before, "the best point so far runs: {before} → {after}");
+    // Switching model while a fit runs ends it.
+    app.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 170.0)]));
+    assert!(app.is_fitting());
+    app.apply(None, Command::SetModel("three".into()));
+    assert!(!app.is_fitting());
+}
