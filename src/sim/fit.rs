@@ -147,7 +147,7 @@ const DEFAULT_CANDIDATES: &[(&str, &[&str])] = &[
 ];
 
 /// The default parameters to fit for `targets` on `network`: from
-/// [`DEFAULT_CANDIDATES`] in order, those the model has and some target
+/// a fixed candidate list, in order, those the model has and some target
 /// informs, at most as many as there are targets besides the heart rate
 /// (six with SBP, DBP, EDV, EF: systemic resistance, LV Ees, stressed volume,
 /// aortic compliance; with EDP also LV Eed).
