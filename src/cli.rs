@@ -323,6 +323,10 @@ pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<St
     }
     // A reflex's effectors (`emax_lv`, `r_sp`, `vu_sv_ml`, `heart_period_s`, …).
     out.extend(network.controller_values());
+    if network.has_posture() {
+        out.insert("tilt_angle_deg".to_string(), network.tilt_angle_deg());
+        out.insert("sequestered_ml".to_string(), state.sequestered_ml);
+    }
     out
 }
 

@@ -845,6 +845,9 @@ pub struct CouplingStats {
     pub septum_volume: Option<(f64, f64)>,
     /// time-mean P_peri = P_pcd + P_th \[mmHg\] (None without a pericardium).
     pub pericardial_pressure_mean: Option<f64>,
+    /// time-mean caval-junction pressure P_J \[mmHg\] (Heldt's right-atrial
+    /// node; None without a junction).
+    pub junction_pressure_mean: Option<f64>,
 }
 
 impl CouplingStats {
@@ -856,6 +859,9 @@ impl CouplingStats {
         if let Some(p) = self.pericardial_pressure_mean {
             m.insert("peri_p_mean_mmhg".to_string(), Some(p));
         }
+        if let Some(p) = self.junction_pressure_mean {
+            m.insert("junction_p_mean_mmhg".to_string(), Some(p));
+        }
     }
 }
 
@@ -863,10 +869,14 @@ impl CouplingStats {
 struct CouplingTracker {
     septum: Option<(f64, f64)>,
     peri_integral: Option<f64>,
+    junction_integral: Option<f64>,
 }
 
 impl CouplingTracker {
     fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+        if let Some(p) = network.junction_node_pressure(&state.pressures) {
+            *self.junction_integral.get_or_insert(0.0) += p * weight;
+        }
         if !network.has_couplings() {
             return;
         }
@@ -881,12 +891,14 @@ impl CouplingTracker {
     }
 
     fn finish(&self, duration: f64) -> Option<CouplingStats> {
-        if self.septum.is_none() && self.peri_integral.is_none() {
+        if self.septum.is_none() && self.peri_integral.is_none() && self.junction_integral.is_none() {
             return None;
         }
+        let mean = |i: f64| if duration > 0.0 { i / duration } else { f64::NAN };
         Some(CouplingStats {
             septum_volume: self.septum,
-            pericardial_pressure_mean: self.peri_integral.map(|i| if duration > 0.0 { i / duration } else { f64::NAN }),
+            pericardial_pressure_mean: self.peri_integral.map(mean),
+            junction_pressure_mean: self.junction_integral.map(mean),
         })
     }
 }

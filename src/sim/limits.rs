@@ -60,6 +60,7 @@ pub fn stiffest_rate(network: &Network, state: &State) -> Option<(f64, String)> 
             match law {
                 CompartmentLaw::Linear(c) => 1.0 / c.compliance,
                 CompartmentLaw::Exponential(c) => 1.0 / c.compliance_at(v),
+                CompartmentLaw::Arctan(c) => 1.0 / c.compliance_at(v),
                 CompartmentLaw::Chamber(c) => c.elastance_at(v, 1.0).max(c.elastance_at(v, 0.0)),
                 CompartmentLaw::Boundary(_) => 0.0,
             }

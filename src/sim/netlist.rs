@@ -25,7 +25,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::driver::DriverShape;
-use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure};
+use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure, Posture};
 
 /// A compartment entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -153,6 +153,10 @@ pub struct Netlist {
     /// proportion to compliance (empty: every vessel compartment).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub venous_compartments: Vec<String>,
+    /// Tilt, LBNP and sequestration (Heldt), whose parameters are
+    /// `tilt.*`, `lbnp.*`, `sequestration.*`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub posture: Option<Posture>,
 }
 
 /// A parameter a controller writes, resolved to its slot.
@@ -328,7 +332,10 @@ impl Netlist {
         }
         for name in &self.venous_compartments {
             let ok = self.compartment_index(name).is_some_and(|i| {
-                matches!(self.compartments[i].law, CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_))
+                matches!(
+                    self.compartments[i].law,
+                    CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_)
+                )
             });
             if !ok {
                 return Err(ModelError::new(
@@ -411,6 +418,43 @@ impl Netlist {
         self.validate_couplings()?;
         self.validate_voigt()?;
         self.validate_controllers()?;
+        self.validate_posture()?;
+        Ok(())
+    }
+
+    /// Posture: sane values, known vessel compartments, no element named
+    /// like its parameter prefixes; junction branches: no other connection
+    /// into a junction's compartment is a junction of another kind.
+    fn validate_posture(&self) -> Result<(), ModelError> {
+        let Some(p) = &self.posture else { return Ok(()) };
+        p.validate().map_err(|m| ModelError::new("posture", m))?;
+        let names = p
+            .hydrostatic
+            .iter()
+            .map(|h| &h.compartment)
+            .chain(&p.lbnp)
+            .chain(p.sequestration_sites.iter().map(|s| &s.compartment));
+        for name in names {
+            let ok = self
+                .compartment_index(name)
+                .is_some_and(|i| self.compartments[i].law.vessel_compliance_at(0.0).is_some());
+            if !ok {
+                return Err(ModelError::new("posture", format!("\"{name}\" is not a vessel compartment of the model")));
+            }
+        }
+        let taken = |n: &str| {
+            self.compartment_index(n).is_some()
+                || self.connection_index(n).is_some()
+                || self.external_pressures.iter().any(|x| x.name == n)
+                || self.couplings.iter().any(|x| x.name == n)
+                || self.controllers.iter().any(|x| x.name == n)
+        };
+        if let Some(n) = super::elements::POSTURE_PREFIXES.iter().find(|n| taken(n)) {
+            return Err(ModelError::new(
+                format!("element \"{n}\""),
+                "this name is reserved for the posture's parameters",
+            ));
+        }
         Ok(())
     }
 
@@ -480,9 +524,10 @@ impl Netlist {
         if let Some(i) = self.compartment_index(name) {
             return match (&self.compartments[i].law, key) {
                 (CompartmentLaw::Chamber(_), "ees") => Ok(ControlTarget::ChamberEes(i)),
-                (CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_), "unstressed_volume") => {
-                    Ok(ControlTarget::UnstressedVolume(i))
-                }
+                (
+                    CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_),
+                    "unstressed_volume",
+                ) => Ok(ControlTarget::UnstressedVolume(i)),
                 _ => Err(format!("\"{path}\" cannot be controlled (chamber ees, vessel unstressed_volume)")),
             };
         }

@@ -8,7 +8,7 @@
 use super::driver::BeatClock;
 use super::elements::{
     CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw,
-    DelayLine, ParamInfo, ParamScale, Rates, SeptumCache, voigt_pressure,
+    DelayLine, ParamInfo, ParamScale, Posture, Ramp, Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -58,6 +58,9 @@ pub struct State {
     /// Each controller's state (filter, effectors, delay history), in the
     /// netlist's order; empty without controllers.
     pub controllers: Vec<ControllerState>,
+    /// Plasma sequestered into the interstitium \[ml\] (posture models;
+    /// Σ volumes + this is the total blood volume).
+    pub sequestered_ml: f64,
 }
 
 /// One settable parameter of a model, with its current value.
@@ -120,6 +123,36 @@ pub struct Network {
     voigt_of: Vec<Option<usize>>,
     /// Controllers, with their targets resolved to slots.
     controllers: Vec<Controller>,
+    /// Caval junctions: each the `junction` branches into one compartment.
+    junctions: Vec<Junction>,
+    /// Per connection: the index into `junctions` if it is a junction branch.
+    junction_of: Vec<Option<usize>>,
+    /// Posture (tilt, LBNP, sequestration) laid out, if the model has one.
+    posture: Option<PostureRuntime>,
+    /// Bias pressures added to compartments (posture), refreshed every step.
+    bias: Vec<(usize, f64)>,
+}
+
+/// A caval junction laid out for the hot loop: (connection, from, 1/R) per
+/// branch and the downstream compartment.
+#[derive(Clone, Debug, PartialEq)]
+struct Junction {
+    to: usize,
+    branches: Vec<(usize, usize, f64)>,
+}
+
+/// The posture's compartments resolved, and its ramps.
+#[derive(Clone, Debug, PartialEq)]
+struct PostureRuntime {
+    /// (compartment, P_max at 90°, in the LBNP group).
+    sites: Vec<(usize, f64, bool)>,
+    /// Sequestration (compartment, share of the leak, weights summing to 1).
+    leak: Vec<(usize, f64)>,
+    angle: Ramp,
+    lbnp: Ramp,
+    drive: Ramp,
+    /// Time the bias pressures were last evaluated at \[s\].
+    now: f64,
 }
 
 /// A Voigt chamber's outflow, laid out for the hot loop.
@@ -172,11 +205,80 @@ impl Network {
             voigt: Vec::new(),
             voigt_of: Vec::new(),
             controllers: Vec::new(),
+            junctions: Vec::new(),
+            junction_of: Vec::new(),
+            posture: None,
+            bias: Vec::new(),
         };
+        network.assemble_junctions();
+        network.assemble_posture();
         network.roles = network.find_roles();
         network.assemble_voigt();
         network.assemble_controllers()?;
         Ok(network)
+    }
+
+    fn assemble_junctions(&mut self) {
+        self.junctions.clear();
+        self.junction_of = vec![None; self.conns.len()];
+        for j in 0..self.conns.len() {
+            let ConnectionLaw::Junction(b) = &self.conns[j] else { continue };
+            let g = 1.0 / b.resistance;
+            let at = match self.junctions.iter().position(|x| x.to == self.to[j]) {
+                Some(at) => at,
+                None => {
+                    self.junctions.push(Junction { to: self.to[j], branches: Vec::new() });
+                    self.junctions.len() - 1
+                }
+            };
+            self.junctions[at].branches.push((j, self.from[j], g));
+            self.junction_of[j] = Some(at);
+        }
+    }
+
+    fn assemble_posture(&mut self) {
+        let Some(p) = &self.netlist.posture else {
+            self.posture = None;
+            self.bias.clear();
+            return;
+        };
+        let index = |name: &str| self.netlist.compartment_index(name).unwrap_or(0);
+        let mut sites: Vec<(usize, f64, bool)> = Vec::new();
+        for h in &p.hydrostatic {
+            sites.push((index(&h.compartment), h.pmax, false));
+        }
+        for name in &p.lbnp {
+            let i = index(name);
+            match sites.iter_mut().find(|s| s.0 == i) {
+                Some(s) => s.2 = true,
+                None => sites.push((i, 0.0, true)),
+            }
+        }
+        let total: f64 = p.sequestration_sites.iter().map(|s| s.weight).sum();
+        let leak = p.sequestration_sites.iter().map(|s| (index(&s.compartment), s.weight / total)).collect();
+        let (angle, lbnp, drive) = match &self.posture {
+            // Re-assembled after a parameter change: keep the ramps.
+            Some(old) => (old.angle, old.lbnp, old.drive),
+            None => (
+                Ramp::at_rest(p.angle_deg),
+                Ramp::at_rest(p.lbnp_mmhg),
+                Ramp::at_rest(p.drive_for(p.angle_deg, p.lbnp_mmhg)),
+            ),
+        };
+        let now = self.posture.as_ref().map_or(0.0, |x| x.now);
+        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now });
+        self.refresh_bias();
+    }
+
+    /// The bias pressures at the posture's current time.
+    fn refresh_bias(&mut self) {
+        let (Some(p), Some(spec)) = (&self.posture, &self.netlist.posture) else { return };
+        let sin = p.angle.raised_cosine(p.now, spec.ramp_s).to_radians().sin();
+        let lbnp = p.lbnp.raised_cosine(p.now, spec.ramp_s);
+        self.bias.clear();
+        for &(i, pmax, in_lbnp) in &p.sites {
+            self.bias.push((i, -pmax * sin - if in_lbnp { lbnp } else { 0.0 }));
+        }
     }
 
     fn assemble_voigt(&mut self) {
@@ -330,9 +432,37 @@ impl Network {
                 }
             }
         }
+        self.add_bias(pressures);
         if !self.voigt.is_empty() {
             self.voigt_pressures(pressures, |_, _, _| {});
         }
+    }
+
+    /// Adds the posture's bias pressures (none without a posture).
+    #[inline]
+    fn add_bias(&self, pressures: &mut [f64]) {
+        for &(i, b) in &self.bias {
+            if let Some(p) = pressures.get_mut(i) {
+                *p += b;
+            }
+        }
+    }
+
+    /// The flow of junction branch `j` (of junction `k`) from the pressures,
+    /// and whether the junction's valve is open.
+    #[inline]
+    fn junction_flow(&self, k: usize, j: usize, pressures: &[f64]) -> (f64, bool) {
+        let x = &self.junctions[k];
+        let (pj, open) = junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]);
+        let g = x.branches.iter().find(|b| b.0 == j).map_or(0.0, |b| b.2);
+        (g * (pressures[self.from[j]] - pj), open)
+    }
+
+    /// The caval-junction node pressure P_J \[mmHg\] of the first junction
+    /// (the right-atrial node of Heldt's model), if the model has one.
+    pub fn junction_node_pressure(&self, pressures: &[f64]) -> Option<f64> {
+        let x = self.junctions.first()?;
+        Some(junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]).0)
     }
 
     /// Replaces each Voigt chamber's P_max (in `pressures`) by its pressure
@@ -381,7 +511,7 @@ impl Network {
     /// True if the model has Voigt chambers or controllers: the explicit
     /// schemes then use the element code ([`Self::element_flows`]).
     pub fn needs_element_path(&self) -> bool {
-        !self.voigt.is_empty() || !self.controllers.is_empty()
+        !self.voigt.is_empty() || !self.controllers.is_empty() || !self.junctions.is_empty() || self.posture.is_some()
     }
 
     /// True if connection `j` is a Voigt chamber's outflow valve (its mode,
@@ -400,6 +530,9 @@ impl Network {
             let v = &self.voigt[*k];
             let p_max = self.voigt_p_max(v, volumes, activation);
             return self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open);
+        }
+        if let Some(Some(k)) = self.junction_of.get(j) {
+            return self.junction_flow(*k, j, pressures).0;
         }
         let dp = pressures[self.from[j]] - pressures[self.to[j]];
         self.conns[j].algebraic_flow(dp, open)
@@ -424,6 +557,10 @@ impl Network {
     pub fn element_flows(&self, pressures: &[f64], flows: &mut [f64], open: &mut [bool], dt: f64) {
         for (j, law) in self.conns.iter().enumerate() {
             if self.voigt_of[j].is_some() {
+                continue;
+            }
+            if let Some(Some(k)) = self.junction_of.get(j) {
+                (flows[j], open[j]) = self.junction_flow(*k, j, pressures);
                 continue;
             }
             let drop = pressures[self.from[j]] - pressures[self.to[j]];
@@ -454,6 +591,7 @@ impl Network {
                 pressures[i] += *pressure;
             }
         }
+        self.add_bias(pressures);
         self.voigt_pressures(pressures, |j, q, is_open| {
             flows[j] = q;
             open[j] = is_open;
@@ -528,6 +666,7 @@ impl Network {
             flows: vec![0.0; self.conns.len()],
             open: vec![true; self.conns.len()],
             controllers: Vec::new(),
+            sequestered_ml: 0.0,
         };
         if let Some(total) = self.netlist.total_volume_ml
             && free.is_empty()
@@ -578,6 +717,10 @@ impl Network {
                 self.switching_drop(j, &state.volumes, state.activation, &state.pressures)
             };
             let law = &self.conns[j];
+            if let Some(Some(k)) = self.junction_of.get(j) {
+                (state.flows[j], state.open[j]) = self.junction_flow(*k, j, &state.pressures);
+                continue;
+            }
             state.open[j] = law.consistent_mode(dp, state.flows[j], state.open[j]);
             if self.is_voigt_outflow(j) {
                 state.flows[j] =
@@ -643,6 +786,18 @@ impl Network {
         for x in &self.netlist.couplings {
             for (info, value) in x.law.values() {
                 out.push(element(&x.name, &x.label, &info, value));
+            }
+        }
+        if let Some(spec) = &self.netlist.posture {
+            for (path, info, value) in self.posture_params(spec) {
+                let group = if path.starts_with("tilt") {
+                    "Tilt"
+                } else if path.starts_with("lbnp") {
+                    "LBNP"
+                } else {
+                    "Sequestration"
+                };
+                out.push(describe(path, group.into(), &info, value));
             }
         }
         for (x, c) in self.netlist.controllers.iter().zip(&self.controllers) {
@@ -712,6 +867,7 @@ impl Network {
                     self.netlist.total_volume_ml = Some(self.total_volume(state));
                 }
             }
+            _ if self.set_posture_param(path, value, state).map_err(|m| ModelError::new(&element, m))? => {}
             _ => {
                 let (name, key) = path.split_once('.').ok_or_else(|| self.unknown_param(path))?;
                 if name == "driver" {
@@ -735,6 +891,7 @@ impl Network {
                     self.netlist.connections[j].law = law.clone();
                     self.conns[j] = law;
                     self.assemble_voigt();
+                    self.assemble_junctions();
                     self.resync_controllers(state);
                 } else if let Some(k) = self.netlist.controllers.iter().position(|x| x.name == name) {
                     self.set_controller_param(k, key, value, state).map_err(|m| ModelError::new(&element, m))?;
@@ -765,11 +922,7 @@ impl Network {
             self.netlist.venous_compartments.iter().filter_map(|n| self.netlist.compartment_index(n)).collect();
         let weights: Vec<(usize, f64)> = venous
             .iter()
-            .filter_map(|&i| match &self.laws[i] {
-                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                _ => None,
-            })
+            .filter_map(|&i| self.laws[i].vessel_compliance_at(state.volumes[i]).map(|c| (i, c)))
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
         if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
@@ -789,11 +942,7 @@ impl Network {
             .laws
             .iter()
             .enumerate()
-            .filter_map(|(i, law)| match law {
-                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                _ => None,
-            })
+            .filter_map(|(i, law)| law.vessel_compliance_at(state.volumes[i]).map(|c| (i, c)))
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
         if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
@@ -893,6 +1042,7 @@ impl Network {
                 }
             }
         }
+        self.add_bias(pressures);
     }
 
     /// The couplings' pressures: a septum replaces its chambers' pressures by
@@ -962,7 +1112,7 @@ impl Network {
     /// ([`super::shooting`]). A model with memory outside it (a controller's
     /// delay lines) must answer false: it is then settled beat by beat.
     pub fn is_shootable(&self) -> bool {
-        !self.has_controllers()
+        !self.has_controllers() && self.posture_is_static()
     }
 
     /// True if the model has couplings (septum or pericardium).
@@ -1234,5 +1384,145 @@ impl Controller {
     #[inline]
     fn sinus_pressure_at(&self, pressures: &[f64]) -> f64 {
         if self.law.open_loop != 0.0 { self.law.carotid_pressure } else { pressures[self.sensed] }
+    }
+}
+
+// ---- Posture (Heldt 2002: tilt, LBNP, sequestration) ----
+
+impl Network {
+    /// True if the model has a posture element (tilt, LBNP, sequestration).
+    pub fn has_posture(&self) -> bool {
+        self.posture.is_some()
+    }
+
+    /// True if something besides the scheme changes the model during a run
+    /// (controllers, a posture): [`Self::dynamics_step`] must follow each step.
+    pub fn has_dynamics(&self) -> bool {
+        self.has_controllers() || self.posture.is_some()
+    }
+
+    /// The controllers' and the posture's share of a step of `dt` just
+    /// taken (ending at `state.time`): see [`Self::control_step`] and
+    /// [`Self::posture_step`].
+    pub fn dynamics_step(&mut self, state: &mut State, dt: f64) {
+        if self.has_controllers() {
+            self.control_step(state, dt);
+        }
+        if self.posture.is_some() {
+            self.posture_step(state, dt);
+        }
+    }
+
+    /// True without a posture, or once its ramps have ended and no plasma
+    /// moves (sequestration off, or nothing ever to sequester).
+    fn posture_is_static(&self) -> bool {
+        let (Some(p), Some(spec)) = (&self.posture, &self.netlist.posture) else { return true };
+        let ramps_done = p.angle.done(p.now, spec.ramp_s) && p.lbnp.done(p.now, spec.ramp_s);
+        let no_leak = spec.sequestration == 0.0 || (p.drive.from == 0.0 && p.drive.to == 0.0);
+        ramps_done && p.drive.done(p.now, spec.ramp_s) && no_leak
+    }
+
+    /// Advances the posture to `state.time` after a step of `dt`: the bias
+    /// pressures follow the tilt and LBNP ramps (operator splitting, first
+    /// order in dt during a ramp, exact at rest), and the sequestered volume
+    /// moves by its exact lag step, withdrawn from (returned to) the
+    /// sequestration sites — Σ volumes + sequestered is unchanged.
+    pub fn posture_step(&mut self, state: &mut State, dt: f64) {
+        let (Some(p), Some(spec)) = (&mut self.posture, &self.netlist.posture) else { return };
+        let t1 = state.time;
+        let t0 = t1 - dt;
+        p.now = t1;
+        if spec.sequestration != 0.0 || state.sequestered_ml != 0.0 {
+            let (d0, d1) = (p.drive.linear(t0, spec.ramp_s), p.drive.linear(t1, spec.ramp_s));
+            let v1 = lag_step(state.sequestered_ml, d0, d1, dt, spec.sequestration_tau_s);
+            let moved = v1 - state.sequestered_ml;
+            if moved != 0.0 && !p.leak.is_empty() {
+                for &(i, w) in &p.leak {
+                    state.volumes[i] -= moved * w;
+                }
+                state.sequestered_ml += moved;
+            }
+        }
+        if !self.posture_is_static() {
+            self.refresh_bias();
+            self.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        }
+    }
+
+    /// The tilt angle α now \[deg\] (0 without a posture).
+    pub fn tilt_angle_deg(&self) -> f64 {
+        match (&self.posture, &self.netlist.posture) {
+            (Some(p), Some(spec)) => p.angle.raised_cosine(p.now, spec.ramp_s),
+            _ => 0.0,
+        }
+    }
+
+    /// The LBNP level now \[mmHg\] (0 without a posture).
+    pub fn lbnp_now_mmhg(&self) -> f64 {
+        match (&self.posture, &self.netlist.posture) {
+            (Some(p), Some(spec)) => p.lbnp.raised_cosine(p.now, spec.ramp_s),
+            _ => 0.0,
+        }
+    }
+
+    /// The posture's parameters (`tilt.*`, `lbnp.pressure`, `sequestration.*`).
+    fn posture_params(&self, spec: &Posture) -> Vec<(String, ParamInfo, f64)> {
+        use super::elements::{LBNP, PMAX, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85, TILT_ANGLE, TILT_RAMP};
+        let mut out = vec![
+            (TILT_ANGLE.key.to_string(), TILT_ANGLE, spec.angle_deg),
+            (TILT_RAMP.key.to_string(), TILT_RAMP, spec.ramp_s),
+            (LBNP.key.to_string(), LBNP, spec.lbnp_mmhg),
+            (SEQ_ENABLED.key.to_string(), SEQ_ENABLED, spec.sequestration),
+            (SEQ_TAU.key.to_string(), SEQ_TAU, spec.sequestration_tau_s),
+            (SEQ_V85.key.to_string(), SEQ_V85, spec.sequestration_85_ml),
+            (SEQ_V70.key.to_string(), SEQ_V70, spec.sequestration_lbnp_70_ml),
+        ];
+        for h in &spec.hydrostatic {
+            out.push((format!("tilt.pmax_{}", h.compartment), PMAX, h.pmax));
+        }
+        out
+    }
+
+    /// Sets a posture parameter at the state's time; `Ok(false)` if `path`
+    /// is not one. A new angle or LBNP level ramps from the current one.
+    fn set_posture_param(&mut self, path: &str, value: f64, state: &State) -> Result<bool, String> {
+        let Some(spec) = &self.netlist.posture else { return Ok(false) };
+        let mut spec = spec.clone();
+        let now = state.time;
+        let (angle_now, lbnp_now) = (self.tilt_angle_deg(), self.lbnp_now_mmhg());
+        let drive_now = self.posture.as_ref().map_or(0.0, |p| p.drive.linear(now, spec.ramp_s));
+        match path {
+            "tilt.angle" => spec.angle_deg = value,
+            "tilt.ramp_s" => spec.ramp_s = value,
+            "lbnp.pressure" => spec.lbnp_mmhg = value,
+            "sequestration.enabled" => spec.sequestration = value,
+            "sequestration.time_constant" => spec.sequestration_tau_s = value,
+            "sequestration.volume_85" => spec.sequestration_85_ml = value,
+            "sequestration.volume_lbnp_70" => spec.sequestration_lbnp_70_ml = value,
+            _ => match path
+                .strip_prefix("tilt.pmax_")
+                .and_then(|n| spec.hydrostatic.iter_mut().find(|h| h.compartment == n))
+            {
+                Some(h) => h.pmax = value,
+                None => return Ok(false),
+            },
+        }
+        spec.validate()?;
+        let drive_to = spec.drive_for(spec.angle_deg, spec.lbnp_mmhg);
+        if let Some(p) = &mut self.posture {
+            p.now = now;
+            if spec.angle_deg != p.angle.to {
+                p.angle = Ramp { from: angle_now, to: spec.angle_deg, start: now };
+            }
+            if spec.lbnp_mmhg != p.lbnp.to {
+                p.lbnp = Ramp { from: lbnp_now, to: spec.lbnp_mmhg, start: now };
+            }
+            if drive_to != p.drive.to {
+                p.drive = Ramp { from: drive_now, to: drive_to, start: now };
+            }
+        }
+        self.netlist.posture = Some(spec);
+        self.assemble_posture();
+        Ok(true)
     }
 }

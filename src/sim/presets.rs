@@ -23,6 +23,7 @@ pub const MODEL_FILES: &[(&str, &str)] = &[
     ("smith", include_str!("../../assets/models/smith.json")),
     ("smith-2004", include_str!("../../assets/models/smith-2004.json")),
     ("ursino", include_str!("../../assets/models/ursino.json")),
+    ("heldt", include_str!("../../assets/models/heldt.json")),
 ];
 
 /// (name, JSON) of every built-in scenario.

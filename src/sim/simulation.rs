@@ -187,8 +187,8 @@ impl Simulation {
     #[inline]
     pub fn step(&mut self) -> Option<&BeatSummary> {
         let report = self.integrator.step(&self.network, &mut self.state, self.dt);
-        if self.network.has_controllers() {
-            self.network.control_step(&mut self.state, report.dt);
+        if self.network.has_dynamics() {
+            self.network.dynamics_step(&mut self.state, report.dt);
         }
         self.steps += 1;
         self.after_step(report)
@@ -199,8 +199,8 @@ impl Simulation {
     pub fn step_unobserved(&mut self) -> StepReport {
         self.steps += 1;
         let report = self.integrator.step(&self.network, &mut self.state, self.dt);
-        if self.network.has_controllers() {
-            self.network.control_step(&mut self.state, report.dt);
+        if self.network.has_dynamics() {
+            self.network.dynamics_step(&mut self.state, report.dt);
         }
         report
     }
@@ -211,7 +211,7 @@ impl Simulation {
     /// out of the loop). Check [`Self::check_health`] afterwards if the
     /// parameters may be unstable.
     pub fn run_steps_unobserved(&mut self, steps: u64) -> RunReport {
-        if self.network.has_controllers() {
+        if self.network.has_dynamics() {
             let mut report = RunReport::default();
             for _ in 0..steps {
                 let step = self.step_unobserved();

@@ -108,6 +108,8 @@ pub enum Unit {
     SecondsPerSpike,
     /// 0 = off, 1 = on
     Switch,
+    /// degrees (a tilt angle)
+    Angle,
 }
 
 impl Unit {
@@ -134,6 +136,7 @@ impl Unit {
             Unit::SecondsPerSpikeRate => "s/(spikes/s)",
             Unit::SecondsPerSpike => "s/spike",
             Unit::Switch => "0/1",
+            Unit::Angle => "°",
         }
     }
 

@@ -4,7 +4,9 @@
 //! (edges carrying a flow) are tagged enums so a netlist names them by `kind`
 //! and the network dispatches without virtual calls in its hot loop.
 
+mod arctan_compartment;
 mod carotid_baroreflex;
+mod caval_junction;
 mod elastance_chamber;
 mod exponential_compartment;
 mod external_pressure;
@@ -13,15 +15,18 @@ mod inertial_valve;
 mod leaky_valve;
 mod linear_compartment;
 mod pericardium;
+mod posture;
 mod pressure_boundary;
 mod resistor;
 mod septal_coupling;
 mod valve;
 
+pub use arctan_compartment::ArctanCompartment;
 pub use carotid_baroreflex::{
     CONTROL_INTERVAL_S, CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive, Effector,
     HISTORY_INTERVAL_S, MAX_DELAY_S, Rates,
 };
+pub use caval_junction::{JunctionBranch, junction_pressure};
 pub use elastance_chamber::{Edpvr, ElastanceChamber, voigt_outflow, voigt_pressure};
 pub use exponential_compartment::ExponentialCompartment;
 pub use external_pressure::ExternalPressure;
@@ -30,6 +35,10 @@ pub use inertial_valve::InertialValve;
 pub use leaky_valve::LeakyValve;
 pub use linear_compartment::LinearCompartment;
 pub use pericardium::Pericardium;
+pub use posture::{
+    HydrostaticBias, LBNP, PMAX, POSTURE_PREFIXES, Posture, Ramp, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85,
+    SequestrationSite, TILT_ANGLE, TILT_RAMP, lag_step,
+};
 pub use pressure_boundary::PressureBoundary;
 pub use resistor::Resistor;
 pub use septal_coupling::{SEPTUM_MAX_ITERATIONS, SEPTUM_TOLERANCE_ML, SeptalCoupling, SeptumCache, SeptumSolution};
@@ -155,6 +164,8 @@ pub enum CompartmentLaw {
     Linear(LinearCompartment),
     /// Exponential vessel.
     Exponential(ExponentialCompartment),
+    /// Arctan (saturating) vessel (Heldt's veins).
+    Arctan(ArctanCompartment),
     /// Time-varying elastance chamber (ventricle).
     Chamber(ElastanceChamber),
     /// Fixed-pressure boundary.
@@ -168,6 +179,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(c) => c.pressure(volume),
             CompartmentLaw::Exponential(c) => c.pressure(volume),
+            CompartmentLaw::Arctan(c) => c.pressure(volume),
             CompartmentLaw::Chamber(c) => c.pressure(volume, activation),
             CompartmentLaw::Boundary(b) => b.pressure,
         }
@@ -178,6 +190,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(c) => Some(c.volume_at(pressure)),
             CompartmentLaw::Exponential(c) => Some(c.volume_at(pressure)),
+            CompartmentLaw::Arctan(c) => Some(c.volume_at(pressure)),
             CompartmentLaw::Chamber(c) => Some(c.edpvr.volume_at(pressure)),
             CompartmentLaw::Boundary(_) => None,
         }
@@ -188,6 +201,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(c) => c.unstressed_volume,
             CompartmentLaw::Exponential(c) => c.unstressed_volume,
+            CompartmentLaw::Arctan(c) => c.unstressed_volume,
             CompartmentLaw::Chamber(_) | CompartmentLaw::Boundary(_) => 0.0,
         }
     }
@@ -197,6 +211,17 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(c) => Some(&mut c.unstressed_volume),
             CompartmentLaw::Exponential(c) => Some(&mut c.unstressed_volume),
+            CompartmentLaw::Arctan(c) => Some(&mut c.unstressed_volume),
+            CompartmentLaw::Chamber(_) | CompartmentLaw::Boundary(_) => None,
+        }
+    }
+
+    /// dV/dP of a vessel at a volume \[ml/mmHg\] (`None` for chambers and boundaries).
+    pub fn vessel_compliance_at(&self, volume: f64) -> Option<f64> {
+        match self {
+            CompartmentLaw::Linear(c) => Some(c.compliance_at(volume)),
+            CompartmentLaw::Exponential(c) => Some(c.compliance_at(volume)),
+            CompartmentLaw::Arctan(c) => Some(c.compliance_at(volume)),
             CompartmentLaw::Chamber(_) | CompartmentLaw::Boundary(_) => None,
         }
     }
@@ -216,6 +241,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(_) => "linear",
             CompartmentLaw::Exponential(_) => "exponential",
+            CompartmentLaw::Arctan(_) => "arctan",
             CompartmentLaw::Chamber(_) => "chamber",
             CompartmentLaw::Boundary(_) => "boundary",
         }
@@ -226,6 +252,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(_) => LinearCompartment::PARAMS,
             CompartmentLaw::Exponential(_) => ExponentialCompartment::PARAMS,
+            CompartmentLaw::Arctan(_) => ArctanCompartment::PARAMS,
             CompartmentLaw::Chamber(c) => c.params(),
             CompartmentLaw::Boundary(_) => PressureBoundary::PARAMS,
         }
@@ -236,6 +263,7 @@ impl CompartmentLaw {
         match self {
             CompartmentLaw::Linear(c) => c.param_mut(key),
             CompartmentLaw::Exponential(c) => c.param_mut(key),
+            CompartmentLaw::Arctan(c) => c.param_mut(key),
             CompartmentLaw::Chamber(c) => c.param_mut(key),
             CompartmentLaw::Boundary(b) => b.param_mut(key),
         }
@@ -262,6 +290,8 @@ pub enum ConnectionLaw {
     LeakyValve(LeakyValve),
     /// Valve with inertia, closing on zero flow (optionally regurgitant).
     InertialValve(InertialValve),
+    /// A branch into a zero-capacitance caval junction with one inlet valve.
+    Junction(JunctionBranch),
 }
 
 impl ConnectionLaw {
@@ -283,6 +313,7 @@ impl ConnectionLaw {
             ConnectionLaw::Valve(_) => "valve",
             ConnectionLaw::LeakyValve(_) => "leaky_valve",
             ConnectionLaw::InertialValve(_) => "inertial_valve",
+            ConnectionLaw::Junction(_) => "junction",
         }
     }
 
@@ -294,6 +325,7 @@ impl ConnectionLaw {
             ConnectionLaw::Valve(c) => c.resistance,
             ConnectionLaw::LeakyValve(c) => c.resistance,
             ConnectionLaw::InertialValve(c) => c.resistance,
+            ConnectionLaw::Junction(c) => c.resistance,
         }
     }
 
@@ -305,6 +337,7 @@ impl ConnectionLaw {
             ConnectionLaw::Valve(c) => &mut c.resistance,
             ConnectionLaw::LeakyValve(c) => &mut c.resistance,
             ConnectionLaw::InertialValve(c) => &mut c.resistance,
+            ConnectionLaw::Junction(c) => &mut c.resistance,
         })
     }
 
@@ -316,6 +349,7 @@ impl ConnectionLaw {
             ConnectionLaw::Valve(_) => Valve::PARAMS,
             ConnectionLaw::LeakyValve(_) => LeakyValve::PARAMS,
             ConnectionLaw::InertialValve(_) => InertialValve::PARAMS,
+            ConnectionLaw::Junction(_) => JunctionBranch::PARAMS,
         }
     }
 
@@ -365,6 +399,7 @@ impl ConnectionLaw {
             ConnectionLaw::Valve(c) => c.param_mut(key),
             ConnectionLaw::LeakyValve(c) => c.param_mut(key),
             ConnectionLaw::InertialValve(c) => c.param_mut(key),
+            ConnectionLaw::Junction(c) => c.param_mut(key),
         }
     }
 
@@ -375,6 +410,8 @@ impl ConnectionLaw {
             ConnectionLaw::Resistor(c) => c.flow(pressure_drop),
             ConnectionLaw::Valve(c) => c.flow(pressure_drop, open),
             ConnectionLaw::LeakyValve(c) => c.flow(pressure_drop, open),
+            // A lone branch (the network evaluates whole junctions).
+            ConnectionLaw::Junction(c) => pressure_drop.max(0.0) / c.resistance,
             ConnectionLaw::InertialResistor(_) | ConnectionLaw::InertialValve(_) => 0.0,
         }
     }
@@ -405,6 +442,10 @@ impl ConnectionLaw {
             }
             ConnectionLaw::InertialResistor(c) => flow + dt * c.flow_rate_of_change(pressure_drop, flow),
             ConnectionLaw::InertialValve(c) => c.step(pressure_drop, flow, open, dt),
+            ConnectionLaw::Junction(c) => {
+                *open = pressure_drop > 0.0;
+                pressure_drop.max(0.0) / c.resistance
+            }
         }
     }
 
@@ -412,7 +453,7 @@ impl ConnectionLaw {
     pub fn consistent_mode(&self, pressure_drop: f64, flow: f64, open: bool) -> bool {
         match self {
             ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => true,
-            ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => pressure_drop > 0.0,
+            ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) | ConnectionLaw::Junction(_) => pressure_drop > 0.0,
             ConnectionLaw::InertialValve(v) => v.consistent_mode(pressure_drop, flow, open),
         }
     }
@@ -429,7 +470,8 @@ impl ConnectionLaw {
     #[inline]
     pub fn switching_function(&self, pressure_drop: f64, flow: f64, open: bool) -> f64 {
         match self {
-            ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) => 1.0,
+            // A junction's flows are continuous in the pressures: no event.
+            ConnectionLaw::Resistor(_) | ConnectionLaw::InertialResistor(_) | ConnectionLaw::Junction(_) => 1.0,
             ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_) => {
                 if open {
                     pressure_drop

@@ -356,7 +356,7 @@ impl PressureRow {
                 Edpvr::Exponential { .. } => return None,
             },
             CompartmentLaw::Boundary(b) => row(0.0, 0.0, 0.0, 0.0, 0.0, b.pressure),
-            CompartmentLaw::Exponential(_) => return None,
+            CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_) => return None,
         })
     }
 
@@ -606,6 +606,8 @@ impl Kernel {
             .map(|(j, (law, (&from, &to)))| {
                 let (g_forward, g_back, always_open) = match law {
                     ConnectionLaw::Resistor(c) => (1.0 / c.resistance, 1.0 / c.resistance, true),
+                    // Junction branches take the element path (needs_element_path).
+                    ConnectionLaw::Junction(c) => (1.0 / c.resistance, 0.0, false),
                     ConnectionLaw::Valve(c) => (1.0 / c.resistance, 0.0, false),
                     ConnectionLaw::LeakyValve(c) => {
                         (1.0 / c.resistance, 1.0 / (c.backflow_factor * c.resistance), false)
@@ -860,7 +862,7 @@ impl FixedKernel {
                     k.boundary_pressure[s] = b.pressure;
                     k.boundaries += 1;
                 }
-                CompartmentLaw::Exponential(_) => return None,
+                CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_) => return None,
             }
         }
         for (j, link) in links.iter().enumerate() {
