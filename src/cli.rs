@@ -5,6 +5,8 @@
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
 //!                   [--settle shooting|beats]
+//! haemolab simulate --model heldt --protocol tilt-75|lbnp-40|stand-and-sit|FILE.json
+//!                   [--beats-csv FILE.csv]
 //! haemolab models
 //! ```
 //! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
@@ -25,6 +27,7 @@ use serde::Serialize;
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::elements::show_value;
 use crate::sim::presets;
+use crate::sim::protocol::Protocol;
 use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits};
 
 /// Beats run at most when waiting for the steady state.
@@ -57,6 +60,8 @@ struct SimulateArgs {
     scheme: Scheme,
     trace: Option<String>,
     settle: Option<SettleMethod>,
+    protocol: Option<String>,
+    beats_csv: Option<String>,
 }
 
 /// The JSON `simulate` prints.
@@ -118,6 +123,8 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                     [--beats N | --duration S] [--dt S]
                     [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
                     [--settle shooting|beats]
+  haemolab simulate --model NAME --protocol tilt-75|lbnp-40|stand-and-sit|FILE.json
+                    [--beats-csv FILE.csv] [--set PARAM=VALUE]... [--dt S] [--scheme …]
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -171,6 +178,8 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
                 scheme_given = Some(scheme);
             }
             "--trace" => out.trace = Some(value("a file name")?),
+            "--protocol" => out.protocol = Some(value("a protocol name or file")?),
+            "--beats-csv" => out.beats_csv = Some(value("a file name")?),
             "--settle" => {
                 let text = value("shooting or beats")?;
                 let method = SettleMethod::from_name(&text)
@@ -190,11 +199,119 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
     if out.trace.is_some() && settling && out.settle == Some(SettleMethod::Shooting) {
         return Err(usage("--trace records every step: use it with --beats, --duration or --settle beats"));
     }
+    if out.protocol.is_some() && (!settling || out.settle.is_some() || out.trace.is_some()) {
+        return Err(usage(
+            "--protocol sets its own length and start: not with --beats, --duration, --settle or --trace",
+        ));
+    }
+    if out.beats_csv.is_some() && out.protocol.is_none() {
+        return Err(usage("--beats-csv writes a protocol's beats: use it with --protocol"));
+    }
     if out.settle.is_some() && !settling {
         return Err(usage("--settle applies only without --beats or --duration"));
     }
     out.scheme = scheme_given.unwrap_or_default();
     Ok(out)
+}
+
+/// A protocol by built-in name or file path.
+fn load_protocol(name: &str) -> Result<Protocol, CliError> {
+    if let Some(p) = Protocol::builtin(name) {
+        return p.map_err(|e| usage(e.to_string()));
+    }
+    let text = std::fs::read_to_string(name).map_err(|e| {
+        let names: Vec<&str> = crate::sim::protocol::PROTOCOL_FILES.iter().map(|(n, _)| *n).collect();
+        usage(format!("protocol \"{name}\" is neither built in ({}) nor a readable file: {e}", names.join(", ")))
+    })?;
+    Protocol::from_json(&text).map_err(|e| usage(format!("protocol file \"{name}\": {e}")))
+}
+
+/// The header of `--beats-csv`.
+pub const BEATS_CSV_HEADER: &str =
+    "t_s,hr_bpm,sbp_mmhg,dbp_mmhg,map_mmhg,sv_ml,co_l_min,rap_mmhg,tilt_angle_deg,sequestered_ml";
+
+/// One `--beats-csv` row: the beat's end time (from the protocol's start)
+/// and read-outs; RAP is the caval-junction mean (else the right atrium's
+/// side of the tricuspid), empty if the model has neither.
+pub fn beats_csv_row(t: f64, beat: &crate::sim::BeatSummary, sim: &Simulation) -> String {
+    let m = beat.metrics(sim.network());
+    let get = |k: &str| m.get(k).copied().flatten();
+    let rap = get("junction_p_mean_mmhg").or_else(|| {
+        let atrium = sim.network().roles().right.and_then(|r| r.atrium)?;
+        get(&format!("{}_p_mean_mmhg", sim.network().compartment_name(atrium)))
+    });
+    let cell = |v: Option<f64>| v.filter(|x| x.is_finite()).map_or(String::new(), |x| format!("{x:.4}"));
+    format!(
+        "{t:.4},{},{},{},{},{},{},{},{:.3},{:.3}",
+        cell(get("hr_bpm")),
+        cell(get("a_p_max_mmhg").or(get("sbp_mmhg"))),
+        cell(get("a_p_min_mmhg").or(get("dbp_mmhg"))),
+        cell(get("a_p_mean_mmhg").or(get("map_mmhg"))),
+        cell(get("sv_ml")),
+        cell(get("co_l_min")),
+        cell(rap),
+        sim.network().tilt_angle_deg(),
+        sim.state().sequestered_ml
+    )
+}
+
+fn simulate_protocol(args: &SimulateArgs, name: &str, mut sim: Simulation) -> Result<String, CliError> {
+    let protocol = load_protocol(name)?;
+    if args.dt.is_none()
+        && let Some(dt) = protocol.dt_s
+    {
+        sim.set_dt(dt).map_err(|e| usage(e.to_string()))?;
+    }
+    protocol.check_against(&sim).map_err(|e| usage(e.to_string()))?;
+    let mut csv = match &args.beats_csv {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .map_err(|e| CliError { message: format!("cannot write \"{path}\": {e}"), code: 2 })?;
+            let mut out = std::io::BufWriter::new(file);
+            writeln!(out, "{BEATS_CSV_HEADER}").map_err(|e| CliError { message: e.to_string(), code: 1 })?;
+            Some(out)
+        }
+        None => None,
+    };
+    let initial_volume = sim.network().total_volume(sim.state()) + sim.state().sequestered_ml;
+    let began = Instant::now();
+    let mut io_error = None;
+    let mut beats = 0u64;
+    let result = protocol.run(&mut sim, |t, beat, sim| {
+        beats += 1;
+        if let Some(out) = csv.as_mut()
+            && let Err(e) = writeln!(out, "{}", beats_csv_row(t, beat, sim))
+        {
+            io_error.get_or_insert(e);
+        }
+    });
+    let wall_time_s = began.elapsed().as_secs_f64();
+    result.map_err(|e| CliError { message: e.to_string(), code: 1 })?;
+    if let Some(out) = csv.as_mut() {
+        out.flush().map_err(|e| CliError { message: e.to_string(), code: 1 })?;
+    }
+    if let Some(e) = io_error {
+        return Err(CliError { message: format!("cannot write the beats CSV: {e}"), code: 1 });
+    }
+    let network = sim.network();
+    let state = sim.state();
+    let total = network.total_volume(state) + state.sequestered_ml;
+    let output = Output {
+        model: args.model.clone().unwrap_or_default(),
+        scenario: format!("protocol {}", protocol.name),
+        scheme: sim.scheme().name(),
+        dt_s: sim.dt(),
+        beats,
+        steps: sim.steps(),
+        converged: false,
+        wall_time_s,
+        total_volume_ml: total,
+        volume_drift_rel: Some((total - initial_volume) / initial_volume),
+        metrics: sim.last_beat().map(|b| b.metrics(network)).unwrap_or_default(),
+        final_values: final_values(network, state),
+        settle: None,
+    };
+    serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
 }
 
 fn simulate(args: SimulateArgs) -> Result<String, CliError> {
@@ -209,6 +326,9 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     // The stressed-volume change above rebuilt the initial state: restart the analysis from it.
     let start = sim.state().clone();
     sim.set_state(start).map_err(|e| usage(e.to_string()))?;
+    if let Some(name) = &args.protocol {
+        return simulate_protocol(&args, name, sim);
+    }
     check_run_length(&args, &sim).map_err(usage)?;
     let initial_volume = sim.network().total_volume(sim.state());
     let closed_loop = !sim.network().compartment_laws().iter().any(|l| l.is_boundary());

@@ -194,6 +194,8 @@ fn reference(angle_deg: f64) -> (Readouts, usize, f64) {
 fn engine(angle_deg: f64, scheme: Scheme, dt: f64) -> Readouts {
     let netlist = presets::model("heldt").expect("heldt model");
     let mut sim = Simulation::new(netlist, scheme, dt).expect("simulation");
+    // The core model (§1–§7): reflex frozen at its basal values.
+    sim.set_param("reflex.enabled", 0.0).expect("reflex off");
     if angle_deg != 0.0 {
         sim.set_param("tilt.angle", angle_deg).expect("tilt");
     }

@@ -61,7 +61,7 @@ pub fn effectors(network: &Network) -> Vec<EffectorInfo> {
     let netlist = network.netlist();
     let mut out = Vec::new();
     for c in &netlist.controllers {
-        let ControllerLaw::CarotidBaroreflex(law) = &c.law;
+        let ControllerLaw::CarotidBaroreflex(law) = &c.law else { continue };
         for e in &law.effectors {
             let shared = law.effectors.iter().filter(|f| f.target == e.target).count() > 1;
             let mut label = target_label(network, &e.target);

@@ -14,6 +14,7 @@ pub mod manoeuvre;
 pub mod netlist;
 pub mod network;
 pub mod presets;
+pub mod protocol;
 pub mod schemes;
 pub mod shooting;
 pub mod simulation;

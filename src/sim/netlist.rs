@@ -499,6 +499,39 @@ impl Netlist {
         for x in &self.controllers {
             let element = format!("controller \"{}\"", x.name);
             match &x.law {
+                ControllerLaw::HeldtReflex(h) => {
+                    h.validate().map_err(|m| ModelError::new(&element, m))?;
+                    let heldt =
+                        self.controllers.iter().filter(|c| matches!(c.law, ControllerLaw::HeldtReflex(_))).count();
+                    if heldt > 1 {
+                        return Err(ModelError::new(element, "a model has at most one Heldt reflex"));
+                    }
+                    let chamber =
+                        |n: &str| self.compartment_index(n).is_some_and(|i| self.compartments[i].law.is_chamber());
+                    if !chamber(&h.lv) || !chamber(&h.rv) {
+                        return Err(ModelError::new(element, "lv and rv must name chambers"));
+                    }
+                    if self.compartment_index(&h.arterial_sensed).is_none() {
+                        return Err(ModelError::new(
+                            element,
+                            format!("senses unknown compartment \"{}\"", h.arterial_sensed),
+                        ));
+                    }
+                    if !self.external_pressures.iter().any(|x| x.name == h.thoracic_pressure) {
+                        return Err(ModelError::new(
+                            element,
+                            format!("unknown external pressure \"{}\"", h.thoracic_pressure),
+                        ));
+                    }
+                    if !self.connections.iter().any(|c| matches!(c.law, ConnectionLaw::Junction(_))) {
+                        return Err(ModelError::new(element, "senses a caval junction the model does not have"));
+                    }
+                    for b in &h.beds {
+                        self.controller_target(&format!("{}.resistance", b.resistance))
+                            .and_then(|_| self.controller_target(&format!("{}.unstressed_volume", b.veins)))
+                            .map_err(|m| ModelError::new(&element, format!("bed: {m}")))?;
+                    }
+                }
                 ControllerLaw::CarotidBaroreflex(b) => {
                     b.validate().map_err(|m| ModelError::new(&element, m))?;
                     if self.compartment_index(&b.sensed).is_none() {

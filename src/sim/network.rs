@@ -7,8 +7,9 @@
 
 use super::driver::BeatClock;
 use super::elements::{
-    CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw,
-    DelayLine, ParamInfo, ParamScale, Posture, Ramp, Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
+    CES_FLOOR_LV, CES_FLOOR_RV, CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw,
+    ControllerState, CouplingLaw, DelayLine, HeldtReflex, HeldtReflexState, ParamInfo, ParamScale, Posture, Ramp,
+    Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -131,6 +132,8 @@ pub struct Network {
     posture: Option<PostureRuntime>,
     /// Bias pressures added to compartments (posture), refreshed every step.
     bias: Vec<(usize, f64)>,
+    /// Heldt's reflex, if the model has one.
+    reflex: Option<ReflexRuntime>,
 }
 
 /// A caval junction laid out for the hot loop: (connection, from, 1/R) per
@@ -209,7 +212,9 @@ impl Network {
             junction_of: Vec::new(),
             posture: None,
             bias: Vec::new(),
+            reflex: None,
         };
+        network.assemble_reflex();
         network.assemble_junctions();
         network.assemble_posture();
         network.roles = network.find_roles();
@@ -302,7 +307,7 @@ impl Network {
     fn assemble_controllers(&mut self) -> Result<(), ModelError> {
         let mut out = Vec::new();
         for spec in &self.netlist.controllers {
-            let ControllerLaw::CarotidBaroreflex(law) = &spec.law;
+            let ControllerLaw::CarotidBaroreflex(law) = &spec.law else { continue };
             let element = format!("controller \"{}\"", spec.name);
             let sensed = self
                 .netlist
@@ -511,7 +516,7 @@ impl Network {
     /// True if the model has Voigt chambers or controllers: the explicit
     /// schemes then use the element code ([`Self::element_flows`]).
     pub fn needs_element_path(&self) -> bool {
-        !self.voigt.is_empty() || !self.controllers.is_empty() || !self.junctions.is_empty() || self.posture.is_some()
+        !self.voigt.is_empty() || self.has_controllers() || !self.junctions.is_empty() || self.posture.is_some()
     }
 
     /// True if connection `j` is a Voigt chamber's outflow valve (its mode,
@@ -800,7 +805,15 @@ impl Network {
                 out.push(describe(path, group.into(), &info, value));
             }
         }
-        for (x, c) in self.netlist.controllers.iter().zip(&self.controllers) {
+        for x in &self.netlist.controllers {
+            let ControllerLaw::HeldtReflex(law) = &x.law else { continue };
+            for (key, info, value) in law.params() {
+                let element = if x.label.is_empty() { x.name.clone() } else { x.label.clone() };
+                out.push(describe(format!("{}.{key}", x.name), element, &info, value));
+            }
+        }
+        let carotid = self.netlist.controllers.iter().filter(|x| matches!(x.law, ControllerLaw::CarotidBaroreflex(_)));
+        for (x, c) in carotid.zip(&self.controllers) {
             let unit = |e: &super::elements::Effector| {
                 let k = c.law.effectors.iter().position(|f| f.name == e.name).unwrap_or(0);
                 c.targets.get(c.target_of.get(k).copied().unwrap_or(0)).map_or(Unit::Ratio, |t| self.target_unit(t.0))
@@ -885,6 +898,7 @@ impl Network {
                     self.netlist.compartments[i].law = law.clone();
                     self.laws[i] = law;
                     self.resync_controllers(state);
+                    self.rebase_reflex();
                 } else if let Some(j) = self.netlist.connection_index(name) {
                     let mut law = self.conns[j].clone();
                     law.set_param(key, value).map_err(|m| ModelError::new(&element, m))?;
@@ -893,6 +907,7 @@ impl Network {
                     self.assemble_voigt();
                     self.assemble_junctions();
                     self.resync_controllers(state);
+                    self.rebase_reflex();
                 } else if let Some(k) = self.netlist.controllers.iter().position(|x| x.name == name) {
                     self.set_controller_param(k, key, value, state).map_err(|m| ModelError::new(&element, m))?;
                 } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
@@ -1217,9 +1232,15 @@ impl Controller {
 }
 
 impl Network {
+    /// How many controllers keep their state in [`State::controllers`]
+    /// (the carotid baroreflexes; a Heldt reflex keeps its own).
+    pub fn controller_state_count(&self) -> usize {
+        self.controllers.len()
+    }
+
     /// True if the model has controllers (reflexes).
     pub fn has_controllers(&self) -> bool {
-        !self.controllers.is_empty()
+        !self.controllers.is_empty() || self.reflex.is_some()
     }
 
     /// The unit of a controller target.
@@ -1264,7 +1285,20 @@ impl Network {
 
     /// Sets a controller parameter; on error nothing changes.
     fn set_controller_param(&mut self, k: usize, key: &str, value: f64, state: &mut State) -> Result<(), String> {
-        let ControllerLaw::CarotidBaroreflex(law) = &self.netlist.controllers[k].law;
+        let law = match &self.netlist.controllers[k].law {
+            ControllerLaw::CarotidBaroreflex(law) => law,
+            ControllerLaw::HeldtReflex(law) => {
+                let mut law = law.clone();
+                *law.param_mut(key).ok_or_else(|| format!("a Heldt reflex has no parameter {key}"))? = value;
+                law.validate()?;
+                self.netlist.controllers[k].law = ControllerLaw::HeldtReflex(law.clone());
+                if let Some(r) = &mut self.reflex {
+                    r.kernels = ReflexRuntime::kernels(&law);
+                    r.law = law;
+                }
+                return Ok(());
+            }
+        };
         let mut law = law.clone();
         let slot = law.param_mut(key).ok_or_else(|| format!("a carotid baroreflex has no parameter {key}"))?;
         let was = *slot;
@@ -1411,6 +1445,9 @@ impl Network {
         if self.posture.is_some() {
             self.posture_step(state, dt);
         }
+        if self.reflex.is_some() {
+            self.reflex_step(state, dt);
+        }
     }
 
     /// True without a posture, or once its ramps have ended and no plasma
@@ -1524,5 +1561,171 @@ impl Network {
         self.netlist.posture = Some(spec);
         self.assemble_posture();
         Ok(true)
+    }
+}
+
+// ---- Heldt's reflex (Heldt 2004 ch. 3: arterial and cardiopulmonary) ----
+
+/// Heldt's reflex laid out: targets resolved, kernels sampled, the basal
+/// (reflex-free) values of its targets and its running memory.
+#[derive(Clone, Debug, PartialEq)]
+struct ReflexRuntime {
+    law: HeldtReflex,
+    kernels: [Vec<f64>; 4],
+    sensed: usize,
+    /// Index into `external` of the thoracic pressure.
+    thorax: usize,
+    lv: usize,
+    rv: usize,
+    /// Per bed: (connection, veins compartment).
+    beds: Vec<(usize, usize)>,
+    /// Basal bed resistances and venous unstressed volumes.
+    basal_r: Vec<f64>,
+    basal_v0: Vec<f64>,
+    /// Basal end-systolic compliances (LV, RV) \[ml/mmHg\].
+    basal_ces: [f64; 2],
+    /// What the reflex last added to each bed's R and V0.
+    offset_r: Vec<f64>,
+    offset_v0: Vec<f64>,
+    offset_ces: [f64; 2],
+    memory: HeldtReflexState,
+}
+
+impl ReflexRuntime {
+    fn kernels(law: &HeldtReflex) -> [Vec<f64>; 4] {
+        [law.para.kernel(), law.beta.kernel(), law.alpha_r.kernel(), law.alpha_v.kernel()]
+    }
+}
+
+impl Network {
+    fn assemble_reflex(&mut self) {
+        let found = self.netlist.controllers.iter().find_map(|c| match &c.law {
+            ControllerLaw::HeldtReflex(h) => Some(h.clone()),
+            _ => None,
+        });
+        let Some(law) = found else {
+            self.reflex = None;
+            return;
+        };
+        let index = |n: &str| self.netlist.compartment_index(n).unwrap_or(0);
+        let beds: Vec<(usize, usize)> = law
+            .beds
+            .iter()
+            .map(|b| (self.netlist.connection_index(&b.resistance).unwrap_or(0), index(&b.veins)))
+            .collect();
+        let ces = |i: usize| match &self.laws[i] {
+            CompartmentLaw::Chamber(c) if c.ees > 0.0 => 1.0 / c.ees,
+            _ => 1.0,
+        };
+        let (lv, rv) = (index(&law.lv), index(&law.rv));
+        let thorax = self.netlist.external_pressures.iter().position(|x| x.name == law.thoracic_pressure).unwrap_or(0);
+        self.reflex = Some(ReflexRuntime {
+            kernels: ReflexRuntime::kernels(&law),
+            sensed: index(&law.arterial_sensed),
+            thorax,
+            lv,
+            rv,
+            basal_r: beds.iter().map(|&(j, _)| self.conns[j].resistance()).collect(),
+            basal_v0: beds.iter().map(|&(_, i)| self.laws[i].unstressed_volume()).collect(),
+            basal_ces: [ces(lv), ces(rv)],
+            offset_r: vec![0.0; beds.len()],
+            offset_v0: vec![0.0; beds.len()],
+            offset_ces: [0.0; 2],
+            beds,
+            law,
+            memory: HeldtReflexState::default(),
+        });
+    }
+
+    /// After a target was set by hand: its basal value is the new value
+    /// less what the reflex currently adds.
+    fn rebase_reflex(&mut self) {
+        let Some(r) = &mut self.reflex else { return };
+        for (k, &(j, i)) in r.beds.iter().enumerate() {
+            r.basal_r[k] = self.conns[j].resistance() - r.offset_r[k];
+            r.basal_v0[k] = self.laws[i].unstressed_volume() - r.offset_v0[k];
+        }
+        for (k, i) in [r.lv, r.rv].into_iter().enumerate() {
+            if let CompartmentLaw::Chamber(c) = &self.laws[i]
+                && c.ees > 0.0
+            {
+                r.basal_ces[k] = 1.0 / c.ees - r.offset_ces[k];
+            }
+        }
+    }
+
+    /// The reflex's share of a step of `dt` (ending at `state.time`):
+    /// samples the sensed pressures; at each 16-Hz sample refilters and
+    /// writes heart period, bed resistances and venous V0; at each beat
+    /// onset writes the end-systolic compliances. Frozen while `enabled` is 0.
+    fn reflex_step(&mut self, state: &mut State, dt: f64) {
+        let angle = self.tilt_angle_deg();
+        let p_j = self.junction_node_pressure(&state.pressures);
+        let Self { reflex, laws, conns, netlist, external, .. } = self;
+        let Some(r) = reflex else { return };
+        if r.law.enabled == 0.0 {
+            return;
+        }
+        let p_a = state.pressures[r.sensed] + r.law.carotid_offset * angle.to_radians().sin();
+        let p_th = external.get(r.thorax).map_or(0.0, |x| x.0);
+        let p_cp = p_j.unwrap_or(0.0) - p_th;
+        if r.memory.sample(&r.law, p_a, p_cp, dt) {
+            r.memory.filter(&r.kernels);
+            let x = r.memory.x;
+            let period = (r.law.period + r.law.g_period_sympathetic * x[1] + r.law.g_period_parasympathetic * x[0])
+                .clamp(MIN_HEART_PERIOD_S.max(0.25), MAX_HEART_PERIOD_S.min(3.0));
+            netlist.heart_rate_bpm = 60.0 / period;
+            for (k, &(j, i)) in r.beds.iter().enumerate() {
+                let bed = &r.law.beds[k];
+                r.offset_r[k] = r.law.g_r_arterial * x[2] + r.law.g_r_cardiopulmonary * x[3];
+                r.offset_v0[k] = bed.g_v_arterial * x[4] + bed.g_v_cardiopulmonary * x[5];
+                let rv = (r.basal_r[k] + r.offset_r[k]).max(1e-3);
+                let v0 = (r.basal_v0[k] + r.offset_v0[k]).max(0.0);
+                for law in [&mut conns[j], &mut netlist.connections[j].law] {
+                    if let Some(slot) = law.resistance_mut() {
+                        *slot = rv;
+                    }
+                }
+                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                    if let Some(slot) = law.unstressed_volume_mut() {
+                        *slot = v0;
+                    }
+                }
+            }
+        }
+        if state.clock.beats != r.memory.beats {
+            r.memory.beats = state.clock.beats;
+            let x_beta = r.memory.x[1];
+            for (k, (i, gain, floor)) in
+                [(r.lv, r.law.g_ces_lv, CES_FLOOR_LV), (r.rv, r.law.g_ces_rv, CES_FLOOR_RV)].into_iter().enumerate()
+            {
+                r.offset_ces[k] = gain * x_beta;
+                let ces = (r.basal_ces[k] + r.offset_ces[k]).max(floor);
+                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                    if let CompartmentLaw::Chamber(c) = law {
+                        c.ees = 1.0 / ces;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Heldt reflex read-outs (heart period, LV/RV Ces, filtered signals), if any.
+    pub fn heldt_reflex_values(&self) -> Vec<(String, f64)> {
+        let Some(r) = &self.reflex else { return Vec::new() };
+        let ces = |i: usize| match &self.laws[i] {
+            CompartmentLaw::Chamber(c) => 1.0 / c.ees,
+            _ => f64::NAN,
+        };
+        let mut out = vec![
+            ("heart_period_s".to_string(), 60.0 / self.netlist.heart_rate_bpm),
+            ("ces_lv".to_string(), ces(r.lv)),
+            ("ces_rv".to_string(), ces(r.rv)),
+        ];
+        for &(j, i) in &r.beds {
+            out.push((format!("{}_resistance", self.connection_name(j)), self.conns[j].resistance()));
+            out.push((format!("{}_v0_ml", self.compartment_name(i)), self.laws[i].unstressed_volume()));
+        }
+        out
     }
 }

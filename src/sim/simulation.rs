@@ -111,7 +111,7 @@ impl Simulation {
     pub fn set_state(&mut self, state: State) -> Result<(), ModelError> {
         if state.volumes.len() != self.network.compartment_count()
             || state.flows.len() != self.network.connection_count()
-            || state.controllers.len() != self.network.netlist().controllers.len()
+            || state.controllers.len() != self.network.controller_state_count()
         {
             return Err(ModelError::new("state", "does not match the model's compartments and connections"));
         }

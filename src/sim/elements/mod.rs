@@ -10,6 +10,7 @@ mod caval_junction;
 mod elastance_chamber;
 mod exponential_compartment;
 mod external_pressure;
+mod heldt_reflex;
 mod inertial_resistor;
 mod inertial_valve;
 mod leaky_valve;
@@ -30,6 +31,10 @@ pub use caval_junction::{JunctionBranch, junction_pressure};
 pub use elastance_chamber::{Edpvr, ElastanceChamber, voigt_outflow, voigt_pressure};
 pub use exponential_compartment::ExponentialCompartment;
 pub use external_pressure::ExternalPressure;
+pub use heldt_reflex::{
+    CES_FLOOR_LV, CES_FLOOR_RV, HELDT_REFLEX_PARAMS, HeldtReflex, HeldtReflexState, REFLEX_INTERVAL_S, ReflexBed,
+    Triangle,
+};
 pub use inertial_resistor::InertialResistor;
 pub use inertial_valve::InertialValve;
 pub use leaky_valve::LeakyValve;
@@ -544,6 +549,8 @@ impl CouplingLaw {
 pub enum ControllerLaw {
     /// Ursino's carotid baroreflex.
     CarotidBaroreflex(CarotidBaroreflex),
+    /// Heldt's arterial and cardiopulmonary reflexes.
+    HeldtReflex(HeldtReflex),
 }
 
 impl ControllerLaw {
@@ -551,6 +558,7 @@ impl ControllerLaw {
     pub fn kind_name(&self) -> &'static str {
         match self {
             ControllerLaw::CarotidBaroreflex(_) => "carotid_baroreflex",
+            ControllerLaw::HeldtReflex(_) => "heldt_reflex",
         }
     }
 }
