@@ -1,7 +1,7 @@
 //! The `haemolab` command-line runner (native only).
 //!
 //! ```text
-//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004|ursino>
+//! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004|ursino|heldt>
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
 //!                   [--settle shooting|beats]

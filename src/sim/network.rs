@@ -156,6 +156,8 @@ struct PostureRuntime {
     drive: Ramp,
     /// Time the bias pressures were last evaluated at \[s\].
     now: f64,
+    /// sin α at `now`.
+    sin_angle: f64,
 }
 
 /// A Voigt chamber's outflow, laid out for the hot loop.
@@ -271,14 +273,15 @@ impl Network {
             ),
         };
         let now = self.posture.as_ref().map_or(0.0, |x| x.now);
-        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now });
+        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now, sin_angle: 0.0 });
         self.refresh_bias();
     }
 
     /// The bias pressures at the posture's current time.
     fn refresh_bias(&mut self) {
-        let (Some(p), Some(spec)) = (&self.posture, &self.netlist.posture) else { return };
+        let (Some(p), Some(spec)) = (&mut self.posture, &self.netlist.posture) else { return };
         let sin = p.angle.raised_cosine(p.now, spec.ramp_s).to_radians().sin();
+        p.sin_angle = sin;
         let lbnp = p.lbnp.raised_cosine(p.now, spec.ramp_s);
         self.bias.clear();
         for &(i, pmax, in_lbnp) in &p.sites {
@@ -560,12 +563,23 @@ impl Network {
     /// Jacobi: the old ones, Voigt outflows set by the caller).
     #[inline]
     pub fn element_flows(&self, pressures: &[f64], flows: &mut [f64], open: &mut [bool], dt: f64) {
+        // Each junction's node pressure once (Heldt: one junction).
+        let node = self
+            .junctions
+            .first()
+            .map(|x| junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]));
         for (j, law) in self.conns.iter().enumerate() {
             if self.voigt_of[j].is_some() {
                 continue;
             }
             if let Some(Some(k)) = self.junction_of.get(j) {
-                (flows[j], open[j]) = self.junction_flow(*k, j, pressures);
+                (flows[j], open[j]) = match node {
+                    Some((pj, is_open)) if *k == 0 => {
+                        let g = self.junctions[0].branches.iter().find(|b| b.0 == j).map_or(0.0, |b| b.2);
+                        (g * (pressures[self.from[j]] - pj), is_open)
+                    }
+                    _ => self.junction_flow(*k, j, pressures),
+                };
                 continue;
             }
             let drop = pressures[self.from[j]] - pressures[self.to[j]];
@@ -1465,6 +1479,8 @@ impl Network {
     /// moves by its exact lag step, withdrawn from (returned to) the
     /// sequestration sites — Σ volumes + sequestered is unchanged.
     pub fn posture_step(&mut self, state: &mut State, dt: f64) {
+        // Moving until this step (a ramp's last step lands exactly on its end value).
+        let was_static = self.posture_is_static();
         let (Some(p), Some(spec)) = (&mut self.posture, &self.netlist.posture) else { return };
         let t1 = state.time;
         let t0 = t1 - dt;
@@ -1480,7 +1496,7 @@ impl Network {
                 state.sequestered_ml += moved;
             }
         }
-        if !self.posture_is_static() {
+        if !was_static {
             self.refresh_bias();
             self.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
         }
@@ -1659,14 +1675,14 @@ impl Network {
     /// writes heart period, bed resistances and venous V0; at each beat
     /// onset writes the end-systolic compliances. Frozen while `enabled` is 0.
     fn reflex_step(&mut self, state: &mut State, dt: f64) {
-        let angle = self.tilt_angle_deg();
+        let sin_angle = self.posture.as_ref().map_or(0.0, |p| p.sin_angle);
         let p_j = self.junction_node_pressure(&state.pressures);
         let Self { reflex, laws, conns, netlist, external, .. } = self;
         let Some(r) = reflex else { return };
         if r.law.enabled == 0.0 {
             return;
         }
-        let p_a = state.pressures[r.sensed] + r.law.carotid_offset * angle.to_radians().sin();
+        let p_a = state.pressures[r.sensed] + r.law.carotid_offset * sin_angle;
         let p_th = external.get(r.thorax).map_or(0.0, |x| x.0);
         let p_cp = p_j.unwrap_or(0.0) - p_th;
         if r.memory.sample(&r.law, p_a, p_cp, dt) {
