@@ -2,6 +2,8 @@
 //! in every scheme, the sequestration's time course (HELDT.md §7), and no
 //! NaN or panic at any tilt angle and LBNP up to 100 mmHg.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use haemolab::sim::{Scheme, Simulation, presets};
 
 fn sim(scheme: Scheme) -> Simulation {
@@ -96,15 +98,15 @@ fn run_and_average(s: &mut Simulation, seconds: f64, average_last: f64) -> (f64,
     let end = s.state().time + seconds;
     let (mut n, mut map, mut hr, mut sv) = (0.0, 0.0, 0.0, 0.0);
     while s.state().time < end {
-        if let Some(b) = s.step().cloned() {
-            if s.state().time > end - average_last {
-                let m = b.metrics(s.network());
-                let get = |k: &str| m.get(k).copied().flatten().unwrap_or(f64::NAN);
-                map += get("a_p_mean_mmhg");
-                hr += get("hr_bpm");
-                sv += get("sv_ml");
-                n += 1.0;
-            }
+        if let Some(b) = s.step().cloned()
+            && s.state().time > end - average_last
+        {
+            let m = b.metrics(s.network());
+            let get = |k: &str| m.get(k).copied().flatten().unwrap_or(f64::NAN);
+            map += get("a_p_mean_mmhg");
+            hr += get("hr_bpm");
+            sv += get("sv_ml");
+            n += 1.0;
         }
         assert!(s.instability().is_none(), "{:?}", s.instability());
     }

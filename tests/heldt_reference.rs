@@ -10,6 +10,8 @@
 //! the last beat (§9): MAP, SBP, DBP, SV = LV max − min, CO, RAP = mean P_J,
 //! mPAP, mean leg volume.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use haemolab::sim::{Scheme, Simulation, presets};
 use std::f64::consts::PI;
 

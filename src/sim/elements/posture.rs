@@ -161,7 +161,7 @@ impl Ramp {
     #[inline]
     pub fn raised_cosine(&self, t: f64, duration: f64) -> f64 {
         let s = t - self.start;
-        if s >= duration || !(duration > 0.0) || self.from == self.to {
+        if s >= duration || duration <= 0.0 || duration.is_nan() || self.from == self.to {
             self.to
         } else if s <= 0.0 {
             self.from
@@ -175,7 +175,7 @@ impl Ramp {
     #[inline]
     pub fn linear(&self, t: f64, duration: f64) -> f64 {
         let s = t - self.start;
-        if s >= duration || !(duration > 0.0) || self.from == self.to {
+        if s >= duration || duration <= 0.0 || duration.is_nan() || self.from == self.to {
             self.to
         } else if s <= 0.0 {
             self.from
@@ -194,7 +194,7 @@ impl Ramp {
 /// `d0` to `d1` (exact solution of dV/dt = (D − V)/τ).
 #[inline]
 pub fn lag_step(v: f64, d0: f64, d1: f64, h: f64, tau: f64) -> f64 {
-    if !(h > 0.0) {
+    if h <= 0.0 || h.is_nan() {
         return v;
     }
     let k = (d1 - d0) / h;
@@ -233,7 +233,7 @@ impl Posture {
         }
         let total: f64 = self.sequestration_sites.iter().map(|s| s.weight).sum();
         if self.sequestration_sites.iter().any(|s| !(s.weight >= 0.0 && s.weight.is_finite()))
-            || (!self.sequestration_sites.is_empty() && !(total > 0.0))
+            || (!self.sequestration_sites.is_empty() && (total <= 0.0 || total.is_nan()))
         {
             return Err("sequestration site weights must be ≥ 0 with a positive sum".into());
         }
