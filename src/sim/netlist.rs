@@ -25,7 +25,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::driver::DriverShape;
-use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure};
+use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure, Posture};
 
 /// A compartment entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -153,6 +153,10 @@ pub struct Netlist {
     /// proportion to compliance (empty: every vessel compartment).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub venous_compartments: Vec<String>,
+    /// Tilt, LBNP and sequestration (Heldt), whose parameters are
+    /// `tilt.*`, `lbnp.*`, `sequestration.*`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub posture: Option<Posture>,
 }
 
 /// A parameter a controller writes, resolved to its slot.
@@ -328,7 +332,10 @@ impl Netlist {
         }
         for name in &self.venous_compartments {
             let ok = self.compartment_index(name).is_some_and(|i| {
-                matches!(self.compartments[i].law, CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_))
+                matches!(
+                    self.compartments[i].law,
+                    CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_)
+                )
             });
             if !ok {
                 return Err(ModelError::new(
@@ -411,6 +418,43 @@ impl Netlist {
         self.validate_couplings()?;
         self.validate_voigt()?;
         self.validate_controllers()?;
+        self.validate_posture()?;
+        Ok(())
+    }
+
+    /// Posture: sane values, known vessel compartments, no element named
+    /// like its parameter prefixes; junction branches: no other connection
+    /// into a junction's compartment is a junction of another kind.
+    fn validate_posture(&self) -> Result<(), ModelError> {
+        let Some(p) = &self.posture else { return Ok(()) };
+        p.validate().map_err(|m| ModelError::new("posture", m))?;
+        let names = p
+            .hydrostatic
+            .iter()
+            .map(|h| &h.compartment)
+            .chain(&p.lbnp)
+            .chain(p.sequestration_sites.iter().map(|s| &s.compartment));
+        for name in names {
+            let ok = self
+                .compartment_index(name)
+                .is_some_and(|i| self.compartments[i].law.vessel_compliance_at(0.0).is_some());
+            if !ok {
+                return Err(ModelError::new("posture", format!("\"{name}\" is not a vessel compartment of the model")));
+            }
+        }
+        let taken = |n: &str| {
+            self.compartment_index(n).is_some()
+                || self.connection_index(n).is_some()
+                || self.external_pressures.iter().any(|x| x.name == n)
+                || self.couplings.iter().any(|x| x.name == n)
+                || self.controllers.iter().any(|x| x.name == n)
+        };
+        if let Some(n) = super::elements::POSTURE_PREFIXES.iter().find(|n| taken(n)) {
+            return Err(ModelError::new(
+                format!("element \"{n}\""),
+                "this name is reserved for the posture's parameters",
+            ));
+        }
         Ok(())
     }
 
@@ -455,6 +499,39 @@ impl Netlist {
         for x in &self.controllers {
             let element = format!("controller \"{}\"", x.name);
             match &x.law {
+                ControllerLaw::HeldtReflex(h) => {
+                    h.validate().map_err(|m| ModelError::new(&element, m))?;
+                    let heldt =
+                        self.controllers.iter().filter(|c| matches!(c.law, ControllerLaw::HeldtReflex(_))).count();
+                    if heldt > 1 {
+                        return Err(ModelError::new(element, "a model has at most one Heldt reflex"));
+                    }
+                    let chamber =
+                        |n: &str| self.compartment_index(n).is_some_and(|i| self.compartments[i].law.is_chamber());
+                    if !chamber(&h.lv) || !chamber(&h.rv) {
+                        return Err(ModelError::new(element, "lv and rv must name chambers"));
+                    }
+                    if self.compartment_index(&h.arterial_sensed).is_none() {
+                        return Err(ModelError::new(
+                            element,
+                            format!("senses unknown compartment \"{}\"", h.arterial_sensed),
+                        ));
+                    }
+                    if !self.external_pressures.iter().any(|x| x.name == h.thoracic_pressure) {
+                        return Err(ModelError::new(
+                            element,
+                            format!("unknown external pressure \"{}\"", h.thoracic_pressure),
+                        ));
+                    }
+                    if !self.connections.iter().any(|c| matches!(c.law, ConnectionLaw::Junction(_))) {
+                        return Err(ModelError::new(element, "senses a caval junction the model does not have"));
+                    }
+                    for b in &h.beds {
+                        self.controller_target(&format!("{}.resistance", b.resistance))
+                            .and_then(|_| self.controller_target(&format!("{}.unstressed_volume", b.veins)))
+                            .map_err(|m| ModelError::new(&element, format!("bed: {m}")))?;
+                    }
+                }
                 ControllerLaw::CarotidBaroreflex(b) => {
                     b.validate().map_err(|m| ModelError::new(&element, m))?;
                     if self.compartment_index(&b.sensed).is_none() {
@@ -480,9 +557,10 @@ impl Netlist {
         if let Some(i) = self.compartment_index(name) {
             return match (&self.compartments[i].law, key) {
                 (CompartmentLaw::Chamber(_), "ees") => Ok(ControlTarget::ChamberEes(i)),
-                (CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_), "unstressed_volume") => {
-                    Ok(ControlTarget::UnstressedVolume(i))
-                }
+                (
+                    CompartmentLaw::Linear(_) | CompartmentLaw::Exponential(_) | CompartmentLaw::Arctan(_),
+                    "unstressed_volume",
+                ) => Ok(ControlTarget::UnstressedVolume(i)),
                 _ => Err(format!("\"{path}\" cannot be controlled (chamber ees, vessel unstressed_volume)")),
             };
         }

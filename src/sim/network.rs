@@ -7,8 +7,9 @@
 
 use super::driver::BeatClock;
 use super::elements::{
-    CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw, ControllerState, CouplingLaw,
-    DelayLine, ParamInfo, ParamScale, Rates, SeptumCache, voigt_pressure,
+    CES_FLOOR_LV, CES_FLOOR_RV, CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw,
+    ControllerState, CouplingLaw, DelayLine, HeldtReflex, HeldtReflexState, ParamInfo, ParamScale, Posture, Ramp,
+    Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -58,6 +59,9 @@ pub struct State {
     /// Each controller's state (filter, effectors, delay history), in the
     /// netlist's order; empty without controllers.
     pub controllers: Vec<ControllerState>,
+    /// Plasma sequestered into the interstitium \[ml\] (posture models;
+    /// Σ volumes + this is the total blood volume).
+    pub sequestered_ml: f64,
 }
 
 /// One settable parameter of a model, with its current value.
@@ -120,6 +124,40 @@ pub struct Network {
     voigt_of: Vec<Option<usize>>,
     /// Controllers, with their targets resolved to slots.
     controllers: Vec<Controller>,
+    /// Caval junctions: each the `junction` branches into one compartment.
+    junctions: Vec<Junction>,
+    /// Per connection: the index into `junctions` if it is a junction branch.
+    junction_of: Vec<Option<usize>>,
+    /// Posture (tilt, LBNP, sequestration) laid out, if the model has one.
+    posture: Option<PostureRuntime>,
+    /// Bias pressures added to compartments (posture), refreshed every step.
+    bias: Vec<(usize, f64)>,
+    /// Heldt's reflex, if the model has one.
+    reflex: Option<ReflexRuntime>,
+}
+
+/// A caval junction laid out for the hot loop: (connection, from, 1/R) per
+/// branch and the downstream compartment.
+#[derive(Clone, Debug, PartialEq)]
+struct Junction {
+    to: usize,
+    branches: Vec<(usize, usize, f64)>,
+}
+
+/// The posture's compartments resolved, and its ramps.
+#[derive(Clone, Debug, PartialEq)]
+struct PostureRuntime {
+    /// (compartment, P_max at 90°, in the LBNP group).
+    sites: Vec<(usize, f64, bool)>,
+    /// Sequestration (compartment, share of the leak, weights summing to 1).
+    leak: Vec<(usize, f64)>,
+    angle: Ramp,
+    lbnp: Ramp,
+    drive: Ramp,
+    /// Time the bias pressures were last evaluated at \[s\].
+    now: f64,
+    /// sin α at `now`.
+    sin_angle: f64,
 }
 
 /// A Voigt chamber's outflow, laid out for the hot loop.
@@ -172,11 +210,83 @@ impl Network {
             voigt: Vec::new(),
             voigt_of: Vec::new(),
             controllers: Vec::new(),
+            junctions: Vec::new(),
+            junction_of: Vec::new(),
+            posture: None,
+            bias: Vec::new(),
+            reflex: None,
         };
+        network.assemble_reflex();
+        network.assemble_junctions();
+        network.assemble_posture();
         network.roles = network.find_roles();
         network.assemble_voigt();
         network.assemble_controllers()?;
         Ok(network)
+    }
+
+    fn assemble_junctions(&mut self) {
+        self.junctions.clear();
+        self.junction_of = vec![None; self.conns.len()];
+        for j in 0..self.conns.len() {
+            let ConnectionLaw::Junction(b) = &self.conns[j] else { continue };
+            let g = 1.0 / b.resistance;
+            let at = match self.junctions.iter().position(|x| x.to == self.to[j]) {
+                Some(at) => at,
+                None => {
+                    self.junctions.push(Junction { to: self.to[j], branches: Vec::new() });
+                    self.junctions.len() - 1
+                }
+            };
+            self.junctions[at].branches.push((j, self.from[j], g));
+            self.junction_of[j] = Some(at);
+        }
+    }
+
+    fn assemble_posture(&mut self) {
+        let Some(p) = &self.netlist.posture else {
+            self.posture = None;
+            self.bias.clear();
+            return;
+        };
+        let index = |name: &str| self.netlist.compartment_index(name).unwrap_or(0);
+        let mut sites: Vec<(usize, f64, bool)> = Vec::new();
+        for h in &p.hydrostatic {
+            sites.push((index(&h.compartment), h.pmax, false));
+        }
+        for name in &p.lbnp {
+            let i = index(name);
+            match sites.iter_mut().find(|s| s.0 == i) {
+                Some(s) => s.2 = true,
+                None => sites.push((i, 0.0, true)),
+            }
+        }
+        let total: f64 = p.sequestration_sites.iter().map(|s| s.weight).sum();
+        let leak = p.sequestration_sites.iter().map(|s| (index(&s.compartment), s.weight / total)).collect();
+        let (angle, lbnp, drive) = match &self.posture {
+            // Re-assembled after a parameter change: keep the ramps.
+            Some(old) => (old.angle, old.lbnp, old.drive),
+            None => (
+                Ramp::at_rest(p.angle_deg),
+                Ramp::at_rest(p.lbnp_mmhg),
+                Ramp::at_rest(p.drive_for(p.angle_deg, p.lbnp_mmhg)),
+            ),
+        };
+        let now = self.posture.as_ref().map_or(0.0, |x| x.now);
+        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now, sin_angle: 0.0 });
+        self.refresh_bias();
+    }
+
+    /// The bias pressures at the posture's current time.
+    fn refresh_bias(&mut self) {
+        let (Some(p), Some(spec)) = (&mut self.posture, &self.netlist.posture) else { return };
+        let sin = p.angle.raised_cosine(p.now, spec.ramp_s).to_radians().sin();
+        p.sin_angle = sin;
+        let lbnp = p.lbnp.raised_cosine(p.now, spec.ramp_s);
+        self.bias.clear();
+        for &(i, pmax, in_lbnp) in &p.sites {
+            self.bias.push((i, -pmax * sin - if in_lbnp { lbnp } else { 0.0 }));
+        }
     }
 
     fn assemble_voigt(&mut self) {
@@ -200,7 +310,7 @@ impl Network {
     fn assemble_controllers(&mut self) -> Result<(), ModelError> {
         let mut out = Vec::new();
         for spec in &self.netlist.controllers {
-            let ControllerLaw::CarotidBaroreflex(law) = &spec.law;
+            let ControllerLaw::CarotidBaroreflex(law) = &spec.law else { continue };
             let element = format!("controller \"{}\"", spec.name);
             let sensed = self
                 .netlist
@@ -330,9 +440,37 @@ impl Network {
                 }
             }
         }
+        self.add_bias(pressures);
         if !self.voigt.is_empty() {
             self.voigt_pressures(pressures, |_, _, _| {});
         }
+    }
+
+    /// Adds the posture's bias pressures (none without a posture).
+    #[inline]
+    fn add_bias(&self, pressures: &mut [f64]) {
+        for &(i, b) in &self.bias {
+            if let Some(p) = pressures.get_mut(i) {
+                *p += b;
+            }
+        }
+    }
+
+    /// The flow of junction branch `j` (of junction `k`) from the pressures,
+    /// and whether the junction's valve is open.
+    #[inline]
+    fn junction_flow(&self, k: usize, j: usize, pressures: &[f64]) -> (f64, bool) {
+        let x = &self.junctions[k];
+        let (pj, open) = junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]);
+        let g = x.branches.iter().find(|b| b.0 == j).map_or(0.0, |b| b.2);
+        (g * (pressures[self.from[j]] - pj), open)
+    }
+
+    /// The caval-junction node pressure P_J \[mmHg\] of the first junction
+    /// (the right-atrial node of Heldt's model), if the model has one.
+    pub fn junction_node_pressure(&self, pressures: &[f64]) -> Option<f64> {
+        let x = self.junctions.first()?;
+        Some(junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]).0)
     }
 
     /// Replaces each Voigt chamber's P_max (in `pressures`) by its pressure
@@ -381,7 +519,7 @@ impl Network {
     /// True if the model has Voigt chambers or controllers: the explicit
     /// schemes then use the element code ([`Self::element_flows`]).
     pub fn needs_element_path(&self) -> bool {
-        !self.voigt.is_empty() || !self.controllers.is_empty()
+        !self.voigt.is_empty() || self.has_controllers() || !self.junctions.is_empty() || self.posture.is_some()
     }
 
     /// True if connection `j` is a Voigt chamber's outflow valve (its mode,
@@ -400,6 +538,9 @@ impl Network {
             let v = &self.voigt[*k];
             let p_max = self.voigt_p_max(v, volumes, activation);
             return self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open);
+        }
+        if let Some(Some(k)) = self.junction_of.get(j) {
+            return self.junction_flow(*k, j, pressures).0;
         }
         let dp = pressures[self.from[j]] - pressures[self.to[j]];
         self.conns[j].algebraic_flow(dp, open)
@@ -422,8 +563,23 @@ impl Network {
     /// Jacobi: the old ones, Voigt outflows set by the caller).
     #[inline]
     pub fn element_flows(&self, pressures: &[f64], flows: &mut [f64], open: &mut [bool], dt: f64) {
+        // Each junction's node pressure once (Heldt: one junction).
+        let node = self
+            .junctions
+            .first()
+            .map(|x| junction_pressure(x.branches.iter().map(|&(_, i, g)| (g, pressures[i])), pressures[x.to]));
         for (j, law) in self.conns.iter().enumerate() {
             if self.voigt_of[j].is_some() {
+                continue;
+            }
+            if let Some(Some(k)) = self.junction_of.get(j) {
+                (flows[j], open[j]) = match node {
+                    Some((pj, is_open)) if *k == 0 => {
+                        let g = self.junctions[0].branches.iter().find(|b| b.0 == j).map_or(0.0, |b| b.2);
+                        (g * (pressures[self.from[j]] - pj), is_open)
+                    }
+                    _ => self.junction_flow(*k, j, pressures),
+                };
                 continue;
             }
             let drop = pressures[self.from[j]] - pressures[self.to[j]];
@@ -454,6 +610,7 @@ impl Network {
                 pressures[i] += *pressure;
             }
         }
+        self.add_bias(pressures);
         self.voigt_pressures(pressures, |j, q, is_open| {
             flows[j] = q;
             open[j] = is_open;
@@ -528,6 +685,7 @@ impl Network {
             flows: vec![0.0; self.conns.len()],
             open: vec![true; self.conns.len()],
             controllers: Vec::new(),
+            sequestered_ml: 0.0,
         };
         if let Some(total) = self.netlist.total_volume_ml
             && free.is_empty()
@@ -578,6 +736,10 @@ impl Network {
                 self.switching_drop(j, &state.volumes, state.activation, &state.pressures)
             };
             let law = &self.conns[j];
+            if let Some(Some(k)) = self.junction_of.get(j) {
+                (state.flows[j], state.open[j]) = self.junction_flow(*k, j, &state.pressures);
+                continue;
+            }
             state.open[j] = law.consistent_mode(dp, state.flows[j], state.open[j]);
             if self.is_voigt_outflow(j) {
                 state.flows[j] =
@@ -645,7 +807,27 @@ impl Network {
                 out.push(element(&x.name, &x.label, &info, value));
             }
         }
-        for (x, c) in self.netlist.controllers.iter().zip(&self.controllers) {
+        if let Some(spec) = &self.netlist.posture {
+            for (path, info, value) in self.posture_params(spec) {
+                let group = if path.starts_with("tilt") {
+                    "Tilt"
+                } else if path.starts_with("lbnp") {
+                    "LBNP"
+                } else {
+                    "Sequestration"
+                };
+                out.push(describe(path, group.into(), &info, value));
+            }
+        }
+        for x in &self.netlist.controllers {
+            let ControllerLaw::HeldtReflex(law) = &x.law else { continue };
+            for (key, info, value) in law.params() {
+                let element = if x.label.is_empty() { x.name.clone() } else { x.label.clone() };
+                out.push(describe(format!("{}.{key}", x.name), element, &info, value));
+            }
+        }
+        let carotid = self.netlist.controllers.iter().filter(|x| matches!(x.law, ControllerLaw::CarotidBaroreflex(_)));
+        for (x, c) in carotid.zip(&self.controllers) {
             let unit = |e: &super::elements::Effector| {
                 let k = c.law.effectors.iter().position(|f| f.name == e.name).unwrap_or(0);
                 c.targets.get(c.target_of.get(k).copied().unwrap_or(0)).map_or(Unit::Ratio, |t| self.target_unit(t.0))
@@ -712,6 +894,7 @@ impl Network {
                     self.netlist.total_volume_ml = Some(self.total_volume(state));
                 }
             }
+            _ if self.set_posture_param(path, value, state).map_err(|m| ModelError::new(&element, m))? => {}
             _ => {
                 let (name, key) = path.split_once('.').ok_or_else(|| self.unknown_param(path))?;
                 if name == "driver" {
@@ -729,13 +912,16 @@ impl Network {
                     self.netlist.compartments[i].law = law.clone();
                     self.laws[i] = law;
                     self.resync_controllers(state);
+                    self.rebase_reflex();
                 } else if let Some(j) = self.netlist.connection_index(name) {
                     let mut law = self.conns[j].clone();
                     law.set_param(key, value).map_err(|m| ModelError::new(&element, m))?;
                     self.netlist.connections[j].law = law.clone();
                     self.conns[j] = law;
                     self.assemble_voigt();
+                    self.assemble_junctions();
                     self.resync_controllers(state);
+                    self.rebase_reflex();
                 } else if let Some(k) = self.netlist.controllers.iter().position(|x| x.name == name) {
                     self.set_controller_param(k, key, value, state).map_err(|m| ModelError::new(&element, m))?;
                 } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
@@ -765,11 +951,7 @@ impl Network {
             self.netlist.venous_compartments.iter().filter_map(|n| self.netlist.compartment_index(n)).collect();
         let weights: Vec<(usize, f64)> = venous
             .iter()
-            .filter_map(|&i| match &self.laws[i] {
-                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                _ => None,
-            })
+            .filter_map(|&i| self.laws[i].vessel_compliance_at(state.volumes[i]).map(|c| (i, c)))
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
         if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
@@ -789,11 +971,7 @@ impl Network {
             .laws
             .iter()
             .enumerate()
-            .filter_map(|(i, law)| match law {
-                CompartmentLaw::Linear(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                CompartmentLaw::Exponential(c) => Some((i, c.compliance_at(state.volumes[i]))),
-                _ => None,
-            })
+            .filter_map(|(i, law)| law.vessel_compliance_at(state.volumes[i]).map(|c| (i, c)))
             .collect();
         let sum: f64 = weights.iter().map(|(_, w)| w).sum();
         if weights.is_empty() || sum.is_nan() || sum <= 0.0 {
@@ -893,6 +1071,7 @@ impl Network {
                 }
             }
         }
+        self.add_bias(pressures);
     }
 
     /// The couplings' pressures: a septum replaces its chambers' pressures by
@@ -962,7 +1141,7 @@ impl Network {
     /// ([`super::shooting`]). A model with memory outside it (a controller's
     /// delay lines) must answer false: it is then settled beat by beat.
     pub fn is_shootable(&self) -> bool {
-        !self.has_controllers()
+        !self.has_controllers() && self.posture_is_static()
     }
 
     /// True if the model has couplings (septum or pericardium).
@@ -1067,9 +1246,15 @@ impl Controller {
 }
 
 impl Network {
+    /// How many controllers keep their state in [`State::controllers`]
+    /// (the carotid baroreflexes; a Heldt reflex keeps its own).
+    pub fn controller_state_count(&self) -> usize {
+        self.controllers.len()
+    }
+
     /// True if the model has controllers (reflexes).
     pub fn has_controllers(&self) -> bool {
-        !self.controllers.is_empty()
+        !self.controllers.is_empty() || self.reflex.is_some()
     }
 
     /// The unit of a controller target.
@@ -1114,7 +1299,20 @@ impl Network {
 
     /// Sets a controller parameter; on error nothing changes.
     fn set_controller_param(&mut self, k: usize, key: &str, value: f64, state: &mut State) -> Result<(), String> {
-        let ControllerLaw::CarotidBaroreflex(law) = &self.netlist.controllers[k].law;
+        let law = match &self.netlist.controllers[k].law {
+            ControllerLaw::CarotidBaroreflex(law) => law,
+            ControllerLaw::HeldtReflex(law) => {
+                let mut law = law.clone();
+                *law.param_mut(key).ok_or_else(|| format!("a Heldt reflex has no parameter {key}"))? = value;
+                law.validate()?;
+                self.netlist.controllers[k].law = ControllerLaw::HeldtReflex(law.clone());
+                if let Some(r) = &mut self.reflex {
+                    r.kernels = ReflexRuntime::kernels(&law);
+                    r.law = law;
+                }
+                return Ok(());
+            }
+        };
         let mut law = law.clone();
         let slot = law.param_mut(key).ok_or_else(|| format!("a carotid baroreflex has no parameter {key}"))?;
         let was = *slot;
@@ -1234,5 +1432,316 @@ impl Controller {
     #[inline]
     fn sinus_pressure_at(&self, pressures: &[f64]) -> f64 {
         if self.law.open_loop != 0.0 { self.law.carotid_pressure } else { pressures[self.sensed] }
+    }
+}
+
+// ---- Posture (Heldt 2002: tilt, LBNP, sequestration) ----
+
+impl Network {
+    /// True if the model has a posture element (tilt, LBNP, sequestration).
+    pub fn has_posture(&self) -> bool {
+        self.posture.is_some()
+    }
+
+    /// True if something besides the scheme changes the model during a run
+    /// (controllers, a posture): [`Self::dynamics_step`] must follow each step.
+    pub fn has_dynamics(&self) -> bool {
+        self.has_controllers() || self.posture.is_some()
+    }
+
+    /// The controllers' and the posture's share of a step of `dt` just
+    /// taken (ending at `state.time`): see [`Self::control_step`] and
+    /// [`Self::posture_step`].
+    pub fn dynamics_step(&mut self, state: &mut State, dt: f64) {
+        if self.has_controllers() {
+            self.control_step(state, dt);
+        }
+        if self.posture.is_some() {
+            self.posture_step(state, dt);
+        }
+        if self.reflex.is_some() {
+            self.reflex_step(state, dt);
+        }
+    }
+
+    /// True without a posture, or once its ramps have ended and no plasma
+    /// moves (sequestration off, or nothing ever to sequester).
+    fn posture_is_static(&self) -> bool {
+        let (Some(p), Some(spec)) = (&self.posture, &self.netlist.posture) else { return true };
+        let ramps_done = p.angle.done(p.now, spec.ramp_s) && p.lbnp.done(p.now, spec.ramp_s);
+        let no_leak = spec.sequestration == 0.0 || (p.drive.from == 0.0 && p.drive.to == 0.0);
+        ramps_done && p.drive.done(p.now, spec.ramp_s) && no_leak
+    }
+
+    /// Advances the posture to `state.time` after a step of `dt`: the bias
+    /// pressures follow the tilt and LBNP ramps (operator splitting, first
+    /// order in dt during a ramp, exact at rest), and the sequestered volume
+    /// moves by its exact lag step, withdrawn from (returned to) the
+    /// sequestration sites — Σ volumes + sequestered is unchanged.
+    pub fn posture_step(&mut self, state: &mut State, dt: f64) {
+        // Moving until this step (a ramp's last step lands exactly on its end value).
+        let was_static = self.posture_is_static();
+        let (Some(p), Some(spec)) = (&mut self.posture, &self.netlist.posture) else { return };
+        let t1 = state.time;
+        let t0 = t1 - dt;
+        p.now = t1;
+        if spec.sequestration != 0.0 || state.sequestered_ml != 0.0 {
+            let (d0, d1) = (p.drive.linear(t0, spec.ramp_s), p.drive.linear(t1, spec.ramp_s));
+            let v1 = lag_step(state.sequestered_ml, d0, d1, dt, spec.sequestration_tau_s);
+            let moved = v1 - state.sequestered_ml;
+            if moved != 0.0 && !p.leak.is_empty() {
+                for &(i, w) in &p.leak {
+                    state.volumes[i] -= moved * w;
+                }
+                state.sequestered_ml += moved;
+            }
+        }
+        if !was_static {
+            self.refresh_bias();
+            self.compute_pressures(&state.volumes, state.activation, &mut state.pressures);
+        }
+    }
+
+    /// The tilt angle α now \[deg\] (0 without a posture).
+    pub fn tilt_angle_deg(&self) -> f64 {
+        match (&self.posture, &self.netlist.posture) {
+            (Some(p), Some(spec)) => p.angle.raised_cosine(p.now, spec.ramp_s),
+            _ => 0.0,
+        }
+    }
+
+    /// The LBNP level now \[mmHg\] (0 without a posture).
+    pub fn lbnp_now_mmhg(&self) -> f64 {
+        match (&self.posture, &self.netlist.posture) {
+            (Some(p), Some(spec)) => p.lbnp.raised_cosine(p.now, spec.ramp_s),
+            _ => 0.0,
+        }
+    }
+
+    /// The posture's parameters (`tilt.*`, `lbnp.pressure`, `sequestration.*`).
+    fn posture_params(&self, spec: &Posture) -> Vec<(String, ParamInfo, f64)> {
+        use super::elements::{LBNP, PMAX, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85, TILT_ANGLE, TILT_RAMP};
+        let mut out = vec![
+            (TILT_ANGLE.key.to_string(), TILT_ANGLE, spec.angle_deg),
+            (TILT_RAMP.key.to_string(), TILT_RAMP, spec.ramp_s),
+            (LBNP.key.to_string(), LBNP, spec.lbnp_mmhg),
+            (SEQ_ENABLED.key.to_string(), SEQ_ENABLED, spec.sequestration),
+            (SEQ_TAU.key.to_string(), SEQ_TAU, spec.sequestration_tau_s),
+            (SEQ_V85.key.to_string(), SEQ_V85, spec.sequestration_85_ml),
+            (SEQ_V70.key.to_string(), SEQ_V70, spec.sequestration_lbnp_70_ml),
+        ];
+        for h in &spec.hydrostatic {
+            out.push((format!("tilt.pmax_{}", h.compartment), PMAX, h.pmax));
+        }
+        out
+    }
+
+    /// Sets a posture parameter at the state's time; `Ok(false)` if `path`
+    /// is not one. A new angle or LBNP level ramps from the current one.
+    fn set_posture_param(&mut self, path: &str, value: f64, state: &State) -> Result<bool, String> {
+        let Some(spec) = &self.netlist.posture else { return Ok(false) };
+        let mut spec = spec.clone();
+        let now = state.time;
+        let (angle_now, lbnp_now) = (self.tilt_angle_deg(), self.lbnp_now_mmhg());
+        let drive_now = self.posture.as_ref().map_or(0.0, |p| p.drive.linear(now, spec.ramp_s));
+        match path {
+            "tilt.angle" => spec.angle_deg = value,
+            "tilt.ramp_s" => spec.ramp_s = value,
+            "lbnp.pressure" => spec.lbnp_mmhg = value,
+            "sequestration.enabled" => spec.sequestration = value,
+            "sequestration.time_constant" => spec.sequestration_tau_s = value,
+            "sequestration.volume_85" => spec.sequestration_85_ml = value,
+            "sequestration.volume_lbnp_70" => spec.sequestration_lbnp_70_ml = value,
+            _ => match path
+                .strip_prefix("tilt.pmax_")
+                .and_then(|n| spec.hydrostatic.iter_mut().find(|h| h.compartment == n))
+            {
+                Some(h) => h.pmax = value,
+                None => return Ok(false),
+            },
+        }
+        spec.validate()?;
+        let drive_to = spec.drive_for(spec.angle_deg, spec.lbnp_mmhg);
+        if let Some(p) = &mut self.posture {
+            p.now = now;
+            if spec.angle_deg != p.angle.to {
+                p.angle = Ramp { from: angle_now, to: spec.angle_deg, start: now };
+            }
+            if spec.lbnp_mmhg != p.lbnp.to {
+                p.lbnp = Ramp { from: lbnp_now, to: spec.lbnp_mmhg, start: now };
+            }
+            if drive_to != p.drive.to {
+                p.drive = Ramp { from: drive_now, to: drive_to, start: now };
+            }
+        }
+        self.netlist.posture = Some(spec);
+        self.assemble_posture();
+        Ok(true)
+    }
+}
+
+// ---- Heldt's reflex (Heldt 2004 ch. 3: arterial and cardiopulmonary) ----
+
+/// Heldt's reflex laid out: targets resolved, kernels sampled, the basal
+/// (reflex-free) values of its targets and its running memory.
+#[derive(Clone, Debug, PartialEq)]
+struct ReflexRuntime {
+    law: HeldtReflex,
+    kernels: [Vec<f64>; 4],
+    sensed: usize,
+    /// Index into `external` of the thoracic pressure.
+    thorax: usize,
+    lv: usize,
+    rv: usize,
+    /// Per bed: (connection, veins compartment).
+    beds: Vec<(usize, usize)>,
+    /// Basal bed resistances and venous unstressed volumes.
+    basal_r: Vec<f64>,
+    basal_v0: Vec<f64>,
+    /// Basal end-systolic compliances (LV, RV) \[ml/mmHg\].
+    basal_ces: [f64; 2],
+    /// What the reflex last added to each bed's R and V0.
+    offset_r: Vec<f64>,
+    offset_v0: Vec<f64>,
+    offset_ces: [f64; 2],
+    memory: HeldtReflexState,
+}
+
+impl ReflexRuntime {
+    fn kernels(law: &HeldtReflex) -> [Vec<f64>; 4] {
+        [law.para.kernel(), law.beta.kernel(), law.alpha_r.kernel(), law.alpha_v.kernel()]
+    }
+}
+
+impl Network {
+    fn assemble_reflex(&mut self) {
+        let found = self.netlist.controllers.iter().find_map(|c| match &c.law {
+            ControllerLaw::HeldtReflex(h) => Some(h.clone()),
+            _ => None,
+        });
+        let Some(law) = found else {
+            self.reflex = None;
+            return;
+        };
+        let index = |n: &str| self.netlist.compartment_index(n).unwrap_or(0);
+        let beds: Vec<(usize, usize)> = law
+            .beds
+            .iter()
+            .map(|b| (self.netlist.connection_index(&b.resistance).unwrap_or(0), index(&b.veins)))
+            .collect();
+        let ces = |i: usize| match &self.laws[i] {
+            CompartmentLaw::Chamber(c) if c.ees > 0.0 => 1.0 / c.ees,
+            _ => 1.0,
+        };
+        let (lv, rv) = (index(&law.lv), index(&law.rv));
+        let thorax = self.netlist.external_pressures.iter().position(|x| x.name == law.thoracic_pressure).unwrap_or(0);
+        self.reflex = Some(ReflexRuntime {
+            kernels: ReflexRuntime::kernels(&law),
+            sensed: index(&law.arterial_sensed),
+            thorax,
+            lv,
+            rv,
+            basal_r: beds.iter().map(|&(j, _)| self.conns[j].resistance()).collect(),
+            basal_v0: beds.iter().map(|&(_, i)| self.laws[i].unstressed_volume()).collect(),
+            basal_ces: [ces(lv), ces(rv)],
+            offset_r: vec![0.0; beds.len()],
+            offset_v0: vec![0.0; beds.len()],
+            offset_ces: [0.0; 2],
+            beds,
+            law,
+            memory: HeldtReflexState::default(),
+        });
+    }
+
+    /// After a target was set by hand: its basal value is the new value
+    /// less what the reflex currently adds.
+    fn rebase_reflex(&mut self) {
+        let Some(r) = &mut self.reflex else { return };
+        for (k, &(j, i)) in r.beds.iter().enumerate() {
+            r.basal_r[k] = self.conns[j].resistance() - r.offset_r[k];
+            r.basal_v0[k] = self.laws[i].unstressed_volume() - r.offset_v0[k];
+        }
+        for (k, i) in [r.lv, r.rv].into_iter().enumerate() {
+            if let CompartmentLaw::Chamber(c) = &self.laws[i]
+                && c.ees > 0.0
+            {
+                r.basal_ces[k] = 1.0 / c.ees - r.offset_ces[k];
+            }
+        }
+    }
+
+    /// The reflex's share of a step of `dt` (ending at `state.time`):
+    /// samples the sensed pressures; at each 16-Hz sample refilters and
+    /// writes heart period, bed resistances and venous V0; at each beat
+    /// onset writes the end-systolic compliances. Frozen while `enabled` is 0.
+    fn reflex_step(&mut self, state: &mut State, dt: f64) {
+        let sin_angle = self.posture.as_ref().map_or(0.0, |p| p.sin_angle);
+        let p_j = self.junction_node_pressure(&state.pressures);
+        let Self { reflex, laws, conns, netlist, external, .. } = self;
+        let Some(r) = reflex else { return };
+        if r.law.enabled == 0.0 {
+            return;
+        }
+        let p_a = state.pressures[r.sensed] + r.law.carotid_offset * sin_angle;
+        let p_th = external.get(r.thorax).map_or(0.0, |x| x.0);
+        let p_cp = p_j.unwrap_or(0.0) - p_th;
+        if r.memory.sample(&r.law, p_a, p_cp, dt) {
+            r.memory.filter(&r.kernels);
+            let x = r.memory.x;
+            let period = (r.law.period + r.law.g_period_sympathetic * x[1] + r.law.g_period_parasympathetic * x[0])
+                .clamp(MIN_HEART_PERIOD_S.max(0.25), MAX_HEART_PERIOD_S.min(3.0));
+            netlist.heart_rate_bpm = 60.0 / period;
+            for (k, &(j, i)) in r.beds.iter().enumerate() {
+                let bed = &r.law.beds[k];
+                r.offset_r[k] = r.law.g_r_arterial * x[2] + r.law.g_r_cardiopulmonary * x[3];
+                r.offset_v0[k] = bed.g_v_arterial * x[4] + bed.g_v_cardiopulmonary * x[5];
+                let rv = (r.basal_r[k] + r.offset_r[k]).max(1e-3);
+                let v0 = (r.basal_v0[k] + r.offset_v0[k]).max(0.0);
+                for law in [&mut conns[j], &mut netlist.connections[j].law] {
+                    if let Some(slot) = law.resistance_mut() {
+                        *slot = rv;
+                    }
+                }
+                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                    if let Some(slot) = law.unstressed_volume_mut() {
+                        *slot = v0;
+                    }
+                }
+            }
+        }
+        if state.clock.beats != r.memory.beats {
+            r.memory.beats = state.clock.beats;
+            let x_beta = r.memory.x[1];
+            for (k, (i, gain, floor)) in
+                [(r.lv, r.law.g_ces_lv, CES_FLOOR_LV), (r.rv, r.law.g_ces_rv, CES_FLOOR_RV)].into_iter().enumerate()
+            {
+                r.offset_ces[k] = gain * x_beta;
+                let ces = (r.basal_ces[k] + r.offset_ces[k]).max(floor);
+                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                    if let CompartmentLaw::Chamber(c) = law {
+                        c.ees = 1.0 / ces;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Heldt reflex read-outs (heart period, LV/RV Ces, filtered signals), if any.
+    pub fn heldt_reflex_values(&self) -> Vec<(String, f64)> {
+        let Some(r) = &self.reflex else { return Vec::new() };
+        let ces = |i: usize| match &self.laws[i] {
+            CompartmentLaw::Chamber(c) => 1.0 / c.ees,
+            _ => f64::NAN,
+        };
+        let mut out = vec![
+            ("heart_period_s".to_string(), 60.0 / self.netlist.heart_rate_bpm),
+            ("ces_lv".to_string(), ces(r.lv)),
+            ("ces_rv".to_string(), ces(r.rv)),
+        ];
+        for &(j, i) in &r.beds {
+            out.push((format!("{}_resistance", self.connection_name(j)), self.conns[j].resistance()));
+            out.push((format!("{}_v0_ml", self.compartment_name(i)), self.laws[i].unstressed_volume()));
+        }
+        out
     }
 }
