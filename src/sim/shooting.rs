@@ -8,8 +8,11 @@
 //!           state flows: inertial connections (Gauss–Seidel, RK4), every
 //!           connection (Jacobi, whose flows lag the pressures by a step)
 //! residual  F(x) = Φ(x) − x, each entry scaled: volumes by Σ|V|, flows by Σ|V|/T
-//! Jacobian  J ≈ DΦ − I by forward differences along each unknown (n beats),
-//!           then rank-one (Broyden) updates after every accepted step
+//! Jacobian  J ≈ DΦ − I by forward differences along each unknown (n + 1
+//!           beats), the first one (Gauss–Seidel) of the beat map at a step
+//!           k·dt ≤ 1 ms (k | steps per beat: k times cheaper), then
+//!           rank-one (Broyden) updates after every accepted step, whose
+//!           fine beats correct it; a recomputed one is at dt
 //! step      solve J s = −F; accept x + s if it reduces |F|∞, else halve it
 //!           (twice), else recompute J there, else take the plain beat x ← Φ(x)
 //! ```
@@ -37,6 +40,9 @@ pub const SHOOTING_TOLERANCE: f64 = 1e-11;
 const DIFFERENCE_STEP: f64 = 1e-7;
 /// Beats longer than this many steps are not shot (a near-zero heart rate).
 const MAX_STEPS_PER_BEAT: u64 = 5_000_000;
+/// Longest step \[s\] of the beat map whose differences give the first
+/// Jacobian (Gauss–Seidel; see `BeatMap::coarse_jacobian`).
+const COARSE_JACOBIAN_DT: f64 = 1e-3;
 /// Plain beats before the first Jacobian (they damp the fast modes).
 const WARM_UP_BEATS: u32 = 1;
 /// Longest Newton step, in the scaled unknowns (a fraction of the loop volume).
@@ -259,6 +265,35 @@ impl<'a> BeatMap<'a> {
         self.point(&p.image, &x)
     }
 
+    /// The factor k of the coarse step k·dt for the first Jacobian: the
+    /// largest with k·dt ≤ [`COARSE_JACOBIAN_DT`] that divides the beat's
+    /// steps; 1 (none) for RK4 and Jacobi, whose flow unknowns act for one
+    /// step (so their columns scale with the step).
+    fn coarse_factor(&self) -> u64 {
+        if self.scheme != Scheme::GaussSeidel {
+            return 1;
+        }
+        let most = (COARSE_JACOBIAN_DT / self.dt).floor().max(1.0) as u64;
+        (1..=most.min(self.steps.max(1))).rev().find(|k| self.steps.is_multiple_of(*k)).unwrap_or(1)
+    }
+
+    /// J = DΦ − I at `p`, but of the beat map at the step k·dt
+    /// ([`Self::coarse_factor`]): k times cheaper, and close enough to
+    /// start Newton (Broyden's updates, from the fine beats, correct it).
+    /// `None` if there is no coarser step or it is not healthy there.
+    fn coarse_jacobian(&mut self, p: &Point) -> Option<Vec<Vec<f64>>> {
+        let k = self.coarse_factor();
+        if k <= 1 {
+            return None;
+        }
+        let fine = (self.dt, self.steps, std::mem::replace(&mut self.integrator, Integrator::new(self.scheme)));
+        self.dt *= k as f64;
+        self.steps /= k;
+        let jac = self.point(&p.state, &p.x).and_then(|base| self.jacobian(&base));
+        (self.dt, self.steps, self.integrator) = fine;
+        jac
+    }
+
     /// J = DΦ − I at `p` by forward differences, column by column.
     fn jacobian(&mut self, p: &Point) -> Option<Vec<Vec<f64>>> {
         let n = p.x.len();
@@ -354,9 +389,16 @@ pub fn shoot(
     let mut iterations = 0;
     let mut jac: Option<Vec<Vec<f64>>> = None;
     let mut fresh = false;
+    let mut coarse_tried = false;
     while p.norm > options.tolerance && map.beats < options.max_beats {
         if jac.is_none() {
-            jac = map.jacobian(&p);
+            // The first Jacobian at the coarse step, any later one (Newton
+            // did not contract with the updated one) at the model's own.
+            jac = if coarse_tried { None } else { map.coarse_jacobian(&p) };
+            coarse_tried = true;
+            if jac.is_none() {
+                jac = map.jacobian(&p);
+            }
             fresh = true;
         }
         iterations += 1;
