@@ -9,17 +9,18 @@
 //! JSON.parse(haemolab.current()).scenario;  // "aortic-stenosis" (and the status line)
 //! JSON.parse(haemolab.metrics()).sbp_mmhg;
 //! haemolab.setParam("lv.ees", 1.2);        // applies at once; metrics() updates after the next beat
-//! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation
+//! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation (batch kernel)
+//! JSON.parse(haemolab.settleTime("shooting")).ms; // the steady state from the scenario's start
+//! haemolab.queueScenario("aortic-stenosis"); // as the menu does: next frame, settled over frames
 //! JSON.parse(haemolab.manoeuvre("occlusion")).slope_mmhg_per_ml; // ESPVR fit ≈ Ees
 //! ```
 
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::app::clock::now_ms;
-use crate::app::core::{Core, DT, SharedCore};
+use crate::app::core::{Core, SharedCore, benchmark_beats, timed_settle};
 use crate::app::{Command, HaemoApp};
-use crate::sim::{Scheme, Simulation, presets};
+use crate::sim::{SettleMethod, presets};
 
 /// Id of the canvas eframe draws on.
 pub const CANVAS_ID: &str = "haemolab_canvas";
@@ -49,6 +50,13 @@ impl HaemoLabHook {
         // A script sees the app settled: a settle job the frames are running
         // (the app's open, reset, Steady-state) finishes first.
         core.finish_settling();
+        Ok(f(&mut core))
+    }
+
+    /// [`Self::with`] without finishing a running settle job (reading frame
+    /// timing or queueing a command must not settle inside the caller's frame).
+    fn peek<R>(&self, f: impl FnOnce(&mut Core) -> R) -> Result<R, JsValue> {
+        let mut core = self.core.try_borrow_mut().map_err(|_| js_err("haemolab is busy (called during a frame)"))?;
         Ok(f(&mut core))
     }
 }
@@ -111,15 +119,49 @@ impl HaemoLabHook {
         self.with(|c| c.settle().map(|_| c.metrics_json()))?.map_err(js_err)
     }
 
-    /// Milliseconds to simulate `beats` beats of the current model in a fresh simulation.
+    /// Milliseconds to simulate `beats` beats of the current model in a fresh
+    /// simulation, as the CLI runs them: the batch kernel, the last beat
+    /// analysed ([`crate::app::core::benchmark_beats`]; NaN if it fails).
     pub fn benchmark(&self, beats: u32) -> f64 {
         let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return f64::NAN };
-        let Ok(mut sim) = Simulation::new(netlist, Scheme::GaussSeidel, DT) else { return f64::NAN };
-        let start = now_ms();
-        if sim.run_beats(u64::from(beats)).is_err() {
-            return f64::NAN;
-        }
-        now_ms() - start
+        benchmark_beats(netlist, u64::from(beats)).map_or(f64::NAN, |(_, ms)| ms)
+    }
+
+    /// Times the steady state of the current model and scenario from its
+    /// initial state in a fresh simulation (the running one is untouched):
+    /// `method` `"shooting"` (what the app does) or `"beats"` (beat by beat,
+    /// for comparison). Returns `{"ms", "method", "converged", "iterations",
+    /// "beats", "steps", "residual", "note"}`; `ms` is the wall time.
+    #[wasm_bindgen(js_name = settleTime)]
+    pub fn settle_time(&self, method: &str) -> Result<String, JsValue> {
+        let method = SettleMethod::from_name(method)
+            .ok_or_else(|| js_err(format!("unknown settle method \"{method}\" (shooting or beats)")))?;
+        let netlist = self.with(|c| c.sim.network().netlist().clone())?;
+        let (_, report, ms) = timed_settle(netlist, method).map_err(js_err)?;
+        Ok(serde_json::json!({
+            "ms": ms,
+            "method": report.method.name(),
+            "converged": report.converged,
+            "iterations": report.iterations,
+            "beats": report.beats,
+            "steps": report.steps,
+            "residual": report.residual,
+            "note": report.note,
+        })
+        .to_string())
+    }
+
+    /// Switches scenario as the scenario menu does: the app applies it in its
+    /// next frame and settles over frames ("settling…"); returns at once.
+    #[wasm_bindgen(js_name = queueScenario)]
+    pub fn queue_scenario(&self, name: &str) -> Result<(), JsValue> {
+        self.peek(|c| c.script.push(Command::SetScenario(name.to_string())))
+    }
+
+    /// Switches model as the model menu does (next frame, settled over frames); returns at once.
+    #[wasm_bindgen(js_name = queueModel)]
+    pub fn queue_model(&self, name: &str) -> Result<(), JsValue> {
+        self.peek(|c| c.script.push(Command::SetModel(name.to_string())))
     }
 
     /// Every parameter as a JSON array of `{path, value, unit}` (value `null` for +∞).
@@ -138,12 +180,14 @@ impl HaemoLabHook {
     }
 
     /// `{"frame_cpu_ms", "sim_ms", "frames", "fps", "steps", "speed", "open_ms",
-    /// "first_frame_at_ms"}` of the running app.
+    /// "first_frame_at_ms", "settling"}` of the running app (a running settle
+    /// job goes on: `settling` says whether one runs).
     #[wasm_bindgen(js_name = frameStats)]
     pub fn frame_stats(&self) -> String {
-        self.with(|c| {
+        self.peek(|c| {
             let f = c.frame;
             serde_json::json!({
+                "settling": c.is_settling(),
                 "frame_cpu_ms": f.frame_cpu_ms,
                 "sim_ms": f.sim_ms,
                 "frames": f.frames,

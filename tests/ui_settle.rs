@@ -86,3 +86,151 @@ fn finishing_a_settle_at_once_gives_the_blocking_steady_state() {
     assert_eq!(format!("{:?}", a.sim.state()), format!("{:?}", b.sim.state()));
     assert!(a.frame.open_ms > 0.0, "the settle time is reported");
 }
+
+/// The state and last beat as text (bit-for-bit comparisons).
+fn snapshot(app: &HaemoApp) -> (String, String) {
+    let core = app.core.borrow();
+    (format!("{:?}", core.sim.state()), format!("{:?}", core.sim.last_beat()))
+}
+
+/// ursino settling, two frames in (the job is well under way).
+fn ursino_mid_settle() -> HaemoApp {
+    let mut app = settling_app("ursino");
+    app.tick(1.0 / 60.0);
+    app.tick(1.0 / 60.0);
+    assert!(app.core.borrow().is_settling());
+    app
+}
+
+#[test]
+fn a_model_switch_while_settling_supersedes_the_job() {
+    let mut app = ursino_mid_settle();
+    app.apply(None, Command::SetModel("six".into()));
+    {
+        let core = app.core.borrow();
+        assert_eq!(core.model, "six");
+        assert!(core.is_settling(), "the new model settles in frames");
+    }
+    settle_frames(&mut app, 100);
+    // Nothing of ursino's job is applied: the blocking steady state of six, bit for bit.
+    assert_eq!(snapshot(&app), snapshot(&common::app("six")));
+    // Many frames later ursino's result never arrives.
+    for _ in 0..5 {
+        app.tick(1.0 / 60.0);
+    }
+    assert_eq!(app.core.borrow().model, "six");
+    assert!(!status(&app).starts_with("settling"), "status: {}", status(&app));
+}
+
+#[test]
+fn a_scenario_switch_or_reset_while_settling_starts_over() {
+    // A scenario of six chosen while six's Steady-state job is queued.
+    let mut app = settling_app("six");
+    settle_frames(&mut app, 100);
+    app.apply(None, Command::Settle);
+    assert!(app.core.borrow().is_settling());
+    app.apply(None, Command::SetScenario("aortic-stenosis".into()));
+    settle_frames(&mut app, 100);
+    let mut blocking = common::app("six");
+    blocking.apply(None, Command::SetScenario("aortic-stenosis".into()));
+    assert_eq!(app.core.borrow().scenario, "aortic-stenosis");
+    assert_eq!(snapshot(&app), snapshot(&blocking));
+    // Reset mid-settle on ursino: a fresh job from the scenario's start, which
+    // ends where the blocking open does.
+    let mut app = ursino_mid_settle();
+    app.apply(None, Command::Reset);
+    assert!(app.core.borrow().is_settling());
+    assert_eq!(app.core.borrow().sim.state().time, 0.0, "the reset starts from the scenario's initial state");
+    settle_frames(&mut app, 100_000);
+    assert_eq!(snapshot(&app), snapshot(&common::app("ursino")));
+    assert_eq!(status(&app), "reset to the scenario's values");
+}
+
+#[test]
+fn a_manoeuvre_while_settling_cancels_the_job() {
+    for command in [Command::StartOcclusion, Command::AfterloadStep(1.2), Command::Inotrope(1.2), Command::UndoStep] {
+        // The Steady-state command and the manoeuvre in the same frame.
+        let mut app = settling_app("six");
+        settle_frames(&mut app, 100);
+        app.tick(0.3); // off the steady state's beat start
+        app.apply(None, Command::SetParam { path: "lv.ees".into(), value: 1.5 });
+        app.tick(0.5);
+        app.apply(None, Command::Settle);
+        assert!(app.core.borrow().is_settling());
+        let before = snapshot(&app);
+        let label = format!("{command:?}");
+        app.apply(None, command);
+        assert!(!app.core.borrow().is_settling(), "{label} ends the settle job");
+        assert!(!status(&app).starts_with("settling"), "{label}: status {}", status(&app));
+        if label == "StartOcclusion" {
+            assert!(app.core.borrow().manoeuvre.occlusion.is_some(), "the occlusion runs");
+        }
+        if label == "UndoStep" {
+            assert_eq!(status(&app), "no step to go back from");
+        }
+        // The state is where it was (no jump to the steady state), and it
+        // runs on from there in real time: the settle's result never arrives.
+        assert_eq!(snapshot(&app).0, before.0, "{label}: the state did not move");
+        let time = app.core.borrow().sim.state().time;
+        app.tick(1.0 / 60.0);
+        let core = app.core.borrow();
+        assert!((core.sim.state().time - time - 1.0 / 60.0).abs() < 2e-4, "{label}: one frame of real time");
+        assert!(!core.is_settling(), "{label}");
+    }
+}
+
+#[test]
+fn compare_while_settling_leaves_the_job_and_its_messages_alone() {
+    let mut app = ursino_mid_settle();
+    app.apply(None, Command::OpenCompare);
+    assert!(app.core.borrow().is_settling(), "Compare settles its own copies");
+    let mut frames = 0;
+    let mut checked = false;
+    while app.core.borrow().is_settling() || app.compare_busy() {
+        app.tick(1.0 / 60.0);
+        frames += 1;
+        assert!(frames < 100_000, "compare and settle never ended");
+        if !checked && !app.core.borrow().is_settling() {
+            // The settle just ended: it did not put back its old status over Compare's.
+            checked = true;
+            let expected = if app.compare_busy() { "comparing" } else { "comparison ready" };
+            assert!(status(&app).starts_with(expected), "status: {}", status(&app));
+        }
+    }
+    // The settle ended on the blocking steady state; what Compare said last is
+    // still shown (the job put back no stale status line).
+    assert_eq!(snapshot(&app), snapshot(&common::app("ursino")));
+    assert_eq!(status(&app), "comparison ready");
+    let compare = app.compare.as_ref().unwrap();
+    assert!(!compare.rows(haemolab::app::settings::PressureUnit::Mmhg).is_empty());
+}
+
+#[test]
+fn the_tab_benchmark_and_settle_timing_run_what_the_cli_runs() {
+    use haemolab::app::core::{DT, benchmark_beats, timed_settle};
+    use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
+    use haemolab::sim::{Scheme, SettleMethod, Simulation, presets};
+    for model in ["three", "six", "smith"] {
+        let netlist = presets::model(model).unwrap();
+        // benchmark(): the batch kernel with the last beat analysed ends on the
+        // state and read-outs of as many analysed beats, bit for bit.
+        let (batched, ms) = benchmark_beats(netlist.clone(), 7).unwrap();
+        assert!(ms.is_finite() && ms >= 0.0);
+        let mut analysed = Simulation::new(netlist.clone(), Scheme::GaussSeidel, DT).unwrap();
+        analysed.run_beats(7).unwrap();
+        assert_eq!(batched.steps(), analysed.steps(), "{model}");
+        assert_eq!(format!("{:?}", batched.state()), format!("{:?}", analysed.state()), "{model}");
+        let metrics = |s: &Simulation| s.last_beat().map(|b| b.metrics(s.network()));
+        assert!(metrics(&batched).is_some(), "{model}: a beat was analysed");
+        assert_eq!(metrics(&batched), metrics(&analysed), "{model}");
+        // settleTime(): the app's settle from the scenario's start, for either method.
+        for method in [SettleMethod::Shooting, SettleMethod::Beats] {
+            let (sim, report, _) = timed_settle(netlist.clone(), method).unwrap();
+            let mut direct = Simulation::new(netlist.clone(), Scheme::GaussSeidel, DT).unwrap();
+            let expected = direct.reach_steady_state(method, 500, STEADY_STATE_TOLERANCE).unwrap();
+            assert_eq!(report, expected, "{model} {method:?}");
+            assert!(report.converged, "{model} {method:?}");
+            assert_eq!(format!("{:?}", sim.state()), format!("{:?}", direct.state()), "{model} {method:?}");
+        }
+    }
+}

@@ -102,6 +102,29 @@ pub struct FrameStats {
     pub first_frame_at_ms: f64,
 }
 
+/// A fresh simulation of `netlist` (its initial state, the app's scheme and
+/// [`DT`]) after `beats` beats run as the CLI runs them: the batch kernel,
+/// only the last beat analysed ([`Simulation::run_beats_analysing_last`]:
+/// the same state and last beat, bit for bit, as `beats` analysed beats).
+/// Returns it and the wall time of the run \[ms\] (`window.haemolab.benchmark`).
+pub fn benchmark_beats(netlist: Netlist, beats: u64) -> Result<(Simulation, f64), String> {
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
+    let start = now_ms();
+    sim.run_beats_analysing_last(beats).map_err(|e| e.to_string())?;
+    Ok((sim, now_ms() - start))
+}
+
+/// A fresh simulation of `netlist` (its initial state, the app's scheme and
+/// [`DT`]) settled by `method` as the app settles ([`SETTLE_MAX_BEATS`],
+/// [`STEADY_STATE_TOLERANCE`]); returns it, the report and the wall time
+/// \[ms\] (`window.haemolab.settleTime`: the tab's figure beside the CLI's).
+pub fn timed_settle(netlist: Netlist, method: SettleMethod) -> Result<(Simulation, SettleReport, f64), String> {
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).map_err(|e| e.to_string())?;
+    let start = now_ms();
+    let report = sim.reach_steady_state(method, SETTLE_MAX_BEATS, STEADY_STATE_TOLERANCE).map_err(|e| e.to_string())?;
+    Ok((sim, report, now_ms() - start))
+}
+
 /// The simulation, its scenario defaults and its traces.
 #[derive(Debug)]
 pub struct Core {
@@ -418,9 +441,22 @@ impl Core {
     /// (the traces start afresh, the skipped time is not plotted).
     pub fn cancel_settling(&mut self) {
         if let Some(settling) = self.settling.take() {
-            self.status = settling.status;
+            self.restore_status(settling.status);
             self.restart_traces();
         }
+    }
+
+    /// Puts back the status from before a settle job, unless something else
+    /// said something meanwhile (an error, Compare's progress): only the
+    /// "settling…" line is replaced.
+    fn restore_status(&mut self, before: Option<Status>) {
+        if self.is_settling_status() {
+            self.status = before;
+        }
+    }
+
+    fn is_settling_status(&self) -> bool {
+        self.status.as_ref().is_some_and(|s| !s.error && s.text.starts_with(SETTLING_TEXT))
     }
 
     /// Advances the settle job by about `max_steps` steps (whole beats).
@@ -432,22 +468,30 @@ impl Core {
         let steps = self.sim.steps();
         let outcome = self.sim.continue_settle(&mut settling.job, max_steps);
         self.frame.sim_ms = now_ms() - start;
-        self.frame.steps = self.sim.steps() - steps;
+        self.frame.steps = self.sim.steps().saturating_sub(steps);
         self.frame.open_ms += self.frame.sim_ms;
         let done = match outcome {
             Ok(None) => {
-                let simulated = (self.sim.state().time - settling.start_time).max(0.0);
-                self.info(format!("{SETTLING_TEXT} ({simulated:.0} s simulated)"));
+                if self.is_settling_status() {
+                    let simulated = (self.sim.state().time - settling.start_time).max(0.0);
+                    self.info(format!("{SETTLING_TEXT} ({simulated:.0} s simulated)"));
+                }
                 self.settling = Some(settling);
                 return None;
             }
             Ok(Some(report)) => Ok(report),
             Err(e) => Err(e),
         };
-        self.status = settling.status;
+        let announce = settling.announce && self.is_settling_status();
+        self.restore_status(settling.status);
         let result = self.settled(done);
+        // The frame's simulation time includes the recorded beats that show the steady state.
+        let settled_ms = now_ms() - start - self.frame.sim_ms;
+        self.frame.sim_ms += settled_ms;
+        self.frame.open_ms += settled_ms;
+        self.frame.steps = self.sim.steps().saturating_sub(steps);
         match &result {
-            Ok(converged) if settling.announce => {
+            Ok(converged) if announce => {
                 let text = settle_message(*converged);
                 self.info(text);
             }

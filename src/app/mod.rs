@@ -214,11 +214,22 @@ impl HaemoApp {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         let split = self.settle_in_frames;
         // Stepping by hand, pausing or a parameter change ends a settle job
-        // where it is (a parameter's transient is the lesson).
+        // where it is (a parameter's transient is the lesson); so do the
+        // manoeuvres, which change parameters (an occlusion, afterload and
+        // inotrope steps and their undo). A model, scenario, link, file or
+        // reset replaces the core and with it the job (a new one starts);
+        // Compare settles its own copies and leaves the job running.
         if core.is_settling()
             && matches!(
                 command,
-                Command::SetParam { .. } | Command::TogglePlay | Command::StepBeat | Command::CancelSettle
+                Command::SetParam { .. }
+                    | Command::TogglePlay
+                    | Command::StepBeat
+                    | Command::CancelSettle
+                    | Command::StartOcclusion
+                    | Command::AfterloadStep(_)
+                    | Command::Inotrope(_)
+                    | Command::UndoStep
             )
         {
             core.cancel_settling();

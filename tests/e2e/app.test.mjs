@@ -12,7 +12,8 @@
 // Prints "e2e: N passed, N failed" last.
 
 import { createRequire } from "node:module";
-import { mkdirSync, writeFileSync } from "node:fs";
+import { existsSync, mkdirSync, writeFileSync } from "node:fs";
+import { execFileSync } from "node:child_process";
 import { inflateSync } from "node:zlib";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
@@ -301,6 +302,126 @@ try {
       const steps = Math.round((100 * (60 / hr)) / DT_S);
       report.benchmark = { beats: 100, ms, hr_bpm: hr, dt_s: DT_S, steps, ns_per_step: (ms * 1e6) / steps };
       return `${ms.toFixed(1)} ms → ${report.benchmark.ns_per_step.toFixed(1)} ns/step (${steps} steps)`;
+    });
+
+    // Issue 13: the tab's benchmark() (batch kernel, last beat analysed, as the CLI runs)
+    // against the hand-written C (gcc -O2 ../shared/bench/six_gs.c), back to back, best of 5 pairs.
+    await check("benchmark(100) on six vs native C six_gs.c back to back: ≤ 3×", async () => {
+      const src = join(ROOT, "..", "shared", "bench", "six_gs.c");
+      const exe = join(OUT, "six_gs_O2");
+      if (!existsSync(src)) return `skipped: ${src} not found`;
+      mkdirSync(OUT, { recursive: true });
+      execFileSync("gcc", ["-O2", "-o", exe, src, "-lm"]);
+      await page.evaluate(() => { window.haemolab.setModel("six"); window.haemolab.setScenario("healthy"); });
+      const steps = Math.round((100 * 0.75) / DT_S); // six at 80 bpm
+      const tab = [], c = [];
+      for (let i = 0; i < 5; i++) {
+        const out = JSON.parse(execFileSync(exe, ["1e-4", "100"], { encoding: "utf8" }));
+        c.push(out.ns_per_step);
+        const ms = await page.evaluate(() => window.haemolab.benchmark(100));
+        assert(Number.isFinite(ms) && ms > 0, `benchmark returned ${ms}`);
+        tab.push((ms * 1e6) / steps);
+      }
+      const best = (a) => Math.min(...a);
+      const ratio = best(tab) / best(c);
+      report.benchmark_vs_c = { tab_ns_per_step: tab, c_o2_ns_per_step: c, ratio_best: ratio, steps };
+      assert(ratio <= 3, `tab ${best(tab).toFixed(1)} ns/step is ${ratio.toFixed(2)}× the C's ${best(c).toFixed(1)}`);
+      return `tab ${best(tab).toFixed(1)} ns/step, C (gcc -O2) ${best(c).toFixed(1)} ns/step: ${ratio.toFixed(2)}× ` +
+        `(all tab ${tab.map((v) => v.toFixed(0)).join("/")}, C ${c.map((v) => v.toFixed(0)).join("/")})`;
+    });
+
+    // Issue 13: the steady state from each scenario's start in the tab, shooting (what the app
+    // does) beside beat by beat; six ≤ 16 ms (one frame).
+    await check("settleTime(): steady state in the tab, shooting vs beat by beat, every model", async () => {
+      const cases = [["three", "healthy"], ["six", "healthy"], ["six", "heart-block"], ["smith", "healthy"],
+        ["smith-2004", "healthy"], ["smith", "heart-block"], ["ursino", "healthy"]];
+      const rows = [];
+      for (const [model, scenario] of cases) {
+        const r = await page.evaluate(([m, s]) => {
+          window.haemolab.setModel(m);
+          if (s !== "healthy") window.haemolab.setScenario(s);
+          const shots = [];
+          for (let i = 0; i < 5; i++) shots.push(JSON.parse(window.haemolab.settleTime("shooting")));
+          const beats = JSON.parse(window.haemolab.settleTime("beats"));
+          return { shots, beats };
+        }, [model, scenario]);
+        const ms = r.shots.map((x) => x.ms).sort((a, b) => a - b);
+        rows.push({ model, scenario, method: r.shots[0].method, shooting_ms_min: ms[0], shooting_ms_median: ms[2],
+          beats: r.shots[0].beats, iterations: r.shots[0].iterations, converged: r.shots[0].converged,
+          beat_by_beat_ms: r.beats.ms, beat_by_beat_beats: r.beats.beats });
+        console.log(`     ${model}/${scenario}: ${r.shots[0].method} ${ms[0].toFixed(2)} ms (median ${ms[2].toFixed(2)}), ` +
+          `${r.shots[0].beats} beats (${r.shots[0].iterations} it.); beat by beat ${r.beats.ms.toFixed(1)} ms, ${r.beats.beats} beats`);
+      }
+      report.settle_in_tab = rows;
+      await page.evaluate(() => { window.haemolab.setModel("six"); });
+      const six = rows.find((r) => r.model === "six" && r.scenario === "healthy");
+      assert(rows.every((r) => r.converged), `not converged: ${JSON.stringify(rows.filter((r) => !r.converged))}`);
+      assert(six.shooting_ms_min <= 16, `six settles in ${six.shooting_ms_min.toFixed(2)} ms in the tab (goal ≤ 16)`);
+      return `six ${six.shooting_ms_min.toFixed(2)} ms by shooting vs ${six.beat_by_beat_ms.toFixed(1)} ms beat by beat`;
+    });
+
+    // Issue 13 "Done means": the frame time of a scenario switch made as the menus make it
+    // (queued for the next frame, settled over frames), from rAF timestamps.
+    await check("frame time of scenario and model switches (rAF), no stall", async () => {
+      await page.evaluate(() => { window.haemolab.setModel("six"); });
+      const switches = [["scenario", "aortic-stenosis"], ["scenario", "heart-block"], ["scenario", "healthy"],
+        ["model", "smith"], ["scenario", "pulmonary-hypertension"], ["model", "three"], ["model", "ursino"], ["model", "six"]];
+      const r = await page.evaluate((switches) => new Promise((resolve) => {
+        const quiet = [], out = [];
+        let last = null, i = 0, phase = "quiet", n = 0, current = null, seenSettling = false;
+        const stats = () => JSON.parse(window.haemolab.frameStats());
+        const tick = (t) => {
+          const dtf = last === null ? null : t - last;
+          last = t;
+          if (phase === "quiet") {
+            if (dtf !== null) quiet.push(dtf);
+            if (++n >= 10) { phase = "switch"; n = 0; }
+          } else if (phase === "switch") {
+            const [kind, name] = switches[i];
+            current = { kind, name, frames: [], sim_ms: [], cpu_ms: [] };
+            if (kind === "model") window.haemolab.queueModel(name); else window.haemolab.queueScenario(name);
+            seenSettling = false;
+            phase = "watch"; n = 0;
+          } else {
+            const fs = stats();
+            current.frames.push(dtf);
+            current.sim_ms.push(fs.sim_ms);
+            current.cpu_ms.push(fs.frame_cpu_ms);
+            if (fs.settling) seenSettling = true;
+            // Two frames after the settle has ended (or after 4 frames if it ended in one).
+            if (!fs.settling) n++;
+            if (n >= 3 || current.frames.length > 2000) {
+              current.settled_in_frames = current.frames.length - n;
+              current.saw_settling = seenSettling;
+              out.push(current);
+              i++;
+              phase = i < switches.length ? "switch" : "done";
+            }
+          }
+          if (phase === "done") resolve({ quiet, out, status: JSON.parse(window.haemolab.current()) });
+          else requestAnimationFrame(tick);
+        };
+        requestAnimationFrame(tick);
+      }), switches);
+      const median = (a) => { const b = [...a].sort((x, y) => x - y); return b[Math.floor(b.length / 2)]; };
+      const max = (a) => Math.max(...a.filter(Number.isFinite));
+      const quietMedian = median(r.quiet), quietMax = max(r.quiet);
+      const rows = r.out.map((s) => ({ switch: `${s.kind} ${s.name}`, frames: s.frames.length, settled_in_frames: s.settled_in_frames,
+        longest_frame_ms: max(s.frames), longest_sim_ms: max(s.sim_ms), longest_cpu_ms: max(s.cpu_ms) }));
+      report.switch_frames = { quiet_median_ms: quietMedian, quiet_max_ms: quietMax, switches: rows };
+      for (const row of rows) {
+        console.log(`     ${row.switch}: longest frame ${row.longest_frame_ms.toFixed(1)} ms (sim ${row.longest_sim_ms.toFixed(1)} ms, ` +
+          `frame CPU ${row.longest_cpu_ms.toFixed(1)} ms), settled in ${row.settled_in_frames} frame(s)`);
+      }
+      const worst = rows.reduce((a, b) => (b.longest_frame_ms > a.longest_frame_ms ? b : a));
+      const worstSim = rows.reduce((a, b) => (b.longest_sim_ms > a.longest_sim_ms ? b : a));
+      assert(r.status.model === "six" && !r.status.error, `after the switches: ${JSON.stringify(r.status)}`);
+      // Software-rendered headless frames are slow by themselves (quiet median below): a switch
+      // may not add a visible stall to them, nor spend more than 50 ms simulating in one frame.
+      assert(worst.longest_frame_ms <= quietMax + 250, `${worst.switch}: a ${worst.longest_frame_ms.toFixed(0)} ms frame (quiet frames ≤ ${quietMax.toFixed(0)} ms)`);
+      assert(worstSim.longest_sim_ms <= 50, `${worstSim.switch}: ${worstSim.longest_sim_ms.toFixed(1)} ms of simulation in one frame`);
+      return `quiet frames median ${quietMedian.toFixed(1)} ms (max ${quietMax.toFixed(1)}); longest switch frame ` +
+        `${worst.longest_frame_ms.toFixed(1)} ms (${worst.switch}); most simulation in one frame ${worstSim.longest_sim_ms.toFixed(1)} ms (${worstSim.switch})`;
     });
 
     await check("no console errors and no CSP violations", async () => {
