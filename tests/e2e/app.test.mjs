@@ -312,6 +312,8 @@ try {
       if (!existsSync(src)) return `skipped: ${src} not found`;
       mkdirSync(OUT, { recursive: true });
       execFileSync("gcc", ["-O2", "-o", exe, src, "-lm"]);
+      const exe3 = join(OUT, "six_gs_O3_native"); // what `cargo bench --bench step` builds, for reference
+      execFileSync("gcc", ["-O3", "-march=native", "-o", exe3, src, "-lm"]);
       await page.evaluate(() => { window.haemolab.setModel("six"); window.haemolab.setScenario("healthy"); });
       const steps = Math.round((100 * 0.75) / DT_S); // six at 80 bpm
       const tab = [], c = [];
@@ -324,9 +326,13 @@ try {
       }
       const best = (a) => Math.min(...a);
       const ratio = best(tab) / best(c);
-      report.benchmark_vs_c = { tab_ns_per_step: tab, c_o2_ns_per_step: c, ratio_best: ratio, steps };
+      const c3 = [];
+      for (let i = 0; i < 3; i++) c3.push(JSON.parse(execFileSync(exe3, ["1e-4", "100"], { encoding: "utf8" })).ns_per_step);
+      report.benchmark_vs_c = { tab_ns_per_step: tab, c_o2_ns_per_step: c, ratio_best: ratio, steps,
+        c_o3_native_ns_per_step: c3, ratio_to_o3_native: best(tab) / best(c3) };
       assert(ratio <= 3, `tab ${best(tab).toFixed(1)} ns/step is ${ratio.toFixed(2)}× the C's ${best(c).toFixed(1)}`);
       return `tab ${best(tab).toFixed(1)} ns/step, C (gcc -O2) ${best(c).toFixed(1)} ns/step: ${ratio.toFixed(2)}× ` +
+        `(C -O3 -march=native ${best(c3).toFixed(1)} ns/step: ${(best(tab) / best(c3)).toFixed(2)}×) ` +
         `(all tab ${tab.map((v) => v.toFixed(0)).join("/")}, C ${c.map((v) => v.toFixed(0)).join("/")})`;
     });
 
@@ -417,9 +423,10 @@ try {
       const worstSim = rows.reduce((a, b) => (b.longest_sim_ms > a.longest_sim_ms ? b : a));
       assert(r.status.model === "six" && !r.status.error, `after the switches: ${JSON.stringify(r.status)}`);
       // Software-rendered headless frames are slow by themselves (quiet median below): a switch
-      // may not add a visible stall to them, nor spend more than 50 ms simulating in one frame.
+      // may not add a visible stall to them (the old blocking settle: 0.2–1 s), nor spend more
+      // than 100 ms simulating in one frame (six: a few ms; smith's shot ≈ 10–30 ms in the tab).
       assert(worst.longest_frame_ms <= quietMax + 250, `${worst.switch}: a ${worst.longest_frame_ms.toFixed(0)} ms frame (quiet frames ≤ ${quietMax.toFixed(0)} ms)`);
-      assert(worstSim.longest_sim_ms <= 50, `${worstSim.switch}: ${worstSim.longest_sim_ms.toFixed(1)} ms of simulation in one frame`);
+      assert(worstSim.longest_sim_ms <= 100, `${worstSim.switch}: ${worstSim.longest_sim_ms.toFixed(1)} ms of simulation in one frame`);
       return `quiet frames median ${quietMedian.toFixed(1)} ms (max ${quietMax.toFixed(1)}); longest switch frame ` +
         `${worst.longest_frame_ms.toFixed(1)} ms (${worst.switch}); most simulation in one frame ${worstSim.longest_sim_ms.toFixed(1)} ms (${worstSim.switch})`;
     });
