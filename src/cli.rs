@@ -4,7 +4,7 @@
 //! haemolab simulate --model <single-passive|single-inertia|single-active|three|six|smith|smith-2004|ursino>
 //!                   [--scenario NAME] [--set NAME=VALUE]... [--beats N | --duration S]
 //!                   [--dt S] [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
-//!                   [--settle shooting|beats]
+//!                   [--settle shooting|beats] [--max-wall S]
 //! haemolab models
 //! ```
 //! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
@@ -29,6 +29,14 @@ use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits
 
 /// Beats run at most when waiting for the steady state.
 pub const MAX_SETTLE_BEATS: u64 = 2000;
+/// Default wall-time limit of one `simulate` run \[s\] (`--max-wall`).
+pub const DEFAULT_MAX_WALL_S: f64 = 3600.0;
+/// Largest `--max-wall` \[s\] (one day).
+pub const MAX_WALL_S: f64 = 86_400.0;
+/// Steps between two looks at the wall clock (a few ms of work).
+const WALL_CHECK_STEPS: u64 = 1 << 16;
+/// Beats the `--beats` run takes between two looks at the wall clock.
+const WALL_CHECK_BEATS: u64 = 1000;
 /// Trace rows are written at most this often \[s\].
 pub const TRACE_INTERVAL_S: f64 = 1e-3;
 
@@ -57,6 +65,8 @@ struct SimulateArgs {
     scheme: Scheme,
     trace: Option<String>,
     settle: Option<SettleMethod>,
+    /// Wall-time limit \[s\] (`--max-wall`, default [`DEFAULT_MAX_WALL_S`]).
+    max_wall: Option<f64>,
 }
 
 /// The JSON `simulate` prints.
@@ -117,7 +127,7 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
   haemolab simulate --model NAME [--scenario NAME] [--set PARAM=VALUE]...
                     [--beats N | --duration S] [--dt S]
                     [--scheme gauss-seidel|jacobi|rk4] [--trace FILE.csv]
-                    [--settle shooting|beats]
+                    [--settle shooting|beats] [--max-wall S]
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -171,6 +181,16 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
                 scheme_given = Some(scheme);
             }
             "--trace" => out.trace = Some(value("a file name")?),
+            "--max-wall" => {
+                let text = value("seconds")?;
+                let s: f64 = text.parse().map_err(|_| usage(format!("--max-wall: \"{text}\" is not a number")))?;
+                if !(s > 0.0 && s <= MAX_WALL_S) {
+                    return Err(usage(format!(
+                        "--max-wall must be a positive number of seconds up to {MAX_WALL_S} (one day), got {s}"
+                    )));
+                }
+                out.max_wall = Some(s);
+            }
             "--settle" => {
                 let text = value("shooting or beats")?;
                 let method = SettleMethod::from_name(&text)
@@ -220,8 +240,26 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     let mut settle: Option<SettleReport> = None;
     let began = Instant::now();
     let failed = |e: crate::sim::SimError| CliError { message: e.to_string(), code: 1 };
+    let max_wall = args.max_wall.unwrap_or(DEFAULT_MAX_WALL_S);
+    // The core reads no clock: the CLI looks at it between chunks of steps or beats.
+    let over_wall = |sim: &Simulation| -> Result<(), CliError> {
+        if began.elapsed().as_secs_f64() > max_wall {
+            return Err(CliError {
+                message: format!(
+                    "stopped at the wall-time limit of {max_wall} s (--max-wall) after {:.1} s simulated, {} beats",
+                    sim.state().time,
+                    sim.state().clock.beats
+                ),
+                code: 1,
+            });
+        }
+        Ok(())
+    };
     let mut step = |sim: &mut Simulation| -> Result<(), CliError> {
         sim.step();
+        if sim.steps().is_multiple_of(WALL_CHECK_STEPS) {
+            over_wall(sim)?;
+        }
         if let Some(e) = sim.instability().cloned() {
             return Err(failed(e));
         }
@@ -237,8 +275,14 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     };
     if let Some(beats) = args.beats {
         if args.trace.is_none() {
-            // Only the last beat is reported: the beats before run in the batch kernel.
-            sim.run_beats_analysing_last(beats).map_err(failed)?;
+            // Only the last beat is reported: the beats before run in the batch kernel,
+            // in chunks (the same steps, bit for bit) with a look at the wall clock between.
+            let target = sim.state().clock.beats + beats;
+            while target - sim.state().clock.beats > WALL_CHECK_BEATS {
+                sim.run_beats_analysing_last(WALL_CHECK_BEATS).map_err(failed)?;
+                over_wall(&sim)?;
+            }
+            sim.run_beats_analysing_last(target - sim.state().clock.beats).map_err(failed)?;
         }
         while sim.state().clock.beats < beats {
             step(&mut sim)?;

@@ -111,15 +111,17 @@ impl HaemoLabHook {
         self.with(|c| c.settle().map(|_| c.metrics_json()))?.map_err(js_err)
     }
 
-    /// Milliseconds to simulate `beats` beats of the current model in a fresh simulation.
-    pub fn benchmark(&self, beats: u32) -> f64 {
-        let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return f64::NAN };
-        let Ok(mut sim) = Simulation::new(netlist, Scheme::GaussSeidel, DT) else { return f64::NAN };
+    /// Milliseconds to simulate `beats` beats (1–10,000, else an error) of the
+    /// current model in a fresh simulation; NaN if the run fails.
+    pub fn benchmark(&self, beats: u32) -> Result<f64, JsValue> {
+        let beats = crate::app::budgets::check_benchmark_beats(beats).map_err(js_err)?;
+        let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return Ok(f64::NAN) };
+        let Ok(mut sim) = Simulation::new(netlist, Scheme::GaussSeidel, DT) else { return Ok(f64::NAN) };
         let start = now_ms();
-        if sim.run_beats(u64::from(beats)).is_err() {
-            return f64::NAN;
+        if sim.run_beats(beats).is_err() {
+            return Ok(f64::NAN);
         }
-        now_ms() - start
+        Ok(now_ms() - start)
     }
 
     /// Every parameter as a JSON array of `{path, value, unit}` (value `null` for +∞).
@@ -158,10 +160,28 @@ impl HaemoLabHook {
         .unwrap_or_else(|_| "{}".into())
     }
 
-    /// Runs `seconds` of simulated time now, recorded as if played (traces,
-    /// beats, trend), without the frame budget; false if an instability stopped it.
+    /// Runs `seconds` (0–600) of simulated time now, recorded as if played
+    /// (traces, beats, trend), without the frame budget but within 30 s of wall
+    /// time (else an error saying how far it got); false if an instability stopped it.
     pub fn run(&self, seconds: f64) -> Result<bool, JsValue> {
-        self.with(|c| c.advance(seconds, f64::INFINITY))
+        self.with(|c| c.run_script(seconds))?.map_err(js_err)
+    }
+
+    /// Simulated time of the running simulation \[s\].
+    #[wasm_bindgen(js_name = simTime)]
+    pub fn sim_time(&self) -> f64 {
+        self.with(|c| c.sim.state().time).unwrap_or(f64::NAN)
+    }
+
+    /// Size of the WebAssembly memory \[bytes\] (it only grows, a 64 KiB page
+    /// at a time: the long-run test watches it).
+    #[wasm_bindgen(js_name = memoryBytes)]
+    pub fn memory_bytes(&self) -> f64 {
+        wasm_bindgen::memory()
+            .dyn_into::<js_sys::WebAssembly::Memory>()
+            .ok()
+            .and_then(|m| m.buffer().dyn_into::<js_sys::ArrayBuffer>().ok())
+            .map_or(f64::NAN, |b| f64::from(b.byte_length()))
     }
 
     /// Sets the app's speed (simulated seconds per wall second, 0.1–10) from the next frame.

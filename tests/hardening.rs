@@ -338,3 +338,46 @@ fn boundary_volumes_do_not_trip_the_health_check() {
     let out = haemolab(&["simulate", "--model", "single-active", "--duration", "1100"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn cli_stops_at_its_wall_time_limit_with_one_line() {
+    // The core reads no clock: the CLI looks at it between chunks (65,536 steps, or
+    // 1000 beats with --beats), so a limit of 1 ns stops every long run at its first
+    // look, whatever the machine's speed.
+    for args in [
+        vec!["simulate", "--model", "three", "--duration", "60", "--max-wall", "1e-9"],
+        vec!["simulate", "--model", "three", "--beats", "1500", "--dt", "1e-3", "--max-wall", "1e-9"],
+        vec!["simulate", "--model", "three", "--settle", "beats", "--set", "lv.ees=0.5", "--max-wall", "1e-9"],
+    ] {
+        let out = haemolab(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains("wall-time limit of 0.000000001 s (--max-wall)") && err.contains("s simulated"), "{err}");
+    }
+    for bad in ["0", "-1", "1e9", "NaN", "soon"] {
+        let out = haemolab(&["simulate", "--model", "three", "--beats", "2", "--max-wall", bad]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--max-wall {bad}: {err}");
+        assert!(err.contains("--max-wall"), "{err}");
+    }
+    let out = haemolab(&["simulate", "--model", "three", "--beats", "2", "--max-wall", "600"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn cli_beats_in_chunks_are_the_same_run_bit_for_bit() {
+    // --beats runs in chunks of 1000 beats with a look at the wall clock between: the
+    // same steps and read-outs as one run of the core.
+    let out = haemolab(&["simulate", "--model", "three", "--beats", "1200", "--dt", "1e-3"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut s = Simulation::new(presets::model("three").unwrap(), Scheme::GaussSeidel, 1e-3).unwrap();
+    s.run_beats(1200).unwrap();
+    assert_eq!(json["steps"].as_u64(), Some(s.steps()));
+    let metrics = s.last_beat().unwrap().metrics(s.network());
+    for key in ["sbp_mmhg", "dbp_mmhg", "sv_ml", "ef", "edv_ml"] {
+        assert_eq!(json["metrics"][key].as_f64(), metrics[key], "{key}");
+    }
+}

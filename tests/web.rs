@@ -125,7 +125,22 @@ mod hook {
     fn benchmark_reports_positive_milliseconds() {
         let hook = HaemoLabHook::new().expect("HaemoLabHook::new()");
         hook.set_model("six").expect("setModel('six')");
-        let ms = hook.benchmark(2);
+        let ms = hook.benchmark(2).expect("benchmark(2)");
         assert!(ms.is_finite() && ms > 0.0, "benchmark(2) = {ms} ms");
+        // An endless benchmark is refused, not run (issue 12).
+        assert!(hook.benchmark(0).is_err() && hook.benchmark(u32::MAX).is_err());
+    }
+
+    #[wasm_bindgen_test]
+    fn run_is_capped_and_the_memory_size_is_reported() {
+        let hook = HaemoLabHook::new().expect("HaemoLabHook::new()");
+        let t0 = hook.sim_time();
+        assert!(hook.run(0.5).expect("run(0.5)"));
+        assert!((hook.sim_time() - t0 - 0.5).abs() < 1e-3, "run(0.5) moved the time by {}", hook.sim_time() - t0);
+        for bad in [1e9, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(hook.run(bad).is_err(), "run({bad}) accepted");
+        }
+        let bytes = hook.memory_bytes();
+        assert!(bytes >= 65_536.0 && bytes % 65_536.0 == 0.0, "memoryBytes() = {bytes}");
     }
 }

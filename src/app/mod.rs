@@ -9,6 +9,7 @@
 //! - [`settings`]: what persists (eframe storage → localStorage).
 //! - [`share`]: links, files, CSV, PNG.
 
+pub mod budgets;
 pub mod clock;
 pub mod commands;
 pub mod compare;

@@ -134,6 +134,16 @@ fn web_pick(inbox: &Inbox) -> Result<(), String> {
             .and_then(|files| js_sys::Reflect::get(&files, &0.into()).ok())
             .filter(|f| !f.is_undefined());
         let Some(file) = file else { return };
+        // A file over the model cap is refused before it is read into memory.
+        let size = js_sys::Reflect::get(&file, &"size".into()).ok().and_then(|s| s.as_f64()).unwrap_or(0.0);
+        if size > crate::sim::netlist::MAX_NETLIST_BYTES as f64 {
+            inbox.borrow_mut().push(Command::ShowError(format!(
+                "could not load the file: it is {:.0} kB; a HaemoLab model is at most {} kB",
+                size / 1024.0,
+                crate::sim::netlist::MAX_NETLIST_BYTES / 1024
+            )));
+            return;
+        }
         let text_fn =
             js_sys::Reflect::get(&file, &"text".into()).ok().and_then(|f| f.dyn_into::<js_sys::Function>().ok());
         let Some(promise) =

@@ -86,6 +86,13 @@ fn percent_decode(text: &str) -> String {
 /// when the text carries no scenario at all. Errors are in plain words.
 pub fn parse_link(text: &str) -> Result<Option<Link>, String> {
     let text = text.trim();
+    if text.len() > MAX_LINK_BYTES {
+        return Err(format!(
+            "the link is {:.0} kB long; a HaemoLab link is at most {} kB",
+            text.len() as f64 / 1024.0,
+            MAX_LINK_BYTES / 1024
+        ));
+    }
     let fragment = text.split_once('#').map_or(text, |(_, f)| f);
     let parts: Vec<&str> = fragment.split('&').collect();
     let field = |key: &str| parts.iter().find_map(|part| part.strip_prefix(key));
@@ -97,30 +104,45 @@ pub fn parse_link(text: &str) -> Result<Option<Link>, String> {
     netlist_from_link(text).map(|n| n.map(|n| Link::Netlist(Box::new(n))))
 }
 
+/// Longest link or fragment \[bytes\]: a 1 MiB model file in base64, and room to spare.
+pub const MAX_LINK_BYTES: usize = crate::sim::netlist::MAX_NETLIST_BYTES / 3 * 4 + 64 * 1024;
+/// Longest name a link's message quotes \[characters\].
+const QUOTED_NAME_CHARS: usize = 60;
+
+/// `name`, cut to [`QUOTED_NAME_CHARS`] characters for a message.
+fn quoted(name: &str) -> String {
+    match name.char_indices().nth(QUOTED_NAME_CHARS) {
+        Some((cut, _)) => format!("{}…", &name[..cut]),
+        None => name.to_string(),
+    }
+}
+
 fn named_link(model: String, scenario: String, params: Option<&str>) -> Result<Link, String> {
     use crate::sim::presets;
     if !presets::model_names().contains(&model.as_str()) {
         return Err(format!(
-            "the link is for a model called \"{model}\", which this version of HaemoLab does not have (it has {})",
+            "the link is for a model called \"{}\", which this version of HaemoLab does not have (it has {})",
+            quoted(&model),
             presets::model_names().join(", ")
         ));
     }
     let known = scenario == presets::HEALTHY || presets::scenarios_for(&model).iter().any(|s| s.name == scenario);
     if !known {
-        return Err(format!("the link asks for a scenario \"{scenario}\" that the model {model} does not offer"));
+        return Err(format!(
+            "the link asks for a scenario \"{}\" that the model {model} does not offer",
+            quoted(&scenario)
+        ));
     }
     let mut list = Vec::new();
     for item in params.unwrap_or_default().split(',').filter(|i| !i.is_empty()) {
         let Some((path, value)) = item.split_once(':') else {
-            return Err(format!("the link is damaged: \"{item}\" should read name:value"));
+            return Err(format!("the link is damaged: \"{}\" should read name:value", quoted(item)));
         };
         let v = match value {
             "inf" => f64::INFINITY,
-            _ => value
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| format!("the link is damaged: the value of {path} (\"{value}\") is not a number"))?,
+            _ => value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                format!("the link is damaged: the value of {} (\"{}\") is not a number", quoted(path), quoted(value))
+            })?,
         };
         list.push((path.to_string(), v));
     }

@@ -10,6 +10,9 @@
 //   readable message in place of the canvas, never a blank page;
 // - out-of-range values through the hook (the issue's hang: heart rate 1e-9) and an
 //   oversized link are refused at once with a message, and the tab stays responsive;
+// - a tab hidden for an hour and shown again resumes where it was: the page's clock
+//   jumps an hour, the next frames simulate at most 0.1 s each and none stalls;
+// - `run`/`benchmark` beyond their caps are refused at once;
 // - a second tab on the same storage starts and runs as well.
 // Prints "e2e-hardening: N passed, N failed" last.
 
@@ -149,6 +152,79 @@ try {
     return `${refused.length} values refused; steady state in ${Date.now() - t0} ms`;
   });
 
+  await check("a tab hidden for an hour and shown again: no catch-up, no freeze", async () => {
+    // The app times its frames with performance.now(): an init script makes that clock
+    // movable, and document.hidden settable, so the test can hide the tab, let an hour
+    // pass on the page's clock in an instant, and show it again.
+    const { context, page, errors } = await openPage(() => {
+      const real = performance.now.bind(performance);
+      let skew = 0, hidden = false;
+      performance.now = () => real() + skew;
+      Object.defineProperty(document, "hidden", { configurable: true, get: () => hidden });
+      Object.defineProperty(document, "visibilityState", { configurable: true, get: () => (hidden ? "hidden" : "visible") });
+      window.__hide = () => { hidden = true; document.dispatchEvent(new Event("visibilitychange")); };
+      window.__showAfter = (ms) => { skew += ms; hidden = false; document.dispatchEvent(new Event("visibilitychange")); };
+      // Real wall-clock intervals of the next n animation frames.
+      window.__frames = (n) => new Promise((resolve) => {
+        const out = []; let last = Date.now();
+        const tick = () => { const t = Date.now(); out.push(t - last); last = t; if (out.length < n) requestAnimationFrame(tick); else resolve(out); };
+        requestAnimationFrame(tick);
+      });
+    });
+    await page.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(page);
+    await page.evaluate(() => window.haemolab.setSpeed(1));
+    await page.evaluate(() => window.__frames(10)); // playing
+    await page.evaluate(() => window.__hide());
+    await page.waitForTimeout(300);
+    const before = await page.evaluate(() => window.haemolab.simTime());
+    const wall0 = Date.now();
+    // An hour passes on the page's clock; then 30 frames.
+    const intervals = await page.evaluate(() => { window.__showAfter(3600e3); return window.__frames(30); });
+    const wall = (Date.now() - wall0) / 1000;
+    const after = await page.evaluate(() => window.haemolab.simTime());
+    const advanced = after - before;
+    const worst = Math.max(...intervals);
+    // At ×1 a frame simulates at most 0.1 s (MAX_FRAME_WALL_S): 30 frames, well under
+    // the hour; the frames after showing must not stall (a catch-up would take minutes).
+    assert(worst < 3000, `a frame after showing the tab took ${worst} ms`);
+    assert(advanced < 0.1 * 31 + 0.5 && advanced <= wall + 0.5, `the app caught up ${advanced.toFixed(2)} s of simulated time in ${wall.toFixed(2)} s`);
+    assert(advanced > 0, "the app did not resume playing");
+    const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+    assert(Number.isFinite(m.sv_ml) && m.sv_ml > 0, `read-outs after showing: ${JSON.stringify(m).slice(0, 200)}`);
+    const cur = JSON.parse(await page.evaluate(() => window.haemolab.current()));
+    assert(!cur.error, `status error after showing: ${cur.status}`);
+    assert(await errorBox(page) === "", "error box after showing");
+    assert(errors.length === 0, `page errors: ${errors.join("; ")}`);
+    await context.close();
+    return `after an hour hidden: ${advanced.toFixed(2)} s simulated over 30 frames, slowest frame ${worst} ms`;
+  });
+
+  await check("script runs and benchmarks are capped: an error, not a hang", async () => {
+    const { context, page, errors } = await openPage(null);
+    await page.goto(`${URL_}?dev`, { waitUntil: "load" });
+    await waitForHook(page);
+    const out = await page.evaluate(() => {
+      const r = [];
+      for (const [what, f] of [["run(1e9)", () => window.haemolab.run(1e9)], ["run(NaN)", () => window.haemolab.run(NaN)],
+        ["benchmark(4e9)", () => window.haemolab.benchmark(4e9)], ["benchmark(0)", () => window.haemolab.benchmark(0)]]) {
+        const t0 = performance.now();
+        try { f(); r.push({ what, refused: false }); } catch (e) { r.push({ what, refused: true, message: String(e), ms: performance.now() - t0 }); }
+      }
+      return r;
+    });
+    for (const r of out) {
+      assert(r.refused, `${r.what} was run`);
+      assert(r.ms < 1000, `${r.what} took ${r.ms} ms to refuse`);
+    }
+    assert(/600/.test(out[0].message), `no cap in: ${out[0].message}`);
+    const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
+    assert(Number.isFinite(m.sv_ml), "no read-outs after the refusals");
+    assert(errors.length === 0, `page errors: ${errors.join("; ")}`);
+    await context.close();
+    return out.map((r) => r.message.split("\n")[0]).join("; ").slice(0, 200);
+  });
+
   await check("a second tab on the same storage starts and runs", async () => {
     const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, serviceWorkers: "block" });
     const [a, b] = [await context.newPage(), await context.newPage()];
@@ -162,7 +238,19 @@ try {
       assert(Number.isFinite(m.sv_ml) || Object.keys(m).length === 0, "a tab shows no read-outs");
       assert(await errorBox(p) === "", "error box in a tab");
     }
+    // Each tab runs its own simulation: a change in one leaves the other as it was,
+    // and both keep running (the settings saved last win at the next start).
+    const modelB = await b.evaluate(() => window.haemolab.model());
+    const [tA, tB] = [await a.evaluate(() => window.haemolab.simTime()), await b.evaluate(() => window.haemolab.simTime())];
+    await a.evaluate(() => window.haemolab.setModel("three"));
+    await b.waitForTimeout(1500);
+    assert(await b.evaluate(() => window.haemolab.model()) === modelB, "tab B's model changed with tab A's");
+    assert(await a.evaluate(() => window.haemolab.model()) === "three", "tab A did not switch");
+    const [uA, uB] = [await a.evaluate(() => window.haemolab.simTime()), await b.evaluate(() => window.haemolab.simTime())];
+    assert(uB > tB, `tab B stopped (${tB} → ${uB} s)`);
+    assert(Number.isFinite(uA) && Number.isFinite(tA), "tab A has no clock");
     await context.close();
+    return `A on three, B stays on ${modelB} and runs`;
   });
 } catch (err) {
   results.push({ name: "e2e-hardening harness", ok: false });
