@@ -177,18 +177,19 @@ try {
     await page.evaluate(() => window.__frames(10)); // playing
     await page.evaluate(() => window.__hide());
     await page.waitForTimeout(300);
-    const before = await page.evaluate(() => window.haemolab.simTime());
+    const [before, frames0] = await page.evaluate(() => [window.haemolab.simTime(), JSON.parse(window.haemolab.frameStats()).frames]);
     const wall0 = Date.now();
     // An hour passes on the page's clock; then 30 frames.
     const intervals = await page.evaluate(() => { window.__showAfter(3600e3); return window.__frames(30); });
     const wall = (Date.now() - wall0) / 1000;
-    const after = await page.evaluate(() => window.haemolab.simTime());
-    const advanced = after - before;
+    const [after, frames1] = await page.evaluate(() => [window.haemolab.simTime(), JSON.parse(window.haemolab.frameStats()).frames]);
+    const advanced = after - before, frames = frames1 - frames0;
     const worst = Math.max(...intervals);
     // At ×1 a frame simulates at most 0.1 s (MAX_FRAME_WALL_S): 30 frames, well under
     // the hour; the frames after showing must not stall (a catch-up would take minutes).
     assert(worst < 3000, `a frame after showing the tab took ${worst} ms`);
-    assert(advanced < 0.1 * 31 + 0.5 && advanced <= wall + 0.5, `the app caught up ${advanced.toFixed(2)} s of simulated time in ${wall.toFixed(2)} s`);
+    assert(advanced <= 0.1 * frames + 0.01 && advanced <= wall + 0.5,
+      `the app caught up ${advanced.toFixed(2)} s of simulated time in ${frames} frames, ${wall.toFixed(2)} s`);
     assert(advanced > 0, "the app did not resume playing");
     const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
     assert(Number.isFinite(m.sv_ml) && m.sv_ml > 0, `read-outs after showing: ${JSON.stringify(m).slice(0, 200)}`);
@@ -197,7 +198,7 @@ try {
     assert(await errorBox(page) === "", "error box after showing");
     assert(errors.length === 0, `page errors: ${errors.join("; ")}`);
     await context.close();
-    return `after an hour hidden: ${advanced.toFixed(2)} s simulated over 30 frames, slowest frame ${worst} ms`;
+    return `after an hour hidden: ${advanced.toFixed(2)} s simulated in ${frames} frames (${wall.toFixed(1)} s), slowest frame ${worst} ms`;
   });
 
   await check("script runs and benchmarks are capped: an error, not a hang", async () => {
