@@ -122,9 +122,11 @@ impl HaemoLabHook {
     /// Milliseconds to simulate `beats` beats of the current model in a fresh
     /// simulation, as the CLI runs them: the batch kernel, the last beat
     /// analysed ([`crate::app::core::benchmark_beats`]; NaN if it fails).
-    pub fn benchmark(&self, beats: u32) -> f64 {
-        let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return f64::NAN };
-        benchmark_beats(netlist, u64::from(beats)).map_or(f64::NAN, |(_, ms)| ms)
+    /// `beats` is 1–10,000, else an error.
+    pub fn benchmark(&self, beats: u32) -> Result<f64, JsValue> {
+        let beats = crate::app::budgets::check_benchmark_beats(beats).map_err(js_err)?;
+        let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return Ok(f64::NAN) };
+        Ok(benchmark_beats(netlist, beats).map_or(f64::NAN, |(_, ms)| ms))
     }
 
     /// Times the steady state of the current model and scenario from its
@@ -202,10 +204,28 @@ impl HaemoLabHook {
         .unwrap_or_else(|_| "{}".into())
     }
 
-    /// Runs `seconds` of simulated time now, recorded as if played (traces,
-    /// beats, trend), without the frame budget; false if an instability stopped it.
+    /// Runs `seconds` (0–600) of simulated time now, recorded as if played
+    /// (traces, beats, trend), without the frame budget but within 30 s of wall
+    /// time (else an error saying how far it got); false if an instability stopped it.
     pub fn run(&self, seconds: f64) -> Result<bool, JsValue> {
-        self.with(|c| c.advance(seconds, f64::INFINITY))
+        self.with(|c| c.run_script(seconds))?.map_err(js_err)
+    }
+
+    /// Simulated time of the running simulation \[s\].
+    #[wasm_bindgen(js_name = simTime)]
+    pub fn sim_time(&self) -> f64 {
+        self.with(|c| c.sim.state().time).unwrap_or(f64::NAN)
+    }
+
+    /// Size of the WebAssembly memory \[bytes\] (it only grows, a 64 KiB page
+    /// at a time: the long-run test watches it).
+    #[wasm_bindgen(js_name = memoryBytes)]
+    pub fn memory_bytes(&self) -> f64 {
+        wasm_bindgen::memory()
+            .dyn_into::<js_sys::WebAssembly::Memory>()
+            .ok()
+            .and_then(|m| m.buffer().dyn_into::<js_sys::ArrayBuffer>().ok())
+            .map_or(f64::NAN, |b| f64::from(b.byte_length()))
     }
 
     /// Sets the app's speed (simulated seconds per wall second, 0.1–10) from the next frame.
