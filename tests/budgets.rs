@@ -111,8 +111,11 @@ fn the_steady_state_search_stops_at_its_beat_cap_with_a_message() {
     assert!(settle_message(false).contains(&format!("{SETTLE_MAX_BEATS} beats")));
     assert_eq!(haemolab::app::scenario_compare::MAX_COMPARE_BEATS, SETTLE_MAX_BEATS);
     // The settle job the app runs frame by frame ends within its beat budget, converged
-    // or not: a budget of 3 beats on ursino (which needs more) ends after 3 beats.
-    let mut core = Core::new("ursino", presets::HEALTHY, false).unwrap();
+    // or not: a budget of 3 beats on six, beat by beat (which needs about 37 from a
+    // change), ends after 3 beats. (A reflex model settles under its own cap.)
+    let mut core = Core::new("six", presets::HEALTHY, false).unwrap();
+    // Off its steady state (the app opens settled).
+    core.sim.set_param("sys.resistance", 1.8).unwrap();
     let mut job = core.sim.start_settle(haemolab::sim::SettleMethod::Beats, 3, 1e-12);
     let start = core.sim.state().clock.beats;
     let mut calls = 0;
@@ -137,9 +140,9 @@ fn oversized_links_are_refused_with_their_size_in_one_short_line() {
     let big = "A".repeat(4 << 20);
     for link in [
         format!("#m={big}"),
-        format!("#model={big}"),
-        format!("#model=three&scenario={big}"),
-        format!("https://example.org/haemolab/#model=three&p=lv.ees:{big}"),
+        format!("#m=three&s={big}"),
+        format!("#scenario={big}"),
+        format!("https://example.org/haemolab/#m=three&p=lv.ees:{big}"),
     ] {
         let err = parse_link(&link).err().unwrap_or_else(|| panic!("a {} kB link accepted", link.len() / 1024));
         assert!(err.contains("kB") && err.contains(&format!("{} kB", MAX_LINK_BYTES / 1024)), "{err}");
@@ -147,12 +150,12 @@ fn oversized_links_are_refused_with_their_size_in_one_short_line() {
     }
     // Under the cap, a name too long to be one is quoted short.
     for link in [
-        format!("#model={}", "B".repeat(500_000)),
-        format!("#model=three&scenario={}", "C".repeat(500_000)),
-        format!("#model=three&p={}", "D".repeat(500_000)),
-        format!("#model=three&p=lv.ees:{}", "E".repeat(500_000)),
+        format!("#m={}", "B".repeat(500_000)),
+        format!("#m=three&s={}", "C".repeat(500_000)),
+        format!("#m=three&p={}", "D".repeat(500_000)),
+        format!("#m=three&p=lv.ees:{}", "E".repeat(500_000)),
     ] {
-        let err = parse_link(&link).err().unwrap();
+        let err = parse_link(&link).err().unwrap_or_else(|| panic!("accepted: {}…", &link[..40]));
         assert!(err.chars().count() < 300, "{} characters", err.len());
     }
 }
