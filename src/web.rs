@@ -18,9 +18,22 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+use crate::app::clock::now_ms;
 use crate::app::core::{Core, SharedCore, benchmark_beats, timed_settle};
 use crate::app::{Command, HaemoApp};
+use crate::sim::fit::{FitJob, FitSpec, Target};
 use crate::sim::{SettleMethod, presets};
+
+/// Fit targets from a JSON object of metric key → value.
+fn parse_fit_targets(text: &str) -> Result<Vec<Target>, String> {
+    let map: std::collections::BTreeMap<String, f64> = serde_json::from_str(text).map_err(|e| {
+        format!("fit targets: expected a JSON object of metric → number, e.g. {{\"sbp_mmhg\":150}} ({e})")
+    })?;
+    if map.is_empty() {
+        return Err("fit targets: give at least one (e.g. {\"sbp_mmhg\":150})".into());
+    }
+    Ok(map.into_iter().map(|(k, v)| Target::new(k, v)).collect())
+}
 
 /// Id of the canvas eframe draws on.
 pub const CANVAS_ID: &str = "haemolab_canvas";
@@ -164,6 +177,49 @@ impl HaemoLabHook {
     #[wasm_bindgen(js_name = queueModel)]
     pub fn queue_model(&self, name: &str) -> Result<(), JsValue> {
         self.peek(|c| c.script.push(Command::SetModel(name.to_string())))
+    }
+
+    /// Times a fit of the running model to `targets` (JSON object, metric key →
+    /// value, e.g. `{"sbp_mmhg":150,"dbp_mmhg":95}`) with the default parameter
+    /// set, in a copy (the running simulation is untouched), as the CLI's
+    /// `fit` runs it. Returns `{"ms", "verdict", "iterations", "evaluations",
+    /// "params": {path: value}, "targets": [{metric, target, achieved, met}]}`.
+    #[wasm_bindgen(js_name = fitTime)]
+    pub fn fit_time(&self, targets: &str) -> Result<String, JsValue> {
+        let targets = parse_fit_targets(targets).map_err(js_err)?;
+        let sim = self.with(|c| c.sim.clone())?;
+        let start = now_ms();
+        let job = FitJob::new(&sim, FitSpec::new(targets)).map_err(js_err)?;
+        let result = job.run();
+        let ms = now_ms() - start;
+        let finite = |v: f64| v.is_finite().then_some(v);
+        let params: serde_json::Map<String, serde_json::Value> =
+            result.params.iter().map(|p| (p.path.clone(), serde_json::json!(finite(p.value)))).collect();
+        let targets: Vec<serde_json::Value> = result
+            .targets
+            .iter()
+            .map(|t| {
+                serde_json::json!({"metric": t.key, "target": t.target, "achieved": finite(t.achieved), "met": t.met})
+            })
+            .collect();
+        Ok(serde_json::json!({
+            "ms": ms,
+            "verdict": result.verdict.name(),
+            "iterations": result.iterations,
+            "evaluations": result.evaluations,
+            "params": params,
+            "targets": targets,
+        })
+        .to_string())
+    }
+
+    /// Starts a fit to `targets` (as [`Self::fit_time`]) as the "Fit to
+    /// patient" panel's Fit button does: the app runs it over frames, showing
+    /// the loop as it goes; returns at once.
+    #[wasm_bindgen(js_name = queueFit)]
+    pub fn queue_fit(&self, targets: &str) -> Result<(), JsValue> {
+        let targets = parse_fit_targets(targets).map_err(js_err)?;
+        self.peek(|c| c.script.push(Command::StartFit(targets)))
     }
 
     /// Every parameter as a JSON array of `{path, value, unit}` (value `null` for +∞).

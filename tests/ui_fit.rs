@@ -112,17 +112,25 @@ fn out_of_range_or_garbled_measurements_are_refused_with_their_name() {
 fn cancel_keeps_the_best_model_so_far_and_a_model_change_ends_the_fit() {
     let mut app = app("six");
     let before = app.core.borrow().sim.network().param("sys.resistance").unwrap();
+    // At most 5000 steps a frame, whatever this machine's speed: the fit (hundreds of
+    // thousands of steps) surely outlasts 20 frames.
+    app.fit.frame_step_cap = Some(5000);
     app.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 170.0), Target::new("dbp_mmhg", 110.0)]));
     assert!(app.is_fitting());
-    for _ in 0..20 {
+    // Frames until the loop shows a better point than the start, the fit still running.
+    let mut frames = 0;
+    while app.core.borrow().sim.network().param("sys.resistance").unwrap() == before {
         app.tick(1.0 / 60.0);
+        frames += 1;
+        assert!(app.is_fitting() && frames < 5000, "{frames} frames, fitting: {}", app.is_fitting());
     }
-    assert!(app.is_fitting(), "still running after 20 frames");
+    assert!(frames >= 2, "a better point after {frames} frame(s) at 5000 steps a frame");
+    let shown = app.core.borrow().sim.network().param("sys.resistance").unwrap();
     app.apply(None, Command::CancelFit);
     assert!(!app.is_fitting());
     assert!(status(&app).0.contains("fit cancelled"));
     let after = app.core.borrow().sim.network().param("sys.resistance").unwrap();
-    assert!(after > before, "the best point so far runs: {before} → {after}");
+    assert!(after == shown && after != before, "the best point so far runs: {before} → {shown} → {after}");
     // Switching model while a fit runs ends it.
     app.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 170.0)]));
     assert!(app.is_fitting());

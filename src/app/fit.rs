@@ -88,6 +88,9 @@ pub struct FitPanel {
     pub result: Option<FitResult>,
     /// The job's evaluations when the loop last showed its current point.
     shown: Option<u64>,
+    /// Most steps one frame may spend on the fit (`None`: 20 × [`FIT_FRAME_STEPS`]);
+    /// tests set it low so that a fit surely lasts many frames on any machine.
+    pub frame_step_cap: Option<u64>,
 }
 
 impl FitPanel {
@@ -136,7 +139,8 @@ impl HaemoApp {
         let rate = core.frame.steps as f64 / core.frame.sim_ms;
         let budget = if rate.is_finite() && rate > 0.0 { (rate * FIT_FRAME_BUDGET_MS) as u64 } else { FIT_FRAME_STEPS };
         let start = super::clock::now_ms();
-        let progress = job.advance(budget.clamp(1000, 20 * FIT_FRAME_STEPS));
+        let cap = self.fit.frame_step_cap.unwrap_or(20 * FIT_FRAME_STEPS).max(1000);
+        let progress = job.advance(budget.clamp(1000, cap));
         core.frame.sim_ms = (super::clock::now_ms() - start).max(1e-3);
         match progress {
             FitProgress::Running { iterations, evaluations, worst } => {

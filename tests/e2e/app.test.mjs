@@ -431,6 +431,49 @@ try {
         `${worst.longest_frame_ms.toFixed(1)} ms (${worst.switch}); most simulation in one frame ${worstSim.longest_sim_ms.toFixed(1)} ms (${worstSim.switch})`;
     });
 
+    // Issue 14: a 5-target fit on six in the tab (≤ 3 s), timed in a copy as the CLI runs it;
+    // then the same fit as the panel's Fit button runs it, over frames, the loop following.
+    await check("fitTime() on six: 5 targets × 5 parameters in the tab ≤ 3 s; queueFit() runs over frames", async () => {
+      const targets = { sbp_mmhg: 150, dbp_mmhg: 95, edv_ml: 160, ef: 0.35, edp_mmhg: 15 };
+      const times = await page.evaluate((t) => {
+        window.haemolab.setModel("six");
+        const out = [];
+        for (let i = 0; i < 3; i++) out.push(JSON.parse(window.haemolab.fitTime(JSON.stringify(t))));
+        return out;
+      }, targets);
+      const ms = times.map((x) => x.ms).sort((a, b) => a - b);
+      report.fit_in_tab = { ms, verdict: times[0].verdict, iterations: times[0].iterations, evaluations: times[0].evaluations };
+      assert(times.every((x) => x.verdict === "converged"), `verdicts ${times.map((x) => x.verdict)}`);
+      assert(times[0].targets.every((x) => x.met), `targets ${JSON.stringify(times[0].targets)}`);
+      assert(ms[0] <= 3000, `the fit took ${ms[0].toFixed(0)} ms in the tab (goal ≤ 3000)`);
+      // Over frames: every frame stays short, the running model ends on the targets.
+      const r = await page.evaluate((t) => new Promise((resolve) => {
+        window.haemolab.queueFit(JSON.stringify(t));
+        const frames = [];
+        let last = null, sawFitting = false;
+        const tick = (now) => {
+          if (last !== null) frames.push(now - last);
+          last = now;
+          const cur = JSON.parse(window.haemolab.current());
+          if (/^fitting/.test(cur.status || "")) sawFitting = true;
+          if ((sawFitting && /^fit /.test(cur.status || "")) || frames.length > 3000) {
+            resolve({ frames, status: cur.status, metrics: JSON.parse(window.haemolab.metrics()) });
+          } else requestAnimationFrame(tick);
+        };
+        requestAnimationFrame(tick);
+      }), targets);
+      const longest = Math.max(...r.frames);
+      report.fit_over_frames = { frames: r.frames.length, longest_frame_ms: longest, status: r.status };
+      assert(/converged/.test(r.status), `status after the fit: ${r.status}`);
+      assert(r.frames.length >= 2, `the fit ended in ${r.frames.length} frame(s)`);
+      for (const [k, v] of Object.entries(targets)) {
+        const got = r.metrics[k];
+        assert(Math.abs(got - v) <= 0.005 * Math.abs(v), `${k}: ${got} after the fit, target ${v}`);
+      }
+      return `fitTime ${ms[0].toFixed(0)} ms (median ${ms[1].toFixed(0)}), ${times[0].iterations} iterations, ` +
+        `${times[0].evaluations} steady states; over ${r.frames.length} frames, longest ${longest.toFixed(0)} ms`;
+    });
+
     await check("no console errors and no CSP violations", async () => {
       const csp = await page.evaluate(() => window.haemolabCspViolations ?? []);
       const all = [...consoleErrors, ...csp.map((v) => `CSP: ${v}`)];
