@@ -57,9 +57,13 @@ fn sequestration_follows_the_thesis_ramp_and_hold_solution() {
         println!("t {t:.3} s: sequestered {got:.4} ml, thesis {want:.4} ml");
         assert!((got - want).abs() < 1e-6 * vmax.max(1.0) + 1e-9, "t {t}: {got} vs {want}");
     }
-    let final_values = haemolab::cli::final_values(s.network(), s.state());
-    assert!((final_values["tilt_angle_deg"] - 75.0).abs() < 1e-12);
-    assert!((final_values["sequestered_ml"] - s.state().sequestered_ml).abs() < 1e-12);
+    // The CLI's `final` reports them (the CLI is native only).
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let final_values = haemolab::cli::final_values(s.network(), s.state());
+        assert!((final_values["tilt_angle_deg"] - 75.0).abs() < 1e-12);
+        assert!((final_values["sequestered_ml"] - s.state().sequestered_ml).abs() < 1e-12);
+    }
 }
 
 #[test]
