@@ -289,7 +289,7 @@ pub struct HeldtReflexState {
     pub bins: [[f64; 4]; 2],
     /// Bins filled so far (≤ 4).
     pub filled: usize,
-    /// Error histories e_A, e_CP, newest first, [`history_len`] long.
+    /// Error histories e_A, e_CP, newest first, `history_len` long.
     pub errors: [std::collections::VecDeque<f64>; 2],
     /// Filtered signals x: para(A), β(A), αR(A), αR(CP), αV(A), αV(CP).
     pub x: [f64; 6],
