@@ -16,7 +16,6 @@
 mod common;
 
 use std::fmt::Write as _;
-use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group};
@@ -42,13 +41,6 @@ fn ready(model: &str) -> Simulation {
     sim
 }
 
-#[inline(never)]
-fn analysed(sim: &mut Simulation, steps: u64) {
-    for _ in 0..steps {
-        black_box(sim.step());
-    }
-}
-
 fn bench_heldt(c: &mut Criterion) {
     let mut group = c.benchmark_group("heldt");
     group.measurement_time(Duration::from_secs(3)).sample_size(15);
@@ -56,7 +48,7 @@ fn bench_heldt(c: &mut Criterion) {
         let mut sim = ready(model);
         group.throughput(Throughput::Elements(STEPS));
         group.bench_function(format!("{model} gauss-seidel with analysis, 7500 steps"), |b| {
-            b.iter(|| analysed(&mut sim, STEPS))
+            b.iter(|| common::analysed(&mut sim, STEPS))
         });
     }
     group.finish();
@@ -72,7 +64,7 @@ fn summary() {
         let mut best = f64::INFINITY;
         for _ in 0..5 {
             let start = Instant::now();
-            analysed(&mut sim, n);
+            common::analysed(&mut sim, n);
             best = best.min(start.elapsed().as_secs_f64() / n as f64);
         }
         ns.push(best * 1e9);
@@ -92,7 +84,5 @@ fn summary() {
 }
 
 fn main() {
-    benches();
-    Criterion::default().configure_from_args().final_summary();
-    summary();
+    common::bench_main(|| false, benches, summary);
 }

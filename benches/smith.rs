@@ -158,10 +158,5 @@ fn measure_only() -> bool {
 }
 
 fn main() {
-    if measure_only() {
-        return;
-    }
-    benches();
-    Criterion::default().configure_from_args().final_summary();
-    summary();
+    common::bench_main(measure_only, benches, summary);
 }

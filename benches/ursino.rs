@@ -22,7 +22,6 @@
 mod common;
 
 use std::fmt::Write as _;
-use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group};
@@ -38,13 +37,6 @@ fn settled(model: &str) -> Simulation {
     sim
 }
 
-#[inline(never)]
-fn analysed(sim: &mut Simulation, steps: u64) {
-    for _ in 0..steps {
-        black_box(sim.step());
-    }
-}
-
 fn bench_ursino(c: &mut Criterion) {
     let mut group = c.benchmark_group("ursino");
     group.measurement_time(Duration::from_secs(3)).sample_size(15);
@@ -52,7 +44,7 @@ fn bench_ursino(c: &mut Criterion) {
         let mut sim = settled(model);
         group.throughput(Throughput::Elements(STEPS));
         group.bench_function(format!("{model} gauss-seidel with analysis, 7500 steps"), |b| {
-            b.iter(|| analysed(&mut sim, STEPS))
+            b.iter(|| common::analysed(&mut sim, STEPS))
         });
     }
     group.finish();
@@ -68,7 +60,7 @@ fn summary() {
         let mut best = f64::INFINITY;
         for _ in 0..5 {
             let start = Instant::now();
-            analysed(&mut sim, n);
+            common::analysed(&mut sim, n);
             best = best.min(start.elapsed().as_secs_f64() / n as f64);
         }
         ns.push(best * 1e9);
@@ -107,16 +99,11 @@ fn measure_only() -> bool {
     let model = ["six", "ursino"][case.min(1)];
     let mut sim = settled(model);
     let start = Instant::now();
-    analysed(&mut sim, steps);
+    common::analysed(&mut sim, steps);
     println!("{model}: {:.1} ns/step over {steps} analysed steps", start.elapsed().as_secs_f64() * 1e9 / steps as f64);
     true
 }
 
 fn main() {
-    if measure_only() {
-        return;
-    }
-    benches();
-    Criterion::default().configure_from_args().final_summary();
-    summary();
+    common::bench_main(measure_only, benches, summary);
 }

@@ -31,3 +31,24 @@ pub fn load_average() -> String {
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "?".into())
 }
+
+/// A benchmark binary's `main`: only the single case `measure_only` runs when
+/// it was asked for one (callgrind), else the criterion groups, then `summary`.
+#[allow(dead_code)]
+pub fn bench_main(measure_only: fn() -> bool, benches: fn(), summary: fn()) {
+    if measure_only() {
+        return;
+    }
+    benches();
+    criterion::Criterion::default().configure_from_args().final_summary();
+    summary();
+}
+
+/// `steps` steps with the beat analysis (`Simulation::step`), as the app runs them.
+#[allow(dead_code)]
+#[inline(never)]
+pub fn analysed(sim: &mut haemolab::sim::Simulation, steps: u64) {
+    for _ in 0..steps {
+        std::hint::black_box(sim.step());
+    }
+}

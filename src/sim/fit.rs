@@ -33,6 +33,7 @@ use std::collections::BTreeMap;
 
 use super::beat::STEADY_STATE_TOLERANCE;
 use super::elements::ParamScale;
+use super::linalg;
 use super::netlist::Netlist;
 use super::network::Network;
 use super::shooting::SettleMethod;
@@ -48,6 +49,8 @@ pub const MET_TOLERANCE: f64 = 1e-3;
 pub const FLAT_SINGULAR_VALUE: f64 = 1e-4;
 /// Difference step of the Jacobian in ln p.
 const DIFFERENCE_STEP: f64 = 1e-4;
+/// A Levenberg–Marquardt pivot below this × the largest entry: singular.
+const LM_PIVOT_FLOOR: f64 = 1e-16;
 /// Largest change of one ln p in one step (a factor of 2).
 const MAX_LOG_STEP: f64 = std::f64::consts::LN_2;
 /// Beats one steady state may take.
@@ -570,7 +573,7 @@ impl FitJob {
             row[k] += lambda * a[k][k].max(1e-12 * largest);
         }
         let neg_g: Vec<f64> = g.iter().map(|v| -v).collect();
-        let Some(mut delta) = solve(&m, &neg_g) else {
+        let Some(mut delta) = linalg::solve(&m, &neg_g, LM_PIVOT_FLOOR) else {
             return self.reject(lambda);
         };
         let longest = delta.iter().fold(0.0, |s: f64, v| s.max(v.abs()));
@@ -841,35 +844,6 @@ fn normal_equations(j: &[Vec<f64>], r: &[f64], n: usize) -> (Vec<Vec<f64>>, Vec<
     (a, g)
 }
 
-/// Solves A x = b (Gaussian elimination, partial pivoting); `None` if singular.
-#[allow(clippy::needless_range_loop)] // index arithmetic reads as the formulas
-fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
-    let n = b.len();
-    let mut m: Vec<Vec<f64>> = a.iter().zip(b).map(|(row, &v)| row.iter().copied().chain([v]).collect()).collect();
-    let scale = m.iter().flat_map(|r| r[..n].iter()).fold(0.0, |s: f64, v| s.max(v.abs()));
-    for c in 0..n {
-        let pivot = (c..n).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
-        if m[pivot][c].abs() <= 1e-300 || m[pivot][c].abs() <= 1e-16 * scale {
-            return None;
-        }
-        m.swap(c, pivot);
-        for r in c + 1..n {
-            let f = m[r][c] / m[c][c];
-            if f != 0.0 {
-                for k in c..=n {
-                    m[r][k] -= f * m[c][k];
-                }
-            }
-        }
-    }
-    let mut x = vec![0.0; n];
-    for r in (0..n).rev() {
-        let sum: f64 = (r + 1..n).map(|k| m[r][k] * x[k]).sum();
-        x[r] = (m[r][n] - sum) / m[r][r];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
-}
-
 /// Eigenvalues and eigenvectors (columns) of a symmetric matrix by cyclic Jacobi rotations.
 #[allow(clippy::needless_range_loop)] // index arithmetic reads as the formulas
 fn symmetric_eigen(a: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
@@ -928,11 +902,5 @@ mod tests {
         let (mut values, _) = symmetric_eigen(&[vec![2.0, 1.0], vec![1.0, 2.0]]);
         values.sort_by(f64::total_cmp);
         assert!((values[0] - 1.0).abs() < 1e-12 && (values[1] - 3.0).abs() < 1e-12, "{values:?}");
-    }
-
-    #[test]
-    fn solve_matches_a_hand_computed_system() {
-        let x = solve(&[vec![2.0, 1.0], vec![1.0, 3.0]], &[3.0, 5.0]).unwrap();
-        assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15, "{x:?}");
     }
 }

@@ -11,6 +11,7 @@ pub mod driver;
 pub mod elements;
 pub mod fit;
 pub mod limits;
+pub mod linalg;
 pub mod manoeuvre;
 pub mod netlist;
 pub mod network;

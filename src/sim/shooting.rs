@@ -30,6 +30,7 @@
 //! ([`Network::is_shootable`]) are settled beat by beat instead.
 
 use super::driver::{BeatClock, DriverShape};
+use super::linalg;
 use super::network::{Network, State};
 use super::schemes::{Integrator, Scheme};
 use super::simulation::unhealthy_value;
@@ -38,6 +39,8 @@ use super::simulation::unhealthy_value;
 pub const SHOOTING_TOLERANCE: f64 = 1e-11;
 /// Relative size of a difference step of the Jacobian (in the scaled unknowns).
 const DIFFERENCE_STEP: f64 = 1e-7;
+/// A Newton pivot below this × the largest Jacobian entry: singular (fall back).
+const NEWTON_PIVOT_FLOOR: f64 = 1e-14;
 /// Beats longer than this many steps are not shot (a near-zero heart rate).
 const MAX_STEPS_PER_BEAT: u64 = 5_000_000;
 /// Longest step \[s\] of the beat map whose differences give the first
@@ -402,7 +405,9 @@ pub fn shoot(
             fresh = true;
         }
         iterations += 1;
-        let step = jac.as_ref().and_then(|j| solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>()));
+        let step = jac
+            .as_ref()
+            .and_then(|j| linalg::solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>(), NEWTON_PIVOT_FLOOR));
         let mut accepted = None;
         if let Some(s) = &step {
             // A trust region: no unknown moves by more than MAX_STEP of its scale.
@@ -494,7 +499,7 @@ fn rest_state(network: &Network, scheme: Scheme, layout: &Layout, template: &Sta
                 row[k] = (a - b) / h;
             }
         }
-        let step = solve(&jac, &r.iter().map(|x| -x).collect::<Vec<_>>())?;
+        let step = linalg::solve(&jac, &r.iter().map(|x| -x).collect::<Vec<_>>(), NEWTON_PIVOT_FLOOR)?;
         let mut lambda = 1.0;
         loop {
             let w: Vec<f64> = v.iter().zip(&step).map(|(a, b)| a + lambda * b).collect();
@@ -527,51 +532,5 @@ fn broyden_update(jac: &mut [Vec<f64>], p: &Point, q: &Point) {
         for (a, b) in row.iter_mut().zip(&s) {
             *a += r * b;
         }
-    }
-}
-
-/// Solves A x = b by Gaussian elimination with partial pivoting; `None` if
-/// A is singular to working precision or the result is not finite.
-fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
-    let n = b.len();
-    let mut m: Vec<Vec<f64>> = a.iter().zip(b).map(|(row, &v)| row.iter().copied().chain([v]).collect()).collect();
-    let scale = m.iter().flat_map(|r| r[..n].iter()).fold(0.0, |s: f64, v| s.max(v.abs()));
-    for c in 0..n {
-        let pivot = (c..n).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
-        if m[pivot][c].abs() <= 1e-14 * scale {
-            return None;
-        }
-        m.swap(c, pivot);
-        let (top, below) = m.split_at_mut(c + 1);
-        let pivot_row = &top[c];
-        for row in below {
-            let f = row[c] / pivot_row[c];
-            if f != 0.0 {
-                for (a, b) in row[c..].iter_mut().zip(&pivot_row[c..]) {
-                    *a -= f * b;
-                }
-            }
-        }
-    }
-    let mut x = vec![0.0; n];
-    for r in (0..n).rev() {
-        let sum: f64 = (r + 1..n).map(|k| m[r][k] * x[k]).sum();
-        x[r] = (m[r][n] - sum) / m[r][r];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
-    use super::*;
-
-    #[test]
-    fn solve_matches_a_hand_computed_system() {
-        let a = vec![vec![2.0, 1.0], vec![1.0, 3.0]];
-        let x = solve(&a, &[3.0, 5.0]).unwrap();
-        assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15, "{x:?}");
-        assert!(solve(&[vec![1.0, 2.0], vec![2.0, 4.0]], &[1.0, 2.0]).is_none(), "singular");
     }
 }
