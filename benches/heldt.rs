@@ -16,13 +16,11 @@
 mod common;
 
 use std::fmt::Write as _;
-use std::time::{Duration, Instant};
 
-use criterion::{Criterion, Throughput, criterion_group};
+use criterion::{Criterion, criterion_group};
 use haemolab::sim::{Scheme, SettleMethod, Simulation, presets};
 
 const DT: f64 = 1e-4;
-const STEPS: u64 = 7500;
 
 /// `six` at its steady state; `heldt` settled with the reflex frozen, then
 /// tilted to 75° with the reflex on and run 30 s (ramps over, reflex busy).
@@ -42,33 +40,14 @@ fn ready(model: &str) -> Simulation {
 }
 
 fn bench_heldt(c: &mut Criterion) {
-    let mut group = c.benchmark_group("heldt");
-    group.measurement_time(Duration::from_secs(3)).sample_size(15);
-    for model in ["six", "heldt"] {
-        let mut sim = ready(model);
-        group.throughput(Throughput::Elements(STEPS));
-        group.bench_function(format!("{model} gauss-seidel with analysis, 7500 steps"), |b| {
-            b.iter(|| common::analysed(&mut sim, STEPS))
-        });
-    }
-    group.finish();
+    common::bench_analysed_models(c, "heldt", &["six", "heldt"], ready);
 }
 
 criterion_group!(benches, bench_heldt);
 
 fn summary() {
     let n = 150_000;
-    let mut ns = Vec::new();
-    for model in ["six", "heldt"] {
-        let mut sim = ready(model);
-        let mut best = f64::INFINITY;
-        for _ in 0..5 {
-            let start = Instant::now();
-            common::analysed(&mut sim, n);
-            best = best.min(start.elapsed().as_secs_f64() / n as f64);
-        }
-        ns.push(best * 1e9);
-    }
+    let ns = common::best_analysed_ns(&["six", "heldt"], ready, n);
     let mut text = String::from("# Heldt benchmark (`cargo bench --no-default-features --bench heldt`)\n\n");
     let _ = writeln!(
         text,

@@ -22,13 +22,12 @@
 mod common;
 
 use std::fmt::Write as _;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use criterion::{Criterion, Throughput, criterion_group};
+use criterion::{Criterion, criterion_group};
 use haemolab::sim::{Scheme, Simulation, presets};
 
 const DT: f64 = 1e-4;
-const STEPS: u64 = 7500;
 
 fn settled(model: &str) -> Simulation {
     let netlist = presets::model(model).unwrap_or_else(|e| panic!("{e}"));
@@ -38,33 +37,14 @@ fn settled(model: &str) -> Simulation {
 }
 
 fn bench_ursino(c: &mut Criterion) {
-    let mut group = c.benchmark_group("ursino");
-    group.measurement_time(Duration::from_secs(3)).sample_size(15);
-    for model in ["six", "ursino"] {
-        let mut sim = settled(model);
-        group.throughput(Throughput::Elements(STEPS));
-        group.bench_function(format!("{model} gauss-seidel with analysis, 7500 steps"), |b| {
-            b.iter(|| common::analysed(&mut sim, STEPS))
-        });
-    }
-    group.finish();
+    common::bench_analysed_models(c, "ursino", &["six", "ursino"], settled);
 }
 
 criterion_group!(benches, bench_ursino);
 
 fn summary() {
     let n = 150_000;
-    let mut ns = Vec::new();
-    for model in ["six", "ursino"] {
-        let mut sim = settled(model);
-        let mut best = f64::INFINITY;
-        for _ in 0..5 {
-            let start = Instant::now();
-            common::analysed(&mut sim, n);
-            best = best.min(start.elapsed().as_secs_f64() / n as f64);
-        }
-        ns.push(best * 1e9);
-    }
+    let ns = common::best_analysed_ns(&["six", "ursino"], settled, n);
     let mut settle = f64::INFINITY;
     let mut simulated = 0.0;
     for _ in 0..3 {

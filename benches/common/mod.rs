@@ -52,3 +52,43 @@ pub fn analysed(sim: &mut haemolab::sim::Simulation, steps: u64) {
         std::hint::black_box(sim.step());
     }
 }
+
+/// Criterion group `group`: 7500 analysed steps (one 0.75 s beat at dt 1e-4 s)
+/// of each model, from the state `ready` leaves it in.
+#[allow(dead_code)]
+pub fn bench_analysed_models(
+    c: &mut criterion::Criterion,
+    group: &str,
+    models: &[&str],
+    ready: fn(&str) -> haemolab::sim::Simulation,
+) {
+    const STEPS: u64 = 7500;
+    let mut group = c.benchmark_group(group);
+    group.measurement_time(std::time::Duration::from_secs(3)).sample_size(15);
+    for &model in models {
+        let mut sim = ready(model);
+        group.throughput(criterion::Throughput::Elements(STEPS));
+        group.bench_function(format!("{model} gauss-seidel with analysis, {STEPS} steps"), |b| {
+            b.iter(|| analysed(&mut sim, STEPS))
+        });
+    }
+    group.finish();
+}
+
+/// Best of 5 runs of `n` analysed steps of each model \[ns/step\].
+#[allow(dead_code)]
+pub fn best_analysed_ns(models: &[&str], ready: fn(&str) -> haemolab::sim::Simulation, n: u64) -> Vec<f64> {
+    models
+        .iter()
+        .map(|&model| {
+            let mut sim = ready(model);
+            let mut best = f64::INFINITY;
+            for _ in 0..5 {
+                let start = std::time::Instant::now();
+                analysed(&mut sim, n);
+                best = best.min(start.elapsed().as_secs_f64() / n as f64);
+            }
+            best * 1e9
+        })
+        .collect()
+}
