@@ -381,3 +381,40 @@ fn cli_beats_in_chunks_are_the_same_run_bit_for_bit() {
         assert_eq!(json["metrics"][key].as_f64(), metrics[key], "{key}");
     }
 }
+
+/// Found by the long command fuzz run: a reflex with extreme gains held
+/// Emax,rv at 1e-6 mmHg/ml (and could drive the heart to 400 bpm), outside the
+/// ranges `set_param` enforces; Reset then showed a parameter no slider can
+/// hold. A controller now pins each effector at its parameter's range.
+#[test]
+fn a_reflex_with_extreme_gains_keeps_every_parameter_in_its_range() {
+    for (gain, value) in [
+        ("baroreflex.emax_rv_gain", 10_000.0),
+        ("baroreflex.emax_rv_gain", -10_000.0),
+        ("baroreflex.emax_lv_gain", 10_000.0),
+        ("baroreflex.r_sp_gain", 10_000.0),
+        ("baroreflex.t_s_gain", 10_000.0),
+        ("baroreflex.t_s_gain", -10_000.0),
+    ] {
+        let netlist = presets::model("ursino").unwrap();
+        let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, 1e-4).unwrap();
+        sim.set_param(gain, value).unwrap();
+        // Drive the carotid pressure to both ends (open loop), so the effectors saturate.
+        sim.set_param("baroreflex.open_loop", 1.0).unwrap();
+        for p_cs in [200.0, 40.0] {
+            sim.set_param("baroreflex.carotid_pressure", p_cs).unwrap();
+            let _ = sim.run_for(8.0); // may be refused as unstable; the parameters must hold either way
+            for p in sim.network().params() {
+                let competent = p.path.ends_with(".backflow_factor") && p.value == f64::INFINITY;
+                assert!(
+                    competent || (p.min..=p.max).contains(&p.value),
+                    "{gain} = {value}, P_cs {p_cs}: {} = {} outside [{}, {}]",
+                    p.path,
+                    p.value,
+                    p.min,
+                    p.max
+                );
+            }
+        }
+    }
+}

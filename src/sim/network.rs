@@ -1197,12 +1197,21 @@ impl Network {
 
 // ---- Controllers (Ursino 1998: carotid baroreflex) ----
 
-/// Smallest heart period a controller may set \[s\] (400 bpm, the netlist's limit).
-pub const MIN_HEART_PERIOD_S: f64 = 0.15;
+// A controller never sets a value its parameter's allowed range refuses (the
+// ranges of `set_param`, the sliders and the links): a reflex driven by extreme
+// gains pins its effector at the range's end. (The long command fuzz run found a
+// reflex holding Emax,rv at 1e-6 mmHg/ml, below the range's 1e-5.)
+const HEART_RATE_RANGE: (f64, f64) = super::elements::default_range(Unit::HeartRate, ParamScale::Positive);
+/// Smallest heart period a controller may set \[s\] (300 bpm, the heart rate's limit).
+pub const MIN_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE_RANGE.1;
 /// Largest heart period a controller may set \[s\] (10 bpm).
-pub const MAX_HEART_PERIOD_S: f64 = 6.0;
-/// Smallest resistance or elastance a controller may set (keeps the laws finite).
-const MIN_CONTROLLED: f64 = 1e-6;
+pub const MAX_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE_RANGE.0;
+/// The range of a controlled elastance (Emax) \[mmHg/ml\].
+const CONTROLLED_ELASTANCE: (f64, f64) = super::elements::default_range(Unit::Elastance, ParamScale::Positive);
+/// The range of a controlled resistance \[mmHg·s/ml\].
+const CONTROLLED_RESISTANCE: (f64, f64) = super::elements::default_range(Unit::Resistance, ParamScale::Positive);
+/// The range of a controlled unstressed volume \[ml\].
+const CONTROLLED_VOLUME: (f64, f64) = super::elements::default_range(Unit::Volume, ParamScale::NonNegative);
 
 impl Controller {
     /// Effector `k` holds its value (reflex frozen, effector off, or its
@@ -1359,7 +1368,7 @@ impl Network {
                     .sum();
                 match *target {
                     ControlTarget::ChamberEes(i) => {
-                        let v = value.max(MIN_CONTROLLED);
+                        let v = value.clamp(CONTROLLED_ELASTANCE.0, CONTROLLED_ELASTANCE.1);
                         if let CompartmentLaw::Chamber(x) = &mut laws[i] {
                             x.ees = v;
                         }
@@ -1368,7 +1377,7 @@ impl Network {
                         }
                     }
                     ControlTarget::Resistance(j) => {
-                        let v = value.max(MIN_CONTROLLED);
+                        let v = value.clamp(CONTROLLED_RESISTANCE.0, CONTROLLED_RESISTANCE.1);
                         for law in [&mut conns[j], &mut netlist.connections[j].law] {
                             if let Some(r) = law.resistance_mut() {
                                 *r = v;
@@ -1376,7 +1385,7 @@ impl Network {
                         }
                     }
                     ControlTarget::UnstressedVolume(i) => {
-                        let v = value.max(0.0);
+                        let v = value.clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
                         for law in [&mut laws[i], &mut netlist.compartments[i].law] {
                             if let Some(u) = law.unstressed_volume_mut() {
                                 *u = v;
@@ -1695,8 +1704,8 @@ impl Network {
                 let bed = &r.law.beds[k];
                 r.offset_r[k] = r.law.g_r_arterial * x[2] + r.law.g_r_cardiopulmonary * x[3];
                 r.offset_v0[k] = bed.g_v_arterial * x[4] + bed.g_v_cardiopulmonary * x[5];
-                let rv = (r.basal_r[k] + r.offset_r[k]).max(1e-3);
-                let v0 = (r.basal_v0[k] + r.offset_v0[k]).max(0.0);
+                let rv = (r.basal_r[k] + r.offset_r[k]).clamp(1e-3, CONTROLLED_RESISTANCE.1);
+                let v0 = (r.basal_v0[k] + r.offset_v0[k]).clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
                 for law in [&mut conns[j], &mut netlist.connections[j].law] {
                     if let Some(slot) = law.resistance_mut() {
                         *slot = rv;
@@ -1719,7 +1728,7 @@ impl Network {
                 let ces = (r.basal_ces[k] + r.offset_ces[k]).max(floor);
                 for law in [&mut laws[i], &mut netlist.compartments[i].law] {
                     if let CompartmentLaw::Chamber(c) = law {
-                        c.ees = 1.0 / ces;
+                        c.ees = (1.0 / ces).clamp(CONTROLLED_ELASTANCE.0, CONTROLLED_ELASTANCE.1);
                     }
                 }
             }
