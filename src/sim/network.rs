@@ -1261,6 +1261,12 @@ impl Network {
         self.controllers.len()
     }
 
+    /// True if the model has a reflex that samples pressures at a fixed rate
+    /// (Heldt's): its orbit is periodic only to the sampling's jitter.
+    pub fn has_sampled_reflex(&self) -> bool {
+        self.reflex.is_some()
+    }
+
     /// True if the model has controllers (reflexes).
     pub fn has_controllers(&self) -> bool {
         !self.controllers.is_empty() || self.reflex.is_some()

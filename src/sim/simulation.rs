@@ -21,6 +21,15 @@ pub const MAX_REFLEX_SETTLE_BEATS: u64 = 5000;
 pub const REFLEX_SETTLE_DT: f64 = 1e-3;
 /// The beat-to-beat tolerance of that phase.
 pub const REFLEX_COARSE_TOLERANCE: f64 = 1e-5;
+/// The beat-to-beat tolerance of a settle under a sampled reflex (Heldt's,
+/// which averages pressures in 16 Hz bins): its samples fall at a different
+/// phase of each beat, so consecutive beats differ by a few 1e-4 for ever and
+/// a tighter tolerance would run to the beat limit (5000 beats, 11 s native).
+pub const SAMPLED_REFLEX_TOLERANCE: f64 = 1e-3;
+/// Simulated time a settle under a sampled reflex runs at least \[s\]: twice
+/// its 60 s impulse-response history, so a slow drift the loose tolerance
+/// cannot see has died out (MAP within 0.01 mmHg of a 10-minute run).
+pub const SAMPLED_REFLEX_MIN_S: f64 = 120.0;
 
 /// Largest |pressure| \[mmHg\] a healthy state may hold.
 pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
@@ -329,13 +338,24 @@ impl Simulation {
     /// Runs until the beat-to-beat change is below `tolerance` (or `max_beats`
     /// pass); returns whether it converged.
     pub fn run_to_steady_state(&mut self, max_beats: u64, tolerance: f64) -> Result<bool, SimError> {
+        self.run_to_steady_state_after(max_beats, tolerance, f64::NEG_INFINITY)
+    }
+
+    /// [`Self::run_to_steady_state`], steadiness counting only from the
+    /// simulated time `not_before` on.
+    fn run_to_steady_state_after(&mut self, max_beats: u64, tolerance: f64, not_before: f64) -> Result<bool, SimError> {
         for _ in 0..max_beats {
             self.run_beats(1)?;
-            if self.is_steady(tolerance) {
+            if self.state.time >= not_before && self.is_steady(tolerance) {
                 return Ok(true);
             }
         }
-        Ok(self.is_steady(tolerance))
+        Ok(self.state.time >= not_before && self.is_steady(tolerance))
+    }
+
+    /// Simulated time a reflex settle runs at least \[s\] ([`SAMPLED_REFLEX_MIN_S`] or 0).
+    fn reflex_min_time(&self) -> f64 {
+        if self.network.has_sampled_reflex() { SAMPLED_REFLEX_MIN_S } else { 0.0 }
     }
 
     /// Runs to the periodic steady state, the reflex included (see
@@ -352,16 +372,38 @@ impl Simulation {
     pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
         let dt = self.dt;
         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
+        let (coarse_tolerance, fine_tolerance) = self.reflex_tolerances();
+        let not_before = self.state.time + self.reflex_min_time();
         if self.network.has_controllers() && explicit && dt < REFLEX_SETTLE_DT {
             self.dt = REFLEX_SETTLE_DT;
-            let coarse = self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, REFLEX_COARSE_TOLERANCE);
+            let coarse = self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, coarse_tolerance, not_before);
             self.dt = dt;
             match coarse {
                 Ok(_) | Err(SimError::Unstable { .. }) => {}
                 Err(e) => return Err(e),
             }
         }
-        self.run_to_steady_state(MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE)
+        self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, fine_tolerance, not_before)
+    }
+
+    /// How a reflex settle works, for its report.
+    fn reflex_note(&self) -> &'static str {
+        if self.network.has_sampled_reflex() {
+            "a reflex keeps delay lines the beat map cannot see: coarse step for the slow effectors, then the model's step; beat-to-beat tolerance 1e-3 (the reflex's 16 Hz samples fall differently in each beat)"
+        } else {
+            "a reflex keeps delay lines the beat map cannot see: coarse step for the slow effectors, then the model's step"
+        }
+    }
+
+    /// The coarse and fine beat-to-beat tolerances of a reflex settle:
+    /// [`REFLEX_COARSE_TOLERANCE`] then the default, or
+    /// [`SAMPLED_REFLEX_TOLERANCE`] for both under a sampled reflex.
+    fn reflex_tolerances(&self) -> (f64, f64) {
+        if self.network.has_sampled_reflex() {
+            (SAMPLED_REFLEX_TOLERANCE, SAMPLED_REFLEX_TOLERANCE)
+        } else {
+            (REFLEX_COARSE_TOLERANCE, STEADY_STATE_TOLERANCE)
+        }
     }
 
     /// [`Self::run_to_steady_state`] with the default tolerance; on a model
@@ -396,7 +438,7 @@ impl Simulation {
                 residual: self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error),
                 steps: self.steps - steps,
                 beats: self.state.clock.beats - beats,
-                note: Some("a reflex keeps delay lines the beat map cannot see: coarse step for the slow effectors, then the model's step".into()),
+                note: Some(self.reflex_note().into()),
                 ..SettleReport::default()
             });
         }
@@ -471,6 +513,8 @@ pub struct SettleJob {
     phase: SettlePhase,
     start_steps: u64,
     start_beats: u64,
+    /// Simulated time at the start \[s\].
+    start_time: f64,
     report: SettleReport,
 }
 
@@ -496,6 +540,7 @@ impl Simulation {
             phase: SettlePhase::Start,
             start_steps: self.steps,
             start_beats: self.state.clock.beats,
+            start_time: self.state.time,
             report: SettleReport::default(),
         }
     }
@@ -524,7 +569,7 @@ impl Simulation {
                         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
                         job.report = SettleReport {
                             method: SettleMethod::Reflex,
-                            note: Some("a reflex keeps delay lines the beat map cannot see: coarse step for the slow effectors, then the model's step".into()),
+                            note: Some(self.reflex_note().into()),
                             ..SettleReport::default()
                         };
                         job.phase = if explicit && self.dt < REFLEX_SETTLE_DT {
@@ -556,7 +601,13 @@ impl Simulation {
                     // As settle_reflex: the coarse step only while running.
                     let dt = self.dt;
                     self.dt = REFLEX_SETTLE_DT;
-                    let outcome = self.settle_beats(beats, MAX_REFLEX_SETTLE_BEATS, REFLEX_COARSE_TOLERANCE, &spent);
+                    let outcome = self.settle_beats(
+                        beats,
+                        MAX_REFLEX_SETTLE_BEATS,
+                        self.reflex_tolerances().0,
+                        job.start_time + self.reflex_min_time(),
+                        &spent,
+                    );
                     self.dt = dt;
                     match outcome {
                         Ok((_, None)) | Err(SimError::Unstable { .. }) => {
@@ -570,20 +621,27 @@ impl Simulation {
                     }
                 }
                 SettlePhase::ReflexFine { beats } => {
-                    match self.settle_beats(beats, MAX_REFLEX_SETTLE_BEATS, STEADY_STATE_TOLERANCE, &spent)? {
+                    let tolerance = self.reflex_tolerances().1;
+                    match self.settle_beats(
+                        beats,
+                        MAX_REFLEX_SETTLE_BEATS,
+                        tolerance,
+                        job.start_time + self.reflex_min_time(),
+                        &spent,
+                    )? {
                         (run, Some(_)) => {
                             job.phase = SettlePhase::ReflexFine { beats: run };
                             return Ok(None);
                         }
                         (_, None) => {
-                            job.report.converged = self.is_steady(STEADY_STATE_TOLERANCE);
+                            job.report.converged = self.is_steady(tolerance);
                             job.report.residual = self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error);
                             return Ok(Some(self.finish_settle(job)));
                         }
                     }
                 }
                 SettlePhase::Beats { beats, limit, analysed } => {
-                    match self.settle_beats(beats, limit, job.tolerance, &spent)? {
+                    match self.settle_beats(beats, limit, job.tolerance, f64::NEG_INFINITY, &spent)? {
                         (run, Some(_)) => {
                             job.phase = SettlePhase::Beats { beats: run, limit, analysed };
                             return Ok(None);
@@ -611,12 +669,13 @@ impl Simulation {
         mut beats: u64,
         max_beats: u64,
         tolerance: f64,
+        not_before: f64,
         spent: &dyn Fn(&Simulation) -> bool,
     ) -> Result<(u64, Option<()>), SimError> {
         while beats < max_beats {
             self.run_beats(1)?;
             beats += 1;
-            if self.is_steady(tolerance) {
+            if self.state.time >= not_before && self.is_steady(tolerance) {
                 return Ok((beats, None));
             }
             if spent(self) && beats < max_beats {
