@@ -1201,11 +1201,10 @@ impl Network {
 // ranges of `set_param`, the sliders and the links): a reflex driven by extreme
 // gains pins its effector at the range's end. (The long command fuzz run found a
 // reflex holding Emax,rv at 1e-6 mmHg/ml, below the range's 1e-5.)
-const HEART_RATE_RANGE: (f64, f64) = super::elements::default_range(Unit::HeartRate, ParamScale::Positive);
-/// Smallest heart period a controller may set \[s\] (300 bpm, the heart rate's limit).
-pub const MIN_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE_RANGE.1;
+/// Smallest heart period a controller may set \[s\] (300 bpm, [`HEART_RATE`]'s limit).
+pub const MIN_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE.max;
 /// Largest heart period a controller may set \[s\] (10 bpm).
-pub const MAX_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE_RANGE.0;
+pub const MAX_HEART_PERIOD_S: f64 = 60.0 / HEART_RATE.min;
 /// The range of a controlled elastance (Emax) \[mmHg/ml\].
 const CONTROLLED_ELASTANCE: (f64, f64) = super::elements::default_range(Unit::Elastance, ParamScale::Positive);
 /// The range of a controlled resistance \[mmHg·s/ml\].
