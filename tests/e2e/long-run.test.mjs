@@ -26,6 +26,7 @@ import { writeFileSync, mkdirSync } from "node:fs";
 import { loadavg } from "node:os";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
+import { launchChromium } from "./browser.mjs";
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const require = createRequire(join(ROOT, "web", "package.json"));
@@ -58,13 +59,7 @@ const watchdog = setTimeout(() => {
 }, (MINUTES + 5) * 60_000);
 
 try {
-  browser = await chromium.launch({
-    executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
-    headless: true,
-    args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-      "--disable-background-networking", "--disable-component-update", "--disable-sync",
-      "--disable-dev-shm-usage", "--js-flags=--expose-gc"],
-  });
+  browser = await launchChromium(chromium, ["--js-flags=--expose-gc"]);
   const context = await browser.newContext({ viewport: { width: 1400, height: 900 }, serviceWorkers: "block" });
   const page = await context.newPage();
   const pageErrors = [];
