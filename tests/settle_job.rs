@@ -1,6 +1,7 @@
 //! The resumable settle (`Simulation::start_settle` / `continue_settle`)
 //! against the blocking `Simulation::reach_steady_state`: for the shooting
-//! models (six, smith), the beat-by-beat method and the reflex model
+//! models (six, smith, smith-2004; the shooting run itself pauses between
+//! beats), the beat-by-beat method and the reflex model
 //! (ursino: a coarse and a fine phase) the chunked run ends on the same
 //! state and last beat, bit for bit, with the same report, whatever the
 //! step budget per call.
@@ -60,9 +61,14 @@ fn check(model: &str, method: SettleMethod, budgets: &[u64]) -> Vec<u64> {
 
 #[test]
 fn shooting_models_settle_identically_in_chunks() {
-    for model in ["six", "smith"] {
+    for model in ["six", "smith", "smith-2004"] {
+        let report = sim(model).reach_steady_state(SettleMethod::Shooting, MAX_BEATS, STEADY_STATE_TOLERANCE).unwrap();
+        assert_eq!(report.method, SettleMethod::Shooting, "{model}: {report:?}");
         let calls = check(model, SettleMethod::Shooting, &[5000, 1]);
-        assert!(calls.iter().all(|&n| n >= 1), "{model}: {calls:?}");
+        // The shooting run pauses between its beats too: on a budget of one
+        // step, one beat per call (the last also runs the analysed beat).
+        assert!(calls[1] + 2 >= report.beats && report.beats > 5, "{model}: {calls:?} calls, {report:?}");
+        assert!(calls[0] > 1, "{model}: a budget under a beat's steps must pause: {calls:?}");
     }
 }
 

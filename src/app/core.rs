@@ -477,16 +477,23 @@ impl Core {
     pub fn advance_settling(&mut self, max_steps: u64) -> Option<Result<bool, String>> {
         let mut settling = self.settling.take()?;
         let start = now_ms();
-        let steps = self.sim.steps();
+        // Steps integrated, a shooting run's in progress (not yet in the simulation) included.
+        let steps = settling.job.steps_run(&self.sim);
         let outcome = self.sim.continue_settle(&mut settling.job, max_steps);
         self.frame.sim_ms = now_ms() - start;
-        self.frame.steps = self.sim.steps().saturating_sub(steps);
+        self.frame.steps = settling.job.steps_run(&self.sim).saturating_sub(steps);
         self.frame.open_ms += self.frame.sim_ms;
         let done = match outcome {
             Ok(None) => {
                 if self.is_settling_status() {
-                    let simulated = (self.sim.state().time - settling.start_time).max(0.0);
-                    self.info(format!("{SETTLING_TEXT} ({simulated:.0} s simulated)"));
+                    let text = match settling.job.shooting() {
+                        Some(shot) => format!("{SETTLING_TEXT} (finding the orbit: {} beats)", shot.beats()),
+                        None => {
+                            let simulated = (self.sim.state().time - settling.start_time).max(0.0);
+                            format!("{SETTLING_TEXT} ({simulated:.0} s simulated)")
+                        }
+                    };
+                    self.info(text);
                 }
                 self.settling = Some(settling);
                 return None;
@@ -501,7 +508,7 @@ impl Core {
         let settled_ms = now_ms() - start - self.frame.sim_ms;
         self.frame.sim_ms += settled_ms;
         self.frame.open_ms += settled_ms;
-        self.frame.steps = self.sim.steps().saturating_sub(steps);
+        self.frame.steps = settling.job.steps_run(&self.sim).saturating_sub(steps);
         match &result {
             Ok(converged) if announce => {
                 let text = settle_message(*converged);

@@ -1125,6 +1125,15 @@ impl Network {
         self.couplings.get(k).map(|c| &c.cache)
     }
 
+    /// Takes the couplings' warm starts (and counters) of `other`, a copy of
+    /// this model: the next pressure evaluation starts where `other`'s last
+    /// one left off, as if its evaluations had been made on this network.
+    pub fn copy_warm_start_from(&self, other: &Network) {
+        for (to, from) in self.couplings.iter().zip(&other.couplings) {
+            to.cache.copy_from(&from.cache);
+        }
+    }
+
     /// With couplings, the compartments whose own law sets their pressure.
     pub(crate) fn own_law_compartments(&self) -> &[usize] {
         &self.own_law

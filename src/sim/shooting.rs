@@ -29,6 +29,8 @@
 //! trajectory itself stops being finite. Models whose state Φ cannot see
 //! ([`Network::is_shootable`]) are settled beat by beat instead.
 
+use std::sync::Arc;
+
 use super::driver::{BeatClock, DriverShape};
 use super::linalg;
 use super::network::{Network, State};
@@ -208,8 +210,8 @@ impl Layout {
 }
 
 /// The beat map Φ from one beat-start clock.
-struct BeatMap<'a> {
-    network: &'a Network,
+#[derive(Clone, Debug)]
+struct BeatMap {
     scheme: Scheme,
     integrator: Integrator,
     dt: f64,
@@ -220,9 +222,13 @@ struct BeatMap<'a> {
     steps_taken: u64,
     /// Simulated time integrated \[s\].
     time_taken: f64,
+    /// The model's own step, steps per beat and integrator while the map
+    /// runs at the coarse step of the first Jacobian (`BeatMap::go_coarse`).
+    fine: Option<(f64, u64, Integrator)>,
 }
 
 /// A point with its image: the state loaded from x, x as loaded, Φ of it, F.
+#[derive(Clone, Debug)]
 struct Point {
     state: State,
     x: Vec<f64>,
@@ -231,41 +237,41 @@ struct Point {
     norm: f64,
 }
 
-impl<'a> BeatMap<'a> {
+impl BeatMap {
     /// Integrates one beat from `from`; `None` if the result is not healthy.
-    fn beat(&mut self, from: &State) -> Option<State> {
+    fn beat(&mut self, network: &Network, from: &State) -> Option<State> {
         let mut s = from.clone();
         self.beats += 1;
         if self.scheme == Scheme::Rk4 {
             let beats = s.clock.beats;
             let mut guard = 0;
             while s.clock.beats == beats && guard < MAX_STEPS_PER_BEAT {
-                self.integrator.step(self.network, &mut s, self.dt);
+                self.integrator.step(network, &mut s, self.dt);
                 guard += 1;
             }
             self.steps_taken += guard;
         } else {
-            self.integrator.run(self.network, &mut s, self.dt, self.steps);
+            self.integrator.run(network, &mut s, self.dt, self.steps);
             self.steps_taken += self.steps;
         }
         self.time_taken += s.time - from.time;
-        unhealthy_value(self.network, &s).is_none().then_some(s)
+        unhealthy_value(network, &s).is_none().then_some(s)
     }
 
     /// Loads x onto `template`, integrates a beat, and measures F.
-    fn point(&mut self, template: &State, x: &[f64]) -> Option<Point> {
-        let state = self.layout.load(self.network, self.scheme, template, x);
+    fn point(&mut self, network: &Network, template: &State, x: &[f64]) -> Option<Point> {
+        let state = self.layout.load(network, self.scheme, template, x);
         let x = self.layout.read(&state);
-        let image = self.beat(&state)?;
+        let image = self.beat(network, &state)?;
         let f: Vec<f64> = self.layout.read(&image).iter().zip(&x).map(|(a, b)| a - b).collect();
         let norm = f.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
         norm.is_finite().then_some(Point { state, x, image, f, norm })
     }
 
     /// The next plain beat: the point at Φ(p).
-    fn plain_beat(&mut self, p: &Point) -> Option<Point> {
+    fn plain_beat(&mut self, network: &Network, p: &Point) -> Option<Point> {
         let x = self.layout.read(&p.image);
-        self.point(&p.image, &x)
+        self.point(network, &p.image, &x)
     }
 
     /// The factor k of the coarse step k·dt for the first Jacobian: the
@@ -280,52 +286,417 @@ impl<'a> BeatMap<'a> {
         (1..=most.min(self.steps.max(1))).rev().find(|k| self.steps.is_multiple_of(*k)).unwrap_or(1)
     }
 
-    /// J = DΦ − I at `p`, but of the beat map at the step k·dt
-    /// ([`Self::coarse_factor`]): k times cheaper, and close enough to
-    /// start Newton (Broyden's updates, from the fine beats, correct it).
-    /// `None` if there is no coarser step or it is not healthy there.
-    fn coarse_jacobian(&mut self, p: &Point) -> Option<Vec<Vec<f64>>> {
+    /// Switches to the step k·dt ([`Self::coarse_factor`]) of the first
+    /// Jacobian: k times cheaper, and close enough to start Newton
+    /// (Broyden's updates, from the fine beats, correct it). False (nothing
+    /// changes) if there is no coarser step.
+    fn go_coarse(&mut self) -> bool {
         let k = self.coarse_factor();
-        if k <= 1 {
-            return None;
+        if k <= 1 || self.fine.is_some() {
+            return false;
         }
-        let fine = (self.dt, self.steps, std::mem::replace(&mut self.integrator, Integrator::new(self.scheme)));
+        self.fine = Some((self.dt, self.steps, std::mem::replace(&mut self.integrator, Integrator::new(self.scheme))));
         self.dt *= k as f64;
         self.steps /= k;
-        let jac = self.point(&p.state, &p.x).and_then(|base| self.jacobian(&base));
-        (self.dt, self.steps, self.integrator) = fine;
-        jac
+        true
     }
 
-    /// J = DΦ − I at `p` by forward differences, column by column.
-    fn jacobian(&mut self, p: &Point) -> Option<Vec<Vec<f64>>> {
-        let n = p.x.len();
-        let mut jac = vec![vec![0.0; n]; n];
-        for k in 0..n {
-            let mut x = p.x.clone();
-            let h = DIFFERENCE_STEP * x[k].abs().max(1.0);
-            x[k] += h;
-            let q = self.point(&p.state, &x)?;
-            // The loaded unknown may differ from the one asked for (a shut
-            // valve's flow is held at zero): divide by the step actually taken.
-            let taken = q.x[k] - p.x[k];
-            for (i, row) in jac.iter_mut().enumerate() {
-                row[k] = if taken != 0.0 {
-                    (q.f[i] - p.f[i]) / taken
-                } else if i == k {
-                    -1.0
-                } else {
-                    0.0
-                };
+    /// Back to the model's own step after [`Self::go_coarse`].
+    fn go_fine(&mut self) {
+        if let Some(fine) = self.fine.take() {
+            (self.dt, self.steps, self.integrator) = fine;
+        }
+    }
+}
+
+/// Where a [`ShootingJob`] stands. Every phase integrates at most one beat
+/// per call of `ShootingJob::unit`.
+#[derive(Clone, Debug)]
+enum Phase {
+    /// Nothing run yet: the partial beat to the next beat start.
+    Start,
+    /// On a beat start: the first point.
+    FirstPoint { beat_start: State, x0: Vec<f64> },
+    /// Plain beats before the first Jacobian, `left` to go.
+    WarmUp { left: u32 },
+    /// The head of the Newton loop: go on or stop, and what to do next.
+    Top,
+    /// The base point of the coarse Jacobian (the map at the coarse step).
+    CoarseBase,
+    /// Difference column `col` of the Jacobian at `base`.
+    Jacobian { base: Box<Point>, col: usize, jac: Vec<Vec<f64>> },
+    /// A Newton step `s` tried at `lambda`, `tries` tries left.
+    LineSearch { s: Vec<f64>, lambda: f64, tries: u32 },
+    /// Newton did not contract: one plain beat, then a new Jacobian.
+    PlainBeat,
+    /// The result was handed out.
+    Done,
+}
+
+/// A resumable [`shoot`]: [`ShootingJob::advance`] runs it a bounded number
+/// of steps at a time (whole beats), so a caller with a frame budget can
+/// shoot without blocking. Whatever the budgets, it integrates the same
+/// beats in the same order as the one-shot [`shoot`] (which is this job run
+/// with an unbounded budget), so its result is the same, bit for bit.
+#[derive(Clone, Debug)]
+pub struct ShootingJob {
+    /// A copy of the model: the couplings' warm starts (Smith's septum) live
+    /// in the network, so the job integrates on its own copy, which nothing
+    /// else evaluates between two calls ([`Network::copy_warm_start_from`]
+    /// hands its warm start back at the end).
+    network: Arc<Network>,
+    options: ShootingOptions,
+    hr: f64,
+    /// The start state (the partial beat is integrated from it).
+    start: State,
+    map: BeatMap,
+    phase: Phase,
+    /// The current point (after the first one).
+    p: Option<Point>,
+    /// The last state reached by plain beats alone: what is returned if Newton gives up.
+    safe: Option<State>,
+    iterations: u32,
+    jac: Option<Vec<Vec<f64>>>,
+    fresh: bool,
+    coarse_tried: bool,
+}
+
+impl ShootingJob {
+    /// A job finding the periodic orbit from `start` (see [`shoot`]); nothing runs yet.
+    pub fn new(network: &Network, scheme: Scheme, dt: f64, start: &State, options: ShootingOptions) -> Self {
+        Self {
+            network: Arc::new(network.clone()),
+            options,
+            hr: network.heart_rate_bpm(),
+            start: start.clone(),
+            map: BeatMap {
+                scheme,
+                integrator: Integrator::new(scheme),
+                dt,
+                steps: 0,
+                layout: Layout::new(network, scheme, start),
+                beats: 0,
+                steps_taken: 0,
+                time_taken: 0.0,
+                fine: None,
+            },
+            phase: Phase::Start,
+            p: None,
+            safe: None,
+            iterations: 0,
+            jac: None,
+            fresh: false,
+            coarse_tried: false,
+        }
+    }
+
+    /// The job's copy of the model (its couplings' warm starts are where
+    /// the run left them).
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// Beats integrated so far (difference beats included).
+    pub fn beats(&self) -> u64 {
+        self.map.beats
+    }
+
+    /// Steps integrated so far.
+    pub fn steps(&self) -> u64 {
+        self.map.steps_taken
+    }
+
+    /// Newton/Broyden iterations so far.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// The current residual |F|∞ (NaN before the first point).
+    pub fn residual(&self) -> f64 {
+        self.p.as_ref().map_or(f64::NAN, |p| p.norm)
+    }
+
+    /// Whether the result has been handed out.
+    pub fn is_done(&self) -> bool {
+        matches!(self.phase, Phase::Done)
+    }
+
+    /// Runs whole beats of the solve until about `max_steps` steps have been
+    /// integrated in this call (at least one beat, unless it ends first).
+    /// `None` while it goes on; the result of [`shoot`] when it ends (once:
+    /// a further call returns `None`). `network` must be the one the job was
+    /// made for, unchanged.
+    pub fn advance(&mut self, max_steps: u64) -> Option<Result<Shot, String>> {
+        let start = self.map.steps_taken;
+        loop {
+            if self.is_done() {
+                return None;
+            }
+            if let Some(result) = self.unit() {
+                self.phase = Phase::Done;
+                return Some(result);
+            }
+            if self.map.steps_taken - start >= max_steps {
+                return None;
             }
         }
-        Some(jac)
+    }
+
+    fn unstable(t: f64) -> String {
+        format!("the trajectory stopped being finite or physical near t = {t:.3} s")
+    }
+
+    /// One unit of work (at most one beat); `Some` when the run ends.
+    fn unit(&mut self) -> Option<Result<Shot, String>> {
+        let network = Arc::clone(&self.network);
+        let network = &*network;
+        let dt = self.map.dt;
+        match std::mem::replace(&mut self.phase, Phase::Top) {
+            Phase::Done => {
+                self.phase = Phase::Done;
+                None
+            }
+            Phase::Start => {
+                let start = &self.start;
+                let Some(first) = start.clock.steps_to_next_beat(dt, self.hr, MAX_STEPS_PER_BEAT) else {
+                    return Some(Ok(self.no_orbit("no periodic orbit: the beat is too long to integrate".into())));
+                };
+                // Start on a beat start: integrate the partial beat if the run is inside one.
+                let beat_start = if start.clock.phase < 0.5 * BeatClock::phase_step(dt, self.hr) {
+                    start.clone()
+                } else {
+                    self.map.steps = first;
+                    let from = start.clone();
+                    match self.map.beat(network, &from) {
+                        Some(s) => s,
+                        None => return Some(Err(Self::unstable(from.time))),
+                    }
+                };
+                self.map.steps = beat_start.clock.steps_to_next_beat(dt, self.hr, MAX_STEPS_PER_BEAT).unwrap_or(first);
+                self.map.layout = Layout::new(network, self.map.scheme, &beat_start);
+                let mut x0 = self.map.layout.read(&beat_start);
+                if matches!(network.netlist().driver, DriverShape::Off) && self.map.layout.dependent.is_some() {
+                    // No activation: the orbit is the rest state, where every valve sits
+                    // at zero pressure drop — exactly where the beat map has its kinks,
+                    // so Newton on it creeps. Solve for the rest state directly instead.
+                    x0 = rest_state(network, self.map.scheme, &self.map.layout, &beat_start).unwrap_or(x0);
+                }
+                self.phase = Phase::FirstPoint { beat_start, x0 };
+                None
+            }
+            Phase::FirstPoint { beat_start, x0 } => {
+                let Some(p) = self.map.point(network, &beat_start, &x0) else {
+                    return Some(Err(Self::unstable(beat_start.time)));
+                };
+                self.p = Some(p);
+                // A plain beat first: they damp the fast modes cheaply, so Newton
+                // starts where the beat map is nearly linear.
+                let left = if x0 == self.map.layout.read(&beat_start) { WARM_UP_BEATS } else { 0 };
+                self.phase = Phase::WarmUp { left };
+                None
+            }
+            Phase::WarmUp { left } => {
+                let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                if left == 0 || p.norm <= self.options.tolerance || self.map.beats >= self.options.max_beats {
+                    self.safe = Some(p.image.clone());
+                    return None;
+                }
+                let Some(q) = self.map.plain_beat(network, p) else {
+                    return Some(Err(Self::unstable(p.image.time)));
+                };
+                self.p = Some(q);
+                self.phase = Phase::WarmUp { left: left - 1 };
+                None
+            }
+            Phase::Top => {
+                let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                if p.norm <= self.options.tolerance || self.map.beats >= self.options.max_beats {
+                    return Some(Ok(self.finish()));
+                }
+                if self.jac.is_some() {
+                    self.solve();
+                    return None;
+                }
+                // The first Jacobian at the coarse step, any later one (Newton
+                // did not contract with the updated one) at the model's own.
+                let coarse = !self.coarse_tried && self.map.go_coarse();
+                self.coarse_tried = true;
+                self.phase = if coarse {
+                    Phase::CoarseBase
+                } else {
+                    let n = p.x.len();
+                    Phase::Jacobian { base: Box::new(p.clone()), col: 0, jac: vec![vec![0.0; n]; n] }
+                };
+                None
+            }
+            Phase::CoarseBase => {
+                let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                let n = p.x.len();
+                let base = match self.map.point(network, &p.state, &p.x) {
+                    Some(base) => base,
+                    None => {
+                        // Not healthy at the coarse step: the Jacobian at the model's own.
+                        self.map.go_fine();
+                        p.clone()
+                    }
+                };
+                self.phase = Phase::Jacobian { base: Box::new(base), col: 0, jac: vec![vec![0.0; n]; n] };
+                None
+            }
+            Phase::Jacobian { base, col, mut jac } => {
+                let n = base.x.len();
+                if col < n {
+                    // J = DΦ − I by forward differences, one column per call.
+                    let mut x = base.x.clone();
+                    let h = DIFFERENCE_STEP * x[col].abs().max(1.0);
+                    x[col] += h;
+                    let Some(q) = self.map.point(network, &base.state, &x) else {
+                        let coarse = self.map.fine.is_some();
+                        self.map.go_fine();
+                        if coarse {
+                            // The fine Jacobian instead, at the current point.
+                            let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                            self.phase =
+                                Phase::Jacobian { base: Box::new(p.clone()), col: 0, jac: vec![vec![0.0; n]; n] };
+                        } else {
+                            self.jac = None;
+                            self.fresh = true;
+                            self.solve();
+                        }
+                        return None;
+                    };
+                    // The loaded unknown may differ from the one asked for (a shut
+                    // valve's flow is held at zero): divide by the step actually taken.
+                    let taken = q.x[col] - base.x[col];
+                    for (i, row) in jac.iter_mut().enumerate() {
+                        row[col] = if taken != 0.0 {
+                            (q.f[i] - base.f[i]) / taken
+                        } else if i == col {
+                            -1.0
+                        } else {
+                            0.0
+                        };
+                    }
+                    if col + 1 < n {
+                        self.phase = Phase::Jacobian { base, col: col + 1, jac };
+                        return None;
+                    }
+                }
+                self.map.go_fine();
+                self.jac = Some(jac);
+                self.fresh = true;
+                self.solve();
+                None
+            }
+            Phase::LineSearch { s, lambda, tries } => {
+                let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                let x: Vec<f64> = p.x.iter().zip(&s).map(|(a, b)| a + lambda * b).collect();
+                if let Some(q) = self.map.point(network, &p.state, &x)
+                    && q.norm < SUFFICIENT_DECREASE * p.norm
+                {
+                    if let Some(j) = self.jac.as_mut() {
+                        broyden_update(j, p, &q);
+                    }
+                    self.fresh = false;
+                    self.p = Some(q);
+                    return None;
+                }
+                if tries > 1 {
+                    self.phase = Phase::LineSearch { s, lambda: lambda * 0.5, tries: tries - 1 };
+                } else {
+                    self.reject();
+                }
+                None
+            }
+            Phase::PlainBeat => {
+                let Some(p) = self.p.as_ref() else { return Some(Ok(self.finish())) };
+                match self.map.plain_beat(network, p) {
+                    Some(q) => {
+                        self.p = Some(q);
+                        None
+                    }
+                    None => Some(Ok(self.finish())),
+                }
+            }
+        }
+    }
+
+    /// A Newton iteration with the current Jacobian: the line search of its
+    /// step, or (singular) the rejection.
+    fn solve(&mut self) {
+        self.iterations += 1;
+        let step = match (&self.jac, &self.p) {
+            (Some(j), Some(p)) => linalg::solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>(), NEWTON_PIVOT_FLOOR),
+            _ => None,
+        };
+        match step {
+            Some(s) => {
+                // A trust region: no unknown moves by more than MAX_STEP of its scale.
+                let longest = s.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+                let lambda = if longest > MAX_STEP { MAX_STEP / longest } else { 1.0 };
+                let tries = if self.fresh { 3 } else { 1 };
+                self.phase = Phase::LineSearch { s, lambda, tries };
+            }
+            None => self.reject(),
+        }
+    }
+
+    /// No step was accepted: a stale Jacobian is recomputed at the current
+    /// point; after a fresh one, a plain beat first.
+    fn reject(&mut self) {
+        let fresh = self.fresh;
+        self.jac = None;
+        self.phase = if fresh { Phase::PlainBeat } else { Phase::Top };
+    }
+
+    fn no_orbit(&self, note: String) -> Shot {
+        Shot {
+            state: self.start.clone(),
+            report: SettleReport {
+                method: SettleMethod::Shooting,
+                converged: false,
+                residual: f64::NAN,
+                iterations: 0,
+                beats: self.map.beats,
+                steps: self.map.steps_taken,
+                note: Some(note),
+            },
+        }
+    }
+
+    /// The result at the current point.
+    fn finish(&mut self) -> Shot {
+        let Some(mut p) = self.p.take() else {
+            return self.no_orbit("no periodic orbit: nothing was integrated".into());
+        };
+        let converged = p.norm <= self.options.tolerance;
+        if !converged && let Some(safe) = self.safe.take() {
+            p.image = safe;
+        }
+        let report = SettleReport {
+            method: SettleMethod::Shooting,
+            converged,
+            residual: p.norm,
+            iterations: self.iterations,
+            beats: self.map.beats,
+            steps: self.map.steps_taken,
+            note: (!converged).then(|| format!("no periodic orbit found within {} beats", self.options.max_beats)),
+        };
+        // Φ(x*) is a state of the trajectory; its time and beat count say how
+        // much was integrated to find it.
+        let mut state = p.image;
+        // (Every Φ crosses one beat start.)
+        state.time = self.start.time + self.map.time_taken;
+        state.clock.beats = self.start.clock.beats + self.map.beats;
+        Shot { state, report }
     }
 }
 
 /// Finds the periodic orbit from `start` (any state; the partial beat to the
 /// next beat start is integrated first). `Err` says why the plain trajectory
-/// could not be integrated (it stopped being finite or physical).
+/// could not be integrated (it stopped being finite or physical). The
+/// resumable form is [`ShootingJob`]. It runs on a copy of `network`
+/// (whose couplings' warm starts it leaves as they were).
 pub fn shoot(
     network: &Network,
     scheme: Scheme,
@@ -333,136 +704,15 @@ pub fn shoot(
     start: &State,
     options: ShootingOptions,
 ) -> Result<Shot, String> {
-    let hr = network.heart_rate_bpm();
-    let mut map = BeatMap {
-        network,
-        scheme,
-        integrator: Integrator::new(scheme),
-        dt,
-        steps: 0,
-        layout: Layout::new(network, scheme, start),
-        beats: 0,
-        steps_taken: 0,
-        time_taken: 0.0,
-    };
-    let unstable = |t: f64| format!("the trajectory stopped being finite or physical near t = {t:.3} s");
-    let no_orbit = |note: String, state: State, map: &BeatMap| Shot {
-        state,
-        report: SettleReport {
-            method: SettleMethod::Shooting,
-            converged: false,
-            residual: f64::NAN,
-            iterations: 0,
-            beats: map.beats,
-            steps: map.steps_taken,
-            note: Some(note),
-        },
-    };
-    let Some(first) = start.clock.steps_to_next_beat(dt, hr, MAX_STEPS_PER_BEAT) else {
-        return Ok(no_orbit("no periodic orbit: the beat is too long to integrate".into(), start.clone(), &map));
-    };
-    // Start on a beat start: integrate the partial beat if the run is inside one.
-    let beat_start = if start.clock.phase < 0.5 * BeatClock::phase_step(dt, hr) {
-        start.clone()
-    } else {
-        map.steps = first;
-        map.beat(start).ok_or_else(|| unstable(start.time))?
-    };
-    map.steps = beat_start.clock.steps_to_next_beat(dt, hr, MAX_STEPS_PER_BEAT).unwrap_or(first);
-    map.layout = Layout::new(network, scheme, &beat_start);
-    let mut x0 = map.layout.read(&beat_start);
-    if matches!(network.netlist().driver, DriverShape::Off) && map.layout.dependent.is_some() {
-        // No activation: the orbit is the rest state, where every valve sits
-        // at zero pressure drop — exactly where the beat map has its kinks,
-        // so Newton on it creeps. Solve for the rest state directly instead.
-        x0 = rest_state(network, scheme, &map.layout, &beat_start).unwrap_or(x0);
-    }
-    let mut p = map.point(&beat_start, &x0).ok_or_else(|| unstable(beat_start.time))?;
-    // A plain beat first: they damp the fast modes cheaply, so Newton
-    // starts where the beat map is nearly linear.
-    let warm_up = if x0 == map.layout.read(&beat_start) { WARM_UP_BEATS } else { 0 };
-    for _ in 0..warm_up {
-        if p.norm <= options.tolerance || map.beats >= options.max_beats {
-            break;
+    let mut job = ShootingJob::new(network, scheme, dt, start, options);
+    loop {
+        if let Some(result) = job.advance(u64::MAX) {
+            return result;
         }
-        p = map.plain_beat(&p).ok_or_else(|| unstable(p.image.time))?;
-    }
-    // The last state reached by plain beats alone: what is returned if Newton gives up.
-    let safe = p.image.clone();
-    let mut iterations = 0;
-    let mut jac: Option<Vec<Vec<f64>>> = None;
-    let mut fresh = false;
-    let mut coarse_tried = false;
-    while p.norm > options.tolerance && map.beats < options.max_beats {
-        if jac.is_none() {
-            // The first Jacobian at the coarse step, any later one (Newton
-            // did not contract with the updated one) at the model's own.
-            jac = if coarse_tried { None } else { map.coarse_jacobian(&p) };
-            coarse_tried = true;
-            if jac.is_none() {
-                jac = map.jacobian(&p);
-            }
-            fresh = true;
-        }
-        iterations += 1;
-        let step = jac
-            .as_ref()
-            .and_then(|j| linalg::solve(j, &p.f.iter().map(|v| -v).collect::<Vec<_>>(), NEWTON_PIVOT_FLOOR));
-        let mut accepted = None;
-        if let Some(s) = &step {
-            // A trust region: no unknown moves by more than MAX_STEP of its scale.
-            let longest = s.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
-            let mut lambda = if longest > MAX_STEP { MAX_STEP / longest } else { 1.0 };
-            for _ in 0..if fresh { 3 } else { 1 } {
-                let x: Vec<f64> = p.x.iter().zip(s).map(|(a, b)| a + lambda * b).collect();
-                if let Some(q) = map.point(&p.state, &x)
-                    && q.norm < SUFFICIENT_DECREASE * p.norm
-                {
-                    accepted = Some(q);
-                    break;
-                }
-                lambda *= 0.5;
-            }
-        }
-        match accepted {
-            Some(q) => {
-                if let Some(j) = jac.as_mut() {
-                    broyden_update(j, &p, &q);
-                }
-                fresh = false;
-                p = q;
-            }
-            None if !fresh => jac = None, // a stale Jacobian: recompute it here
-            None => {
-                // Newton does not contract here: one plain beat, then a new Jacobian.
-                jac = None;
-                match map.plain_beat(&p) {
-                    Some(q) => p = q,
-                    None => break,
-                }
-            }
+        if job.is_done() {
+            return Err("the shooting run ended without a result".into());
         }
     }
-    let converged = p.norm <= options.tolerance;
-    if !converged {
-        p.image = safe;
-    }
-    let report = SettleReport {
-        method: SettleMethod::Shooting,
-        converged,
-        residual: p.norm,
-        iterations,
-        beats: map.beats,
-        steps: map.steps_taken,
-        note: (!converged).then(|| format!("no periodic orbit found within {} beats", options.max_beats)),
-    };
-    // Φ(x*) is a state of the trajectory; its time and beat count say how
-    // much was integrated to find it.
-    let mut state = p.image;
-    // (Every Φ crosses one beat start.)
-    state.time = start.time + map.time_taken;
-    state.clock.beats = start.clock.beats + map.beats;
-    Ok(Shot { state, report })
 }
 
 /// The rest state of a closed loop without activation: every pressure

@@ -13,7 +13,7 @@ use super::limits::{check_dt, check_dt_range};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport};
-use super::shooting::{SettleMethod, SettleReport, ShootingOptions, shoot};
+use super::shooting::{SettleMethod, SettleReport, ShootingJob, ShootingOptions, Shot};
 
 /// Beats [`Simulation::settle_reflex`] runs at most (per phase).
 pub const MAX_REFLEX_SETTLE_BEATS: u64 = 5000;
@@ -470,8 +470,27 @@ impl Simulation {
 
     /// Replaces the state by Φ(x*) of a shooting run (a beat start).
     fn shoot(&mut self, max_beats: u64) -> Result<SettleReport, SimError> {
+        let mut job = self.shooting_job(max_beats);
+        while !job.is_done() {
+            if let Some(result) = job.advance(u64::MAX) {
+                return self.take_shot(&job, result);
+            }
+        }
+        Err(self.roll_back("the shooting run ended without a result".into()))
+    }
+
+    /// A shooting run from the current state ([`ShootingJob`]), integrating
+    /// at most `max_beats` beats; nothing runs yet.
+    fn shooting_job(&self, max_beats: u64) -> ShootingJob {
         let options = ShootingOptions { max_beats, ..ShootingOptions::default() };
-        let shot = match shoot(&self.network, self.integrator.scheme, self.dt, &self.state, options) {
+        ShootingJob::new(&self.network, self.integrator.scheme, self.dt, &self.state, options)
+    }
+
+    /// Takes the result of a shooting run: the state becomes Φ(x*).
+    fn take_shot(&mut self, job: &ShootingJob, result: Result<Shot, String>) -> Result<SettleReport, SimError> {
+        // The run's warm start, as if it had been integrated on this network.
+        self.network.copy_warm_start_from(job.network());
+        let shot = match result {
             Ok(shot) => shot,
             Err(reason) => return Err(self.roll_back(reason)),
         };
@@ -485,10 +504,12 @@ impl Simulation {
 }
 
 /// Where a [`SettleJob`] stands.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 enum SettlePhase {
     /// Nothing run yet.
     Start,
+    /// The shooting run, advanced a step budget at a time.
+    Shooting(Box<ShootingJob>),
     /// The reflex's coarse phase ([`REFLEX_SETTLE_DT`]): beats run so far.
     ReflexCoarse { beats: u64 },
     /// The reflex's run at the configured step: beats run so far.
@@ -504,8 +525,11 @@ enum SettlePhase {
 /// a bounded number of steps at a time, so a caller with a frame budget
 /// can settle without blocking. It ends on the same state, bit for bit, as
 /// the blocking call: it runs the same beats in the same order and only
-/// pauses between beats.
-#[derive(Clone, Debug, PartialEq)]
+/// pauses between beats (the shooting run's too: [`ShootingJob`]).
+///
+/// The simulation's parameters must not change while it runs (the app
+/// cancels it on a parameter change).
+#[derive(Clone, Debug)]
 pub struct SettleJob {
     method: SettleMethod,
     max_beats: u64,
@@ -521,12 +545,25 @@ pub struct SettleJob {
 impl SettleJob {
     /// Whether the job has handed out its report.
     pub fn is_done(&self) -> bool {
-        self.phase == SettlePhase::Done
+        matches!(self.phase, SettlePhase::Done)
     }
 
-    /// Simulated beats run so far.
+    /// Beats integrated so far (a shooting run's difference beats included).
     pub fn beats_run(&self, sim: &Simulation) -> u64 {
-        sim.state.clock.beats.saturating_sub(self.start_beats)
+        sim.state.clock.beats.saturating_sub(self.start_beats) + self.shooting().map_or(0, ShootingJob::beats)
+    }
+
+    /// Steps integrated so far (a shooting run's included).
+    pub fn steps_run(&self, sim: &Simulation) -> u64 {
+        sim.steps.saturating_sub(self.start_steps) + self.shooting().map_or(0, ShootingJob::steps)
+    }
+
+    /// The shooting run in progress, if the job is in it.
+    pub fn shooting(&self) -> Option<&ShootingJob> {
+        match &self.phase {
+            SettlePhase::Shooting(job) => Some(job),
+            _ => None,
+        }
     }
 }
 
@@ -546,7 +583,8 @@ impl Simulation {
     }
 
     /// Advances `job` by whole beats until about `max_steps` steps have run
-    /// (at least one beat; shooting, milliseconds, runs within one call).
+    /// (at least one beat; the shooting run pauses between its beats too, and
+    /// the call that ends it also runs the analysed beat of the orbit).
     /// Returns the report of [`Self::reach_steady_state`] when the job ends,
     /// `None` while it goes on. After an error or the report the job is done
     /// (a further call returns `Ok(None)`).
@@ -562,7 +600,7 @@ impl Simulation {
         let chunk_start = self.steps;
         let spent = |sim: &Simulation| sim.steps - chunk_start >= max_steps;
         loop {
-            match job.phase.clone() {
+            match std::mem::replace(&mut job.phase, SettlePhase::Done) {
                 SettlePhase::Done => return Ok(None),
                 SettlePhase::Start => {
                     if self.network.has_controllers() {
@@ -580,13 +618,26 @@ impl Simulation {
                         continue;
                     }
                     let shootable = self.network.is_shootable();
-                    job.report = if job.method == SettleMethod::Shooting && shootable {
-                        self.shoot(job.max_beats.saturating_sub(1))?
-                    } else {
-                        let note = (!shootable)
-                            .then(|| "the model has state the beat map cannot see: settled beat by beat".into());
-                        SettleReport { method: SettleMethod::Beats, note, ..SettleReport::default() }
+                    if job.method == SettleMethod::Shooting && shootable {
+                        job.phase = SettlePhase::Shooting(Box::new(self.shooting_job(job.max_beats.saturating_sub(1))));
+                        continue;
+                    }
+                    let note = (!shootable)
+                        .then(|| "the model has state the beat map cannot see: settled beat by beat".into());
+                    job.report = SettleReport { method: SettleMethod::Beats, note, ..SettleReport::default() };
+                    let limit = job.max_beats.saturating_sub(self.state.clock.beats - job.start_beats);
+                    job.phase = SettlePhase::Beats { beats: 0, limit, analysed: false };
+                }
+                SettlePhase::Shooting(mut shooting) => {
+                    let left = max_steps.saturating_sub(self.steps - chunk_start).max(1);
+                    let Some(result) = shooting.advance(left) else {
+                        if shooting.is_done() {
+                            return Err(self.roll_back("the shooting run ended without a result".into()));
+                        }
+                        job.phase = SettlePhase::Shooting(shooting);
+                        return Ok(None);
                     };
+                    job.report = self.take_shot(&shooting, result)?;
                     let analysed = job.report.method == SettleMethod::Shooting;
                     if analysed {
                         self.run_beats(1)?;

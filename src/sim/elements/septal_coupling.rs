@@ -319,6 +319,16 @@ impl SeptumCache {
         (self.solves.load(Ordering::Relaxed), self.iterations.load(Ordering::Relaxed))
     }
 
+    /// Takes `other`'s warm start and counters (as if its solves had been this one's).
+    pub fn copy_from(&self, other: &SeptumCache) {
+        let copy = |to: &AtomicU64, from: &AtomicU64| to.store(from.load(Ordering::Relaxed), Ordering::Relaxed);
+        for (to, from) in self.last.iter().zip(&other.last) {
+            copy(to, from);
+        }
+        copy(&self.solves, &other.solves);
+        copy(&self.iterations, &other.iterations);
+    }
+
     /// Zeroes the counters (the warm start is kept).
     pub fn reset_counts(&self) {
         self.solves.store(0, Ordering::Relaxed);
