@@ -23,9 +23,9 @@ fn chunked(net: &Network, scheme: Scheme, start: &State, budget: u64) -> (String
     loop {
         calls += 1;
         assert!(calls < 100_000, "the job never ended");
-        let before = job.steps();
+        let before = job.steps_taken();
         let out = job.advance(budget);
-        most = most.max(job.steps() - before);
+        most = most.max(job.steps_taken() - before);
         if let Some(result) = out {
             assert!(job.is_done());
             assert!(job.advance(budget).is_none(), "a finished job runs no further");

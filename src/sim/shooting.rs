@@ -402,7 +402,7 @@ impl ShootingJob {
     }
 
     /// Steps integrated so far.
-    pub fn steps(&self) -> u64 {
+    pub fn steps_taken(&self) -> u64 {
         self.map.steps_taken
     }
 

@@ -555,7 +555,7 @@ impl SettleJob {
 
     /// Steps integrated so far (a shooting run's included).
     pub fn steps_run(&self, sim: &Simulation) -> u64 {
-        sim.steps.saturating_sub(self.start_steps) + self.shooting().map_or(0, ShootingJob::steps)
+        sim.steps.saturating_sub(self.start_steps) + self.shooting().map_or(0, ShootingJob::steps_taken)
     }
 
     /// The shooting run in progress, if the job is in it.

@@ -366,7 +366,8 @@ try {
     await check("frame time of scenario and model switches (rAF), no stall", async () => {
       await page.evaluate(() => { window.haemolab.setModel("six"); });
       const switches = [["scenario", "aortic-stenosis"], ["scenario", "heart-block"], ["scenario", "healthy"],
-        ["model", "smith"], ["scenario", "pulmonary-hypertension"], ["model", "three"], ["model", "ursino"], ["model", "six"]];
+        ["model", "smith"], ["scenario", "pulmonary-hypertension"], ["model", "smith-2004"], ["scenario", "healthy"],
+        ["model", "three"], ["model", "ursino"], ["model", "six"]];
       const r = await page.evaluate((switches) => new Promise((resolve) => {
         const quiet = [], out = [];
         let last = null, i = 0, phase = "quiet", n = 0, current = null, seenSettling = false;
@@ -416,6 +417,13 @@ try {
       }
       const worst = rows.reduce((a, b) => (b.longest_frame_ms > a.longest_frame_ms ? b : a));
       const worstSim = rows.reduce((a, b) => (b.longest_sim_ms > a.longest_sim_ms ? b : a));
+      // Smith's shot runs over frames too (a resumable shooting job): its switches' frames.
+      const smithRows = rows.filter((row) => /smith|pulmonary/.test(row.switch));
+      report.switch_frames.smith = smithRows.map((row) => ({ switch: row.switch, longest_frame_ms: row.longest_frame_ms,
+        longest_sim_ms: row.longest_sim_ms, settled_in_frames: row.settled_in_frames }));
+      for (const row of smithRows) {
+        assert(row.settled_in_frames > 1, `${row.switch}: the shot ran in ${row.settled_in_frames} frame (expected several)`);
+      }
       assert(r.status.model === "six" && !r.status.error, `after the switches: ${JSON.stringify(r.status)}`);
       // Software-rendered headless frames are slow by themselves (quiet median below): a switch
       // may not add a visible stall to them (the old blocking settle: 0.2–1 s), nor spend more
