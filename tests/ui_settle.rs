@@ -234,3 +234,24 @@ fn the_tab_benchmark_and_settle_timing_run_what_the_cli_runs() {
         }
     }
 }
+
+#[test]
+fn smiths_shot_runs_over_frames_to_the_blocking_steady_state() {
+    // Issue 13 point 3: the shooting solve itself pauses between its beats
+    // (a Smith shot took 22–48 ms in one frame in the tab).
+    for model in ["smith", "smith-2004"] {
+        let mut app = settling_app(model);
+        app.tick(1.0 / 60.0);
+        {
+            let core = app.core.borrow();
+            assert!(core.is_settling(), "{model}: the shot ended in the first frame");
+            assert!(status(&app).contains("finding the orbit"), "{model}: status {}", status(&app));
+            // The frame's steps count the shot's (the next frame's budget comes from them).
+            assert!(core.frame.steps >= 7000, "{model}: {} steps in the first frame", core.frame.steps);
+        }
+        let frames = 1 + settle_frames(&mut app, 10_000);
+        assert!(frames > 2, "{model}: settled in {frames} frames");
+        assert_eq!(snapshot(&app), snapshot(&common::app(model)), "{model}: not the blocking steady state");
+        assert_eq!(app.core.borrow().last_settle.as_ref().map(|r| r.converged), Some(true), "{model}");
+    }
+}
