@@ -9,8 +9,13 @@
 //!                   [--beats-csv FILE.csv]
 //! haemolab fit --model <M> [--scenario NAME] [--set NAME=VALUE]... --target METRIC=VALUE...
 //!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N]
+//! haemolab batch --model <M> [--scenario NAME] (--samples FILE.csv | --grid NAME=LO:HI:N ...)
+//!                [--jobs N] [--out FILE.csv]
 //! haemolab models
 //! ```
+//! `batch` runs every row to the steady state as `simulate` does
+//! ([`crate::batch`]) and writes a CSV of the parameters, status, reason and
+//! metrics; a progress bar and a summary go to stderr.
 //! `fit` prints the fit's JSON ([`crate::sim::fit`]): verdict, parameters,
 //! targets with their errors, `set_args` reproducing the fitted model.
 //! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
@@ -71,12 +76,64 @@ struct SimulateArgs {
     duration: Option<f64>,
     dt: Option<f64>,
     scheme: Scheme,
-    trace: Option<String>,
+    trace: Option<TraceTarget>,
     settle: Option<SettleMethod>,
     protocol: Option<String>,
     beats_csv: Option<String>,
     /// Wall-time limit \[s\] (`--max-wall`, default [`DEFAULT_MAX_WALL_S`]).
     max_wall: Option<f64>,
+}
+
+/// Where `--trace` goes.
+#[derive(Debug, Clone, PartialEq)]
+enum TraceTarget {
+    /// A CSV file (`--trace FILE.csv`).
+    File(String),
+    /// Columns kept in memory ([`simulate_in_memory`], the Python package).
+    Memory,
+}
+
+/// Most values an in-memory trace holds (8 bytes each): 400 MB.
+pub const MAX_MEMORY_TRACE_VALUES: usize = 50_000_000;
+
+/// A trace kept in memory: one column per quantity, one row per 1 ms ([`TRACE_INTERVAL_S`]), in full precision.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TraceColumns {
+    /// Column names, as in the `--trace` CSV header (`t_s`, `beat`, `activation`, `<site>_p_mmhg`, …).
+    pub names: Vec<String>,
+    /// The columns, each as long as the trace.
+    pub columns: Vec<Vec<f64>>,
+}
+
+/// What [`simulate_in_memory`] returns: `simulate`'s JSON object and, if asked, the trace.
+#[derive(Debug, Clone)]
+pub struct SimulateResult {
+    /// The object `haemolab simulate` prints.
+    pub json: serde_json::Value,
+    /// The trace (with `trace = true`).
+    pub trace: Option<TraceColumns>,
+}
+
+/// Runs `simulate` with the CLI's options (`args` without the word
+/// `simulate`), returning its JSON as a value and, with `trace`, the
+/// trace as columns in memory (as `--trace` would write it, unrounded).
+/// The same run, checks and messages as the command line.
+pub fn simulate_in_memory(args: &[String], trace: bool) -> Result<SimulateResult, CliError> {
+    let mut parsed = parse_simulate_flags(args)?;
+    if trace {
+        if parsed.trace.is_some() {
+            return Err(usage("give trace in memory or --trace FILE, not both"));
+        }
+        parsed.trace = Some(TraceTarget::Memory);
+    }
+    let parsed = check_simulate(parsed)?;
+    let (output, trace) = simulate_output(parsed)?;
+    let json = serde_json::to_value(&output).map_err(|e| CliError { message: e.to_string(), code: 1 })?;
+    Ok(SimulateResult { json, trace })
+}
+
+fn to_json(output: &Output) -> Result<String, CliError> {
+    serde_json::to_string_pretty(output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
 }
 
 /// The JSON `simulate` prints.
@@ -125,11 +182,12 @@ impl From<&SettleReport> for SettleOutput {
 /// Runs the CLI on `args` (without the program name); returns stdout text.
 pub fn run(args: &[String]) -> Result<String, CliError> {
     match args.first().map(String::as_str) {
-        Some("simulate") => simulate(parse_simulate(&args[1..])?),
+        Some("simulate") => to_json(&simulate_output(parse_simulate(&args[1..])?)?.0),
         Some("models") => Ok(models_text()),
         Some("fit") => fit(&args[1..]),
+        Some("batch") => batch(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
-        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate or models)"))),
+        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit or models)"))),
     }
 }
 
@@ -148,11 +206,22 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                        (sbp_mmhg, dbp_mmhg, map_mmhg, sv_ml, edv_ml, esv_ml, ef,
                        co_l_min, edp_mmhg, cvp_mmhg, pa_p_mean_mmhg, pawp_mmhg,
                        hr_bpm, or any metric key of simulate)
+  haemolab batch --model NAME [--scenario NAME]
+                 (--samples FILE.csv | --grid PARAM=LO:HI:N ...)
+                 [--jobs N] [--out FILE.csv]
+                       every row (a parameter set) to the steady state, in parallel:
+                       the parameters, status (ok, not_converged, unstable, rejected),
+                       reason and the metrics of simulate, as CSV (stdout without --out)
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
 
 fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
+    check_simulate(parse_simulate_flags(args)?)
+}
+
+/// The flags of `simulate`, each checked alone ([`check_simulate`] checks them together).
+fn parse_simulate_flags(args: &[String]) -> Result<SimulateArgs, CliError> {
     let mut out = SimulateArgs::default();
     let mut scheme_given = None;
     let mut it = args.iter();
@@ -200,7 +269,7 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
                 })?;
                 scheme_given = Some(scheme);
             }
-            "--trace" => out.trace = Some(value("a file name")?),
+            "--trace" => out.trace = Some(TraceTarget::File(value("a file name")?)),
             "--protocol" => out.protocol = Some(value("a protocol name or file")?),
             "--beats-csv" => out.beats_csv = Some(value("a file name")?),
             "--max-wall" => {
@@ -222,6 +291,12 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
             other => return Err(usage(format!("unknown option \"{other}\" for simulate"))),
         }
     }
+    out.scheme = scheme_given.unwrap_or_default();
+    Ok(out)
+}
+
+/// The checks of `simulate`'s options together.
+fn check_simulate(out: SimulateArgs) -> Result<SimulateArgs, CliError> {
     if out.model.is_none() {
         return Err(usage(format!("simulate needs --model ({})", presets::model_names().join("|"))));
     }
@@ -243,7 +318,6 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
     if out.settle.is_some() && !settling {
         return Err(usage("--settle applies only without --beats or --duration"));
     }
-    out.scheme = scheme_given.unwrap_or_default();
     Ok(out)
 }
 
@@ -288,7 +362,7 @@ pub fn beats_csv_row(t: f64, beat: &crate::sim::BeatSummary, sim: &Simulation) -
     )
 }
 
-fn simulate_protocol(args: &SimulateArgs, name: &str, mut sim: Simulation) -> Result<String, CliError> {
+fn simulate_protocol(args: &SimulateArgs, name: &str, mut sim: Simulation) -> Result<Output, CliError> {
     let protocol = load_protocol(name)?;
     if args.dt.is_none()
         && let Some(dt) = protocol.dt_s
@@ -344,10 +418,11 @@ fn simulate_protocol(args: &SimulateArgs, name: &str, mut sim: Simulation) -> Re
         final_values: final_values(network, state),
         settle: None,
     };
-    serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+    Ok(output)
 }
 
-fn simulate(args: SimulateArgs) -> Result<String, CliError> {
+/// Runs `simulate`: its JSON output and the in-memory trace, if one was asked for.
+fn simulate_output(args: SimulateArgs) -> Result<(Output, Option<TraceColumns>), CliError> {
     let model = args.model.clone().unwrap_or_default();
     let scenario = args.scenario.clone().unwrap_or_else(|| presets::HEALTHY.to_string());
     let netlist = presets::model_with_scenario(&model, Some(&scenario)).map_err(|e| usage(e.to_string()))?;
@@ -360,14 +435,14 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
     let start = sim.state().clone();
     sim.set_state(start).map_err(|e| usage(e.to_string()))?;
     if let Some(name) = &args.protocol {
-        return simulate_protocol(&args, name, sim);
+        return Ok((simulate_protocol(&args, name, sim)?, None));
     }
     check_run_length(&args, &sim).map_err(usage)?;
     let initial_volume = sim.network().total_volume(sim.state());
     let closed_loop = !sim.network().compartment_laws().iter().any(|l| l.is_boundary());
 
     let mut trace = match &args.trace {
-        Some(path) => Some(Trace::new(path, sim.network(), dt)?),
+        Some(target) => Some(Trace::new(target, sim.network(), dt)?),
         None => None,
     };
     let mut settle: Option<SettleReport> = None;
@@ -441,9 +516,10 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         settle = Some(report);
     }
     let wall_time_s = began.elapsed().as_secs_f64();
-    if let Some(t) = trace {
-        t.finish()?;
-    }
+    let columns = match trace {
+        Some(t) => t.finish()?,
+        None => None,
+    };
 
     let network = sim.network();
     let state = sim.state();
@@ -468,7 +544,7 @@ fn simulate(args: SimulateArgs) -> Result<String, CliError> {
         final_values: final_values(network, state),
         settle: settle.as_ref().map(SettleOutput::from),
     };
-    serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+    Ok((output, columns))
 }
 
 /// Refuses, before it starts, a run longer than the caps of [`limits`] in
@@ -507,35 +583,50 @@ pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<St
     out
 }
 
-/// A CSV trace written while the run goes.
+/// Where the trace rows go.
+enum TraceSink {
+    File(std::io::BufWriter<std::fs::File>),
+    Memory(TraceColumns),
+}
+
+/// A trace recorded while the run goes: a CSV file, or columns in memory.
 struct Trace {
     path: String,
-    out: std::io::BufWriter<std::fs::File>,
+    out: TraceSink,
     stride: u64,
 }
 
 impl Trace {
-    fn new(path: &str, network: &Network, dt: f64) -> Result<Self, CliError> {
-        let file = std::fs::File::create(path)
-            .map_err(|e| CliError { message: format!("cannot write trace \"{path}\": {e}"), code: 2 })?;
-        let mut header = String::from("t_s,beat,activation");
+    fn new(target: &TraceTarget, network: &Network, dt: f64) -> Result<Self, CliError> {
+        let mut names: Vec<String> = ["t_s", "beat", "activation"].map(String::from).to_vec();
         for i in 0..network.compartment_count() {
-            let _ = write!(header, ",{0}_p_mmhg,{0}_v_ml", network.compartment_name(i));
+            let name = network.compartment_name(i);
+            names.push(format!("{name}_p_mmhg"));
+            names.push(format!("{name}_v_ml"));
         }
         for j in 0..network.connection_count() {
-            let _ = write!(header, ",{}_q_ml_s", network.connection_name(j));
+            names.push(format!("{}_q_ml_s", network.connection_name(j)));
         }
-        let mut trace = Self {
-            path: path.to_string(),
-            out: std::io::BufWriter::new(file),
-            stride: ((TRACE_INTERVAL_S / dt).round() as u64).max(1),
-        };
-        trace.line(&header)?;
-        Ok(trace)
+        let stride = ((TRACE_INTERVAL_S / dt).round() as u64).max(1);
+        match target {
+            TraceTarget::File(path) => {
+                let file = std::fs::File::create(path)
+                    .map_err(|e| CliError { message: format!("cannot write trace \"{path}\": {e}"), code: 2 })?;
+                let mut trace =
+                    Self { path: path.clone(), out: TraceSink::File(std::io::BufWriter::new(file)), stride };
+                trace.line(&names.join(","))?;
+                Ok(trace)
+            }
+            TraceTarget::Memory => {
+                let columns = vec![Vec::new(); names.len()];
+                Ok(Self { path: String::new(), out: TraceSink::Memory(TraceColumns { names, columns }), stride })
+            }
+        }
     }
 
     fn line(&mut self, text: &str) -> Result<(), CliError> {
-        writeln!(self.out, "{text}")
+        let TraceSink::File(out) = &mut self.out else { return Ok(()) };
+        writeln!(out, "{text}")
             .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
     }
 
@@ -549,6 +640,26 @@ impl Trace {
             return Ok(());
         }
         let s = sim.state();
+        if let TraceSink::Memory(t) = &mut self.out {
+            let rows = t.columns.first().map_or(0, Vec::len);
+            if (rows + 1) * t.columns.len() > MAX_MEMORY_TRACE_VALUES {
+                return Err(CliError {
+                    message: format!(
+                        "the trace would hold more than {MAX_MEMORY_TRACE_VALUES} values ({rows} rows of {}): run fewer beats",
+                        t.columns.len()
+                    ),
+                    code: 1,
+                });
+            }
+            let values = [s.time, s.clock.beats as f64, s.activation]
+                .into_iter()
+                .chain(s.pressures.iter().zip(&s.volumes).flat_map(|(&p, &v)| [p, v]))
+                .chain(s.flows.iter().copied());
+            for (column, v) in t.columns.iter_mut().zip(values) {
+                column.push(v);
+            }
+            return Ok(());
+        }
         let mut row = format!("{:.6},{},{:.6}", s.time, s.clock.beats, s.activation);
         for (p, v) in s.pressures.iter().zip(&s.volumes) {
             let _ = write!(row, ",{p:.6},{v:.6}");
@@ -559,10 +670,16 @@ impl Trace {
         self.line(&row)
     }
 
-    fn finish(mut self) -> Result<(), CliError> {
-        self.out
-            .flush()
-            .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })
+    /// Flushes the file; hands out the columns of a memory trace.
+    fn finish(self) -> Result<Option<TraceColumns>, CliError> {
+        match self.out {
+            TraceSink::File(mut out) => {
+                out.flush()
+                    .map_err(|e| CliError { message: format!("cannot write trace \"{}\": {e}", self.path), code: 1 })?;
+                Ok(None)
+            }
+            TraceSink::Memory(columns) => Ok(Some(columns)),
+        }
     }
 }
 
@@ -788,4 +905,79 @@ fn fit(args: &[String]) -> Result<String, CliError> {
         set_args,
     };
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// `haemolab batch`: parses its options, runs the rows ([`crate::batch`]), writes the CSV.
+fn batch(args: &[String]) -> Result<String, CliError> {
+    use crate::batch::{Batch, GridAxis, Status, default_jobs, grid_rows, read_samples, results_csv};
+    let (mut model, mut scenario, mut samples, mut out, mut jobs) = (None, None, None, None, None);
+    let mut axes: Vec<GridAxis> = Vec::new();
+    let mut it = args.iter();
+    while let Some(flag) = it.next() {
+        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
+        match flag.as_str() {
+            "--model" => model = Some(value("a model name")?),
+            "--scenario" => scenario = Some(value("a scenario name")?),
+            "--samples" => samples = Some(value("a CSV file")?),
+            "--grid" => axes.push(GridAxis::parse(&value("NAME=LO:HI:N")?).map_err(usage)?),
+            "--out" => out = Some(value("a file name")?),
+            "--jobs" => {
+                let text = value("a number of jobs")?;
+                let n: usize = text.parse().map_err(|_| usage(format!("--jobs: \"{text}\" is not a whole number")))?;
+                crate::batch::check_jobs(n).map_err(usage)?;
+                jobs = Some(n);
+            }
+            other => return Err(usage(format!("unknown option \"{other}\" for batch"))),
+        }
+    }
+    let model = model.ok_or_else(|| usage(format!("batch needs --model ({})", presets::model_names().join("|"))))?;
+    if let Some(path) = &out
+        && !path.to_ascii_lowercase().ends_with(".csv")
+    {
+        return Err(usage(format!(
+            "--out \"{path}\": batch writes CSV only (FILE.csv); for Parquet, convert it (pandas: read_csv(…).to_parquet(…))"
+        )));
+    }
+    let (columns, rows) = match (&samples, axes.is_empty()) {
+        (Some(_), false) => return Err(usage("give --samples or --grid, not both")),
+        (None, true) => return Err(usage("batch needs --samples FILE.csv or at least one --grid NAME=LO:HI:N")),
+        (Some(path), true) => {
+            let text = std::fs::read_to_string(path).map_err(|e| usage(format!("cannot read \"{path}\": {e}")))?;
+            read_samples(&text, path).map_err(usage)?
+        }
+        (None, false) => (axes.iter().map(|a| a.name.clone()).collect(), grid_rows(&axes).map_err(usage)?),
+    };
+    let batch = Batch::new(&model, scenario.as_deref(), &columns).map_err(usage)?;
+    let jobs = jobs.unwrap_or_else(default_jobs);
+    // Drawn only when stderr is a terminal; a few redraws a second.
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(rows.len() as u64),
+        indicatif::ProgressDrawTarget::stderr_with_hz(4),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} rows  {per_sec}  eta {eta}") {
+        bar.set_style(style);
+    }
+    let began = Instant::now();
+    let results = batch.run(&rows, jobs, &|_| bar.inc(1)).map_err(usage)?;
+    let wall = began.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let csv = results_csv(&columns, &rows, &results).map_err(|e| CliError { message: e, code: 1 })?;
+    let count = |s: Status| results.iter().filter(|r| r.status == s).count();
+    eprintln!(
+        "haemolab batch: {} rows in {wall:.2} s ({:.1} rows/s, {jobs} jobs): {} ok, {} not_converged, {} unstable, {} rejected",
+        rows.len(),
+        rows.len() as f64 / wall.max(1e-9),
+        count(Status::Ok),
+        count(Status::NotConverged),
+        count(Status::Unstable),
+        count(Status::Rejected)
+    );
+    match out {
+        Some(path) => {
+            std::fs::write(&path, csv)
+                .map_err(|e| CliError { message: format!("cannot write \"{path}\": {e}"), code: 1 })?;
+            Ok(String::new())
+        }
+        None => Ok(csv),
+    }
 }

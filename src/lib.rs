@@ -3,6 +3,7 @@
 //! - [`sim`]: the pure simulation core (netlists, elements, schemes, beat analysis).
 //! - `app` (feature `gui`): the egui front end, shared by the web and desktop builds.
 //! - `cli` (native): the `haemolab` command-line runner.
+//! - `batch` (native): many parameter sets to the steady state in parallel (`haemolab batch`, the Python package).
 
 pub mod sim;
 
@@ -14,3 +15,6 @@ pub mod web;
 
 #[cfg(not(target_arch = "wasm32"))]
 pub mod cli;
+
+#[cfg(not(target_arch = "wasm32"))]
+pub mod batch;
