@@ -67,37 +67,36 @@ fn f64_bytes<'py>(py: Python<'py>, values: impl IntoIterator<Item = f64>) -> Bou
     PyBytes::new(py, &bytes)
 }
 
-/// The models: name → {description, scenarios, parameters}.
+/// The models: name → {description, scenarios, parameters}. Built as Python objects
+/// directly: a JSON value would lose the `inf` of a competent valve's backflow factor.
 #[pyfunction]
-fn models(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-    let mut out = serde_json::Map::new();
+fn models(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let out = PyDict::new(py);
     for name in presets::model_names() {
         let netlist = presets::model(name).map_err(|e| InputError::new_err(e.to_string()))?;
         let description = netlist.description.clone();
         let network = Network::new(netlist).map_err(|e| InputError::new_err(e.to_string()))?;
-        let mut scenarios = vec![Value::from(presets::HEALTHY)];
-        scenarios.extend(presets::scenarios_for(name).into_iter().map(|s| Value::from(s.name)));
-        let params: Vec<Value> = network
-            .params()
-            .into_iter()
-            .map(|p| {
-                serde_json::json!({
-                    "name": p.path,
-                    "value": p.value,
-                    "unit": p.unit.symbol(),
-                    "min": p.min,
-                    "max": p.max,
-                    "element": p.element,
-                    "label": p.label,
-                })
-            })
-            .collect();
-        out.insert(
-            name.to_string(),
-            serde_json::json!({"description": description, "scenarios": scenarios, "parameters": params}),
-        );
+        let mut scenarios = vec![presets::HEALTHY.to_string()];
+        scenarios.extend(presets::scenarios_for(name).into_iter().map(|s| s.name));
+        let params = PyList::empty(py);
+        for p in network.params() {
+            let d = PyDict::new(py);
+            d.set_item("name", &p.path)?;
+            d.set_item("value", p.value)?;
+            d.set_item("unit", p.unit.symbol())?;
+            d.set_item("min", p.min)?;
+            d.set_item("max", p.max)?;
+            d.set_item("element", &p.element)?;
+            d.set_item("label", p.label)?;
+            params.append(d)?;
+        }
+        let model = PyDict::new(py);
+        model.set_item("description", description)?;
+        model.set_item("scenarios", scenarios)?;
+        model.set_item("parameters", params)?;
+        out.set_item(name, model)?;
     }
-    to_py(py, &Value::Object(out))
+    Ok(out)
 }
 
 /// `haemolab simulate` with these options: (its JSON object as a dict,
