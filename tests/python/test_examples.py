@@ -39,3 +39,8 @@ def test_sobol_indices_of_sv_map_ef(tmp_path):
     for label in ["SV (sv_ml)", "MAP (map_mmhg)", "EF (ef)"]:
         assert label in text
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # EF does not depend on the stressed volume (six is linear in volume): both indices 0.
+    ef = text[text.index("EF (ef)"):]
+    line = next(l for l in ef.splitlines() if l.strip().startswith("stressed_volume"))
+    s1, st = float(line.split()[2]), float(line.split()[6])
+    assert abs(s1) < 0.01 and abs(st) < 0.01, line

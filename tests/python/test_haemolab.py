@@ -219,3 +219,14 @@ def test_batch_takes_a_dict_of_columns_and_a_scenario():
     out = haemolab.batch("three", {"lv.ees": [0.6, 0.9]}, scenario="hypertension")
     single = haemolab.simulate("three", "hypertension", {"lv.ees": 0.9})
     assert out.loc[1, "sbp_mmhg"] == single["metrics"]["sbp_mmhg"]
+
+
+def test_ef_does_not_depend_on_the_stressed_volume_of_six():
+    # A known answer: `six` is linear in volume (unstressed volumes and V0 all 0, ideal
+    # valves), so scaling the blood volume scales every volume and pressure: EF stays, SV and
+    # MAP scale with it.
+    out = haemolab.batch("six", pd.DataFrame({"stressed_volume": [1000.0, 1500.0, 2250.0]}))
+    assert (out["status"] == "ok").all()
+    np.testing.assert_allclose(out["ef"], out["ef"].iloc[1], rtol=1e-6)
+    np.testing.assert_allclose(out["sv_ml"] / out["stressed_volume"], out["sv_ml"].iloc[1] / 1500.0, rtol=1e-6)
+    np.testing.assert_allclose(out["map_mmhg"] / out["stressed_volume"], out["map_mmhg"].iloc[1] / 1500.0, rtol=1e-6)

@@ -30,3 +30,6 @@ def batch(
     jobs: Optional[int] = None,
 ) -> Tuple[Dict[str, Any], List[str]]:
     """`haemolab batch`: (output columns: status/reason/settle_beats lists, residual and metrics as f64 bytes; metric keys)."""
+
+def _bench_simulate_in_rust(model: str, calls: int) -> List[float]:
+    """Wall times [s] of `calls` runs of the same `simulate(model)` called from Rust (bench_overhead.py)."""

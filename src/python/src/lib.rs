@@ -174,12 +174,32 @@ fn batch<'py>(
     Ok((out, keys))
 }
 
+/// For `tests/python/bench_overhead.py`: the wall times \[s\] of `calls` runs of
+/// `simulate_in_memory` for `model` (healthy, to the steady state) called from Rust,
+/// the same work as `simulate(model)` without Python around it.
+#[pyfunction]
+fn _bench_simulate_in_rust(py: Python<'_>, model: &str, calls: usize) -> PyResult<Vec<f64>> {
+    let args: Vec<String> = vec!["--model".into(), model.into()];
+    py.detach(|| {
+        (0..calls)
+            .map(|_| {
+                let began = std::time::Instant::now();
+                let result = simulate_in_memory(&args, false);
+                let elapsed = began.elapsed().as_secs_f64();
+                result.map(|r| std::hint::black_box(r).json.is_object()).map(|_| elapsed)
+            })
+            .collect::<Result<Vec<f64>, CliError>>()
+    })
+    .map_err(cli_error)
+}
+
 /// The extension module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(models, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(batch, m)?)?;
+    m.add_function(wrap_pyfunction!(_bench_simulate_in_rust, m)?)?;
     m.add("InputError", m.py().get_type::<InputError>())?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
