@@ -1,6 +1,8 @@
 //! `haemolab batch`: a row is the same run as `simulate`, the output does not
 //! depend on `--jobs`, bad rows get a status and the others run.
 
+// `haemolab batch` and the `csv` crate are native only.
+#![cfg(not(target_arch = "wasm32"))]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::collections::BTreeMap;
