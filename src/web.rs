@@ -311,6 +311,13 @@ impl HaemoLabHook {
         .unwrap_or_else(|_| "{}".into())
     }
 
+    /// Embed mode: what the last embedded frame drew, as JSON `{"embed",
+    /// "plots", "controls": [parameter paths], "readouts", "panels": [names]}`
+    /// (`{}` outside embed mode) — [`crate::app::embed::last_drawn`].
+    pub fn view(&self) -> String {
+        crate::app::embed::last_drawn()
+    }
+
     /// The current model's name.
     pub fn model(&self) -> String {
         self.with(|c| c.model.clone()).unwrap_or_default()

@@ -69,6 +69,8 @@ pub enum Command {
     Screenshot,
     /// Show an error in the status line.
     ShowError(String),
+    /// Put the `<iframe>` snippet of this view on the clipboard (Share / export → Embed code).
+    CopyEmbedCode(super::embed::View),
     // Manoeuvres (H3)
     /// Start a vena cava occlusion (stressed volume −30 % over 8 beats, loops kept, ESPVR fitted).
     StartOcclusion,

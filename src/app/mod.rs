@@ -9,11 +9,13 @@
 //! - [`settings`]: what persists (eframe storage → localStorage).
 //! - [`share`]: links, files, CSV, PNG.
 
+pub mod a11y;
 pub mod budgets;
 pub mod clock;
 pub mod commands;
 pub mod compare;
 pub mod core;
+pub mod embed;
 pub mod fit;
 pub mod manoeuvres;
 pub mod platform;
@@ -82,6 +84,10 @@ pub struct HaemoApp {
     settle_in_frames: bool,
     /// The "Fit to patient" panel: form, fit in progress, last result.
     pub fit: fit::FitPanel,
+    /// What the link asked to show (embed mode); the full app by default.
+    pub view: embed::View,
+    /// The Share menu's embed-code choices.
+    pub embed_choice: embed::EmbedChoice,
 }
 
 impl HaemoApp {
@@ -126,6 +132,8 @@ impl HaemoApp {
             style_applied: None,
             settle_in_frames: false,
             fit: fit::FitPanel::new(),
+            view: embed::View::default(),
+            embed_choice: embed::EmbedChoice::default(),
         };
         if let Some(fragment) = platform::url_fragment() {
             app.load_link(&fragment);
@@ -135,8 +143,7 @@ impl HaemoApp {
 
     /// The app as eframe creates it: settings from storage, fonts and theme.
     pub fn from_creation_context(cc: &eframe::CreationContext<'_>) -> Result<Self, String> {
-        let settings =
-            cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
+        let settings = stored_settings(cc);
         let app = Self::new_settling_in_frames(settings)?;
         platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
         Ok(app)
@@ -144,8 +151,7 @@ impl HaemoApp {
 
     /// The app for the web, sharing `core` with the scripting hook.
     pub fn from_creation_context_shared(cc: &eframe::CreationContext<'_>, core: SharedCore) -> Self {
-        let settings =
-            cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default();
+        let settings = stored_settings(cc);
         if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings, true)) {
             let frame = core::FrameStats { open_ms: restored.frame.open_ms, ..c.frame };
             *c = restored;
@@ -401,6 +407,10 @@ impl HaemoApp {
                 None => core.error("screenshots need a running window"),
             },
             Command::ShowError(e) => core.error(e),
+            Command::CopyEmbedCode(view) => {
+                drop(core);
+                self.copy_embed_code(ctx, &view);
+            }
             // Manoeuvres (H3)
             c @ (Command::StartOcclusion
             | Command::CancelOcclusion
@@ -439,6 +449,9 @@ impl HaemoApp {
 
     /// Loads a link or fragment; a malformed one shows why and changes nothing.
     pub fn load_link(&mut self, text: &str) {
+        if !self.apply_view_link(text) {
+            return; // embed mode: a bad view key changes nothing
+        }
         let split = self.settle_in_frames;
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match share::parse_link(text) {
@@ -508,12 +521,25 @@ impl HaemoApp {
             return;
         }
         use egui::Key;
-        let pressed: Vec<Key> =
-            ctx.input(|i| ui::SHORTCUTS.iter().map(|s| s.0).filter(|k| i.key_pressed(*k)).collect());
+        // A focused widget keeps its own keys (Space presses a focused
+        // button, arrows move a focused slider): no shortcut for them then.
+        let focused = ctx.memory(|m| m.focused().is_some());
+        let pressed: Vec<Key> = ctx.input(|i| {
+            ui::SHORTCUTS
+                .iter()
+                .map(|s| s.0)
+                .filter(|k| i.key_pressed(*k) && !(focused && a11y::widget_key(*k)))
+                .collect()
+        });
+        let settling = self.core.try_borrow().is_ok_and(|c| c.is_settling());
         for key in pressed {
             let command = match key {
                 Key::Space => Command::TogglePlay,
-                Key::Escape => Command::CancelSettle,
+                // Esc stops settling, else closes the help panel, else the comparison.
+                Key::Escape if settling => Command::CancelSettle,
+                Key::Escape if self.settings.show_help => Command::ToggleHelp,
+                Key::Escape if self.compare.is_some() => Command::CloseCompare,
+                Key::Escape => continue,
                 Key::ArrowRight => Command::StepBeat,
                 Key::S => Command::Settle,
                 Key::B => {
@@ -544,7 +570,9 @@ impl HaemoApp {
     /// projector gets ≈ 1.16, a 1920-wide one 1.5), so the plots keep room
     /// beside the two side panels.
     pub fn apply_style(&mut self, ctx: &egui::Context) {
-        let zoom = if self.settings.presenter {
+        let zoom = if let Some(zoom) = self.view.zoom {
+            zoom // embed mode: the link's zoom
+        } else if self.settings.presenter {
             let unzoomed_width = ctx.content_rect().width() * ctx.zoom_factor();
             // In steps of 0.05, so a resize does not re-zoom every frame.
             ((unzoomed_width / PRESENTER_WIDTH_PT).clamp(1.0, 1.5) * 20.0).floor() / 20.0
@@ -590,6 +618,15 @@ impl HaemoApp {
         }
         f.frames += 1;
     }
+}
+
+/// The saved settings, or the defaults in an embedded frame (a slide shows
+/// what its link says on every computer, whatever was saved there).
+fn stored_settings(cc: &eframe::CreationContext<'_>) -> Settings {
+    if platform::url_fragment().and_then(|f| embed::parse_view(&f).ok().flatten()).is_some_and(|v| v.embed) {
+        return Settings::default();
+    }
+    cc.storage.and_then(|s| s.get_string(STORAGE_KEY)).map(|t| Settings::from_json(&t)).unwrap_or_default()
 }
 
 /// A core from saved settings; anything that fails falls back step by step
@@ -667,6 +704,9 @@ impl eframe::App for HaemoApp {
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if self.view.embed {
+            return; // an embedded frame never overwrites the user's settings
+        }
         if let Ok(json) = serde_json::to_string(&self.settings_snapshot()) {
             storage.set_string(STORAGE_KEY, json);
         }

@@ -41,57 +41,66 @@ impl HaemoApp {
         let unit = self.settings.pressure_unit.symbol();
         let height = ui.available_height();
         let width = ui.available_width();
-        let pv_height = (height * 0.36).max(160.0);
+        // Embed mode may show the loops or the Wiggers diagram alone.
+        let (show_pv, show_wiggers) = self.view.plots.shows();
+        let pv_height = if show_wiggers { (height * 0.36).max(160.0) } else { (height - 40.0).max(160.0) };
         let n_pv = core.traces.pv.len().max(1);
         let period = core.sim.state().clock.beat_period;
         let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
         let ui_dark = ui.visuals().dark_mode;
-        if !core.traces.pv.is_empty() {
-            pv_key(ui, &core, self.baseline.is_some(), ui_dark);
-        }
-        ui.horizontal(|ui| {
-            for (k, pv) in core.traces.pv.iter().enumerate() {
-                let (espvr, edpvr) = pv_lines(&core, pv.chamber, pv.ring.tail(loop_samples), core.traces.kpa);
-                let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
-                // The occlusion's loops belong to the left ventricle (the first PV plot).
-                let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
-                // The key is the row above (`pv_key`): a legend inside the plot
-                // hides the occlusion's loops and fit, or a loop's corner.
-                pv_plot(("pv", k), width / n_pv as f32 - 8.0, pv_height, format!("{} pressure [{unit}]", pv.label))
-                    .show(ui, |plot| {
-                        if let Some(b) = baseline {
-                            plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
-                        }
-                        plot.line(
-                            Line::new("ESPVR", PlotPoints::from(espvr))
-                                .style(LineStyle::dashed_dense())
-                                .color(COLORS[4]),
-                        );
-                        plot.line(
-                            Line::new("EDPVR", PlotPoints::from(edpvr))
-                                .style(LineStyle::dashed_dense())
-                                .color(COLORS[2]),
-                        );
-                        if let Some(family) = family {
-                            draw_family(plot, family, ui_dark);
-                        }
-                        plot.line(
-                            Line::new(format!("{} loop", pv.label), PlotPoints::Borrowed(pv.ring.tail(loop_samples)))
+        if show_pv {
+            if !core.traces.pv.is_empty() {
+                pv_key(ui, &core, self.baseline.is_some(), ui_dark);
+            }
+            ui.horizontal(|ui| {
+                for (k, pv) in core.traces.pv.iter().enumerate() {
+                    let (espvr, edpvr) = pv_lines(&core, pv.chamber, pv.ring.tail(loop_samples), core.traces.kpa);
+                    let baseline = self.baseline.as_ref().and_then(|b| b.pv.get(k));
+                    // The occlusion's loops belong to the left ventricle (the first PV plot).
+                    let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
+                    // The key is the row above (`pv_key`): a legend inside the plot
+                    // hides the occlusion's loops and fit, or a loop's corner.
+                    pv_plot(("pv", k), width / n_pv as f32 - 8.0, pv_height, format!("{} pressure [{unit}]", pv.label))
+                        .show(ui, |plot| {
+                            if let Some(b) = baseline {
+                                plot.line(
+                                    Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0),
+                                );
+                            }
+                            plot.line(
+                                Line::new("ESPVR", PlotPoints::from(espvr))
+                                    .style(LineStyle::dashed_dense())
+                                    .color(COLORS[4]),
+                            );
+                            plot.line(
+                                Line::new("EDPVR", PlotPoints::from(edpvr))
+                                    .style(LineStyle::dashed_dense())
+                                    .color(COLORS[2]),
+                            );
+                            if let Some(family) = family {
+                                draw_family(plot, family, ui_dark);
+                            }
+                            plot.line(
+                                Line::new(
+                                    format!("{} loop", pv.label),
+                                    PlotPoints::Borrowed(pv.ring.tail(loop_samples)),
+                                )
                                 .color(COLORS[k % COLORS.len()])
                                 .width(2.5),
-                        );
-                        if let Some(p) = pv.ring.last() {
-                            plot.points(
-                                Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(ink(ui_dark)),
                             );
-                        }
-                    });
-            }
-            if core.traces.pv.is_empty() {
-                ui.label("This model has no ventricle: no pressure–volume loop.");
-            }
-        });
-        let (commands, heights) = self.wiggers(ui, &core);
+                            if let Some(p) = pv.ring.last() {
+                                plot.points(
+                                    Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(ink(ui_dark)),
+                                );
+                            }
+                        });
+                }
+                if core.traces.pv.is_empty() {
+                    ui.label("This model has no ventricle: no pressure–volume loop.");
+                }
+            });
+        }
+        let (commands, heights) = if show_wiggers { self.wiggers(ui, &core) } else { (Vec::new(), Vec::new()) };
         drop(core);
         self.queue.extend(commands);
         self.layout.wiggers_heights = heights;

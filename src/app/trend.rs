@@ -255,7 +255,7 @@ impl HaemoApp {
 
     /// One row: the HR/MAP key with the newest values, their plot, the
     /// effectors' plot in % of basal and its key; the last [`TREND_WINDOW_S`].
-    fn trend_strip(&self, ui: &mut Ui, height: f32) {
+    pub(super) fn trend_strip(&self, ui: &mut Ui, height: f32) {
         let Ok(core) = self.core.try_borrow() else { return };
         let trend = &core.trend;
         let now = core.sim.state().time;

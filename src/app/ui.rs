@@ -17,7 +17,7 @@ pub const SHORTCUTS: &[(egui::Key, &str, &str)] = &[
     (egui::Key::Space, "Space", "play / pause"),
     (egui::Key::ArrowRight, "Right arrow", "step one beat"),
     (egui::Key::S, "S", "jump to steady state"),
-    (egui::Key::Escape, "Esc", "stop settling"),
+    (egui::Key::Escape, "Esc", "stop settling; close help / comparison"),
     (egui::Key::B, "B", "pin / clear the baseline"),
     (egui::Key::R, "R", "reset to the scenario"),
     (egui::Key::Plus, "+", "faster"),
@@ -173,6 +173,15 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
 impl HaemoApp {
     /// Draws the whole screen into `ui` (queues commands; applies none).
     pub fn draw(&mut self, ui: &mut Ui) {
+        if self.view.embed {
+            self.draw_embed(ui); // embed mode
+        } else {
+            self.draw_full(ui);
+        }
+        super::a11y::paint_focus_ring(ui.ctx());
+    }
+
+    fn draw_full(&mut self, ui: &mut Ui) {
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
         self.trend_panel(ui);
@@ -242,7 +251,7 @@ impl HaemoApp {
         label + value + delta + spacing + 2.0 * style.spacing.window_margin.leftf() + 28.0
     }
 
-    fn top_bar(&mut self, ui: &mut Ui) {
+    pub(super) fn top_bar(&mut self, ui: &mut Ui) {
         let (model, scenario) = match self.core.try_borrow() {
             Ok(c) => (c.model.clone(), c.scenario.clone()),
             Err(_) => return,
@@ -279,8 +288,13 @@ impl HaemoApp {
                             .show_value(false),
                     )
                     .labelled_by(speed_label.id);
+                let range = (f64::from(SPEED_RANGE.0), f64::from(SPEED_RANGE.1));
+                let keyed = super::a11y::keyboard_value(ui, &r, f64::from(self.settings.speed), range, true);
+                if let Some(v) = keyed {
+                    speed = v as f32;
+                }
                 ui.label(format!("{:.2}×", self.settings.speed));
-                if r.changed() {
+                if r.changed() || keyed.is_some() {
                     self.queue.push(Command::SetSpeed(speed));
                 }
                 self.speed_presets(ui);
@@ -396,6 +410,8 @@ impl HaemoApp {
             });
         }
         ui.small("You can also drop a .json scenario file on the window.");
+        ui.separator();
+        self.embed_menu(ui);
     }
 
     fn view_menu(&mut self, ui: &mut Ui) {
@@ -512,7 +528,7 @@ impl HaemoApp {
             let speed = (current.abs() * 0.005).max(1e-6);
             // Three significant digits on screen (typing keeps what is typed).
             let number = egui::DragValue::new(&mut typed).speed(speed).custom_formatter(|v, _| fmt_with(Some(v), 6));
-            let field = ui.add(number).on_hover_text(format!(
+            let field = ui.add(number).labelled_by(label.id).on_hover_text(format!(
                 "{} — type a value; scenario default {}",
                 d.path,
                 fmt(row.default.map(shown))
@@ -526,10 +542,15 @@ impl HaemoApp {
                     .clamping(egui::SliderClamping::Never),
             );
             let slider = slider.labelled_by(label.id);
+            // Keyboard: a step of the slider's own (×10 with Shift), not egui's one point.
+            let keyed = super::a11y::keyboard_value(ui, &slider, current, (shown(row.min), shown(row.max)), row.log);
+            if let Some(v) = keyed {
+                value = v;
+            }
             if let Some(def) = row.default.filter(|v| v.is_finite()) {
                 mark_default(ui, &slider, row, def);
             }
-            if slider.changed() && value != current {
+            if (slider.changed() || keyed.is_some()) && value != current {
                 self.queue.push(Command::SetParam { path: d.path.clone(), value: stored(value) });
             } else if field.changed() && typed != current {
                 self.queue.push(Command::SetParam { path: d.path.clone(), value: stored(typed) });
@@ -611,7 +632,13 @@ pub struct Layout {
     pub wiggers_heights: Vec<f32>,
 }
 
-fn readout_grid(ui: &mut Ui, id: impl egui::AsIdSalt, rows: &[Readout], with_baseline: bool, two_line: bool) {
+pub(super) fn readout_grid(
+    ui: &mut Ui,
+    id: impl egui::AsIdSalt,
+    rows: &[Readout],
+    with_baseline: bool,
+    two_line: bool,
+) {
     let columns = if with_baseline && !two_line { 3 } else { 2 };
     // Grey that keeps its contrast on both themes.
     let grey = ui.visuals().weak_text_color();
@@ -638,6 +665,14 @@ fn help(ui: &mut Ui) {
     ui.heading("Keyboard");
     egui::Grid::new("help").num_columns(2).show(ui, |ui| {
         for (_, key, what) in SHORTCUTS {
+            ui.label(RichText::new(*key).monospace().strong());
+            ui.label(*what);
+            ui.end_row();
+        }
+    });
+    ui.label(RichText::new("Without a mouse").strong());
+    egui::Grid::new("help_navigation").num_columns(2).show(ui, |ui| {
+        for (key, what) in super::a11y::NAVIGATION {
             ui.label(RichText::new(*key).monospace().strong());
             ui.label(*what);
             ui.end_row();

@@ -1,0 +1,624 @@
+//! Embed mode: the app in an `<iframe>` of a slide or a course page.
+//!
+//! A link sets the model and scenario as usual (`#m=six&s=aortic-stenosis&p=…`)
+//! **and the view**, with these fragment keys:
+//!
+//! | key        | values                                   | embedded default |
+//! |------------|------------------------------------------|------------------|
+//! | `embed`    | `1` / `0`                                | —                |
+//! | `plots`    | `pv`, `wiggers`, `both`, `trend`         | `both`           |
+//! | `controls` | `none`, `all`, or parameter paths `heart_rate,lv.ees` | `none` |
+//! | `readouts` | `1` / `0`                                | `0`              |
+//! | `chrome`   | `1` / `0` (the full toolbar)             | `0`              |
+//! | `theme`    | `light` / `dark`                         | light            |
+//! | `zoom`     | 0.5–3 (presenter zoom)                   | 1                |
+//! | `speed`    | 0.1–10                                   | 1                |
+//! | `paused`   | `1` / `0`                                | `0`              |
+//!
+//! Embedded (`embed=1`), the app is chrome-less: the plots asked for, the
+//! named sliders, the read-outs if asked, one line with the scenario's title
+//! and an "open in HaemoLab" link to the full app on the same model and
+//! scenario. It fills its frame (the canvas is the page), never writes the
+//! user's saved settings and starts from the defaults, so a slide shows the
+//! same thing on every computer. "Share / export → Embed code" writes the
+//! `<iframe>` snippet of a view ([`iframe_snippet`]).
+
+use std::cell::RefCell;
+use std::fmt::Write as _;
+
+use egui::{RichText, Ui};
+
+use super::HaemoApp;
+use super::commands::Command;
+use super::core::CUSTOM;
+use super::settings::{SPEED_RANGE, clamp_speed};
+use super::ui::{ParamGroup, param_rows, plain};
+
+/// Which plots the view shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Plots {
+    /// The pressure–volume loops only.
+    Pv,
+    /// The Wiggers diagram only.
+    Wiggers,
+    /// Both (the full app's layout).
+    #[default]
+    Both,
+    /// The reflex trend strip only (models with controllers).
+    Trend,
+}
+
+impl Plots {
+    /// Every choice, in menu order.
+    pub const ALL: [Plots; 4] = [Plots::Pv, Plots::Wiggers, Plots::Both, Plots::Trend];
+
+    /// The fragment value.
+    pub fn key(self) -> &'static str {
+        match self {
+            Plots::Pv => "pv",
+            Plots::Wiggers => "wiggers",
+            Plots::Both => "both",
+            Plots::Trend => "trend",
+        }
+    }
+
+    /// Menu text.
+    pub fn title(self) -> &'static str {
+        match self {
+            Plots::Pv => "PV loop",
+            Plots::Wiggers => "Wiggers",
+            Plots::Both => "both",
+            Plots::Trend => "trend",
+        }
+    }
+
+    /// (PV loops shown, Wiggers diagram shown).
+    pub fn shows(self) -> (bool, bool) {
+        match self {
+            Plots::Pv => (true, false),
+            Plots::Wiggers => (false, true),
+            Plots::Both => (true, true),
+            Plots::Trend => (false, false),
+        }
+    }
+
+    fn from_key(key: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.key() == key)
+    }
+}
+
+/// Which sliders the view shows.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Controls {
+    /// No sliders.
+    #[default]
+    None,
+    /// Every slider (the full app's panel).
+    All,
+    /// These parameters' sliders, in this order (paths as in links: `lv.ees`).
+    Named(Vec<String>),
+}
+
+/// What a link asks the app to show.
+#[derive(Clone, Debug, PartialEq)]
+pub struct View {
+    /// In an `<iframe>`: chrome-less, settings neither read nor saved.
+    pub embed: bool,
+    /// The plots shown.
+    pub plots: Plots,
+    /// The sliders shown.
+    pub controls: Controls,
+    /// The read-outs table shown.
+    pub readouts: bool,
+    /// The full toolbar shown (embedded: off unless asked).
+    pub chrome: bool,
+    /// Theme asked for (`None`: as saved).
+    pub dark: Option<bool>,
+    /// Zoom asked for (`None`: presenter mode decides).
+    pub zoom: Option<f32>,
+    /// Speed asked for.
+    pub speed: Option<f32>,
+    /// Paused (`Some(true)`) or running (`Some(false)`) asked for.
+    pub paused: Option<bool>,
+}
+
+impl Default for View {
+    /// The full app: everything shown.
+    fn default() -> Self {
+        Self {
+            embed: false,
+            plots: Plots::Both,
+            controls: Controls::All,
+            readouts: true,
+            chrome: true,
+            dark: None,
+            zoom: None,
+            speed: None,
+            paused: None,
+        }
+    }
+}
+
+/// Smallest and largest zoom a link may ask for.
+pub const ZOOM_RANGE: (f32, f32) = (0.5, 3.0);
+
+/// The keys of a view (a fragment with none of them leaves the view alone).
+const VIEW_KEYS: [&str; 9] = ["embed", "plots", "controls", "readouts", "chrome", "theme", "zoom", "speed", "paused"];
+
+impl View {
+    /// An embedded view's defaults: both plots, no sliders, no read-outs, no toolbar.
+    pub fn embedded() -> Self {
+        Self { embed: true, controls: Controls::None, readouts: false, chrome: false, ..Self::default() }
+    }
+
+    /// Whether a parameter's slider is shown (`None` for the full panel).
+    pub fn named_controls(&self) -> Option<&[String]> {
+        match &self.controls {
+            Controls::Named(list) => Some(list),
+            _ => None,
+        }
+    }
+}
+
+fn flag(key: &str, value: &str) -> Result<bool, String> {
+    match value {
+        "1" | "true" | "on" | "yes" => Ok(true),
+        "0" | "false" | "off" | "no" => Ok(false),
+        _ => Err(format!("the link's {key}={value} should be 1 or 0")),
+    }
+}
+
+fn number(key: &str, value: &str, range: (f32, f32)) -> Result<f32, String> {
+    match value.parse::<f32>() {
+        Ok(v) if v.is_finite() && (range.0..=range.1).contains(&v) => Ok(v),
+        _ => Err(format!("the link's {key}={value} should be a number from {} to {}", range.0, range.1)),
+    }
+}
+
+/// Reads the view keys of a link or fragment: `Ok(None)` when it has none
+/// (the view stays as it is), else the view (embedded defaults if `embed=1`,
+/// the full app's otherwise) with the keys applied. Unknown values are an
+/// error in plain words; parameter names are checked later, against the model.
+pub fn parse_view(text: &str) -> Result<Option<View>, String> {
+    let fragment = text.trim().split_once('#').map_or(text.trim(), |(_, f)| f);
+    let pairs: Vec<(&str, String)> = fragment
+        .split('&')
+        .filter_map(|part| part.split_once('='))
+        .filter(|(k, _)| VIEW_KEYS.contains(k))
+        .map(|(k, v)| (k, percent_decode(v)))
+        .collect();
+    if pairs.is_empty() {
+        return Ok(None);
+    }
+    let embed = match pairs.iter().find(|(k, _)| *k == "embed") {
+        Some((k, v)) => flag(k, v)?,
+        None => false,
+    };
+    let mut view = if embed { View::embedded() } else { View::default() };
+    for (key, value) in &pairs {
+        let value = value.as_str();
+        match *key {
+            "plots" => {
+                view.plots = Plots::from_key(value)
+                    .ok_or_else(|| format!("the link's plots={value} should be pv, wiggers, both or trend"))?;
+            }
+            "controls" => {
+                view.controls = match value {
+                    "none" | "" => Controls::None,
+                    "all" => Controls::All,
+                    list => Controls::Named(list.split(',').filter(|n| !n.is_empty()).map(str::to_string).collect()),
+                }
+            }
+            "readouts" => view.readouts = flag(key, value)?,
+            "chrome" => view.chrome = flag(key, value)?,
+            "theme" => {
+                view.dark = Some(match value {
+                    "dark" => true,
+                    "light" => false,
+                    _ => return Err(format!("the link's theme={value} should be light or dark")),
+                })
+            }
+            "zoom" => view.zoom = Some(number(key, value, ZOOM_RANGE)?),
+            "speed" => view.speed = Some(number(key, value, SPEED_RANGE)?),
+            "paused" => view.paused = Some(flag(key, value)?),
+            _ => {}
+        }
+    }
+    Ok(Some(view))
+}
+
+fn percent_decode(text: &str) -> String {
+    let bytes = text.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = bytes.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
+        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
+            (b'%', Some(b)) => {
+                out.push(b);
+                i += 3;
+            }
+            (c, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// The view's keys to append to a compact or long fragment (`&embed=1&plots=pv…`):
+/// only what differs from the defaults of its kind (embedded or not), so
+/// [`parse_view`] reads back the same view.
+pub fn view_fragment(view: &View) -> String {
+    let base = if view.embed { View::embedded() } else { View::default() };
+    let mut out = String::new();
+    if view.embed {
+        out.push_str("&embed=1");
+    }
+    if view.plots != base.plots {
+        let _ = write!(out, "&plots={}", view.plots.key());
+    }
+    if view.controls != base.controls {
+        let list = match &view.controls {
+            Controls::None => "none".to_string(),
+            Controls::All => "all".to_string(),
+            Controls::Named(list) => list.join(","),
+        };
+        let _ = write!(out, "&controls={list}");
+    }
+    let bit = |b: bool| if b { 1 } else { 0 };
+    if view.readouts != base.readouts {
+        let _ = write!(out, "&readouts={}", bit(view.readouts));
+    }
+    if view.chrome != base.chrome {
+        let _ = write!(out, "&chrome={}", bit(view.chrome));
+    }
+    if let Some(dark) = view.dark {
+        let _ = write!(out, "&theme={}", if dark { "dark" } else { "light" });
+    }
+    if let Some(z) = view.zoom {
+        let _ = write!(out, "&zoom={z}");
+    }
+    if let Some(s) = view.speed {
+        let _ = write!(out, "&speed={}", clamp_speed(s));
+    }
+    if let Some(p) = view.paused {
+        let _ = write!(out, "&paused={}", bit(p));
+    }
+    // A view that says nothing beyond the defaults still marks itself, so
+    // opening it resets a view set by an earlier link.
+    if out.is_empty() {
+        out.push_str("&embed=0");
+    }
+    out
+}
+
+/// Text made safe inside a double-quoted HTML attribute.
+fn attribute(text: &str) -> String {
+    text.replace('&', "&amp;").replace('"', "&quot;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// The `<iframe>` element that embeds `url` (the app's address with its
+/// fragment) at `width × height` CSS pixels, titled for screen readers.
+pub fn iframe_snippet(url: &str, title: &str, width: u32, height: u32) -> String {
+    format!(
+        "<iframe src=\"{}\" title=\"{}\" width=\"{width}\" height=\"{height}\" style=\"border:0\" \
+         loading=\"lazy\" allow=\"fullscreen\"></iframe>",
+        attribute(url),
+        attribute(title)
+    )
+}
+
+/// Size of the iframe the embed code writes \[CSS pixels\] (16:9, a slide's half).
+pub const SNIPPET_SIZE: (u32, u32) = (800, 450);
+
+thread_local! {
+    /// What the last embedded frame drew (JSON, for `window.haemolab.view()`).
+    static DRAWN: RefCell<String> = const { RefCell::new(String::new()) };
+}
+
+/// The last embedded frame's view and panels as JSON (`{}` before one is drawn
+/// or outside embed mode): `{"embed", "plots", "controls": [paths], "readouts",
+/// "panels": [names]}`.
+pub fn last_drawn() -> String {
+    DRAWN.with(|d| if d.borrow().is_empty() { "{}".to_string() } else { d.borrow().clone() })
+}
+
+/// The embed menu's choices (part of the Share / export menu; not saved).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmbedChoice {
+    /// The view the snippet asks for.
+    pub view: View,
+    /// The last snippet written.
+    pub snippet: String,
+}
+
+impl Default for EmbedChoice {
+    fn default() -> Self {
+        Self { view: View { plots: Plots::Pv, ..View::embedded() }, snippet: String::new() }
+    }
+}
+
+impl HaemoApp {
+    /// Applies a link's view keys (if it has any): the view, and the theme,
+    /// speed and paused state it asks for. A malformed key shows why and
+    /// changes nothing (returns false).
+    pub fn apply_view_link(&mut self, text: &str) -> bool {
+        match parse_view(text) {
+            Ok(Some(view)) => {
+                if let Some(dark) = view.dark {
+                    self.settings.dark = dark;
+                }
+                if let Some(speed) = view.speed {
+                    self.settings.speed = clamp_speed(speed);
+                }
+                if let Some(paused) = view.paused {
+                    self.settings.playing = !paused;
+                }
+                self.view = view;
+                true
+            }
+            Ok(None) => true,
+            Err(e) => {
+                if let Ok(mut core) = self.core.try_borrow_mut() {
+                    core.error(e);
+                }
+                false
+            }
+        }
+    }
+
+    /// The link of the running model and scenario (compact, or the whole
+    /// netlist for a file's scenario), without any view keys.
+    pub fn scenario_fragment(&self) -> String {
+        let Ok(core) = self.core.try_borrow() else { return String::new() };
+        if core.scenario == CUSTOM {
+            super::share::fragment_for(core.sim.network().netlist())
+        } else {
+            super::share::compact_fragment(&core.model, &core.scenario, &core.changed_params())
+        }
+    }
+
+    /// The `<iframe>` snippet of `view` on the running scenario (at the app's address).
+    pub fn embed_snippet(&self, view: &View) -> String {
+        let url = format!("{}{}{}", super::platform::page_url(), self.scenario_fragment(), view_fragment(view));
+        let title = self.core.try_borrow().map_or_else(
+            |_| "HaemoLab".to_string(),
+            |c| format!("HaemoLab: {} model, {} scenario", c.model, c.scenario),
+        );
+        iframe_snippet(&url, &title, SNIPPET_SIZE.0, SNIPPET_SIZE.1)
+    }
+
+    /// Writes the embed code of `view`: on the clipboard and in the menu.
+    pub(super) fn copy_embed_code(&mut self, ctx: Option<&egui::Context>, view: &View) {
+        let snippet = self.embed_snippet(view);
+        if let Some(ctx) = ctx {
+            ctx.copy_text(snippet.clone());
+        }
+        if let Ok(mut core) = self.core.try_borrow_mut() {
+            core.info(format!("embed code copied ({} characters): paste it into a slide or page", snippet.len()));
+        }
+        self.embed_choice.snippet = snippet;
+    }
+
+    /// The "Embed code" part of the Share / export menu: the view's choices,
+    /// the button, and the last snippet to select and copy by hand.
+    pub(super) fn embed_menu(&mut self, ui: &mut Ui) {
+        ui.label(RichText::new("Embed in a slide or page").strong());
+        let mut view = self.embed_choice.view.clone();
+        ui.horizontal(|ui| {
+            ui.label("plots");
+            for p in Plots::ALL {
+                if ui.selectable_label(view.plots == p, p.title()).clicked() {
+                    view.plots = p;
+                }
+            }
+        });
+        ui.horizontal(|ui| {
+            let mut sliders = view.controls == Controls::All;
+            if ui.checkbox(&mut sliders, "sliders").changed() {
+                view.controls = if sliders { Controls::All } else { Controls::None };
+            }
+            ui.checkbox(&mut view.readouts, "read-outs");
+            let mut paused = view.paused == Some(true);
+            if ui.checkbox(&mut paused, "paused").changed() {
+                view.paused = paused.then_some(true);
+            }
+        });
+        // The embed follows the app's theme, speed and presenter zoom.
+        view.dark = self.settings.dark.then_some(true);
+        view.speed = (self.settings.speed != 1.0).then_some(self.settings.speed);
+        view.zoom = self.view.zoom.or(self.settings.presenter.then_some(1.5));
+        self.embed_choice.view = view.clone();
+        if ui.button("Embed code").on_hover_text("copy the <iframe> snippet of this view").clicked() {
+            self.queue.push(Command::CopyEmbedCode(view));
+        }
+        if !self.embed_choice.snippet.is_empty() {
+            let mut text = self.embed_choice.snippet.clone();
+            ui.add(egui::TextEdit::multiline(&mut text).desired_rows(3).desired_width(280.0).interactive(true));
+        }
+    }
+
+    /// Draws the embedded view: a title line with "open in HaemoLab", the
+    /// sliders asked for, the read-outs if asked, and the plots.
+    pub fn draw_embed(&mut self, ui: &mut Ui) {
+        self.layout = super::ui::Layout::default();
+        let view = self.view.clone();
+        if view.chrome {
+            egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
+        } else {
+            egui::Panel::top("embed_title").show(ui, |ui| self.embed_title(ui));
+        }
+        let mut drawn: Vec<&'static str> = Vec::new();
+        let mut controls: Vec<String> = Vec::new();
+        if view.controls != Controls::None {
+            let rows = match self.core.try_borrow() {
+                Ok(c) => param_rows(&c),
+                Err(_) => return,
+            };
+            let rows: Vec<_> = match view.named_controls() {
+                Some(names) => names.iter().filter_map(|n| rows.iter().find(|r| &r.desc.path == n)).cloned().collect(),
+                None => rows.into_iter().filter(|r| r.group != ParamGroup::Reflex).collect(),
+            };
+            controls = rows.iter().map(|r| r.desc.path.clone()).collect();
+            let width = ui.available_width();
+            let left = egui::Panel::left("embed_controls")
+                .default_size(280.0)
+                .size_range(180.0..=(width * 0.35).max(180.0))
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical().show(ui, |ui| {
+                        if rows.is_empty() {
+                            ui.label("none of the link's sliders exists in this model");
+                        }
+                        for row in &rows {
+                            self.param_row(ui, row);
+                        }
+                    });
+                });
+            self.layout.panels.push(("controls", left.response.rect));
+            drawn.push("controls");
+        }
+        if view.readouts {
+            let right = egui::Panel::right("embed_readouts").default_size(260.0).show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.embed_readouts(ui));
+            });
+            self.layout.panels.push(("readouts", right.response.rect));
+            drawn.push("readouts");
+        }
+        let central = egui::CentralPanel::default().show(ui, |ui| {
+            if view.plots == Plots::Trend {
+                let has_trend = self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
+                if has_trend {
+                    let height = ui.available_height() - 40.0;
+                    self.trend_strip(ui, height.max(80.0));
+                } else {
+                    ui.label("This model has no reflex control: no trend to show.");
+                }
+            } else {
+                self.plots(ui);
+            }
+        });
+        self.layout.panels.push(("central", central.response.rect));
+        let (pv, wiggers) = view.plots.shows();
+        if pv {
+            drawn.push("pv");
+        }
+        if wiggers {
+            drawn.push("wiggers");
+        }
+        if view.plots == Plots::Trend {
+            drawn.push("trend");
+        }
+        let json = serde_json::json!({
+            "embed": view.embed,
+            "plots": view.plots.key(),
+            "controls": controls,
+            "readouts": view.readouts,
+            "panels": drawn,
+        })
+        .to_string();
+        DRAWN.with(|d| *d.borrow_mut() = json);
+    }
+
+    /// One line: the scenario's title, an error if there is one, and the link
+    /// to the full app (a new tab: the slide stays where it is).
+    fn embed_title(&mut self, ui: &mut Ui) {
+        let (model, scenario, status) = match self.core.try_borrow() {
+            Ok(c) => (c.model.clone(), c.scenario.clone(), c.status.clone()),
+            Err(_) => return,
+        };
+        let title = self.scenarios(&model).iter().find(|s| s.name == scenario).map_or_else(
+            || if scenario == CUSTOM { "custom".to_string() } else { scenario.clone() },
+            |s| plain(&s.title),
+        );
+        let url = format!("{}{}", super::platform::page_url(), self.scenario_fragment());
+        ui.horizontal(|ui| {
+            ui.label(RichText::new(format!("{model} · {title}")).strong());
+            if let Some(s) = status.filter(|s| s.error) {
+                ui.label(RichText::new(format!("Error: {}", s.text)).color(ui.visuals().error_fg_color));
+            }
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                let link = ui.link("open in HaemoLab").on_hover_text("the full app on this scenario, in a new tab");
+                if link.clicked() {
+                    ui.ctx().open_url(egui::OpenUrl::new_tab(url));
+                }
+                let play = if self.settings.playing { "Pause" } else { "Play" };
+                if ui.small_button(play).clicked() {
+                    self.queue.push(Command::TogglePlay);
+                }
+            });
+        });
+    }
+
+    fn embed_readouts(&mut self, ui: &mut Ui) {
+        let Ok(core) = self.core.try_borrow() else { return };
+        let blocks = super::readouts::readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit);
+        for (k, (title, rows)) in blocks.into_iter().enumerate() {
+            ui.label(RichText::new(title).strong().underline());
+            super::ui::readout_grid(ui, ("embed_readouts", k), &rows, self.baseline.is_some(), true);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn views_round_trip_through_their_fragment() {
+        let views = [
+            View { plots: Plots::Pv, ..View::embedded() },
+            View {
+                plots: Plots::Wiggers,
+                controls: Controls::Named(vec!["heart_rate".into(), "lv.ees".into()]),
+                readouts: true,
+                dark: Some(true),
+                zoom: Some(1.5),
+                speed: Some(0.5),
+                paused: Some(true),
+                ..View::embedded()
+            },
+            View { plots: Plots::Trend, controls: Controls::All, chrome: true, ..View::embedded() },
+            View { plots: Plots::Pv, ..View::default() },
+            View::default(),
+            View::embedded(),
+        ];
+        for view in views {
+            let fragment = format!("#m=six{}", view_fragment(&view));
+            assert_eq!(parse_view(&fragment), Ok(Some(view.clone())), "{fragment}");
+        }
+        assert_eq!(
+            view_fragment(&View { plots: Plots::Pv, ..View::embedded() }),
+            "&embed=1&plots=pv",
+            "only what differs from the embedded defaults"
+        );
+    }
+
+    #[test]
+    fn embedded_defaults_are_chrome_less_and_bad_keys_say_why() {
+        let v = parse_view("https://x.org/app/#m=ursino&embed=1").unwrap().unwrap();
+        assert!(v.embed && !v.chrome && !v.readouts && v.controls == Controls::None && v.plots == Plots::Both);
+        assert_eq!(parse_view("#m=six&s=aortic-stenosis&p=lv.ees:2"), Ok(None), "a plain link leaves the view");
+        let v = parse_view("#embed=1&controls=heart_rate%2Clv.ees").unwrap().unwrap();
+        assert_eq!(v.controls, Controls::Named(vec!["heart_rate".into(), "lv.ees".into()]));
+        for (bad, says) in [
+            ("#embed=1&plots=pie", "pv, wiggers, both or trend"),
+            ("#embed=yes please", "1 or 0"),
+            ("#embed=1&zoom=9", "from 0.5 to 3"),
+            ("#embed=1&speed=abc", "from 0.1 to 10"),
+            ("#embed=1&theme=blue", "light or dark"),
+        ] {
+            let e = parse_view(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_snippet_escapes_its_url() {
+        let s = iframe_snippet("https://x.org/#m=six&embed=1", "HaemoLab: \"six\"", 800, 450);
+        assert!(s.starts_with("<iframe src=\"https://x.org/#m=six&amp;embed=1\""), "{s}");
+        assert!(s.contains("title=\"HaemoLab: &quot;six&quot;\""), "{s}");
+        assert!(s.contains("width=\"800\" height=\"450\"") && s.ends_with("></iframe>"), "{s}");
+    }
+}
