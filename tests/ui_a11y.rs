@@ -211,6 +211,10 @@ fn arrows_step_a_focused_slider_and_buttons_press_with_enter_and_space() {
     harness.key_press(Key::Enter);
     harness.run_steps(2);
     assert!(harness.state().settings.playing, "Enter pressed Play");
+    // Letter shortcuts still work while a button has focus.
+    harness.key_press(Key::H);
+    harness.run_steps(2);
+    assert!(harness.state().settings.show_help, "H with a focused button");
 }
 
 #[test]

@@ -18,6 +18,7 @@ pub mod core;
 pub mod embed;
 pub mod fit;
 pub mod manoeuvres;
+pub mod palette;
 pub mod platform;
 pub mod plots;
 pub mod readouts;
@@ -515,9 +516,10 @@ impl HaemoApp {
         s
     }
 
-    /// Handles keyboard shortcuts (not while a text field has focus).
+    /// Handles keyboard shortcuts (not while a text field has focus; a
+    /// focused button or slider keeps the keys it uses, [`a11y::widget_key`]).
     pub fn handle_shortcuts(&mut self, ctx: &egui::Context) {
-        if ctx.egui_wants_keyboard_input() {
+        if ctx.text_edit_focused() {
             return;
         }
         use egui::Key;
@@ -585,7 +587,10 @@ impl HaemoApp {
         }
         self.style_applied = Some(want);
         ctx.set_theme(if want.0 { egui::Theme::Dark } else { egui::Theme::Light });
-        ctx.all_styles_mut(|style| ui::apply_text_sizes(style, want.1));
+        ctx.all_styles_mut(|style| {
+            ui::apply_text_sizes(style, want.1);
+            palette::accessible_visuals(&mut style.visuals);
+        });
         ctx.set_zoom_factor(zoom);
     }
 

@@ -14,14 +14,19 @@ use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
-const BASELINE_GREY: Color32 = Color32::from_gray(150);
-const COLORS: [Color32; 6] = [
-    Color32::from_rgb(0xd6, 0x27, 0x28),
-    Color32::from_rgb(0x1f, 0x77, 0xb4),
-    Color32::from_rgb(0x2c, 0xa0, 0x2c),
-    Color32::from_rgb(0x94, 0x67, 0xbd),
-    Color32::from_rgb(0xff, 0x7f, 0x0e),
-    Color32::from_rgb(0x8c, 0x56, 0x4b),
+/// The baseline's grey (dark enough to stay apart from every curve colour for
+/// deuteranopes and protanopes: `palette` tests).
+pub const BASELINE_GREY: Color32 = Color32::from_gray(110);
+/// Curve colours: Okabe & Ito's colour-blind-safe palette (vermillion, blue,
+/// bluish green, reddish purple, orange) and a dark brown; every pair stays
+/// ΔE00 ≥ 10 apart for deuteranopia and protanopia (`palette` tests).
+pub const COLORS: [Color32; 6] = [
+    Color32::from_rgb(0xd5, 0x5e, 0x00),
+    Color32::from_rgb(0x00, 0x72, 0xb2),
+    Color32::from_rgb(0x00, 0x9e, 0x73),
+    Color32::from_rgb(0xcc, 0x79, 0xa7),
+    Color32::from_rgb(0xe6, 0x9f, 0x00),
+    Color32::from_rgb(0x6b, 0x3e, 0x26),
 ];
 /// Phase shading: (name, colour).
 const PHASES: [(&str, Color32); 4] = [
@@ -408,7 +413,7 @@ fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
 
 /// Colour of loop `i` of `n` of an occlusion: from violet (first, full
 /// preload) to teal (last, most reduced).
-fn ramp_color(i: usize, n: usize) -> Color32 {
+pub fn ramp_color(i: usize, n: usize) -> Color32 {
     let t = if n > 1 { i as f32 / (n - 1) as f32 } else { 0.0 };
     let (a, b): ([u8; 3], [u8; 3]) = ([0x7b, 0x3f, 0xb0], [0x12, 0xa4, 0x9c]);
     let mix = |k: usize| (f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * t).round() as u8;

@@ -29,11 +29,12 @@ pub const TREND_CAPACITY: usize = 600;
 /// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
 const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
 
-/// Heart rate and MAP colours (the read-outs' quantities, strong).
-const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
-const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
+/// Heart rate's colour (the read-outs' quantities, strong).
+pub const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
+/// MAP's colour.
+pub const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
 /// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
-const EFFECTOR_COLORS: [Color32; 7] = [
+pub const EFFECTOR_COLORS: [Color32; 7] = [
     Color32::from_rgb(0xe6, 0x9f, 0x00),
     Color32::from_rgb(0x56, 0xb4, 0xe9),
     Color32::from_rgb(0x00, 0x9e, 0x73),

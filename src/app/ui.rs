@@ -458,7 +458,7 @@ impl HaemoApp {
                 match &core.status {
                     Some(s) if s.error => {
                         let text = RichText::new(format!("Error: {}", s.text)).strong();
-                        ui.add(egui::Label::new(text.color(Color32::from_rgb(0xd0, 0x30, 0x30))).wrap());
+                        ui.add(egui::Label::new(text.color(super::palette::error_text(ui.visuals().dark_mode))).wrap());
                     }
                     Some(s) => {
                         ui.add(egui::Label::new(s.text.as_str()).wrap());
@@ -574,11 +574,13 @@ impl HaemoApp {
             readout_grid(ui, ("readouts", k), &rows, self.baseline.is_some(), two_line);
         }
         let steady = core.is_steady();
+        let dark = ui.visuals().dark_mode;
         let err = core.sim.last_beat().map(|b| b.periodicity_error);
         let text = match (steady, err) {
-            (true, _) => RichText::new("steady state reached").color(Color32::from_rgb(0x2a, 0x9d, 0x4a)),
-            (false, Some(e)) if e.is_finite() => RichText::new(format!("settling (beat-to-beat change {e:.1e})"))
-                .color(Color32::from_rgb(0xc0, 0x80, 0x00)),
+            (true, _) => RichText::new("steady state reached").color(super::palette::ok_text(dark)),
+            (false, Some(e)) if e.is_finite() => {
+                RichText::new(format!("settling (beat-to-beat change {e:.1e})")).color(super::palette::warn_text(dark))
+            }
             _ => RichText::new("first beat running…"),
         };
         ui.label(text);
