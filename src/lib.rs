@@ -12,5 +12,8 @@ pub mod app;
 #[cfg(all(target_arch = "wasm32", feature = "gui"))]
 pub mod web;
 
+#[cfg(all(target_arch = "wasm32", feature = "gui"))]
+pub mod web_mirror;
+
 #[cfg(not(target_arch = "wasm32"))]
 pub mod cli;

@@ -408,6 +408,10 @@ async fn run(runner: eframe::WebRunner) -> Result<(), String> {
         .map_err(|_| format!("#{CANVAS_ID} is not a canvas"))?;
     let core = Core::new("three", presets::HEALTHY, false)?.shared();
     install_hook(core.clone()).map_err(|e| format!("{e:?}"))?;
+    // The screen-reader mirror: DOM controls driving the same core (failing, the canvas still works).
+    if let Err(e) = crate::web_mirror::install(core.clone()) {
+        log::warn!("screen-reader mirror unavailable: {e:?}");
+    }
     if !has_webgl(&document) {
         return Err(NO_WEBGL.into());
     }
@@ -415,7 +419,10 @@ async fn run(runner: eframe::WebRunner) -> Result<(), String> {
         .start(
             canvas,
             eframe::WebOptions::default(),
-            Box::new(move |cc| Ok(Box::new(HaemoApp::from_creation_context_shared(cc, core)))),
+            Box::new(move |cc| {
+                crate::web_mirror::set_context(cc.egui_ctx.clone());
+                Ok(Box::new(HaemoApp::from_creation_context_shared(cc, core)))
+            }),
         )
         .await
         .map_err(|e| e.as_string().unwrap_or_else(|| format!("{e:?}")))?;

@@ -44,9 +44,9 @@ function assert(cond, msg) {
 const FRAMES = [
   { id: "a", fragment: "#m=six&s=aortic-stenosis&embed=1&plots=pv&paused=1", model: "six", scenario: "aortic-stenosis",
     plots: "pv", panels: ["pv"], controls: [] },
-  { id: "b", fragment: "#m=ursino&embed=1&plots=wiggers&controls=heart_rate,stressed_volume&readouts=1&theme=dark",
+  { id: "b", fragment: "#m=ursino&embed=1&plots=wiggers&controls=heart_rate,blood.total_volume&readouts=1&theme=dark",
     model: "ursino", scenario: "healthy", plots: "wiggers", panels: ["controls", "readouts", "wiggers"],
-    controls: ["heart_rate", "stressed_volume"] },
+    controls: ["heart_rate", "blood.total_volume"] },
 ];
 
 /** A host page (the browser's own about:blank origin, not the app's) with `frames`. */
@@ -61,7 +61,7 @@ async function appFrame(page, id) {
   const handle = await page.waitForSelector(`iframe#${id}`);
   const frame = await handle.contentFrame();
   assert(frame, `iframe ${id} has no frame`);
-  await frame.waitForFunction(() => window.haemolab && JSON.parse(window.haemolab.frameStats()).frames > 5
+  await frame.waitForFunction(() => window.haemolab && JSON.parse(window.haemolab.frameStats()).frames >= 2
     && !JSON.parse(window.haemolab.frameStats()).settling && window.haemolab.view() !== "{}", null,
   { timeout: START_TIMEOUT, polling: 500 });
   return { frame, handle };
@@ -115,20 +115,22 @@ try {
   await check("a resized frame resizes the app", async () => {
     const { frame, handle } = await appFrame(page, "a");
     await handle.evaluate((el) => { el.width = "420"; el.height = "300"; });
-    await frame.waitForFunction(() => document.getElementById("haemolab_canvas").clientWidth === 418, null,
+    await frame.waitForFunction(() => (() => { const c = document.getElementById("haemolab_canvas"); return c.clientWidth === 420 && c.clientHeight === 300; })(), null,
       { timeout: 10_000 });
     return "420×300";
   });
 
   await check("slide demo: an iframe with a scenario's PV loop only (screenshot)", async () => {
     const slide = await browser.newPage({ viewport: { width: 1280, height: 720 } });
-    const body = `<div style="font-family:sans-serif;padding:24px 48px;background:#fff">` +
-      `<h1 style="margin:0 0 8px;font-size:40px;color:#1b1b1b">Aortic stenosis: the pressure–volume loop</h1>` +
-      `<ul style="font-size:24px;color:#333;float:left;width:380px;margin-top:24px">` +
-      `<li>Higher end-systolic pressure</li><li>Smaller stroke volume</li><li>Loop shifted up and narrower</li>` +
-      `<li><i>drag a slider in the full app</i></li></ul>`;
-    await slide.setContent(hostPage([{ id: "s", model: "six", width: 760, height: 540,
-      fragment: "#m=six&s=aortic-stenosis&embed=1&plots=pv" }], body) .replace("</body>", "</div></body>"));
+    const head = `<div style="font-family:sans-serif;padding:20px 40px;background:#fff">` +
+      `<h1 style="margin:0 0 16px;font-size:40px;color:#1b1b1b">Aortic stenosis: the pressure–volume loop</h1>` +
+      `<div style="display:flex;gap:24px;align-items:flex-start">` +
+      `<ul style="font-size:26px;line-height:1.6;color:#333;width:400px;margin:0">` +
+      `<li>Higher systolic LV pressure</li><li>Smaller stroke volume</li><li>Loop taller and narrower</li>` +
+      `<li><i>open in HaemoLab to drag the sliders</i></li></ul>`;
+    const html = hostPage([{ id: "s", model: "six", width: 760, height: 560,
+      fragment: "#m=six&s=aortic-stenosis&embed=1&plots=pv" }], head).replace("</body>", "</div></div></body>");
+    await slide.setContent(html);
     const { frame } = await appFrame(slide, "s");
     const view = JSON.parse(await frame.evaluate(() => window.haemolab.view()));
     assert(view.plots === "pv", `view ${JSON.stringify(view)}`);
