@@ -22,11 +22,11 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+use crate::app::Command;
 use crate::app::core::SharedCore;
 use crate::app::readouts::readout_blocks;
 use crate::app::settings::PressureUnit;
 use crate::app::ui::{ParamGroup, param_rows};
-use crate::app::Command;
 use crate::sim::presets;
 
 /// Mirror refresh interval \[ms\].
@@ -122,7 +122,10 @@ impl Mirror {
             (
                 "hl_model",
                 "Model",
-                presets::model_menu().iter().map(|m| (m.name.to_string(), format!("{}: {}", m.name, m.summary))).collect(),
+                presets::model_menu()
+                    .iter()
+                    .map(|m| (m.name.to_string(), format!("{}: {}", m.name, m.summary)))
+                    .collect(),
                 model.clone(),
             ),
             (

@@ -9,7 +9,7 @@
 //!   egui moves a slider by one point of its rail per press);
 //! - shortcuts that yield to the focused widget (Space presses the focused
 //!   button, not play/pause; arrows move the focused slider) and Escape that
-//!   closes the help panel and the comparison ([`HaemoApp::handle_shortcuts`]).
+//!   closes the help panel and the comparison ([`super::HaemoApp::handle_shortcuts`]).
 
 use egui::{Color32, Key, Response, Ui};
 
@@ -114,7 +114,7 @@ mod tests {
         assert_eq!(nice_step(2.3), 2.0);
         assert_eq!(nice_step(0.07), 0.05);
         assert_eq!(nice_step(1.0), 1.0);
-        assert_eq!(step_value(f64::NAN, 0.0, 1.0, false, 1.0).is_nan(), true);
+        assert!(step_value(f64::NAN, 0.0, 1.0, false, 1.0).is_nan());
     }
 
     #[test]
