@@ -498,8 +498,10 @@ pub fn final_values(network: &Network, state: &crate::sim::State) -> BTreeMap<St
     for j in 0..network.connection_count() {
         out.insert(format!("{}_q_ml_s", network.connection_name(j)), state.flows[j]);
     }
-    // A reflex's effectors (`emax_lv`, `r_sp`, `vu_sv_ml`, `heart_period_s`, …).
+    // A reflex's effectors (`emax_lv`, `r_sp`, `vu_sv_ml`, `heart_period_s`, …;
+    // Heldt's: `heart_period_s`, `ces_lv`, `ces_rv`, `r_sp1_resistance`, `sp_v0_ml`, …).
     out.extend(network.controller_values());
+    out.extend(network.heldt_reflex_values());
     if network.has_posture() {
         out.insert("tilt_angle_deg".to_string(), network.tilt_angle_deg());
         out.insert("sequestered_ml".to_string(), state.sequestered_ml);

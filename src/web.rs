@@ -291,8 +291,8 @@ impl HaemoLabHook {
     }
 
     /// The trend strip's data as JSON: `samples` (beats held), the newest
-    /// `hr_bpm`, `map` (display unit) and each effector's `{label, percent}`
-    /// (% of basal), and `window_s`.
+    /// `hr_bpm`, `map` (display unit), `sv_ml`, each effector's `{label, percent}`
+    /// (% of basal), `window_s`, and `tilt_deg` (the current, ramped tilt angle).
     pub fn trend(&self) -> String {
         self.with(|c| {
             let last = |r: &crate::app::traces::Ring| r.last().map(|p| p.y).filter(|y| y.is_finite());
@@ -304,7 +304,9 @@ impl HaemoLabHook {
                 "hr_bpm": last(&t.hr),
                 "map": last(&t.map),
                 "effectors": effectors,
-                "window_s": crate::app::trend::TREND_WINDOW_S,
+                "sv_ml": last(&t.sv),
+                "window_s": t.window_s,
+                "tilt_deg": c.sim.network().tilt_angle_deg(),
             })
             .to_string()
         })

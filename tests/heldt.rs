@@ -63,7 +63,71 @@ fn sequestration_follows_the_thesis_ramp_and_hold_solution() {
         let final_values = haemolab::cli::final_values(s.network(), s.state());
         assert!((final_values["tilt_angle_deg"] - 75.0).abs() < 1e-12);
         assert!((final_values["sequestered_ml"] - s.state().sequestered_ml).abs() < 1e-12);
+        // And the reflex's effectors.
+        for key in ["heart_period_s", "ces_lv", "ces_rv", "r_sp1_resistance", "sp_v0_ml"] {
+            assert!(final_values.get(key).is_some_and(|v| v.is_finite()), "final lacks {key}");
+        }
     }
+}
+
+/// P_a − (V_a − V0)/C: the external (thoracic) pressure on the arteries now.
+fn thoracic_pressure(s: &Simulation) -> f64 {
+    let i = s.network().netlist().compartment_index("a").expect("a");
+    s.state().pressures[i] - (s.state().volumes[i] - 715.0) / 2.0
+}
+
+#[test]
+fn thoracic_pressure_falls_with_the_tilt_when_asked() {
+    let mut s = sim(Scheme::GaussSeidel);
+    s.set_param("reflex.enabled", 0.0).expect("open loop");
+    // Default 0: constant −4 mmHg at any angle.
+    assert_eq!(s.network().param("tilt.thoracic_drop").expect("a parameter"), 0.0);
+    s.set_param("tilt.angle", 75.0).expect("tilt");
+    s.run_for(3.0).expect("run");
+    assert!((thoracic_pressure(&s) + 4.0).abs() < 1e-9, "{}", thoracic_pressure(&s));
+    // CVSim's 3.5 mmHg at 90°: P_th = −4 − 3.5·sin α(t), along the ramp too.
+    let mut s = sim(Scheme::GaussSeidel);
+    s.set_param("reflex.enabled", 0.0).expect("open loop");
+    s.set_param("tilt.thoracic_drop", 3.5).expect("drop");
+    assert!((thoracic_pressure(&s) + 4.0).abs() < 1e-9, "supine: no fall");
+    let t0 = s.state().time;
+    s.set_param("tilt.angle", 75.0).expect("tilt");
+    s.run_for(1.0).expect("half way");
+    let alpha = s.network().tilt_angle_deg();
+    assert!(alpha > 30.0 && alpha < 45.0, "{alpha}");
+    let want = -4.0 - 3.5 * alpha.to_radians().sin();
+    assert!((thoracic_pressure(&s) - want).abs() < 1e-9, "{} vs {want}", thoracic_pressure(&s));
+    s.run_for(2.0 - (s.state().time - t0) + 1.0).expect("held");
+    let want = -4.0 - 3.5 * 75f64.to_radians().sin();
+    assert!((thoracic_pressure(&s) - want).abs() < 1e-9, "{} vs {want}", thoracic_pressure(&s));
+    // Changing the baseline by hand keeps the fall.
+    s.set_param("thorax.pressure", -3.0).expect("P_th");
+    let want = -3.0 - 3.5 * 75f64.to_radians().sin();
+    assert!((thoracic_pressure(&s) - want).abs() < 1e-9, "{} vs {want}", thoracic_pressure(&s));
+    assert!(s.set_param("tilt.thoracic_drop", -1.0).is_err());
+}
+
+#[test]
+fn reflex_resistances_move_linearly_between_the_16_hz_samples() {
+    let mut s = sim(Scheme::GaussSeidel);
+    s.set_param("tilt.angle", 75.0).expect("tilt");
+    s.run_for(8.0).expect("reflex at work");
+    let r = |s: &Simulation| s.network().param("r_sp1.resistance").expect("r_sp1");
+    // Two sample intervals, step by step (dt 1e-4: 625 steps each).
+    let mut values = vec![r(&s)];
+    for _ in 0..1250 {
+        let _ = s.step();
+        values.push(r(&s));
+    }
+    let d: Vec<f64> = values.windows(2).map(|w| w[1] - w[0]).collect();
+    // Held between samples would give ≤ 2 changes; linear gives a change every step,
+    // with the same increment inside an interval (second differences at rounding)
+    // and a kink only at the samples.
+    let moving = d.iter().filter(|x| x.abs() > 1e-12).count();
+    assert!(moving > 1000, "R changed in only {moving} of 1250 steps");
+    let scale = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let kinks = d.windows(2).filter(|w| (w[1] - w[0]).abs() > 1e-6 * scale + 1e-15).count();
+    assert!(kinks <= 4, "{kinks} kinks in two sample intervals");
 }
 
 #[test]

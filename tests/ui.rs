@@ -54,6 +54,10 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         let competent = rows.iter().filter(|r| r.backflow && r.desc.value.is_infinite()).count();
         // A controller's parameters are the Reflex panel's: switches, and sliders folded away.
         let reflex = rows.iter().filter(|r| r.group == ParamGroup::Reflex).count();
+        // The posture's are the Posture panel's: the tilt and LBNP sliders, a
+        // switch, the rest folded away.
+        let posture = rows.iter().filter(|r| r.group == ParamGroup::Posture).count();
+        let posture_sliders = if posture > 0 { 2 } else { 0 };
         let mut harness = Harness::builder().with_size([1600.0, 4000.0]).build_ui_state(
             |ui, app: &mut HaemoApp| {
                 app.draw(ui);
@@ -63,7 +67,7 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         harness.run_steps(2);
         let sliders = harness.query_all_by_role(egui::accesskit::Role::Slider).count();
         // the speed slider in the top bar is one more
-        assert_eq!(sliders, rows.len() - competent - reflex + 1, "{model}: sliders");
+        assert_eq!(sliders, rows.len() - competent - reflex - posture + posture_sliders + 1, "{model}: sliders");
         for r in rows.iter().filter(|r| r.backflow && r.desc.value.is_infinite()) {
             let _ = r;
         }

@@ -18,6 +18,7 @@ pub mod fit;
 pub mod manoeuvres;
 pub mod platform;
 pub mod plots;
+pub mod posture;
 pub mod readouts;
 pub mod reflex;
 pub mod scenario_compare;

@@ -1,6 +1,7 @@
-//! The trend strip: heart rate, mean arterial pressure and every reflex
-//! effector over the last [`TREND_WINDOW_S`] of simulated time, one sample per
-//! finished beat. The reflex acts over tens of seconds while the Wiggers
+//! The trend strip: heart rate, mean arterial pressure, stroke volume and
+//! every reflex effector over the last [`TREND_WINDOW_S`] of simulated time
+//! ([`POSTURE_TREND_WINDOW_S`] on a model with a posture: a tilt's response
+//! and return take minutes), one sample per finished beat. The reflex acts over tens of seconds while the Wiggers
 //! window shows two beats, so this is where its response is seen.
 //!
 //! The samples live in [`Ring`]s (the traces' ring buffer), drawn with
@@ -24,14 +25,22 @@ use crate::sim::units::mmhg_to_kpa;
 
 /// Simulated time the strip shows \[s\].
 pub const TREND_WINDOW_S: f64 = 120.0;
-/// Beats each trend ring holds: [`TREND_WINDOW_S`] at up to 300 bpm.
-pub const TREND_CAPACITY: usize = 600;
+/// Simulated time the strip shows on a model with a posture (`heldt`) \[s\]:
+/// the tilt, the reflexes' response over tens of seconds, the sequestration's
+/// minutes.
+pub const POSTURE_TREND_WINDOW_S: f64 = 300.0;
+/// Beats each trend ring holds: [`POSTURE_TREND_WINDOW_S`] at up to 300 bpm.
+pub const TREND_CAPACITY: usize = 1500;
 /// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
 const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
 
 /// Heart rate and MAP colours (the read-outs' quantities, strong).
 const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
 const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
+/// Stroke volume colour (Okabe–Ito bluish green, darkened for a projector).
+const SV_COLOR: Color32 = Color32::from_rgb(0x00, 0x80, 0x5e);
+/// The tilt marker's colour.
+const TILT_COLOR: Color32 = Color32::from_rgb(0x80, 0x80, 0x80);
 /// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
 const EFFECTOR_COLORS: [Color32; 7] = [
     Color32::from_rgb(0xe6, 0x9f, 0x00),
@@ -173,6 +182,10 @@ pub struct Trend {
     pub hr: Ring,
     /// (end of beat \[s\], mean arterial pressure \[mmHg or kPa\]).
     pub map: Ring,
+    /// (end of beat \[s\], left stroke volume \[ml\]).
+    pub sv: Ring,
+    /// Simulated time shown \[s\] ([`TREND_WINDOW_S`] or [`POSTURE_TREND_WINDOW_S`]).
+    pub window_s: f64,
     /// One series per controlled target, in the beat summary's order
     /// ([`BeatSummary::controls`]); empty on a model without a reflex.
     pub effectors: Vec<TrendSeries>,
@@ -199,7 +212,15 @@ impl Trend {
                 ring: Ring::new(TREND_CAPACITY),
             })
             .collect();
-        Self { hr: Ring::new(TREND_CAPACITY), map: Ring::new(TREND_CAPACITY), effectors, kpa }
+        let window_s = if network.has_posture() { POSTURE_TREND_WINDOW_S } else { TREND_WINDOW_S };
+        Self {
+            hr: Ring::new(TREND_CAPACITY),
+            map: Ring::new(TREND_CAPACITY),
+            sv: Ring::new(TREND_CAPACITY),
+            window_s,
+            effectors,
+            kpa,
+        }
     }
 
     /// Records one finished beat: its rate, MAP and effector means.
@@ -208,6 +229,7 @@ impl Trend {
         self.hr.push(t, beat.heart_rate_bpm());
         let map = beat.left.map_or(f64::NAN, |s| s.mean_arterial);
         self.map.push(t, if self.kpa { mmhg_to_kpa(map) } else { map });
+        self.sv.push(t, beat.left.map_or(f64::NAN, |s| s.sv));
         for (series, (_, mean)) in self.effectors.iter_mut().zip(&beat.controls) {
             let percent = if series.basal != 0.0 { 100.0 * mean / series.basal } else { f64::NAN };
             series.ring.push(t, percent);
@@ -228,6 +250,7 @@ impl Trend {
     pub fn clear(&mut self) {
         self.hr.clear();
         self.map.clear();
+        self.sv.clear();
         for s in &mut self.effectors {
             s.ring.clear();
         }
@@ -253,13 +276,18 @@ impl HaemoApp {
         }
     }
 
-    /// One row: the HR/MAP key with the newest values, their plot, the
-    /// effectors' plot in % of basal and its key; the last [`TREND_WINDOW_S`].
+    /// One row: the HR/MAP/SV key with the newest values, their plot, the
+    /// effectors' plot in % of basal and its key (on a model without trended
+    /// effectors, `heldt`: the stroke volume's plot instead); the last
+    /// [`Trend::window_s`]. A tilt's start is marked on the plots.
     fn trend_strip(&self, ui: &mut Ui, height: f32) {
         let Ok(core) = self.core.try_borrow() else { return };
         let trend = &core.trend;
+        let network = core.sim.network();
         let now = core.sim.state().time;
-        let x0 = now - TREND_WINDOW_S;
+        let window = trend.window_s;
+        let x0 = now - window;
+        let tilt = network.last_tilt_change().filter(|c| c.0 >= x0);
         let unit = self.settings.pressure_unit.symbol();
         let ink = if ui.visuals().dark_mode { Color32::from_gray(200) } else { Color32::from_gray(60) };
         let (left_key, right_key) = (150.0, 200.0);
@@ -275,20 +303,51 @@ impl HaemoApp {
                 .allow_zoom(false)
                 .allow_scroll(false)
         };
+        let tilt_mark = |plot: &mut egui_plot::PlotUi<'_>| {
+            if let Some((t, _, to)) = tilt {
+                plot.vline(
+                    egui_plot::VLine::new(format!("tilt → {to:.0}°"), t)
+                        .color(TILT_COLOR)
+                        .width(2.0)
+                        .style(LineStyle::dashed_loose()),
+                );
+            }
+        };
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
                 ui.set_width(left_key);
-                ui.strong(format!("Trend, last {TREND_WINDOW_S:.0} s"));
+                ui.strong(format!("Trend, last {window:.0} s"));
                 key(ui, HR_COLOR, &format!("HR {} bpm", last_text(&trend.hr, 0)));
                 key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
+                key(ui, SV_COLOR, &format!("SV {} ml", last_text(&trend.sv, 0)));
+                if network.has_posture() {
+                    ui.label(format!("tilt {:.0}°", network.tilt_angle_deg()));
+                }
                 ui.small("one point per beat");
             });
             // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.
             plot("trend_hr_map", &format!("bpm · {unit}")).show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
+                tilt_mark(plot);
                 plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
                 plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
             });
+            if trend.effectors.is_empty() {
+                plot("trend_sv", "SV [ml]").show(ui, |plot| {
+                    plot.set_plot_bounds_x(x0..=now);
+                    tilt_mark(plot);
+                    plot.line(Line::new("SV", PlotPoints::Borrowed(trend.sv.as_slice())).color(SV_COLOR).width(3.0));
+                });
+                ui.vertical(|ui| {
+                    ui.set_width(right_key);
+                    ui.strong("Stroke volume");
+                    key(ui, SV_COLOR, "SV, left ventricle");
+                    if tilt.is_some() {
+                        key(ui, TILT_COLOR, "tilt started");
+                    }
+                });
+                return;
+            }
             plot("trend_effectors", "% of basal").include_y(90.0).include_y(110.0).show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));

@@ -63,6 +63,8 @@ pub enum ParamGroup {
     Blood,
     /// A controller's parameters (drawn by the Reflex panel, not in [`Self::ALL`]).
     Reflex,
+    /// Tilt, LBNP, sequestration (drawn by the Posture panel, not in [`Self::ALL`]).
+    Posture,
 }
 
 impl ParamGroup {
@@ -77,6 +79,7 @@ impl ParamGroup {
             ParamGroup::Vessels => "Vessels",
             ParamGroup::Blood => "Blood",
             ParamGroup::Reflex => "Reflex",
+            ParamGroup::Posture => "Posture",
         }
     }
 }
@@ -138,6 +141,8 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
                 ParamGroup::Blood
             } else if netlist.controllers.iter().any(|c| c.name == element) {
                 ParamGroup::Reflex
+            } else if network.has_posture() && super::posture::is_posture_element(element) {
+                ParamGroup::Posture
             } else if desc.path == "heart_rate" || element == "driver" {
                 ParamGroup::Heart
             } else if let Some(i) = netlist.compartment_index(element) {
@@ -184,6 +189,7 @@ impl HaemoApp {
         let sliders = 200.0..=(width * 0.22).max(200.0);
         let left = egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
+                self.posture_panel(ui);
                 self.reflex_panel(ui);
                 self.param_panel(ui);
             });

@@ -20,7 +20,9 @@
 //! inside its beat up to ≈ 200 bpm. `timing: "fixed"` keeps them as given.
 //!
 //! **Beat phase.** The phase φ ∈ [0, 1) integrates dφ/dt = HR/60 ("integrate
-//! and fire", Ursino \[2.28\]); a beat starts when φ reaches 1. A heart-rate
+//! and fire", Ursino \[2.28\]); a beat starts when φ reaches 1 (and not
+//! within [`REFRACTORY_FRACTION`] of the previous period of the last one; φ
+//! waits at 1 meanwhile). A heart-rate
 //! change therefore never makes the phase jump: the current beat simply ends
 //! sooner or later. The beat's shape is latched at its start (its period T_b),
 //! so e(t) is continuous within a beat whatever the rate does.
@@ -246,11 +248,17 @@ impl DriverShape {
 
 /// Phase shortfall below 1 that still counts as the beat's end (rounding).
 const PHASE_ROUNDING: f64 = 1e-9;
+/// Refractory period of a beat as a fraction of the previous period: the
+/// next beat cannot start sooner (Heldt 2004 §3.3's IPFM pacemaker,
+/// `../shared/spec/HELDT.md` §8.5: t − t_last ≥ 0.2·T_prev). At a steady or
+/// slowly changing rate the phase reaches 1 after about a whole period, so
+/// this binds only when the period shortens fivefold within one beat.
+pub const REFRACTORY_FRACTION: f64 = 0.2;
 
 /// The running beat phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeatClock {
-    /// φ ∈ [0, 1).
+    /// φ ∈ [0, 1] (1 only while a beat waits out the refractory period).
     pub phase: f64,
     /// Time since the current beat started \[s\].
     pub time_in_beat: f64,
@@ -296,7 +304,7 @@ impl BeatClock {
         // rounding grows with their number: 1e-9 covers 10⁶ of them, and
         // stays below a thousandth of a step).
         if next >= 1.0 - PHASE_ROUNDING.min(1e-3 * dphase) {
-            Some(self.start_beat(next, dphase, heart_rate_bpm))
+            self.start_beat(next, dt, dphase, heart_rate_bpm)
         } else {
             self.phase = next;
             self.time_in_beat += dt;
@@ -307,15 +315,24 @@ impl BeatClock {
     /// The rare branch of [`Self::advance_with`]: a beat starts during the
     /// step that takes the phase to `next`; returns the fraction of the step
     /// at which it did.
+    /// A beat is refractory for [`REFRACTORY_FRACTION`] of the previous
+    /// period: a phase that reaches 1 sooner (the heart period shortened
+    /// fivefold within a beat) waits at 1, then the beat starts at the
+    /// step's start.
     #[cold]
     #[inline(never)]
-    fn start_beat(&mut self, next: f64, dphase: f64, heart_rate_bpm: f64) -> f64 {
-        let fraction = ((1.0 - self.phase) / dphase).min(1.0);
-        self.phase = (next - 1.0).max(0.0);
+    fn start_beat(&mut self, next: f64, dt: f64, dphase: f64, heart_rate_bpm: f64) -> Option<f64> {
+        if self.time_in_beat + dt < REFRACTORY_FRACTION * self.beat_period {
+            self.phase = 1.0;
+            self.time_in_beat += dt;
+            return None;
+        }
+        let fraction = ((1.0 - self.phase) / dphase).clamp(0.0, 1.0);
+        self.phase = if self.phase >= 1.0 { 0.0 } else { (next - 1.0).max(0.0) };
         self.beats += 1;
         self.beat_period = 60.0 / heart_rate_bpm;
         self.time_in_beat = self.phase * self.beat_period;
-        fraction
+        Some(fraction)
     }
 
     /// Steps of `dt` until the clock fires (the step that starts the next
@@ -359,5 +376,42 @@ mod tests {
         clock.advance(1e-3, 120.0);
         assert!((clock.phase - phase - 2e-3).abs() < 1e-12);
         assert_eq!(clock.beats, 0);
+    }
+
+    #[test]
+    fn a_beat_is_refractory_for_a_fifth_of_the_previous_period() {
+        // A 2-s beat, then 10 ms into the next the rate jumps to 240 bpm
+        // (0.25 s): the phase reaches 1 at ≈ 0.255 s but the beat waits
+        // until 0.2·2 s = 0.4 s.
+        let dt = 1e-3;
+        let mut clock = BeatClock::new(30.0);
+        let mut t = 0.0;
+        while clock.beats == 0 {
+            clock.advance(dt, 30.0);
+            t += dt;
+        }
+        assert!((t - 2.0).abs() < 1.5 * dt, "{t}");
+        assert!((clock.beat_period - 2.0).abs() < 1e-12);
+        let start = t;
+        for _ in 0..10 {
+            clock.advance(dt, 30.0);
+            t += dt;
+        }
+        while clock.beats == 1 {
+            clock.advance(dt, 240.0);
+            t += dt;
+            assert!(clock.phase <= 1.0);
+        }
+        let waited = t - start;
+        assert!((waited - 0.4).abs() < 1.5 * dt, "next beat after {waited} s (phase reached 1 at ≈ 0.255 s)");
+        // The new beat starts at phase 0 with the period of the new rate.
+        assert!(clock.phase < 1e-9 && (clock.beat_period - 0.25).abs() < 1e-12);
+        // At a steady rate nothing changes: a 240 bpm beat lasts 0.25 s.
+        let before = t;
+        while clock.beats == 2 {
+            clock.advance(dt, 240.0);
+            t += dt;
+        }
+        assert!((t - before - 0.25).abs() < 1.5 * dt, "{}", t - before);
     }
 }

@@ -442,6 +442,11 @@ impl Netlist {
                 return Err(ModelError::new("posture", format!("\"{name}\" is not a vessel compartment of the model")));
             }
         }
+        if let Some(t) = &p.thoracic
+            && !self.external_pressures.iter().any(|x| &x.name == t)
+        {
+            return Err(ModelError::new("posture", format!("thoracic: \"{t}\" is not an external pressure of the model")));
+        }
         let taken = |n: &str| {
             self.compartment_index(n).is_some()
                 || self.connection_index(n).is_some()

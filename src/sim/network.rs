@@ -8,8 +8,8 @@
 use super::driver::BeatClock;
 use super::elements::{
     CES_FLOOR_LV, CES_FLOOR_RV, CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw,
-    ControllerState, CouplingLaw, DelayLine, HeldtReflex, HeldtReflexState, ParamInfo, ParamScale, Posture, Ramp,
-    Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
+    ControllerState, CouplingLaw, DelayLine, HeldtReflex, HeldtReflexState, ParamInfo, ParamScale, Posture,
+    REFLEX_INTERVAL_S, Ramp, Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -158,6 +158,8 @@ struct PostureRuntime {
     now: f64,
     /// sin α at `now`.
     sin_angle: f64,
+    /// Index into `external` of the pressure that falls with the tilt.
+    thorax: Option<usize>,
 }
 
 /// A Voigt chamber's outflow, laid out for the hot loop.
@@ -273,7 +275,9 @@ impl Network {
             ),
         };
         let now = self.posture.as_ref().map_or(0.0, |x| x.now);
-        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now, sin_angle: 0.0 });
+        let thorax =
+            p.thoracic.as_ref().and_then(|t| self.netlist.external_pressures.iter().position(|x| &x.name == t));
+        self.posture = Some(PostureRuntime { sites, leak, angle, lbnp, drive, now, sin_angle: 0.0, thorax });
         self.refresh_bias();
     }
 
@@ -286,6 +290,11 @@ impl Network {
         self.bias.clear();
         for &(i, pmax, in_lbnp) in &p.sites {
             self.bias.push((i, -pmax * sin - if in_lbnp { lbnp } else { 0.0 }));
+        }
+        if let Some(k) = p.thorax
+            && let (Some(x), Some(slot)) = (self.netlist.external_pressures.get(k), self.external.get_mut(k))
+        {
+            slot.0 = x.law.pressure - spec.thoracic_drop_mmhg * sin;
         }
     }
 
@@ -927,6 +936,8 @@ impl Network {
                 } else if let Some(k) = self.netlist.external_pressures.iter().position(|x| x.name == name) {
                     self.netlist.external_pressures[k].law.pressure = value;
                     self.external[k].0 = value;
+                    // A thoracic pressure that falls with the tilt keeps its fall.
+                    self.refresh_bias();
                 } else if let Some(k) = self.netlist.couplings.iter().position(|x| x.name == name) {
                     let mut law = self.netlist.couplings[k].law.clone();
                     *law.param_mut(key).ok_or_else(|| self.unknown_param(path))? = value;
@@ -1532,9 +1543,18 @@ impl Network {
         }
     }
 
+    /// The last change of the tilt angle: (start \[s\], from \[deg\], to
+    /// \[deg\]); `None` without a posture or before the first change.
+    pub fn last_tilt_change(&self) -> Option<(f64, f64, f64)> {
+        let p = self.posture.as_ref()?;
+        (p.angle.start.is_finite() && p.angle.from != p.angle.to).then_some((p.angle.start, p.angle.from, p.angle.to))
+    }
+
     /// The posture's parameters (`tilt.*`, `lbnp.pressure`, `sequestration.*`).
     fn posture_params(&self, spec: &Posture) -> Vec<(String, ParamInfo, f64)> {
-        use super::elements::{LBNP, PMAX, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85, TILT_ANGLE, TILT_RAMP};
+        use super::elements::{
+            LBNP, PMAX, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85, THORACIC_DROP, TILT_ANGLE, TILT_RAMP,
+        };
         let mut out = vec![
             (TILT_ANGLE.key.to_string(), TILT_ANGLE, spec.angle_deg),
             (TILT_RAMP.key.to_string(), TILT_RAMP, spec.ramp_s),
@@ -1544,6 +1564,9 @@ impl Network {
             (SEQ_V85.key.to_string(), SEQ_V85, spec.sequestration_85_ml),
             (SEQ_V70.key.to_string(), SEQ_V70, spec.sequestration_lbnp_70_ml),
         ];
+        if spec.thoracic.is_some() {
+            out.push((THORACIC_DROP.key.to_string(), THORACIC_DROP, spec.thoracic_drop_mmhg));
+        }
         for h in &spec.hydrostatic {
             out.push((format!("tilt.pmax_{}", h.compartment), PMAX, h.pmax));
         }
@@ -1566,6 +1589,7 @@ impl Network {
             "sequestration.time_constant" => spec.sequestration_tau_s = value,
             "sequestration.volume_85" => spec.sequestration_85_ml = value,
             "sequestration.volume_lbnp_70" => spec.sequestration_lbnp_70_ml = value,
+            "tilt.thoracic_drop" if spec.thoracic.is_some() => spec.thoracic_drop_mmhg = value,
             _ => match path
                 .strip_prefix("tilt.pmax_")
                 .and_then(|n| spec.hydrostatic.iter_mut().find(|h| h.compartment == n))
@@ -1614,10 +1638,19 @@ struct ReflexRuntime {
     basal_v0: Vec<f64>,
     /// Basal end-systolic compliances (LV, RV) \[ml/mmHg\].
     basal_ces: [f64; 2],
-    /// What the reflex last added to each bed's R and V0.
+    /// What the reflex adds to each bed's R and V0 now.
     offset_r: Vec<f64>,
     offset_v0: Vec<f64>,
     offset_ces: [f64; 2],
+    /// The R and V0 offsets are interpolated linearly between 16-Hz samples
+    /// (HELDT.md §8.3): from these at the last sample ...
+    from_r: Vec<f64>,
+    from_v0: Vec<f64>,
+    /// ... to these one sample interval later.
+    to_r: Vec<f64>,
+    to_v0: Vec<f64>,
+    /// Time since the last sample \[s\] (∞ once the interpolation has ended).
+    since_sample: f64,
     memory: HeldtReflexState,
 }
 
@@ -1661,6 +1694,11 @@ impl Network {
             offset_r: vec![0.0; beds.len()],
             offset_v0: vec![0.0; beds.len()],
             offset_ces: [0.0; 2],
+            from_r: vec![0.0; beds.len()],
+            from_v0: vec![0.0; beds.len()],
+            to_r: vec![0.0; beds.len()],
+            to_v0: vec![0.0; beds.len()],
+            since_sample: f64::INFINITY,
             beds,
             law,
             memory: HeldtReflexState::default(),
@@ -1686,7 +1724,9 @@ impl Network {
 
     /// The reflex's share of a step of `dt` (ending at `state.time`):
     /// samples the sensed pressures; at each 16-Hz sample refilters and
-    /// writes heart period, bed resistances and venous V0; at each beat
+    /// writes the heart period, and starts moving the bed resistances and
+    /// venous V0 linearly to their new values over the next sample interval
+    /// (HELDT.md §8.3; CVSim interpolates them the same way); at each beat
     /// onset writes the end-systolic compliances. Frozen while `enabled` is 0.
     fn reflex_step(&mut self, state: &mut State, dt: f64) {
         let sin_angle = self.posture.as_ref().map_or(0.0, |p| p.sin_angle);
@@ -1705,10 +1745,25 @@ impl Network {
             let period = (r.law.period + r.law.g_period_sympathetic * x[1] + r.law.g_period_parasympathetic * x[0])
                 .clamp(MIN_HEART_PERIOD_S.max(0.25), MAX_HEART_PERIOD_S.min(3.0));
             netlist.heart_rate_bpm = 60.0 / period;
+            for (k, bed) in r.law.beds.iter().enumerate() {
+                r.from_r[k] = r.offset_r[k];
+                r.from_v0[k] = r.offset_v0[k];
+                r.to_r[k] = r.law.g_r_arterial * x[2] + r.law.g_r_cardiopulmonary * x[3];
+                r.to_v0[k] = bed.g_v_arterial * x[4] + bed.g_v_cardiopulmonary * x[5];
+            }
+            r.since_sample = 0.0;
+        } else if r.since_sample.is_finite() {
+            r.since_sample += dt;
+        }
+        if r.since_sample.is_finite() {
+            // Linear from the last sample's values to the new ones over one interval.
+            let w = (r.since_sample / REFLEX_INTERVAL_S).min(1.0);
+            if w >= 1.0 {
+                r.since_sample = f64::INFINITY;
+            }
             for (k, &(j, i)) in r.beds.iter().enumerate() {
-                let bed = &r.law.beds[k];
-                r.offset_r[k] = r.law.g_r_arterial * x[2] + r.law.g_r_cardiopulmonary * x[3];
-                r.offset_v0[k] = bed.g_v_arterial * x[4] + bed.g_v_cardiopulmonary * x[5];
+                r.offset_r[k] = r.from_r[k] + (r.to_r[k] - r.from_r[k]) * w;
+                r.offset_v0[k] = r.from_v0[k] + (r.to_v0[k] - r.from_v0[k]) * w;
                 let rv = (r.basal_r[k] + r.offset_r[k]).clamp(1e-3, CONTROLLED_RESISTANCE.1);
                 let v0 = (r.basal_v0[k] + r.offset_v0[k]).clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
                 for law in [&mut conns[j], &mut netlist.connections[j].law] {

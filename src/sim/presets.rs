@@ -55,6 +55,11 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("carotid-sinus-low", include_str!("../../assets/scenarios/carotid-sinus-low.json")),
     ("carotid-sinus-high", include_str!("../../assets/scenarios/carotid-sinus-high.json")),
     ("smith-fitted", include_str!("../../assets/scenarios/smith-fitted.json")),
+    ("head-up-tilt", include_str!("../../assets/scenarios/head-up-tilt.json")),
+    ("orthostatic-hypotension", include_str!("../../assets/scenarios/orthostatic-hypotension.json")),
+    ("lbnp-40", include_str!("../../assets/scenarios/lbnp-40.json")),
+    ("hypovolaemia-tilt", include_str!("../../assets/scenarios/hypovolaemia-tilt.json")),
+    ("autonomic-failure", include_str!("../../assets/scenarios/autonomic-failure.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.

@@ -42,7 +42,7 @@ pub use linear_compartment::LinearCompartment;
 pub use pericardium::Pericardium;
 pub use posture::{
     HydrostaticBias, LBNP, PMAX, POSTURE_PREFIXES, Posture, Ramp, SEQ_ENABLED, SEQ_TAU, SEQ_V70, SEQ_V85,
-    SequestrationSite, TILT_ANGLE, TILT_RAMP, lag_step,
+    SequestrationSite, THORACIC_DROP, TILT_ANGLE, TILT_RAMP, lag_step,
 };
 pub use pressure_boundary::PressureBoundary;
 pub use resistor::Resistor;

@@ -9,6 +9,11 @@
 //! (Heldt 2002's bias sources: P_max = 40 legs, 7 splanchnic, 5 abdominal
 //! veins at 90°; the sign makes dependent veins pool blood.)
 //!
+//! **Thoracic pressure with tilt** (HELDT.md §6, Heldt 2004 / CVSim; optional,
+//! default 0): the external pressure named `thoracic` falls with the tilt,
+//! `P_th(t) = P_th,0 − ΔP_th·sin α(t)` (`tilt.thoracic_drop` = ΔP_th; CVSim
+//! uses 3.5 mmHg, Ferris's fall at 90°).
+//!
 //! **Ramps.** A change of the angle (or of the LBNP level) at t0 from x_from
 //! to x_to follows a raised cosine over Δt = `tilt.ramp_s`:
 //! ```text
@@ -97,6 +102,16 @@ pub struct Posture {
     pub lbnp: Vec<String>,
     /// Where the sequestered volume is withdrawn.
     pub sequestration_sites: Vec<SequestrationSite>,
+    /// The external pressure that falls with the tilt (`thorax`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thoracic: Option<String>,
+    /// Its fall at 90° ΔP_th \[mmHg\] (`tilt.thoracic_drop`; 0: constant).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub thoracic_drop_mmhg: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Tilt angle (`tilt.angle`) \[deg\].
@@ -133,6 +148,10 @@ pub const SEQ_V70: ParamInfo = ParamInfo::new(
     ParamScale::NonNegative,
 )
 .range(0.0, 1500.0);
+/// The thoracic pressure's fall at 90° (`tilt.thoracic_drop`) \[mmHg\].
+pub const THORACIC_DROP: ParamInfo =
+    ParamInfo::new("tilt.thoracic_drop", "Thoracic pressure fall at 90°", Unit::Pressure, ParamScale::NonNegative)
+        .range(0.0, 20.0);
 /// A hydrostatic bias at 90° (`tilt.pmax_NAME`) \[mmHg\].
 pub const PMAX: ParamInfo =
     ParamInfo::new("pmax", "Hydrostatic bias at 90°", Unit::Pressure, ParamScale::NonNegative).range(0.0, 150.0);
@@ -222,6 +241,7 @@ impl Posture {
             (SEQ_TAU, self.sequestration_tau_s),
             (SEQ_V85, self.sequestration_85_ml),
             (SEQ_V70, self.sequestration_lbnp_70_ml),
+            (THORACIC_DROP, self.thoracic_drop_mmhg),
         ] {
             info.check(v)?;
         }
