@@ -68,7 +68,7 @@ pub const HEALTHY: &str = "healthy";
 /// Scenario menu groups in menu order; scenarios of a group not listed
 /// (a new model's own) follow, then those without a group ([`OTHER_GROUP`]).
 pub const SCENARIO_GROUPS: &[&str] =
-    &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium", "Reflex"];
+    &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium", "Reflex", "Posture"];
 /// The menu group of a scenario or model that names none.
 pub const OTHER_GROUP: &str = "Other";
 /// Model menu group of the thesis's numerical test beds (no clinical read-outs).
@@ -351,8 +351,8 @@ mod tests {
         let groups: Vec<&str> = list.iter().map(|s| s.menu_group()).collect();
         let mut expected = groups.clone();
         expected.dedup();
-        // Smith has every group but the reflex's (its scenarios are ursino's).
-        let known: Vec<&str> = SCENARIO_GROUPS.iter().copied().filter(|g| *g != "Reflex").collect();
+        // Smith has every group but the reflex's and the posture's (ursino's and heldt's).
+        let known: Vec<&str> = SCENARIO_GROUPS.iter().copied().filter(|g| !["Reflex", "Posture"].contains(g)).collect();
         assert_eq!(expected, known, "groups in order, each once");
         assert!(scenarios_for("ursino").iter().any(|s| s.group == "Reflex"), "ursino lists its reflex scenarios");
         for pair in list.windows(2) {
