@@ -137,8 +137,7 @@ fn course(scenario: &str) -> Course {
 fn courses() -> &'static BTreeMap<&'static str, Course> {
     static ALL: OnceLock<BTreeMap<&'static str, Course>> = OnceLock::new();
     ALL.get_or_init(|| {
-        let handles: Vec<_> =
-            STRESS.iter().map(|s| (s.0, std::thread::spawn(move || course(s.0)))).collect();
+        let handles: Vec<_> = STRESS.iter().map(|s| (s.0, std::thread::spawn(move || course(s.0)))).collect();
         let all: BTreeMap<&str, Course> = handles.into_iter().map(|(n, h)| (n, h.join().expect("run"))).collect();
         for (n, c) in &all {
             let (s, one, three, b) = (c.supine, c.at_1_min(), c.at_3_min(), c.back());

@@ -183,7 +183,10 @@ fn tilt_figure(ui: &mut Ui, angle_deg: f64, lbnp_mmhg: f64) {
     let along = |d: f32, off: f32| pivot + dir * d + up * off;
     // Stand and floor.
     let floor = rect.bottom() - 2.0;
-    painter.line_segment([Pos2::new(rect.left() + 4.0, floor), Pos2::new(rect.right() - 4.0, floor)], Stroke::new(2.0, table));
+    painter.line_segment(
+        [Pos2::new(rect.left() + 4.0, floor), Pos2::new(rect.right() - 4.0, floor)],
+        Stroke::new(2.0, table),
+    );
     painter.line_segment([pivot, Pos2::new(pivot.x, floor)], Stroke::new(4.0, table));
     // The table board and the footboard.
     painter.line_segment([along(-0.04 * length, 0.0), along(1.05 * length, 0.0)], Stroke::new(6.0, table));
@@ -217,12 +220,6 @@ fn tilt_figure(ui: &mut Ui, angle_deg: f64, lbnp_mmhg: f64) {
         painter.add(egui::Shape::line(arc, Stroke::new(1.5, ink)));
     }
     let text_pos = Pos2::new(rect.left() + 6.0, rect.top() + 4.0);
-    painter.text(
-        text_pos,
-        egui::Align2::LEFT_TOP,
-        format!("{angle_deg:.0}°"),
-        egui::FontId::proportional(22.0),
-        ink,
-    );
+    painter.text(text_pos, egui::Align2::LEFT_TOP, format!("{angle_deg:.0}°"), egui::FontId::proportional(22.0), ink);
     response.on_hover_text(format!("head-up tilt now {angle_deg:.0}° (0° lying, 90° upright)"));
 }

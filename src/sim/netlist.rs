@@ -445,7 +445,10 @@ impl Netlist {
         if let Some(t) = &p.thoracic
             && !self.external_pressures.iter().any(|x| &x.name == t)
         {
-            return Err(ModelError::new("posture", format!("thoracic: \"{t}\" is not an external pressure of the model")));
+            return Err(ModelError::new(
+                "posture",
+                format!("thoracic: \"{t}\" is not an external pressure of the model"),
+            ));
         }
         let taken = |n: &str| {
             self.compartment_index(n).is_some()
