@@ -1758,6 +1758,9 @@ impl Network {
         if r.since_sample.is_finite() {
             // Linear from the last sample's values to the new ones over one interval.
             let w = (r.since_sample / REFLEX_INTERVAL_S).min(1.0);
+            // The netlist's copy (what a saved scenario holds) at the interval's
+            // ends only: the live laws are what the step and `params` read.
+            let mirror = w == 0.0 || w >= 1.0;
             if w >= 1.0 {
                 r.since_sample = f64::INFINITY;
             }
@@ -1766,13 +1769,17 @@ impl Network {
                 r.offset_v0[k] = r.from_v0[k] + (r.to_v0[k] - r.from_v0[k]) * w;
                 let rv = (r.basal_r[k] + r.offset_r[k]).clamp(1e-3, CONTROLLED_RESISTANCE.1);
                 let v0 = (r.basal_v0[k] + r.offset_v0[k]).clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
-                for law in [&mut conns[j], &mut netlist.connections[j].law] {
-                    if let Some(slot) = law.resistance_mut() {
+                if let Some(slot) = conns[j].resistance_mut() {
+                    *slot = rv;
+                }
+                if let Some(slot) = laws[i].unstressed_volume_mut() {
+                    *slot = v0;
+                }
+                if mirror {
+                    if let Some(slot) = netlist.connections[j].law.resistance_mut() {
                         *slot = rv;
                     }
-                }
-                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
-                    if let Some(slot) = law.unstressed_volume_mut() {
+                    if let Some(slot) = netlist.compartments[i].law.unstressed_volume_mut() {
                         *slot = v0;
                     }
                 }
