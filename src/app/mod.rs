@@ -21,6 +21,7 @@ pub mod manoeuvres;
 pub mod palette;
 pub mod platform;
 pub mod plots;
+pub mod posture;
 pub mod readouts;
 pub mod reflex;
 pub mod scenario_compare;

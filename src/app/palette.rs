@@ -212,7 +212,7 @@ mod tests {
     fn curve_colours_stay_apart_for_deuteranopia_and_protanopia() {
         use super::super::plots::{BASELINE_GREY, COLORS, ramp_color};
         use super::super::scenario_compare::{COLOR_A, COLOR_B};
-        use super::super::trend::{EFFECTOR_COLORS, HR_COLOR, MAP_COLOR};
+        use super::super::trend::{EFFECTOR_COLORS, HR_COLOR, MAP_COLOR, SV_COLOR};
         // Wiggers plots: any of the compartment colours may share a plot (LV,
         // RV, arteries, atria, septum, pericardium), and the baseline's grey.
         let names = ["LV", "RV", "artery", "atrium", "septum", "pericardium"];
@@ -226,8 +226,8 @@ mod tests {
         }
         // Occlusion loops: the ramp's ends, with the LV loop.
         assert_distinct("occlusion", &[("first", ramp_color(0, 2)), ("last", ramp_color(1, 2)), ("LV", COLORS[0])]);
-        // Trend strip: HR with MAP; the effectors among themselves.
-        assert_distinct("trend HR/MAP", &[("HR", HR_COLOR), ("MAP", MAP_COLOR)]);
+        // Trend strip: HR with MAP and SV (one key); the effectors among themselves.
+        assert_distinct("trend HR/MAP/SV", &[("HR", HR_COLOR), ("MAP", MAP_COLOR), ("SV", SV_COLOR)]);
         let effectors: Vec<(&str, Color32)> = EFFECTOR_COLORS.iter().map(|c| ("effector", *c)).collect();
         assert_distinct("trend effectors", &effectors);
         // Compare: A with B.
