@@ -32,6 +32,7 @@ use super::HaemoApp;
 use super::commands::Command;
 use super::core::CUSTOM;
 use super::settings::{SPEED_RANGE, clamp_speed};
+use super::share::percent_decode;
 use super::ui::{ParamGroup, param_rows, plain};
 
 /// Which plots the view shows.
@@ -225,26 +226,6 @@ pub fn parse_view(text: &str) -> Result<Option<View>, String> {
         }
     }
     Ok(Some(view))
-}
-
-fn percent_decode(text: &str) -> String {
-    let bytes = text.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        let hex = bytes.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
-        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
-            (b'%', Some(b)) => {
-                out.push(b);
-                i += 3;
-            }
-            (c, _) => {
-                out.push(c);
-                i += 1;
-            }
-        }
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 /// The view's keys to append to a compact or long fragment (`&embed=1&plots=pv…`):

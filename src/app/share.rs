@@ -61,7 +61,7 @@ fn number_text(v: f64) -> String {
 }
 
 /// `%XX` escapes decoded (a browser or a chat program may add them).
-fn percent_decode(text: &str) -> String {
+pub(super) fn percent_decode(text: &str) -> String {
     let bytes = text.as_bytes();
     let mut out = Vec::with_capacity(bytes.len());
     let mut i = 0;

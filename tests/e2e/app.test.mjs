@@ -18,7 +18,7 @@ import { inflateSync } from "node:zlib";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
 import { reflexChecks } from "./reflex.mjs";
-import { launchChromium } from "./browser.mjs";
+import { checker, launchChromium } from "./browser.mjs";
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const require = createRequire(join(ROOT, "web", "package.json"));
@@ -33,25 +33,9 @@ const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
 const DRAG_MS = 5_000;
 const DT_S = 1e-4; // the app's time step (stated in the README); used for ns/step
 
-const results = [];
+const { results, check, assert } = checker();
 const report = { url: URL_, viewport: VIEWPORT, started: new Date().toISOString() };
 
-async function check(name, fn) {
-  const t0 = Date.now();
-  try {
-    const detail = await fn();
-    results.push({ name, ok: true });
-    console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
-    return true;
-  } catch (err) {
-    results.push({ name, ok: false, error: String(err?.message ?? err) });
-    console.log(`FAIL ${name} — ${err?.stack ?? err}`);
-    return false;
-  }
-}
-function assert(cond, msg) {
-  if (!cond) throw new Error(msg);
-}
 
 /** Decodes an 8-bit, non-interlaced RGB/RGBA PNG (what Chromium's screenshots are). */
 function decodePng(buf) {

@@ -11,3 +11,28 @@ export function launchChromium(chromium, extraArgs = []) {
       "--disable-dev-shm-usage", ...extraArgs],
   });
 }
+
+/**
+ * A script's checks: `check(name, fn)` runs `fn`, prints "ok"/"FAIL" with its detail and time,
+ * records `{ name, ok, error }` in `results` and returns whether it passed; `assert` throws.
+ */
+export function checker() {
+  const results = [];
+  async function check(name, fn) {
+    const t0 = Date.now();
+    try {
+      const detail = await fn();
+      results.push({ name, ok: true });
+      console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
+      return true;
+    } catch (err) {
+      results.push({ name, ok: false, error: String(err?.message ?? err) });
+      console.log(`FAIL ${name} — ${err?.stack ?? err}`);
+      return false;
+    }
+  }
+  function assert(cond, msg) {
+    if (!cond) throw new Error(msg);
+  }
+  return { results, check, assert };
+}

@@ -13,7 +13,7 @@ import { createRequire } from "node:module";
 import { mkdirSync } from "node:fs";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
-import { launchChromium } from "./browser.mjs";
+import { checker, launchChromium } from "./browser.mjs";
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const require = createRequire(join(ROOT, "web", "package.json"));
@@ -23,21 +23,7 @@ const URL_ = (process.env.HAEMOLAB_URL ?? "http://127.0.0.1:8080/").replace(/\/?
 const OUT = process.env.CARGO_TARGET_DIR ?? join(ROOT, "target");
 const START_TIMEOUT = 120_000; // two apps on software WebGL, 2 busy cores
 
-const results = [];
-async function check(name, fn) {
-  const t0 = Date.now();
-  try {
-    const detail = await fn();
-    results.push(true);
-    console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
-  } catch (err) {
-    results.push(false);
-    console.log(`FAIL ${name} — ${err?.stack ?? err}`);
-  }
-}
-function assert(cond, msg) {
-  if (!cond) throw new Error(msg);
-}
+const { results, check, assert } = checker();
 
 // The views framed side by side: the six-compartment model's PV loop only (aortic
 // stenosis, paused), and ursino's Wiggers diagram with two sliders and the read-outs.
@@ -144,6 +130,6 @@ try {
 } finally {
   await browser.close();
 }
-const passed = results.filter(Boolean).length;
+const passed = results.filter((r) => r.ok).length;
 console.log(`embed e2e: ${passed} passed, ${results.length - passed} failed`);
 process.exit(passed === results.length ? 0 : 1);

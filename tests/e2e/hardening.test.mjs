@@ -19,7 +19,7 @@
 import { createRequire } from "node:module";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
-import { launchChromium } from "./browser.mjs";
+import { checker, launchChromium } from "./browser.mjs";
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const require = createRequire(join(ROOT, "web", "package.json"));
@@ -27,22 +27,8 @@ const { chromium } = require("playwright-core");
 
 const URL_ = process.env.HAEMOLAB_URL ?? "http://127.0.0.1:8080/";
 const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
-const results = [];
+const { results, check, assert } = checker();
 
-async function check(name, fn) {
-  const t0 = Date.now();
-  try {
-    const detail = await fn();
-    results.push({ name, ok: true });
-    console.log(`ok   ${name}${detail ? ` — ${detail}` : ""} (${Date.now() - t0} ms)`);
-  } catch (err) {
-    results.push({ name, ok: false });
-    console.log(`FAIL ${name} — ${err?.stack ?? err}`);
-  }
-}
-function assert(cond, msg) {
-  if (!cond) throw new Error(msg);
-}
 const waitForHook = (page) =>
   page.waitForFunction(() => typeof window.haemolab === "object" && window.haemolab !== null
     && typeof window.haemolab.metrics === "function", null, { timeout: START_TIMEOUT });
