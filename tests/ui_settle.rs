@@ -249,8 +249,10 @@ fn smiths_shot_runs_over_frames_to_the_blocking_steady_state() {
             // The frame's steps count the shot's (the next frame's budget comes from them).
             assert!(core.frame.steps >= 7000, "{model}: {} steps in the first frame", core.frame.steps);
         }
+        // More than one frame is the point; how many more depends on the
+        // model's shot (smith-2004's takes 2, smith's 3 or more).
         let frames = 1 + settle_frames(&mut app, 10_000);
-        assert!(frames > 2, "{model}: settled in {frames} frames");
+        assert!(frames >= 2, "{model}: settled in {frames} frames");
         assert_eq!(snapshot(&app), snapshot(&common::app(model)), "{model}: not the blocking steady state");
         assert_eq!(app.core.borrow().last_settle.as_ref().map(|r| r.converged), Some(true), "{model}");
     }
