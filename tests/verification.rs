@@ -430,7 +430,13 @@ fn scenarios_move_readouts_in_the_stated_directions() {
     let mut failures = Vec::new();
     let mut bases: BTreeMap<String, BTreeMap<String, Option<f64>>> = BTreeMap::new();
     for scenario in &scenarios {
-        assert!(!scenario.expect.is_empty(), "scenario {} has no `expect` entries", scenario.name);
+        // A posture scenario opens supine, as its base model, and its claims are about
+        // the live tilt or LBNP: `tests/heldt_scenarios.rs` asserts them (every one).
+        assert!(
+            !scenario.expect.is_empty() || scenario.group == "Posture",
+            "scenario {} has no `expect` entries",
+            scenario.name
+        );
         assert!(!scenario.models.is_empty(), "scenario {} applies to no model", scenario.name);
         for model in &scenario.models {
             let base = bases
