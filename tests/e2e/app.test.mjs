@@ -406,7 +406,10 @@ try {
       report.switch_frames.smith = smithRows.map((row) => ({ switch: row.switch, longest_frame_ms: row.longest_frame_ms,
         longest_sim_ms: row.longest_sim_ms, settled_in_frames: row.settled_in_frames }));
       for (const row of smithRows) {
-        assert(row.settled_in_frames > 1, `${row.switch}: the shot ran in ${row.settled_in_frames} frame (expected several)`);
+        // A shot that fits one frame's budget may end in it (smith-2004 on a quiet machine);
+        // one that does not must run over several (before: 48 ms of Smith's shot in one frame).
+        assert(row.settled_in_frames > 1 || row.longest_sim_ms <= 16,
+          `${row.switch}: the shot ran in ${row.settled_in_frames} frame with ${row.longest_sim_ms.toFixed(1)} ms of simulation`);
       }
       assert(r.status.model === "six" && !r.status.error, `after the switches: ${JSON.stringify(r.status)}`);
       // Software-rendered headless frames are slow by themselves (quiet median below): a switch
