@@ -63,6 +63,9 @@ struct Mirror {
     built_for: (String, String, Vec<String>),
     controls: web_sys::Element,
     table: web_sys::Element,
+    /// (block title, read-out labels) the table was built for, and its value cells.
+    table_labels: Vec<(&'static str, Vec<&'static str>)>,
+    table_cells: Vec<web_sys::Element>,
     summary: web_sys::Element,
     last_summary_ms: f64,
     /// (path, min, max, log, input) of each range input.
@@ -209,9 +212,42 @@ impl Mirror {
         Ok(())
     }
 
+    /// The read-outs table's structure: a caption, a header row per block, a
+    /// row per read-out; its value cells are kept in `table_cells`.
+    fn build_table(&mut self, blocks: &[(&'static str, Vec<crate::app::readouts::Readout>)]) -> Result<(), JsValue> {
+        let d = &self.document;
+        self.table.set_inner_html("");
+        self.table_cells.clear();
+        let caption = el(d, "caption")?;
+        caption.set_text_content(Some("Read-outs (last beat)"));
+        self.table.append_child(&caption)?;
+        for (title, rows) in blocks {
+            let tr = el(d, "tr")?;
+            let th = el(d, "th")?;
+            th.set_attribute("colspan", "2")?;
+            th.set_attribute("scope", "colgroup")?;
+            th.set_text_content(Some(title));
+            tr.append_child(&th)?;
+            self.table.append_child(&tr)?;
+            for r in rows {
+                let tr = el(d, "tr")?;
+                let th = el(d, "th")?;
+                th.set_attribute("scope", "row")?;
+                th.set_text_content(Some(r.label));
+                let td = el(d, "td")?;
+                tr.append_child(&th)?;
+                tr.append_child(&td)?;
+                self.table.append_child(&tr)?;
+                self.table_cells.push(td);
+            }
+        }
+        Ok(())
+    }
+
     fn refresh(&mut self, now_ms: f64) -> Result<(), JsValue> {
         self.rebuild()?;
-        let Ok(core) = self.core.try_borrow() else { return Ok(()) };
+        let shared = self.core.clone();
+        let Ok(core) = shared.try_borrow() else { return Ok(()) };
         // Slider values follow the app (not the one being operated).
         let active = self.document.active_element();
         let params = core.sim.network().params();
@@ -226,31 +262,20 @@ impl Mirror {
                 let _ = input.set_attribute("aria-valuetext", &value_text(p.value, p.unit.symbol()));
             }
         }
-        // Read-outs table.
-        let d = &self.document;
-        self.table.set_inner_html("");
-        let caption = el(d, "caption")?;
-        caption.set_text_content(Some("Read-outs (last beat)"));
-        self.table.append_child(&caption)?;
+        // Read-outs table: rebuilt only when its rows change (a model or block
+        // switch); otherwise only the values' text, so a screen reader reading the
+        // table keeps its place.
         let blocks = readout_blocks(&core, None, PressureUnit::Mmhg);
-        for (title, rows) in &blocks {
-            let tr = el(d, "tr")?;
-            let th = el(d, "th")?;
-            th.set_attribute("colspan", "2")?;
-            th.set_attribute("scope", "colgroup")?;
-            th.set_text_content(Some(title));
-            tr.append_child(&th)?;
-            self.table.append_child(&tr)?;
-            for r in rows {
-                let tr = el(d, "tr")?;
-                let th = el(d, "th")?;
-                th.set_attribute("scope", "row")?;
-                th.set_text_content(Some(r.label));
-                let td = el(d, "td")?;
-                td.set_text_content(Some(&r.text()));
-                tr.append_child(&th)?;
-                tr.append_child(&td)?;
-                self.table.append_child(&tr)?;
+        let labels: Vec<(&'static str, Vec<&'static str>)> =
+            blocks.iter().map(|(title, rows)| (*title, rows.iter().map(|r| r.label).collect())).collect();
+        if labels != self.table_labels {
+            self.build_table(&blocks)?;
+            self.table_labels = labels;
+        }
+        for (cell, r) in self.table_cells.iter().zip(blocks.iter().flat_map(|(_, rows)| rows)) {
+            let text = r.text();
+            if cell.text_content().as_deref() != Some(text.as_str()) {
+                cell.set_text_content(Some(&text));
             }
         }
         // Spoken summary, at most every few seconds and only when it changed.
@@ -319,6 +344,8 @@ pub fn install(core: SharedCore) -> Result<(), JsValue> {
         built_for: Default::default(),
         controls,
         table,
+        table_labels: Vec::new(),
+        table_cells: Vec::new(),
         summary,
         last_summary_ms: f64::NEG_INFINITY,
         ranges: Vec::new(),
