@@ -220,6 +220,7 @@ proptest! {
     fn random_command_sequences_keep_the_app_consistent(
         commands in prop::collection::vec((any::<u8>(), 0usize..10_000, any::<u8>(), 0.0f64..1.0), 6),
     ) {
+        fuzz_common::progress("commands");
         HARNESS.with(|cell| -> Result<(), TestCaseError> {
             let mut slot = cell.borrow_mut();
             let harness = slot.get_or_insert_with(|| common::frame_harness(common::app("three"), [1280.0, 800.0]));

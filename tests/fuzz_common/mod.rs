@@ -64,3 +64,28 @@ pub fn value_in_and_beyond(min: f64, max: f64, selector: u8, u: f64) -> f64 {
         s => SPECIAL[(s as usize * 7 + (u * 1000.0) as usize) % SPECIAL.len()],
     }
 }
+
+/// With `HAEMOLAB_FUZZ_PROGRESS=N` set (the long run sets it), prints every
+/// N-th case of a target to stderr with the elapsed time and the process's
+/// resident memory, so a long run shows its pace and memory over time.
+pub fn progress(target: &str) {
+    use std::sync::OnceLock;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::time::Instant;
+    static START: OnceLock<Instant> = OnceLock::new();
+    static DONE: AtomicU64 = AtomicU64::new(0);
+    let every: u64 = match std::env::var("HAEMOLAB_FUZZ_PROGRESS").ok().and_then(|s| s.trim().parse().ok()) {
+        Some(n) if n > 0 => n,
+        _ => return,
+    };
+    let start = START.get_or_init(Instant::now);
+    let n = DONE.fetch_add(1, Ordering::Relaxed) + 1;
+    if n.is_multiple_of(every) {
+        // VmRSS from /proc (Linux); "?" elsewhere.
+        let rss = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS:")).map(|l| l[6..].trim().to_string()))
+            .unwrap_or_else(|| "?".into());
+        eprintln!("[fuzz {target}] case {n} (with shrinking), {:.0} s, RSS {rss}", start.elapsed().as_secs_f64());
+    }
+}
