@@ -5,8 +5,9 @@
 //! units `haemolab models` lists). A row runs exactly what `haemolab simulate
 //! --model M [--scenario S] --set …` runs without `--beats`/`--duration`: the
 //! default scheme and step, the shooting settle of at most
-//! [`MAX_SETTLE_BEATS`] beats, one analysed beat. Its read-outs are that
-//! run's `metrics`, bit for bit, plus a [`Status`]:
+//! [`MAX_SETTLE_BEATS`] beats (fewer with [`Batch::with_max_beats`],
+//! `--max-beats`), one analysed beat. Its read-outs are that run's
+//! `metrics`, bit for bit, plus a [`Status`]:
 //!
 //! - `ok`: the steady state was reached;
 //! - `not_converged`: the run ended at the beat limit without meeting the
@@ -19,9 +20,14 @@
 //! in input order, so the result is the same, bit for bit, for any number
 //! of jobs. The runs read no clock: only the caller's progress callback
 //! sees time pass.
+//!
+//! The results are one table ([`results_table`]), written as CSV
+//! ([`results_csv`]) or Parquet ([`write_parquet`]) with the same columns,
+//! rows and values.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
@@ -89,6 +95,8 @@ pub struct Batch {
     model: String,
     netlist: Netlist,
     columns: Vec<String>,
+    max_beats: u64,
+    reflex: bool,
 }
 
 impl Batch {
@@ -106,7 +114,37 @@ impl Batch {
                 return Err(format!("parameter \"{name}\" is given twice (two columns of the same name)"));
             }
         }
-        Ok(Self { model: model.to_string(), netlist, columns: columns.to_vec() })
+        let reflex = sim.network().has_controllers();
+        Ok(Self { model: model.to_string(), netlist, columns: columns.to_vec(), max_beats: MAX_SETTLE_BEATS, reflex })
+    }
+
+    /// Bounds each row's settle to `max_beats` beats (within [1,
+    /// [`MAX_SETTLE_BEATS`]]; the default is the bound of `simulate`): a row
+    /// that needs more ends `not_converged`. The bound is the one `simulate`
+    /// gives [`Simulation::reach_steady_state`]: shooting looks at it between
+    /// its Newton iterations (a Jacobian takes a beat per state variable), so
+    /// a row that stops while shooting may have run a few beats more
+    /// (`settle_beats` says how many); a row finished beat by beat stops at
+    /// it. A model with a baroreflex settles in phases with their own beat
+    /// limits and refuses it.
+    pub fn with_max_beats(mut self, max_beats: u64) -> Result<Self, String> {
+        if !(1..=MAX_SETTLE_BEATS).contains(&max_beats) {
+            return Err(format!("--max-beats must be within [1, {MAX_SETTLE_BEATS}], got {max_beats}"));
+        }
+        if self.reflex && max_beats != MAX_SETTLE_BEATS {
+            return Err(format!(
+                "--max-beats: {} has a baroreflex, whose settle runs in phases with their own beat limits; \
+                 --max-beats bounds the settle of models without one",
+                self.model
+            ));
+        }
+        self.max_beats = max_beats;
+        Ok(self)
+    }
+
+    /// The settle's beat limit of each row.
+    pub fn max_beats(&self) -> u64 {
+        self.max_beats
     }
 
     /// The parameter paths, one per value of a row.
@@ -146,19 +184,20 @@ impl Batch {
             return RowResult::failed(Status::Rejected, e.to_string());
         }
         let period = 60.0 / sim.network().heart_rate_bpm();
-        let what = format!("the steady-state run (at most {MAX_SETTLE_BEATS} beats)");
-        if let Err(e) = limits::check_run_length(&what, MAX_SETTLE_BEATS as f64 * period, sim.dt()) {
+        let max_beats = self.max_beats;
+        let what = format!("the steady-state run (at most {max_beats} beats)");
+        if let Err(e) = limits::check_run_length(&what, max_beats as f64 * period, sim.dt()) {
             return RowResult::failed(Status::Rejected, e);
         }
-        match sim.reach_steady_state(SettleMethod::Shooting, MAX_SETTLE_BEATS, STEADY_STATE_TOLERANCE) {
+        match sim.reach_steady_state(SettleMethod::Shooting, max_beats, STEADY_STATE_TOLERANCE) {
             Ok(report) => {
                 let metrics = sim.last_beat().map(|b| b.metrics(sim.network())).unwrap_or_default();
                 let (status, reason) = if report.converged {
                     (Status::Ok, String::new())
                 } else {
                     let mut reason = format!(
-                        "no steady state within {MAX_SETTLE_BEATS} beats (residual {:.3e}, tolerance {STEADY_STATE_TOLERANCE:e})",
-                        report.residual
+                        "no steady state within the limit of {max_beats} beats ({} run, residual {:.3e}, tolerance {STEADY_STATE_TOLERANCE:e})",
+                        report.beats, report.residual
                     );
                     if let Some(note) = &report.note {
                         let _ = write!(reason, "; {note}");
@@ -331,34 +370,138 @@ pub fn metric_keys(results: &[RowResult]) -> Vec<String> {
     keys.into_iter().map(String::from).collect()
 }
 
-/// The output CSV: `row`, the parameters, `status`, `reason`, `settle_beats`,
-/// `residual`, then the read-outs. Numbers are written in full (shortest text
-/// that reads back to the same `f64`); a missing read-out is an empty cell.
+/// The cells of one output column.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Cells {
+    /// Whole numbers (`row`, `settle_beats`); `None` is an empty cell.
+    Int(Vec<Option<i64>>),
+    /// Numbers (the parameters, `residual`, the read-outs); `None` is an empty cell.
+    Float(Vec<Option<f64>>),
+    /// Text (`status`, `reason`; empty text when ok).
+    Text(Vec<String>),
+}
+
+/// One output column: its name and cells, one per row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Column {
+    /// The header.
+    pub name: String,
+    /// The cells.
+    pub cells: Cells,
+}
+
+/// The output table, in input order: `row` (0, 1, …), the parameters
+/// (empty where the row had no value), `status`, `reason`, `settle_beats`
+/// (empty for a row that did not run), `residual`, then the read-outs
+/// ([`metric_keys`]). A residual or read-out that is missing or not finite
+/// is an empty cell.
+pub fn results_table(columns: &[String], rows: &[Vec<f64>], results: &[RowResult]) -> Vec<Column> {
+    let column = |name: &str, cells: Cells| Column { name: name.to_string(), cells };
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let mut table = vec![column("row", Cells::Int((0..results.len()).map(|i| i64::try_from(i).ok()).collect()))];
+    for (j, name) in columns.iter().enumerate() {
+        let cells = rows.iter().take(results.len()).map(|row| row.get(j).copied().filter(|v| !v.is_nan()));
+        table.push(column(name, Cells::Float(cells.collect())));
+    }
+    table.push(column("status", Cells::Text(results.iter().map(|r| r.status.name().to_string()).collect())));
+    table.push(column("reason", Cells::Text(results.iter().map(|r| r.reason.clone()).collect())));
+    let beats = |r: &RowResult| match r.status {
+        Status::Ok | Status::NotConverged => i64::try_from(r.beats).ok(),
+        Status::Rejected | Status::Unstable => None,
+    };
+    table.push(column("settle_beats", Cells::Int(results.iter().map(beats).collect())));
+    table.push(column("residual", Cells::Float(results.iter().map(|r| finite(r.residual)).collect())));
+    for key in metric_keys(results) {
+        let cells = results.iter().map(|r| r.metrics.get(&key).copied().flatten().and_then(finite)).collect();
+        table.push(column(&key, Cells::Float(cells)));
+    }
+    table
+}
+
+/// The output CSV ([`results_table`]). Numbers are written in full
+/// (shortest text that reads back to the same `f64`, [`full`]).
 pub fn results_csv(columns: &[String], rows: &[Vec<f64>], results: &[RowResult]) -> Result<String, String> {
-    let keys = metric_keys(results);
+    let table = results_table(columns, rows, results);
     let mut w = csv::Writer::from_writer(Vec::new());
-    let mut header: Vec<&str> = vec!["row"];
-    header.extend(columns.iter().map(String::as_str));
-    header.extend(["status", "reason", "settle_beats", "residual"]);
-    header.extend(keys.iter().map(String::as_str));
-    w.write_record(&header).map_err(|e| e.to_string())?;
-    let number = |v: f64| if v.is_finite() { full(v) } else { String::new() };
-    for (i, (row, r)) in rows.iter().zip(results).enumerate() {
-        let mut record: Vec<String> = vec![i.to_string()];
-        record.extend(row.iter().map(|&v| if v.is_nan() { String::new() } else { full(v) }));
-        record.push(r.status.name().to_string());
-        record.push(r.reason.clone());
-        record.push(if r.status == Status::Rejected || r.status == Status::Unstable {
-            String::new()
-        } else {
-            r.beats.to_string()
-        });
-        record.push(number(r.residual));
-        record.extend(keys.iter().map(|k| r.metrics.get(k).copied().flatten().map_or(String::new(), number)));
+    w.write_record(table.iter().map(|c| c.name.as_str())).map_err(|e| e.to_string())?;
+    let mut record: Vec<String> = Vec::with_capacity(table.len());
+    for i in 0..results.len() {
+        record.clear();
+        record.extend(table.iter().map(|c| match &c.cells {
+            Cells::Int(cells) => cells[i].map_or(String::new(), |v| v.to_string()),
+            Cells::Float(cells) => cells[i].map_or(String::new(), full),
+            Cells::Text(cells) => cells[i].clone(),
+        }));
         w.write_record(&record).map_err(|e| e.to_string())?;
     }
     let bytes = w.into_inner().map_err(|e| e.to_string())?;
     String::from_utf8(bytes).map_err(|e| e.to_string())
+}
+
+/// Writes `table` ([`results_table`]) to `out` as one Parquet file: one row
+/// group, a column per table column with the same name — `row` and
+/// `settle_beats` INT64, the numbers DOUBLE (the exact `f64`s), `status`
+/// and `reason` UTF-8 strings; an empty cell is a null — Snappy compressed.
+/// The bytes depend only on the table.
+pub fn write_parquet<W: std::io::Write + Send>(table: &[Column], out: W) -> Result<(), String> {
+    use parquet::basic::{Compression, LogicalType, Repetition, Type as Physical};
+    use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, Int64Type};
+    use parquet::file::properties::WriterProperties;
+    use parquet::file::writer::SerializedFileWriter;
+    use parquet::schema::types::Type;
+
+    let err = |e: parquet::errors::ParquetError| format!("Parquet: {e}");
+    let mut fields = Vec::with_capacity(table.len());
+    for c in table {
+        let (physical, repetition, logical) = match &c.cells {
+            Cells::Int(_) if c.name == "row" => (Physical::INT64, Repetition::REQUIRED, None),
+            Cells::Int(_) => (Physical::INT64, Repetition::OPTIONAL, None),
+            Cells::Float(_) => (Physical::DOUBLE, Repetition::OPTIONAL, None),
+            Cells::Text(_) => (Physical::BYTE_ARRAY, Repetition::REQUIRED, Some(LogicalType::String)),
+        };
+        let field = Type::primitive_type_builder(&c.name, physical)
+            .with_repetition(repetition)
+            .with_logical_type(logical)
+            .build()
+            .map_err(err)?;
+        fields.push(Arc::new(field));
+    }
+    let schema = Type::group_type_builder("haemolab_batch").with_fields(fields).build().map_err(err)?;
+    let properties = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    let mut writer = SerializedFileWriter::new(out, Arc::new(schema), Arc::new(properties)).map_err(err)?;
+    let mut group = writer.next_row_group().map_err(err)?;
+    for c in table {
+        let Some(mut column) = group.next_column().map_err(err)? else {
+            return Err(format!("Parquet: no column for \"{}\"", c.name));
+        };
+        match &c.cells {
+            Cells::Int(cells) if c.name == "row" => {
+                let values: Vec<i64> = cells.iter().map(|v| v.unwrap_or_default()).collect();
+                column.typed::<Int64Type>().write_batch(&values, None, None).map_err(err)?;
+            }
+            Cells::Int(cells) => {
+                let (values, levels) = present(cells);
+                column.typed::<Int64Type>().write_batch(&values, Some(&levels), None).map_err(err)?;
+            }
+            Cells::Float(cells) => {
+                let (values, levels) = present(cells);
+                column.typed::<DoubleType>().write_batch(&values, Some(&levels), None).map_err(err)?;
+            }
+            Cells::Text(cells) => {
+                let values: Vec<ByteArray> = cells.iter().map(|s| ByteArray::from(s.as_str())).collect();
+                column.typed::<ByteArrayType>().write_batch(&values, None, None).map_err(err)?;
+            }
+        }
+        column.close().map_err(err)?;
+    }
+    group.close().map_err(err)?;
+    writer.close().map_err(err)?;
+    Ok(())
+}
+
+/// The values of the present cells and every cell's definition level (1 present, 0 null).
+fn present<T: Copy>(cells: &[Option<T>]) -> (Vec<T>, Vec<i16>) {
+    (cells.iter().flatten().copied().collect(), cells.iter().map(|v| i16::from(v.is_some())).collect())
 }
 
 /// The shortest text that reads back to `v` exactly: plain, or with an

@@ -10,12 +10,12 @@
 //! haemolab fit --model <M> [--scenario NAME] [--set NAME=VALUE]... --target METRIC=VALUE...
 //!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N]
 //! haemolab batch --model <M> [--scenario NAME] (--samples FILE.csv | --grid NAME=LO:HI:N ...)
-//!                [--jobs N] [--out FILE.csv]
+//!                [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
 //! haemolab models
 //! ```
 //! `batch` runs every row to the steady state as `simulate` does
-//! ([`crate::batch`]) and writes a CSV of the parameters, status, reason and
-//! metrics; a progress bar and a summary go to stderr.
+//! ([`crate::batch`]) and writes a CSV (or Parquet) of the parameters, status,
+//! reason and metrics; a progress bar and a summary go to stderr.
 //! `fit` prints the fit's JSON ([`crate::sim::fit`]): verdict, parameters,
 //! targets with their errors, `set_args` reproducing the fitted model.
 //! `simulate` prints one JSON object; without `--beats`/`--duration` it goes
@@ -208,10 +208,12 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                        hr_bpm, or any metric key of simulate)
   haemolab batch --model NAME [--scenario NAME]
                  (--samples FILE.csv | --grid PARAM=LO:HI:N ...)
-                 [--jobs N] [--out FILE.csv]
+                 [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
                        every row (a parameter set) to the steady state, in parallel:
                        the parameters, status (ok, not_converged, unstable, rejected),
                        reason and the metrics of simulate, as CSV (stdout without --out)
+                       or Parquet; --max-beats bounds each row's settle (default 2000,
+                       as simulate; a row that needs more is not_converged)
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -911,8 +913,11 @@ fn fit(args: &[String]) -> Result<String, CliError> {
 
 /// `haemolab batch`: parses its options, runs the rows ([`crate::batch`]), writes the CSV.
 fn batch(args: &[String]) -> Result<String, CliError> {
-    use crate::batch::{Batch, GridAxis, Status, default_jobs, grid_rows, read_samples, results_csv};
+    use crate::batch::{
+        Batch, GridAxis, Status, default_jobs, grid_rows, read_samples, results_csv, results_table, write_parquet,
+    };
     let (mut model, mut scenario, mut samples, mut out, mut jobs) = (None, None, None, None, None);
+    let mut max_beats = None;
     let mut axes: Vec<GridAxis> = Vec::new();
     let mut it = args.iter();
     while let Some(flag) = it.next() {
@@ -929,17 +934,26 @@ fn batch(args: &[String]) -> Result<String, CliError> {
                 crate::batch::check_jobs(n).map_err(usage)?;
                 jobs = Some(n);
             }
+            "--max-beats" => {
+                let text = value("a number of beats")?;
+                let n: u64 =
+                    text.parse().map_err(|_| usage(format!("--max-beats: \"{text}\" is not a whole number")))?;
+                max_beats = Some(n);
+            }
             other => return Err(usage(format!("unknown option \"{other}\" for batch"))),
         }
     }
     let model = model.ok_or_else(|| usage(format!("batch needs --model ({})", presets::model_names().join("|"))))?;
-    if let Some(path) = &out
-        && !path.to_ascii_lowercase().ends_with(".csv")
-    {
-        return Err(usage(format!(
-            "--out \"{path}\": batch writes CSV only (FILE.csv); for Parquet, convert it (pandas: read_csv(…).to_parquet(…))"
-        )));
-    }
+    let parquet = match &out {
+        None => false,
+        Some(path) => {
+            let lower = path.to_ascii_lowercase();
+            if !lower.ends_with(".csv") && !lower.ends_with(".parquet") {
+                return Err(usage(format!("--out \"{path}\": batch writes FILE.csv or FILE.parquet")));
+            }
+            lower.ends_with(".parquet")
+        }
+    };
     let (columns, rows) = match (&samples, axes.is_empty()) {
         (Some(_), false) => return Err(usage("give --samples or --grid, not both")),
         (None, true) => return Err(usage("batch needs --samples FILE.csv or at least one --grid NAME=LO:HI:N")),
@@ -949,7 +963,17 @@ fn batch(args: &[String]) -> Result<String, CliError> {
         }
         (None, false) => (axes.iter().map(|a| a.name.clone()).collect(), grid_rows(&axes).map_err(usage)?),
     };
-    let batch = Batch::new(&model, scenario.as_deref(), &columns).map_err(usage)?;
+    let mut batch = Batch::new(&model, scenario.as_deref(), &columns).map_err(usage)?;
+    if let Some(n) = max_beats {
+        batch = batch.with_max_beats(n).map_err(usage)?;
+    }
+    // The file is made before the rows run: a path that cannot be written fails now, not after them.
+    let cannot_write =
+        |path: &str, e: &dyn std::fmt::Display| CliError { message: format!("cannot write \"{path}\": {e}"), code: 1 };
+    let file = match &out {
+        Some(path) => Some(std::fs::File::create(path).map_err(|e| cannot_write(path, &e))?),
+        None => None,
+    };
     let jobs = jobs.unwrap_or_else(default_jobs);
     // Drawn only when stderr is a terminal; a few redraws a second.
     let bar = indicatif::ProgressBar::with_draw_target(
@@ -963,7 +987,6 @@ fn batch(args: &[String]) -> Result<String, CliError> {
     let results = batch.run(&rows, jobs, &|_| bar.inc(1)).map_err(usage)?;
     let wall = began.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    let csv = results_csv(&columns, &rows, &results).map_err(|e| CliError { message: e, code: 1 })?;
     let count = |s: Status| results.iter().filter(|r| r.status == s).count();
     eprintln!(
         "haemolab batch: {} rows in {wall:.2} s ({:.1} rows/s, {jobs} jobs): {} ok, {} not_converged, {} unstable, {} rejected",
@@ -974,12 +997,19 @@ fn batch(args: &[String]) -> Result<String, CliError> {
         count(Status::Unstable),
         count(Status::Rejected)
     );
-    match out {
-        Some(path) => {
-            std::fs::write(&path, csv)
-                .map_err(|e| CliError { message: format!("cannot write \"{path}\": {e}"), code: 1 })?;
+    let csv = || results_csv(&columns, &rows, &results).map_err(|e| CliError { message: e, code: 1 });
+    match (out, file) {
+        (Some(path), Some(file)) => {
+            let mut file = std::io::BufWriter::new(file);
+            if parquet {
+                write_parquet(&results_table(&columns, &rows, &results), &mut file)
+                    .map_err(|e| cannot_write(&path, &e))?;
+            } else {
+                file.write_all(csv()?.as_bytes()).map_err(|e| cannot_write(&path, &e))?;
+            }
+            file.flush().map_err(|e| cannot_write(&path, &e))?;
             Ok(String::new())
         }
-        None => Ok(csv),
+        _ => csv(),
     }
 }

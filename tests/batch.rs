@@ -1,5 +1,6 @@
 //! `haemolab batch`: a row is the same run as `simulate`, the output does not
-//! depend on `--jobs`, bad rows get a status and the others run.
+//! depend on `--jobs`, bad rows get a status and the others run, the Parquet
+//! output holds the CSV's values.
 
 // `haemolab batch` and the `csv` crate are native only.
 #![cfg(not(target_arch = "wasm32"))]
@@ -144,14 +145,24 @@ fn the_output_is_the_same_for_one_and_two_jobs() {
 #[test]
 fn errors_that_concern_every_row_stop_before_any_runs() {
     let samples = temp_file("unknown.csv", "sys.resistance,no.such\n1,2\n");
-    let cases: [(&[&str], &str); 8] = [
+    let cases: [(&[&str], &str); 12] = [
         (&["batch", "--grid", "heart_rate=60:80:2"], "batch needs --model"),
         (&["batch", "--model", "six"], "batch needs --samples FILE.csv or at least one --grid"),
         (&["batch", "--model", "nope", "--grid", "heart_rate=60:80:2"], "nope"),
         (&["batch", "--model", "six", "--samples", &samples], "parameter \"no.such\""),
         (&["batch", "--model", "six", "--grid", "heart_rate=60:80"], "--grid expects NAME=LO:HI:N"),
         (&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--jobs", "0"], "--jobs must be within"),
-        (&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--out", "x.parquet"], "CSV only"),
+        (&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--out", "x.json"], "FILE.csv or FILE.parquet"),
+        (
+            &["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--max-beats", "0"],
+            "--max-beats must be within",
+        ),
+        (&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--max-beats", "2001"], "[1, 2000], got 2001"),
+        (&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--max-beats", "2.5"], "not a whole number"),
+        (
+            &["batch", "--model", "ursino", "--grid", "heart_rate=60:80:2", "--max-beats", "50"],
+            "ursino has a baroreflex",
+        ),
         (&["batch", "--model", "six", "--grid", "a=1:2:1000", "--grid", "b=1:2:1000001"], "N must be a whole number"),
     ];
     for (args, message) in cases {
@@ -163,4 +174,127 @@ fn errors_that_concern_every_row_stop_before_any_runs() {
     }
     let out = haemolab(&["batch", "--model", "six", "--grid", "heart_rate=60:80:1000", "--grid", "lv.ees=0.5:1:1001"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("a batch takes at most 1000000"));
+}
+
+#[test]
+fn a_row_over_its_beat_limit_is_not_converged_and_the_others_run() {
+    // At 180 bpm the beat is not a whole number of steps: the shot orbit repeats only
+    // approximately and the settle finishes beat by beat, 27–28 beats in all; at 60 and
+    // 120 bpm shooting converges in 15–16 (the `settle_beats` asserted below).
+    let grid = ["batch", "--model", "six", "--grid", "heart_rate=60:180:3", "--jobs", "2"];
+    let out = haemolab(&[&grid[..], &["--max-beats", "20"]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("2 ok, 1 not_converged, 0 unstable, 0 rejected"), "{stderr}");
+    let rows = parse_csv(&String::from_utf8(out.stdout).unwrap());
+    let status: Vec<&str> = rows.iter().map(|r| r["status"].as_str()).collect();
+    assert_eq!(status, ["ok", "ok", "not_converged"]);
+    let slow = &rows[2];
+    assert_eq!(slow["settle_beats"], "20", "finished beat by beat: it stops at the limit");
+    let reason = &slow["reason"];
+    assert!(reason.starts_with("no steady state within the limit of 20 beats (20 run, residual "), "{reason}");
+    assert!(reason.contains("tolerance 1e-6") && reason.contains("finished beat by beat"), "{reason}");
+    let residual: f64 = slow["residual"].parse().unwrap();
+    assert!(residual > 1e-6 && residual < 1e-3, "residual {residual}");
+    // The read-outs are of the last beat run: there, and near the steady state's.
+    assert_eq!(slow["hr_bpm"].parse::<f64>().unwrap().round(), 180.0);
+    let sv: f64 = slow["sv_ml"].parse().unwrap();
+    // The rows within the limit are what `simulate` gives them (its limit is 2000).
+    assert_row_is_simulate(&rows[0], "six", None, &[("heart_rate", 60.0)]);
+    assert_row_is_simulate(&rows[1], "six", None, &[("heart_rate", 120.0)]);
+    for r in [0, 1] {
+        let beats: u64 = rows[r]["settle_beats"].parse().unwrap();
+        assert!(beats < 20, "row {r}: {beats} beats");
+    }
+    // Without the limit the same row converges: the limit is what stopped it.
+    let rows = parse_csv(&stdout(&grid));
+    assert_eq!(rows[2]["status"], "ok");
+    let beats: u64 = rows[2]["settle_beats"].parse().unwrap();
+    assert!((21..100).contains(&beats), "{beats} beats");
+    let settled: f64 = rows[2]["sv_ml"].parse().unwrap();
+    assert!((sv - settled).abs() < 1e-3 * settled, "SV {sv} after 20 beats, {settled} at the steady state");
+    assert_row_is_simulate(&rows[2], "six", None, &[("heart_rate", 180.0)]);
+}
+
+/// Every cell of the Parquet file `path` against the CSV `csv_text`: the same
+/// columns in the same order, the same rows; a number bit for bit, an empty
+/// cell a null, text as text. Returns the numbers and nulls it compared.
+fn assert_parquet_is_csv(path: &str, csv_text: &str) -> (usize, usize) {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+    let reader = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    let mut csv_reader = csv::Reader::from_reader(csv_text.as_bytes());
+    let header: Vec<String> = csv_reader.headers().unwrap().iter().map(String::from).collect();
+    let names: Vec<String> =
+        reader.metadata().file_metadata().schema_descr().columns().iter().map(|c| c.name().to_string()).collect();
+    assert_eq!(names, header);
+    let records: Vec<csv::StringRecord> = csv_reader.records().map(Result::unwrap).collect();
+    assert_eq!(reader.metadata().file_metadata().num_rows(), records.len() as i64);
+    let (mut numbers, mut nulls) = (0, 0);
+    for (i, (row, record)) in reader.get_row_iter(None).unwrap().zip(&records).enumerate() {
+        let row = row.unwrap();
+        let fields: Vec<(&String, &Field)> = row.get_column_iter().collect();
+        assert_eq!(fields.len(), record.len(), "row {i}");
+        for ((name, field), cell) in fields.into_iter().zip(record) {
+            match field {
+                Field::Null => {
+                    assert_eq!(cell, "", "row {i} {name}: null in Parquet, \"{cell}\" in the CSV");
+                    nulls += 1;
+                }
+                Field::Double(v) => {
+                    let c: f64 = cell.parse().unwrap_or_else(|_| panic!("row {i} {name}: {v} vs \"{cell}\""));
+                    assert_eq!(v.to_bits(), c.to_bits(), "row {i} {name}: Parquet {v:e}, CSV {cell}");
+                    numbers += 1;
+                }
+                Field::Long(n) => assert_eq!(n.to_string(), cell, "row {i} {name}"),
+                Field::Str(s) => {
+                    assert!(name == "status" || name == "reason", "{name} is text");
+                    assert_eq!(s, cell, "row {i} {name}");
+                }
+                other => panic!("row {i} {name}: unexpected {other:?}"),
+            }
+        }
+    }
+    (numbers, nulls)
+}
+
+#[test]
+fn parquet_holds_the_csv_values_bit_for_bit() {
+    // MIXED has a missing parameter, rejected and unstable rows (empty read-outs) and ok rows.
+    let samples = temp_file("parquet.csv", MIXED);
+    let csv_text = stdout(&["batch", "--model", "six", "--samples", &samples, "--jobs", "1"]);
+    let one = temp_file("one.parquet", "");
+    let two = temp_file("two.PARQUET", "");
+    for (path, jobs) in [(&one, "1"), (&two, "2")] {
+        let out = stdout(&["batch", "--model", "six", "--samples", &samples, "--jobs", jobs, "--out", path]);
+        assert_eq!(out, "", "with --out nothing goes to stdout");
+    }
+    let bytes = std::fs::read(&one).unwrap();
+    assert_eq!(&bytes[..4], b"PAR1");
+    assert_eq!(bytes, std::fs::read(&two).unwrap(), "the same file for 1 and 2 jobs");
+    let (numbers, nulls) = assert_parquet_is_csv(&one, &csv_text);
+    assert!(numbers > 100 && nulls > 50, "{numbers} numbers, {nulls} nulls: the check saw both");
+    // A grid, with a not_converged row (read-outs of its last beat) among ok ones.
+    let args = ["batch", "--model", "six", "--grid", "heart_rate=60:180:3", "--grid", "lv.ees=0.6:1:2"];
+    let grid = temp_file("grid.parquet", "");
+    let csv_text = stdout(&[&args[..], &["--max-beats", "20"]].concat());
+    assert!(csv_text.contains(",not_converged,"));
+    assert_eq!(stdout(&[&args[..], &["--max-beats", "20", "--out", &grid]].concat()), "");
+    assert!(assert_parquet_is_csv(&grid, &csv_text).0 > 300);
+}
+
+#[test]
+fn an_output_file_that_cannot_be_written_stops_before_any_row_runs() {
+    let dir = std::env::temp_dir().join(format!("haemolab-batch-test-{}", std::process::id()));
+    let folder = dir.join("a-folder.parquet");
+    std::fs::create_dir_all(&folder).unwrap();
+    let missing = dir.join("no-such-folder").join("out.parquet");
+    for path in [folder.to_string_lossy().into_owned(), missing.to_string_lossy().into_owned()] {
+        let out = haemolab(&["batch", "--model", "six", "--grid", "heart_rate=60:80:2", "--out", &path]);
+        assert_eq!(out.status.code(), Some(1), "{path}");
+        assert!(out.stdout.is_empty());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.starts_with(&format!("haemolab: error: cannot write \"{path}\": ")), "{stderr}");
+        assert!(!stderr.contains("rows in"), "no row ran: {stderr}");
+    }
 }
