@@ -202,6 +202,67 @@ def test_bad_rows_come_back_with_a_status_and_never_raise():
     pd.testing.assert_frame_equal(one, out)
 
 
+def test_a_row_over_its_beat_limit_is_not_converged_and_the_others_run():
+    # At 180 bpm the settle finishes beat by beat (27–28 beats); at 60 and 120 bpm shooting
+    # converges in 15–16 (as tests/batch.rs).
+    frame = pd.DataFrame({"heart_rate": [60.0, 120.0, 180.0]})
+    out = haemolab.batch("six", frame, jobs=2, max_beats=20)
+    assert list(out["status"]) == ["ok", "ok", "not_converged"]
+    slow = out.loc[2]
+    assert slow["reason"].startswith("no steady state within the limit of 20 beats (20 run, residual "), slow["reason"]
+    assert slow["settle_beats"] == 20 and 1e-6 < slow["residual"] < 1e-3
+    free = haemolab.batch("six", frame, jobs=2)
+    assert free.loc[2, "status"] == "ok" and free.loc[2, "settle_beats"] > 20
+    # The read-outs are of the last beat run: there, and near the steady state's.
+    assert round(slow["hr_bpm"]) == 180
+    assert abs(slow["sv_ml"] - free.loc[2, "sv_ml"]) < 1e-3 * free.loc[2, "sv_ml"]
+    pd.testing.assert_frame_equal(out.loc[[0, 1]], free.loc[[0, 1]])
+    with pytest.raises(haemolab.InputError, match=r"max_beats must be within \[1, 2000\], got 2001"):
+        haemolab.batch("six", frame, max_beats=2001)
+    with pytest.raises(haemolab.InputError, match="ursino has a baroreflex"):
+        haemolab.batch("ursino", {"heart_rate": [70.0]}, max_beats=50)
+
+
+def test_the_cli_parquet_reads_back_as_the_batch_frame(tmp_path):
+    mixed = pd.DataFrame(
+        {
+            "heart_rate": [80.0, 1000.0, 80.0, 80.0, 70.0],
+            "av.resistance": [0.02, 0.02, np.nan, 0.0001, 0.03],
+            "lv.ees": [0.75, 0.75, 0.75, 1000.0, 0.9],
+            "ao.compliance": [1.36, 1.36, 1.36, 0.01, 1.2],
+        }
+    )
+    cases = [(mixed, None), (pd.DataFrame({"heart_rate": [60.0, 120.0, 180.0]}), 20)]
+    for i, (frame, max_beats) in enumerate(cases):
+        samples_csv, out = tmp_path / f"samples{i}.csv", tmp_path / f"out{i}.parquet"
+        frame.to_csv(samples_csv, index=False)
+        args = ["batch", "--model", "six", "--samples", str(samples_csv), "--jobs", "2", "--out", str(out)]
+        done = cli(*args, *(["--max-beats", str(max_beats)] if max_beats else []))
+        assert done.returncode == 0 and done.stdout == "", done.stderr
+        got = pd.read_parquet(out)
+        py = haemolab.batch("six", frame, jobs=1, max_beats=max_beats)
+        assert list(got["row"]) == list(range(len(frame)))
+        assert list(got.columns) == ["row", *py.columns]
+        assert len(set(py["status"])) > 1, "a mix of statuses"
+        for c in py.columns:
+            if c in ("status", "reason"):
+                assert list(got[c]) == list(py[c]), c
+            elif c == "settle_beats":
+                assert got[c].astype("Int64").equals(py[c]), c
+            else:
+                # NaN (missing: a null in the file) in the same places; the parameters exactly, the
+                # read-outs as test_batch_equals_the_cli_batch (the CLI here is the debug build, the
+                # wheel the release one; tests/batch.rs checks the file against the CSV bit for bit).
+                a, b = got[c].to_numpy(np.float64), py[c].to_numpy(np.float64)
+                np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=c)
+                if c in frame.columns:
+                    np.testing.assert_array_equal(a, b, err_msg=c)
+                elif c == "residual":
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=c)
+                else:
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=c)
+
+
 @pytest.mark.parametrize(
     "model,frame,message",
     [

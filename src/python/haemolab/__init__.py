@@ -100,6 +100,7 @@ def batch(
     samples: Union[pd.DataFrame, Mapping[str, Any]],
     scenario: Optional[str] = None,
     jobs: Optional[int] = None,
+    max_beats: Optional[int] = None,
 ) -> pd.DataFrame:
     """Runs every row of ``samples`` to the steady state, in parallel, as ``haemolab batch``.
 
@@ -111,6 +112,10 @@ def batch(
         scenario: applied to every row (default ``"healthy"``).
         jobs: threads (default: every core). Results do not depend on it. Under
             Dask give 1 per single-threaded worker.
+        max_beats: bound each row's settle to this many beats (``--max-beats``;
+            default 2000, as :func:`simulate`): a row that needs more comes back
+            ``not_converged`` with the read-outs of its last beat. Not for a
+            model with a baroreflex (its settle has its own limits).
 
     Returns:
         A DataFrame with the index of ``samples``: its columns, then ``status``
@@ -122,7 +127,7 @@ def batch(
 
     Raises:
         InputError: unknown model, scenario or column name, a column that is not
-            numeric, a bad ``jobs``. A bad row never raises.
+            numeric, a bad ``jobs`` or ``max_beats``. A bad row never raises.
     """
     frame = samples if isinstance(samples, pd.DataFrame) else pd.DataFrame(samples)
     columns = [str(c) for c in frame.columns]
@@ -132,7 +137,9 @@ def batch(
         raise InputError(f"samples: every column must hold numbers (parameter values): {e}") from None
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise InputError(f"jobs must be a whole number within [1, 1024], got {jobs!r}")
-    out, keys = _core.batch(model, columns, values.tolist(), scenario, jobs)
+    if max_beats is not None and (isinstance(max_beats, bool) or not isinstance(max_beats, int) or max_beats < 1):
+        raise InputError(f"max_beats must be a whole number within [1, 2000], got {max_beats!r}")
+    out, keys = _core.batch(model, columns, values.tolist(), scenario, jobs, max_beats)
     index = frame.index
     data: Dict[str, Any] = {c: frame[c].to_numpy(dtype=np.float64, na_value=np.nan) for c in frame.columns}
     data["status"] = pd.Series(out["status"], index=index, dtype=object)

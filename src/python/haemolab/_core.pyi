@@ -28,6 +28,7 @@ def batch(
     rows: List[List[float]],
     scenario: Optional[str] = None,
     jobs: Optional[int] = None,
+    max_beats: Optional[int] = None,
 ) -> Tuple[Dict[str, Any], List[str]]:
     """`haemolab batch`: (output columns: status/reason/settle_beats lists, residual and metrics as f64 bytes; metric keys)."""
 

@@ -144,9 +144,10 @@ fn simulate<'py>(
 /// `haemolab batch` on `rows` (one list of values per row, in the order of
 /// `columns`): a dict of output columns (`status`, `reason` as lists;
 /// `settle_beats` as a list of int or None; `residual` and every metric as f64 bytes, NaN
-/// where missing) and the list of metric keys in order.
+/// where missing) and the list of metric keys in order. `max_beats` bounds each
+/// row's settle (`--max-beats`).
 #[pyfunction]
-#[pyo3(signature = (model, columns, rows, scenario=None, jobs=None))]
+#[pyo3(signature = (model, columns, rows, scenario=None, jobs=None, max_beats=None))]
 fn batch<'py>(
     py: Python<'py>,
     model: &str,
@@ -154,8 +155,12 @@ fn batch<'py>(
     rows: Vec<Vec<f64>>,
     scenario: Option<&str>,
     jobs: Option<usize>,
+    max_beats: Option<u64>,
 ) -> PyResult<(Bound<'py, PyDict>, Vec<String>)> {
-    let batch = Batch::new(model, scenario, &columns).map_err(InputError::new_err)?;
+    let mut batch = Batch::new(model, scenario, &columns).map_err(InputError::new_err)?;
+    if let Some(n) = max_beats {
+        batch = batch.with_max_beats(n).map_err(|e| InputError::new_err(e.replace("--max-beats", "max_beats")))?;
+    }
     let jobs = jobs.unwrap_or_else(default_jobs);
     let results: Vec<RowResult> =
         py.detach(|| batch.run(&rows, jobs, &|_| {})).map_err(|e| InputError::new_err(e.replace("--jobs", "jobs")))?;
