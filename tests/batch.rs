@@ -179,7 +179,7 @@ fn errors_that_concern_every_row_stop_before_any_runs() {
 #[test]
 fn a_row_over_its_beat_limit_is_not_converged_and_the_others_run() {
     // At 180 bpm the beat is not a whole number of steps: the shot orbit repeats only
-    // approximately and the settle finishes beat by beat, 27–28 beats in all; at 60 and
+    // approximately and the settle finishes beat by beat, 28 beats in all; at 60 and
     // 120 bpm shooting converges in 15–16 (the `settle_beats` asserted below).
     let grid = ["batch", "--model", "six", "--grid", "heart_rate=60:180:3", "--jobs", "2"];
     let out = haemolab(&[&grid[..], &["--max-beats", "20"]].concat());

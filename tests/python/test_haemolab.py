@@ -203,7 +203,7 @@ def test_bad_rows_come_back_with_a_status_and_never_raise():
 
 
 def test_a_row_over_its_beat_limit_is_not_converged_and_the_others_run():
-    # At 180 bpm the settle finishes beat by beat (27–28 beats); at 60 and 120 bpm shooting
+    # At 180 bpm the settle finishes beat by beat (28 beats); at 60 and 120 bpm shooting
     # converges in 15–16 (as tests/batch.rs).
     frame = pd.DataFrame({"heart_rate": [60.0, 120.0, 180.0]})
     out = haemolab.batch("six", frame, jobs=2, max_beats=20)
