@@ -934,6 +934,7 @@ fn batch(args: &[String]) -> Result<String, CliError> {
                 crate::batch::check_jobs(n).map_err(usage)?;
                 jobs = Some(n);
             }
+            "--help" | "-h" => return Ok(HELP.to_string()),
             "--max-beats" => {
                 let text = value("a number of beats")?;
                 let n: u64 =

@@ -172,6 +172,9 @@ fn errors_that_concern_every_row_stop_before_any_runs() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(stderr.contains(message), "{args:?}: {stderr}");
     }
+    let help = stdout(&["batch", "--help"]);
+    assert!(help.contains("[--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]"), "{help}");
+    assert!(help.contains("--max-beats bounds each row's settle"), "{help}");
     let out = haemolab(&["batch", "--model", "six", "--grid", "heart_rate=60:80:1000", "--grid", "lv.ees=0.5:1:1001"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("a batch takes at most 1000000"));
 }
