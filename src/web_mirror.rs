@@ -273,7 +273,7 @@ impl Mirror {
             self.table_labels = labels;
         }
         for (cell, r) in self.table_cells.iter().zip(blocks.iter().flat_map(|(_, rows)| rows)) {
-            let text = r.text();
+            let text = r.range_note().map_or_else(|| r.text(), |note| format!("{}, {note}", r.text()));
             if cell.text_content().as_deref() != Some(text.as_str()) {
                 cell.set_text_content(Some(&text));
             }

@@ -348,3 +348,58 @@ fn valve_gradients_are_read_out_where_a_valve_narrows() {
     assert!(row(&r, "mv_gradient_mean_mmhg").value.unwrap() >= 10.0, "{r:?}");
     assert!(!r.iter().any(|x| x.key.starts_with("av_gradient")), "MS: no aortic gradient row");
 }
+
+#[test]
+fn read_outs_outside_the_resting_adult_range_are_marked() {
+    // Smith 2004 as published: EDP ≈ −0.2 mmHg, below the resting 5–12.
+    let app = app("smith");
+    let r = rows(&app, PressureUnit::Mmhg);
+    let edp = row(&r, "edp_mmhg");
+    assert_eq!(edp.flag(), "L", "{edp:?}");
+    assert_eq!(edp.range_note().as_deref(), Some("below the resting adult range 5–12 mmHg"));
+    assert!(edp.display_text().ends_with(" L"));
+    let sbp = row(&r, "sbp_mmhg");
+    assert_eq!(sbp.flag(), "", "{sbp:?}");
+    assert_eq!(sbp.range_note(), None);
+    // In kPa the range is converted too (5–12 mmHg = 0.667–1.60 kPa).
+    let r = rows(&app, PressureUnit::Kpa);
+    let (lo, hi) = row(&r, "edp_mmhg").resting.unwrap();
+    assert!((lo - 0.6666).abs() < 1e-3 && (hi - 1.5999).abs() < 1e-3, "{lo} {hi}");
+    assert_eq!(row(&r, "edp_mmhg").flag(), "L");
+    // A percentage's range is in % like its value (55–70 %).
+    let ef = row(&r, "ef");
+    let (lo, hi) = ef.resting.unwrap();
+    assert!((lo - 55.0).abs() < 1e-9 && (hi - 70.0).abs() < 1e-9, "{lo} {hi}");
+    // Compared as shown: 80.04 bpm reads "80" and is not above 60–80; 80.6 reads "81".
+    let hr = Readout { value: Some(80.04), ..row(&r, "hr_bpm").clone() };
+    assert_eq!(hr.flag(), "");
+    let hr = Readout { value: Some(80.6), ..hr };
+    assert_eq!(hr.flag(), "H");
+    // The marks, the key below the table and the teaching-circuit note are on screen.
+    let mut harness = common::frame_harness(app, [1600.0, 1000.0]);
+    harness.run_steps(2);
+    assert!(harness.query_all_by_label_contains(" mmHg L").next().is_some());
+    assert!(harness.query_all_by_label_contains("above / below a resting adult's range").next().is_some());
+    assert!(harness.query_all_by_label_contains("teaching circuit").next().is_some());
+}
+
+#[test]
+fn each_disease_is_marked_where_it_leaves_the_resting_range() {
+    // The defining read-outs of CLINICAL.md's disease ranges, on the physiological adult.
+    let cases: [(&str, &[(&str, &str)]); 4] = [
+        ("hfref", &[("ef", "L"), ("edv_ml", "H"), ("edp_mmhg", "H")]),
+        ("hypertension", &[("sbp_mmhg", "H"), ("dbp_mmhg", "H")]),
+        ("haemorrhage-class-iii", &[("hr_bpm", "H"), ("sbp_mmhg", "L")]),
+        ("pulmonary-hypertension", &[("rv_map_mmhg", "H")]),
+    ];
+    for (scenario, marks) in cases {
+        let mut app = app("ursino");
+        app.apply(None, Command::SetScenario(scenario.into()));
+        assert_eq!(app.core.borrow().scenario, scenario);
+        let r = rows(&app, PressureUnit::Mmhg);
+        for &(key, flag) in marks {
+            let x = row(&r, key);
+            assert_eq!(x.flag(), flag, "{scenario}: {key} {}", x.display_text());
+        }
+    }
+}

@@ -452,9 +452,7 @@ impl HaemoApp {
                         if rows.is_empty() {
                             ui.label("none of the link's sliders exists in this model");
                         }
-                        for row in &rows {
-                            self.param_row(ui, row);
-                        }
+                        self.param_list(ui, rows.iter(), None);
                     });
                 });
             self.layout.panels.push(("controls", left.response.rect));

@@ -147,9 +147,7 @@ impl HaemoApp {
             .id_salt("posture_more")
             .default_open(false)
             .show(ui, |ui| {
-                for row in &view.other {
-                    self.param_row(ui, row);
-                }
+                self.param_list(ui, view.other.iter(), None);
             });
     }
 

@@ -25,6 +25,33 @@ const PRESSURE: Kind = Kind::Unit(Unit::Pressure);
 /// A volume read-out.
 const VOLUME: Kind = Kind::Unit(Unit::Volume);
 
+/// The resting, supine adult's range of a read-out, in the metric's own
+/// (clinical) units: `../shared/spec/CLINICAL.md`, "Healthy adult at rest".
+/// A value outside it is marked on screen (H / L, as on a lab report), so a lecturer sees at a
+/// glance what a disease moved — and where a teaching circuit differs from a patient.
+pub const RESTING_ADULT: &[(&str, f64, f64)] = &[
+    ("hr_bpm", 60.0, 80.0),
+    ("sv_ml", 60.0, 100.0),
+    ("ef", 0.55, 0.70),
+    ("co_l_min", 4.0, 7.0),
+    ("sbp_mmhg", 100.0, 130.0),
+    ("dbp_mmhg", 60.0, 85.0),
+    ("map_mmhg", 70.0, 100.0),
+    ("edv_ml", 100.0, 160.0),
+    ("esv_ml", 35.0, 65.0),
+    ("edp_mmhg", 5.0, 12.0),
+    ("rv_sbp_mmhg", 15.0, 30.0),
+    ("rv_dbp_mmhg", 4.0, 12.0),
+    ("rv_map_mmhg", 10.0, 20.0),
+    ("cvp_mmhg", 2.0, 8.0),
+    ("pawp_mmhg", 6.0, 12.0),
+];
+
+/// [`RESTING_ADULT`]'s range of `key`, if it has one.
+pub fn resting_range(key: &str) -> Option<(f64, f64)> {
+    RESTING_ADULT.iter().find(|(k, _, _)| *k == key).map(|&(_, lo, hi)| (lo, hi))
+}
+
 /// The left heart's read-outs: (label, metric key, kind).
 pub const READOUTS: &[(&str, &str, Kind)] = &[
     ("HR", "hr_bpm", Kind::Unit(Unit::HeartRate)),
@@ -154,6 +181,8 @@ pub struct Readout {
     pub note: Option<&'static str>,
     /// A percentage: Δ in percentage points.
     pub points: bool,
+    /// The resting adult's range in the displayed unit ([`RESTING_ADULT`]), if it has one.
+    pub resting: Option<(f64, f64)>,
 }
 
 impl Readout {
@@ -178,6 +207,47 @@ impl Readout {
                 note.map_or(t.clone(), |n| format!("{t} ({n})"))
             }
         }
+    }
+
+    /// `H` above the resting adult's range, `L` below it (as a lab report marks them), or empty (within it,
+    /// no range, no value). Compared as shown (rounded), so 80.0 bpm shown as
+    /// "80" is never marked above 60–80.
+    pub fn flag(&self) -> &'static str {
+        let (Some(v), Some((lo, hi))) = (self.value, self.resting) else { return "" };
+        let shown: f64 = self.value_text().parse().unwrap_or(v);
+        if shown > hi {
+            "H"
+        } else if shown < lo {
+            "L"
+        } else {
+            ""
+        }
+    }
+
+    /// [`Self::text`] with its [`Self::flag`]: `121 ml`, `0.2 mmHg L`.
+    pub fn display_text(&self) -> String {
+        match self.flag() {
+            "" => self.text(),
+            flag => format!("{} {flag}", self.text()),
+        }
+    }
+
+    /// Why [`Self::flag`] marks the value, in words (`above the resting adult
+    /// range 5–12 mmHg`), or None.
+    pub fn range_note(&self) -> Option<String> {
+        let (lo, hi) = self.resting?;
+        let side = match self.flag() {
+            "H" => "above",
+            "L" => "below",
+            _ => return None,
+        };
+        let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+        // "5–12", not "5.0–12.0": a range's ends are round numbers.
+        let end = |v: f64| {
+            let t = fmt_with(Some(v), self.decimals);
+            if t.contains('.') { t.trim_end_matches('0').trim_end_matches('.').to_string() } else { t }
+        };
+        Some(format!("{side} the resting adult range {}–{}{unit}", end(lo), end(hi)))
     }
 
     /// `Δ +1.2 (+3.4 %)`, `Δ +3 pts` for a percentage, or empty without a baseline.
@@ -351,6 +421,8 @@ fn rows_of(
                 delta.zip(base).and_then(|(d, b)| (b.abs() > 1e-12).then(|| 100.0 * d / b.abs()))
             };
             let decimals = max_decimals(kind, unit);
+            let resting = resting_range(key)
+                .and_then(|(lo, hi)| convert(kind, unit, Some(lo)).zip(convert(kind, unit, Some(hi))));
             Readout {
                 label,
                 key,
@@ -362,6 +434,7 @@ fn rows_of(
                 decimals,
                 note,
                 points,
+                resting,
             }
         })
         .collect()

@@ -110,14 +110,16 @@ pub fn reflex_views(core: &super::core::Core) -> Vec<ReflexView> {
 impl HaemoApp {
     /// The Reflex panel (nothing on a model without a controller).
     pub(super) fn reflex_panel(&mut self, ui: &mut Ui) {
-        let views = match self.core.try_borrow() {
-            Ok(c) if c.sim.network().has_controllers() => reflex_views(&c),
+        let (views, posture) = match self.core.try_borrow() {
+            Ok(c) if c.sim.network().has_controllers() => (reflex_views(&c), c.sim.network().has_posture()),
             _ => return,
         };
         for view in views {
+            // With a Posture panel (heldt), whose switches already turn the
+            // reflexes on and off, this one starts closed: one set of switches on screen.
             egui::CollapsingHeader::new(RichText::new(format!("Reflex · {}", view.title)).strong())
                 .id_salt(("reflex", &view.title))
-                .default_open(true)
+                .default_open(!posture)
                 .show(ui, |ui| self.reflex_view(ui, &view));
         }
         ui.separator();
@@ -146,9 +148,7 @@ impl HaemoApp {
             .id_salt(("reflex_more", &view.title))
             .default_open(false)
             .show(ui, |ui| {
-                for row in &view.other {
-                    self.param_row(ui, row);
-                }
+                self.param_list(ui, view.other.iter(), None);
             });
     }
 

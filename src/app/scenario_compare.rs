@@ -467,6 +467,7 @@ impl Comparison {
                 decimals: max_decimals(PRESSURE_KIND, unit),
                 note: None,
                 points: false,
+                resting: None,
             }
         });
         let tail = rows.split_off(at);

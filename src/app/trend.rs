@@ -320,7 +320,13 @@ impl HaemoApp {
                 ui.strong(format!("Trend, last {window:.0} s"));
                 key(ui, HR_COLOR, &format!("HR {} bpm", last_text(&trend.hr, 0)));
                 key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
-                key(ui, SV_COLOR, &format!("SV {} ml", last_text(&trend.sv, 0)));
+                let sv = format!("SV {} ml", last_text(&trend.sv, 0));
+                if trend.effectors.is_empty() {
+                    key(ui, SV_COLOR, &sv);
+                } else {
+                    // Not plotted here (the effectors are): a value, not a key.
+                    ui.label(sv);
+                }
                 if network.has_posture() {
                     ui.label(format!("tilt {:.0}°", network.tilt_angle_deg()));
                 }

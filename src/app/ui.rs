@@ -84,6 +84,15 @@ impl ParamGroup {
     }
 }
 
+/// `response` labelled by the element's heading (if any), then by its own label.
+fn labelled(response: egui::Response, heading: Option<egui::Id>, label: egui::Id) -> egui::Response {
+    let response = match heading {
+        Some(h) => response.labelled_by(h),
+        None => response,
+    };
+    response.labelled_by(label)
+}
+
 /// A parameter's control: its group, slider range and scenario default.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamRow {
@@ -187,14 +196,16 @@ impl HaemoApp {
     }
 
     fn draw_full(&mut self, ui: &mut Ui) {
-        egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
-        egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        self.layout = Layout::default();
+        let top = egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
+        self.layout.panels.push(("top", top.response.rect));
+        let status = egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        self.layout.panels.push(("status", status.response.rect));
         self.trend_panel(ui);
         // The side panels take at most 22 % (sliders, whose labels wrap) and 30 %
         // (read-outs, a table that does not) of the width, so the plots keep about
         // half of it in presenter mode and in narrow windows.
         let width = ui.available_width();
-        self.layout = Layout::default();
         let sliders = 200.0..=(width * 0.22).max(200.0);
         let left = egui::Panel::left("params").default_size(330.0).size_range(sliders).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
@@ -249,7 +260,7 @@ impl HaemoApp {
             rows.iter().map(f).map(|(t, font)| measure(t, &font)).fold(0.0, f32::max)
         };
         let label = widest(&|r| (r.label.to_string(), body.clone())) * 1.08; // strong text is wider
-        let value = widest(&|r| (r.text(), mono.clone()));
+        let value = widest(&|r| (r.display_text(), mono.clone()));
         let delta = if self.baseline.is_some() { widest(&|r| (r.delta_text(), small.clone())) } else { 0.0 };
         let columns = if self.baseline.is_some() { 3.0 } else { 2.0 };
         let spacing = style.spacing.item_spacing.x * (columns - 1.0);
@@ -285,7 +296,15 @@ impl HaemoApp {
             // Label, slider, value and presets as one group: when the bar is
             // too narrow the whole speed control moves to the next row
             // instead of splitting its ×1 … ×10 buttons across two.
-            ui.horizontal(|ui| {
+            // egui cannot wrap a group it has not measured: the width it took
+            // last frame decides whether it starts a new row.
+            let width_id = egui::Id::unique("speed_group_width");
+            let needed: f32 = ui.data(|d| d.get_temp(width_id)).unwrap_or(300.0);
+            // (`available_width` is the whole row's in a wrapping layout.)
+            if ui.max_rect().right() - ui.cursor().min.x < needed {
+                ui.end_row();
+            }
+            let group = ui.horizontal(|ui| {
                 let speed_label = ui.label("speed");
                 let r = ui
                     .add(
@@ -305,6 +324,7 @@ impl HaemoApp {
                 }
                 self.speed_presets(ui);
             });
+            ui.data_mut(|d| d.insert_temp(width_id, group.response.rect.width()));
             ui.separator();
             let pinned = self.baseline.is_some();
             if ui
@@ -489,14 +509,46 @@ impl HaemoApp {
                 continue;
             }
             egui::CollapsingHeader::new(RichText::new(group.title()).strong()).default_open(true).show(ui, |ui| {
-                for row in in_group {
-                    self.param_row(ui, row);
-                }
+                self.param_list(ui, in_group.into_iter(), Some(group.title()));
             });
         }
     }
 
+    /// Parameter rows under one heading per element: the element's name once
+    /// (unless it repeats `heading`), then each row's own label — one line
+    /// each instead of "Left ventricle (free wall law) · Ees …" wrapping over
+    /// three lines in presenter mode. Each slider is still labelled by both
+    /// (element and parameter) for screen readers.
+    pub(super) fn param_list<'r>(
+        &mut self,
+        ui: &mut Ui,
+        rows: impl Iterator<Item = &'r ParamRow>,
+        heading: Option<&str>,
+    ) {
+        let mut element: Option<(String, Option<egui::Id>)> = None;
+        for row in rows {
+            if element.as_ref().is_none_or(|(name, _)| *name != row.desc.element) {
+                let id = if heading == Some(row.desc.element.as_str()) {
+                    None
+                } else {
+                    ui.add_space(4.0);
+                    Some(ui.label(RichText::new(&row.desc.element).strong()).id)
+                };
+                element = Some((row.desc.element.clone(), id));
+            }
+            let under = element.as_ref().map_or(Some(None), |(_, id)| Some(*id));
+            self.param_row_under(ui, row, under);
+        }
+    }
+
+    /// One parameter's label, slider and number, its label naming the element too.
     pub(super) fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
+        self.param_row_under(ui, row, None);
+    }
+
+    /// [`Self::param_row`]; with `under` = `Some(heading)` the element is named
+    /// by the heading above (`Some(None)`: by the panel's own heading), not in the label.
+    fn param_row_under(&mut self, ui: &mut Ui, row: &ParamRow, under: Option<Option<egui::Id>>) {
         let d = &row.desc;
         // Pressure-bearing units (pressure, elastance, compliance, resistance)
         // follow the mmHg/kPa toggle; the core always gets clinical units.
@@ -504,12 +556,10 @@ impl HaemoApp {
         let shown = |v: f64| if kpa { d.unit.to_kpa_based(v) } else { v };
         let stored = |v: f64| if kpa { d.unit.from_kpa_based(v) } else { v };
         let unit = if kpa { d.unit.kpa_symbol() } else { d.unit.symbol() };
-        let title = if unit.is_empty() {
-            format!("{} · {}", d.element, d.label)
-        } else {
-            format!("{} · {} [{unit}]", d.element, d.label)
-        };
+        let name = if under.is_some() { d.label.to_string() } else { format!("{} · {}", d.element, d.label) };
+        let title = if unit.is_empty() { name } else { format!("{name} [{unit}]") };
         let label = ui.label(&title);
+        let heading = under.flatten();
         if row.backflow {
             let mut competent = d.value.is_infinite();
             let r = ui.checkbox(&mut competent, "competent (no backflow)");
@@ -534,7 +584,7 @@ impl HaemoApp {
             let speed = (current.abs() * 0.005).max(1e-6);
             // Three significant digits on screen (typing keeps what is typed).
             let number = egui::DragValue::new(&mut typed).speed(speed).custom_formatter(|v, _| fmt_with(Some(v), 6));
-            let field = ui.add(number).labelled_by(label.id).on_hover_text(format!(
+            let field = labelled(ui.add(number), heading, label.id).on_hover_text(format!(
                 "{} — type a value; scenario default {}",
                 d.path,
                 fmt(row.default.map(shown))
@@ -547,7 +597,7 @@ impl HaemoApp {
                     .show_value(false)
                     .clamping(egui::SliderClamping::Never),
             );
-            let slider = slider.labelled_by(label.id);
+            let slider = labelled(slider, heading, label.id);
             // Keyboard: a step of the slider's own (×10 with Shift), not egui's one point.
             let keyed = super::a11y::keyboard_value(ui, &slider, current, (shown(row.min), shown(row.max)), row.log);
             if let Some(v) = keyed {
@@ -573,11 +623,16 @@ impl HaemoApp {
         let Ok(core) = self.core.try_borrow() else { return };
         ui.heading("Read-outs");
         let two_line = self.layout.readouts_two_line;
+        let mut flagged = false;
         for (k, (title, rows)) in
             readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit).into_iter().enumerate()
         {
             ui.label(RichText::new(title).strong().underline());
             readout_grid(ui, ("readouts", k), &rows, self.baseline.is_some(), two_line);
+            flagged |= rows.iter().any(|r| !r.flag().is_empty());
+        }
+        if flagged {
+            ui.label("H / L: above / below a resting adult's range (hover a value for it)");
         }
         let steady = core.is_steady();
         let dark = ui.visuals().dark_mode;
@@ -613,6 +668,14 @@ impl HaemoApp {
             if test_bed {
                 ui.label("A numerical test of the thesis (no heart, no clinical read-outs): its pressures and volumes are what the thesis checks.");
             } else if core.scenario != CUSTOM {
+                if flagged {
+                    // Honest about the published parameter sets (e.g. Smith 2004's
+                    // EDP near 0 mmHg): the model as published, not recalibrated.
+                    ui.label(
+                        "The read-outs marked H or L lie outside a resting adult's range: the model runs its \
+                         published parameters as they are (a teaching circuit), not recalibrated to a patient.",
+                    );
+                }
                 ui.label("Pick a scenario above to see a disease; drag the sliders to explore.");
             }
         }
@@ -653,13 +716,19 @@ pub(super) fn readout_grid(
     egui::Grid::new(id).striped(true).num_columns(columns).show(ui, |ui| {
         for r in rows {
             ui.label(RichText::new(r.label).strong());
+            let value = |ui: &mut Ui| {
+                let shown = ui.label(RichText::new(r.display_text()).monospace());
+                if let Some(note) = r.range_note() {
+                    shown.on_hover_text(note);
+                }
+            };
             if with_baseline && two_line {
                 ui.vertical(|ui| {
-                    ui.label(RichText::new(r.text()).monospace());
+                    value(ui);
                     ui.label(RichText::new(r.delta_text()).small().color(grey));
                 });
             } else {
-                ui.label(RichText::new(r.text()).monospace());
+                value(ui);
                 if with_baseline {
                     ui.label(RichText::new(r.delta_text()).small().color(grey));
                 }
