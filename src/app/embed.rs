@@ -181,9 +181,7 @@ fn number(key: &str, value: &str, range: (f32, f32)) -> Result<f32, String> {
 /// the full app's otherwise) with the keys applied. Unknown values are an
 /// error in plain words; parameter names are checked later, against the model.
 pub fn parse_view(text: &str) -> Result<Option<View>, String> {
-    let fragment = text.trim().split_once('#').map_or(text.trim(), |(_, f)| f);
-    let pairs: Vec<(&str, String)> = fragment
-        .split('&')
+    let pairs: Vec<(&str, String)> = super::share::fragment_parts(text)
         .filter_map(|part| part.split_once('='))
         .filter(|(k, _)| VIEW_KEYS.contains(k))
         .map(|(k, v)| (k, percent_decode(v)))

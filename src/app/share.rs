@@ -93,15 +93,21 @@ pub fn parse_link(text: &str) -> Result<Option<Link>, String> {
             MAX_LINK_BYTES / 1024
         ));
     }
-    let fragment = text.split_once('#').map_or(text, |(_, f)| f);
-    let parts: Vec<&str> = fragment.split('&').collect();
-    let field = |key: &str| parts.iter().find_map(|part| part.strip_prefix(key));
+    let field = |key: &str| fragment_parts(text).find_map(|part| part.strip_prefix(key));
     if let Some(model) = field(MODEL_KEY) {
         let model = percent_decode(model);
         let scenario = field(SCENARIO_KEY).map_or(crate::sim::presets::HEALTHY.to_string(), percent_decode);
         return named_link(model, scenario, field(PARAMS_KEY).map(percent_decode).as_deref()).map(Some);
     }
     netlist_from_link(text).map(|n| n.map(|n| Link::Netlist(Box::new(n))))
+}
+
+/// The `&`-separated parts of a link's fragment (what follows its `#`; the
+/// whole text when it has none), still percent-encoded: the one tokenizer of
+/// the share links and the embed keys.
+pub fn fragment_parts(text: &str) -> std::str::Split<'_, char> {
+    let text = text.trim();
+    text.split_once('#').map_or(text, |(_, f)| f).split('&')
 }
 
 /// Longest link or fragment \[bytes\]: a 1 MiB model file in base64, and room to spare.
@@ -227,8 +233,7 @@ pub fn fragment_for(netlist: &Netlist) -> String {
 /// `Ok(None)` when the text carries no scenario at all.
 pub fn netlist_from_link(text: &str) -> Result<Option<Netlist>, String> {
     let text = text.trim();
-    let fragment = text.split_once('#').map_or(text, |(_, f)| f);
-    let Some(data) = fragment.split('&').find_map(|part| part.strip_prefix(FRAGMENT_KEY)) else {
+    let Some(data) = fragment_parts(text).find_map(|part| part.strip_prefix(FRAGMENT_KEY)) else {
         return if text.contains('#') || text.is_empty() {
             Ok(None)
         } else {
