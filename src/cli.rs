@@ -218,6 +218,40 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
   haemolab gui         open the desktop app (also: no arguments)
 ";
 
+/// The `--flag value` reader of every subcommand: each flag in turn, its
+/// value or a usage error naming the flag and what it needs.
+struct Flags<'a> {
+    it: std::slice::Iter<'a, String>,
+}
+
+impl<'a> Flags<'a> {
+    fn new(args: &'a [String]) -> Self {
+        Self { it: args.iter() }
+    }
+
+    /// The next flag, if any.
+    fn next_flag(&mut self) -> Option<&'a str> {
+        self.it.next().map(String::as_str)
+    }
+
+    /// The value after `flag` (`what` says what it should be, for the message).
+    fn value(&mut self, flag: &str, what: &str) -> Result<String, CliError> {
+        self.it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")))
+    }
+}
+
+/// `text` parsed as `flag`'s value: `--beats: "x" is not a whole number`.
+fn parsed<T: std::str::FromStr>(flag: &str, text: &str, what: &str) -> Result<T, CliError> {
+    text.parse().map_err(|_| usage(format!("{flag}: \"{text}\" is not {what}")))
+}
+
+/// A `NAME=VALUE` argument of `flag` (`--set`, `--target`).
+fn name_value(flag: &str, text: &str) -> Result<(String, f64), CliError> {
+    let (name, v) = text.split_once('=').ok_or_else(|| usage(format!("{flag} expects NAME=VALUE, got \"{text}\"")))?;
+    let v: f64 = v.trim().parse().map_err(|_| usage(format!("{flag} {name}: \"{v}\" is not a number")))?;
+    Ok((name.trim().to_string(), v))
+}
+
 fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
     check_simulate(parse_simulate_flags(args)?)
 }
@@ -226,30 +260,22 @@ fn parse_simulate(args: &[String]) -> Result<SimulateArgs, CliError> {
 fn parse_simulate_flags(args: &[String]) -> Result<SimulateArgs, CliError> {
     let mut out = SimulateArgs::default();
     let mut scheme_given = None;
-    let mut it = args.iter();
-    while let Some(flag) = it.next() {
-        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
-        match flag.as_str() {
+    let mut flags = Flags::new(args);
+    while let Some(flag) = flags.next_flag() {
+        let mut value = |what: &str| flags.value(flag, what);
+        match flag {
             "--model" => out.model = Some(value("a model name")?),
             "--scenario" => out.scenario = Some(value("a scenario name")?),
-            "--set" => {
-                let text = value("NAME=VALUE")?;
-                let (name, v) =
-                    text.split_once('=').ok_or_else(|| usage(format!("--set expects NAME=VALUE, got \"{text}\"")))?;
-                let v: f64 = v.trim().parse().map_err(|_| usage(format!("--set {name}: \"{v}\" is not a number")))?;
-                out.sets.push((name.trim().to_string(), v));
-            }
+            "--set" => out.sets.push(name_value(flag, &value("NAME=VALUE")?)?),
             "--beats" => {
-                let text = value("a number of beats")?;
-                let n: u64 = text.parse().map_err(|_| usage(format!("--beats: \"{text}\" is not a whole number")))?;
+                let n: u64 = parsed(flag, &value("a number of beats")?, "a whole number")?;
                 if n == 0 || n > limits::MAX_BEATS {
                     return Err(usage(format!("--beats must be within [1, {}], got {n}", limits::MAX_BEATS)));
                 }
                 out.beats = Some(n);
             }
             "--duration" => {
-                let text = value("seconds")?;
-                let s: f64 = text.parse().map_err(|_| usage(format!("--duration: \"{text}\" is not a number")))?;
+                let s: f64 = parsed(flag, &value("seconds")?, "a number")?;
                 if !(s > 0.0 && s <= limits::MAX_DURATION_S) {
                     return Err(usage(format!(
                         "--duration must be a positive number of seconds up to {} (one week), got {s}",
@@ -259,9 +285,7 @@ fn parse_simulate_flags(args: &[String]) -> Result<SimulateArgs, CliError> {
                 out.duration = Some(s);
             }
             "--dt" => {
-                let text = value("seconds")?;
-                let s: f64 = text.parse().map_err(|_| usage(format!("--dt: \"{text}\" is not a number")))?;
-                out.dt = Some(s);
+                out.dt = Some(parsed(flag, &value("seconds")?, "a number")?);
             }
             "--scheme" => {
                 let text = value("a scheme name")?;
@@ -275,8 +299,7 @@ fn parse_simulate_flags(args: &[String]) -> Result<SimulateArgs, CliError> {
             "--protocol" => out.protocol = Some(value("a protocol name or file")?),
             "--beats-csv" => out.beats_csv = Some(value("a file name")?),
             "--max-wall" => {
-                let text = value("seconds")?;
-                let s: f64 = text.parse().map_err(|_| usage(format!("--max-wall: \"{text}\" is not a number")))?;
+                let s: f64 = parsed(flag, &value("seconds")?, "a number")?;
                 if !(s > 0.0 && s <= MAX_WALL_S) {
                     return Err(usage(format!(
                         "--max-wall must be a positive number of seconds up to {MAX_WALL_S} (one day), got {s}"
@@ -805,13 +828,11 @@ fn fit(args: &[String]) -> Result<String, CliError> {
     let mut params: Vec<String> = Vec::new();
     let (mut max_iterations, mut max_evaluations) = (None, None);
     let pair = |flag: &str, text: &str| -> Result<(String, f64), CliError> {
-        let (name, v) =
-            text.split_once('=').ok_or_else(|| usage(format!("{flag} expects NAME=VALUE, got \"{text}\"")))?;
-        let v: f64 = v.trim().parse().map_err(|_| usage(format!("{flag} {name}: \"{v}\" is not a number")))?;
+        let (name, v) = name_value(flag, text)?;
         if !v.is_finite() {
             return Err(usage(format!("{flag} {name}: the value must be finite")));
         }
-        Ok((name.trim().to_string(), v))
+        Ok((name, v))
     };
     let count = |flag: &str, text: &str| -> Result<u32, CliError> {
         match text.parse::<u32>() {
@@ -819,10 +840,10 @@ fn fit(args: &[String]) -> Result<String, CliError> {
             _ => Err(usage(format!("{flag} must be a whole number within [1, 100000], got \"{text}\""))),
         }
     };
-    let mut it = args.iter();
-    while let Some(flag) = it.next() {
-        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
-        match flag.as_str() {
+    let mut flags = Flags::new(args);
+    while let Some(flag) = flags.next_flag() {
+        let mut value = |what: &str| flags.value(flag, what);
+        match flag {
             "--model" => model = Some(value("a model name")?),
             "--scenario" => scenario = Some(value("a scenario name")?),
             "--set" => sets.push(pair("--set", &value("NAME=VALUE")?)?),
@@ -919,27 +940,23 @@ fn batch(args: &[String]) -> Result<String, CliError> {
     let (mut model, mut scenario, mut samples, mut out, mut jobs) = (None, None, None, None, None);
     let mut max_beats = None;
     let mut axes: Vec<GridAxis> = Vec::new();
-    let mut it = args.iter();
-    while let Some(flag) = it.next() {
-        let mut value = |what: &str| it.next().cloned().ok_or_else(|| usage(format!("{flag} needs {what}")));
-        match flag.as_str() {
+    let mut flags = Flags::new(args);
+    while let Some(flag) = flags.next_flag() {
+        let mut value = |what: &str| flags.value(flag, what);
+        match flag {
             "--model" => model = Some(value("a model name")?),
             "--scenario" => scenario = Some(value("a scenario name")?),
             "--samples" => samples = Some(value("a CSV file")?),
             "--grid" => axes.push(GridAxis::parse(&value("NAME=LO:HI:N")?).map_err(usage)?),
             "--out" => out = Some(value("a file name")?),
             "--jobs" => {
-                let text = value("a number of jobs")?;
-                let n: usize = text.parse().map_err(|_| usage(format!("--jobs: \"{text}\" is not a whole number")))?;
+                let n: usize = parsed(flag, &value("a number of jobs")?, "a whole number")?;
                 crate::batch::check_jobs(n).map_err(usage)?;
                 jobs = Some(n);
             }
             "--help" | "-h" => return Ok(HELP.to_string()),
             "--max-beats" => {
-                let text = value("a number of beats")?;
-                let n: u64 =
-                    text.parse().map_err(|_| usage(format!("--max-beats: \"{text}\" is not a whole number")))?;
-                max_beats = Some(n);
+                max_beats = Some(parsed(flag, &value("a number of beats")?, "a whole number")?);
             }
             other => return Err(usage(format!("unknown option \"{other}\" for batch"))),
         }
