@@ -343,3 +343,34 @@ fn the_view_draws_table_legend_and_buttons() {
     harness.run_steps(1);
     assert!(harness.state().compare.is_none());
 }
+
+#[test]
+fn a_reflex_model_settles_over_frames_to_the_clis_steady_state() {
+    // Ursino's settle is minutes of simulated time: split over frames (it
+    // used to run as one blocking call in the first frame), and it ends on
+    // the same steady state as the CLI's `reach_steady_state`.
+    let mut app = app("ursino");
+    app.apply(None, Command::OpenCompare);
+    app.apply(None, Command::SetCompareChoice { side: Side::B, choice: scenario("haemorrhage-class-ii") });
+    // With no time left in the frame, one slice (a chunk of whole beats) of each side.
+    app.compare.as_mut().unwrap().advance(0.0);
+    let first = app.compare.as_ref().unwrap().a.status_text();
+    let beat: u64 = first.strip_prefix("computing… beat ").and_then(|n| n.parse().ok()).unwrap_or(u64::MAX);
+    assert!(beat <= 5, "one slice in the first frame, not the whole settle: {first}");
+    let mut frames = 1;
+    while app.compare_busy() {
+        app.tick(0.0);
+        frames += 1;
+        assert!(frames < 100_000, "finishes");
+    }
+    let c = app.compare.as_ref().unwrap();
+    for (side, name) in [(&c.a, presets::HEALTHY), (&c.b, "haemorrhage-class-ii")] {
+        let got = &side.result().unwrap_or_else(|| panic!("{name}: {}", side.status_text())).metrics;
+        let want = steady_metrics("ursino", name);
+        for key in ["hr_bpm", "map_mmhg", "sv_ml", "co_l_min"] {
+            let (g, w) = (got[key].unwrap(), want[key].unwrap());
+            assert!((g - w).abs() <= 1e-2 * w.abs(), "{name} {key}: compare {g}, CLI {w}");
+        }
+    }
+    println!("ursino compare: {frames} frames");
+}

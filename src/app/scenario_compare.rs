@@ -31,7 +31,7 @@ use super::ui::plain;
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::presets;
 use crate::sim::units::{kpa_to_mmhg, mmhg_to_kpa};
-use crate::sim::{Netlist, Scheme, SettleMethod, Simulation};
+use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, Simulation};
 
 /// Colour of side A (violet: blue means the right ventricle everywhere else;
 /// distinguishable from B's orange in every common colour-vision deficiency).
@@ -120,9 +120,22 @@ struct Runner {
     pv: Vec<Vec<PlotPoint>>,
     pressures: Vec<Vec<PlotPoint>>,
     steps_per_sample: u64,
-    /// The jump to the orbit was made (on the first call of `advance`).
-    jumped: bool,
+    /// The jump to the orbit, resumable ([`Simulation::continue_settle`]):
+    /// a reflex model's settle (minutes of simulated time) runs split over
+    /// frames like the app's own, never as one blocking call. `None` once done.
+    settling: Option<SettleJob>,
+    /// The beat count when the settle hit [`MAX_COMPARE_SETTLE_S`]: the
+    /// side then shows the next beat (settles run whole beats), marked not converged.
+    capped_at: Option<u64>,
 }
+
+/// Steps of a settle between two looks at the frame's deadline (whole beats are run).
+const SETTLE_CHUNK_STEPS: u64 = 2_000;
+
+/// Longest settle of a side \[s simulated\]: a reflex model whose orbit
+/// never settles (extreme gains, a 10-bpm heart) stops here and is shown as
+/// "not converged" — bounded like every run (issue 12), not minutes of "computing…".
+pub const MAX_COMPARE_SETTLE_S: f64 = 600.0;
 
 impl Runner {
     fn new(netlist: Netlist) -> Result<Self, String> {
@@ -154,7 +167,8 @@ impl Runner {
             pv_sites,
             pressure_sites,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
-            jumped: false,
+            settling: Some(sim.start_settle(SettleMethod::Shooting, MAX_COMPARE_BEATS, STEADY_STATE_TOLERANCE)),
+            capped_at: None,
             sim,
         };
         runner.record();
@@ -180,13 +194,22 @@ impl Runner {
     /// Steps until the steady state (`Some(Ok)`), an instability (`Some(Err)`),
     /// or `deadline_ms` of the wall clock (`None`: call again).
     fn advance(&mut self, deadline_ms: f64) -> Option<Result<SideResult, String>> {
-        if !self.jumped {
-            self.jumped = true;
-            let jump = self.sim.reach_steady_state(SettleMethod::Shooting, MAX_COMPARE_BEATS, STEADY_STATE_TOLERANCE);
-            if let Err(e) = jump {
-                return Some(Err(e.to_string()));
+        while let Some(job) = &mut self.settling {
+            if self.sim.state().time - job.start_time() > MAX_COMPARE_SETTLE_S {
+                self.settling = None;
+                self.capped_at = Some(self.sim.state().clock.beats);
+                self.restart_beat();
+                break;
             }
-            self.restart_beat();
+            match self.sim.continue_settle(job, SETTLE_CHUNK_STEPS) {
+                Err(e) => return Some(Err(e.to_string())),
+                Ok(Some(_)) => {
+                    self.settling = None;
+                    self.restart_beat();
+                }
+                Ok(None) if now_ms() >= deadline_ms => return None,
+                Ok(None) => {}
+            }
         }
         loop {
             for _ in 0..256 {
@@ -199,7 +222,8 @@ impl Runner {
                     self.record();
                     let beats = self.sim.state().clock.beats;
                     let steady = beats >= 2 && self.sim.is_steady(STEADY_STATE_TOLERANCE);
-                    if steady || beats >= MAX_COMPARE_BEATS {
+                    let capped = self.capped_at.is_some_and(|at| beats > at);
+                    if steady || capped || beats >= MAX_COMPARE_BEATS {
                         return Some(Ok(self.result(steady)));
                     }
                     self.restart_beat();

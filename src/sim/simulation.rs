@@ -558,6 +558,11 @@ impl SettleJob {
         sim.steps.saturating_sub(self.start_steps) + self.shooting().map_or(0, ShootingJob::steps_taken)
     }
 
+    /// Simulated time at the job's start \[s\].
+    pub fn start_time(&self) -> f64 {
+        self.start_time
+    }
+
     /// The shooting run in progress, if the job is in it.
     pub fn shooting(&self) -> Option<&ShootingJob> {
         match &self.phase {
