@@ -43,7 +43,7 @@ use std::collections::BTreeMap;
 
 use super::elements::CompartmentLaw;
 use super::network::{HeartSide, Network, State};
-use super::schemes::StepReport;
+use super::schemes::{LANES, StepReport, StepRow};
 
 /// Default periodic-steady-state tolerance (relative volume change per beat).
 pub const STEADY_STATE_TOLERANCE: f64 = 1e-6;
@@ -440,9 +440,46 @@ struct SideTracker {
     inflow_gradient: (f64, f64),
 }
 
+/// One step's numbers as the analyser reads them: a [`State`]'s or a row
+/// the batch kernel recorded.
+#[derive(Clone, Copy, Debug)]
+struct Sample<'a> {
+    pressures: &'a [f64],
+    volumes: &'a [f64],
+    flows: &'a [f64],
+    open: &'a [bool],
+    time: f64,
+    activation: f64,
+}
+
+impl<'a> Sample<'a> {
+    fn of(state: &'a State) -> Self {
+        Self {
+            pressures: &state.pressures,
+            volumes: &state.volumes,
+            flows: &state.flows,
+            open: &state.open,
+            time: state.time,
+            activation: state.activation,
+        }
+    }
+
+    /// A recorded row of a model with `n` compartments and `m` connections (≤ [`LANES`]).
+    fn of_row(row: &'a StepRow, n: usize, m: usize) -> Self {
+        Self {
+            pressures: &row.pressures[..n.min(LANES)],
+            volumes: &row.volumes[..n.min(LANES)],
+            flows: &row.flows[..m.min(LANES)],
+            open: &row.open[..m.min(LANES)],
+            time: row.time,
+            activation: row.activation,
+        }
+    }
+}
+
 /// Pressure drop across connection `j` \[mmHg\].
 #[inline]
-fn drop(network: &Network, state: &State, j: usize) -> f64 {
+fn drop(network: &Network, state: &Sample<'_>, j: usize) -> f64 {
     state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]]
 }
 
@@ -484,11 +521,11 @@ impl BeatAnalyzer {
     /// Starts analysing at the given state (the first beat may be partial).
     pub fn new(network: &Network, state: &State) -> Self {
         let mut a = Self::default();
-        a.begin(network, state, state.time, &state.volumes.clone());
+        a.begin(network, &Sample::of(state), state.time, &state.volumes.clone());
         a
     }
 
-    fn begin(&mut self, network: &Network, state: &State, start_time: f64, start_volumes: &[f64]) {
+    fn begin(&mut self, network: &Network, state: &Sample<'_>, start_time: f64, start_volumes: &[f64]) {
         let n = network.compartment_count();
         let m = network.connection_count();
         self.coupling = CouplingTracker::default();
@@ -552,13 +589,32 @@ impl BeatAnalyzer {
 
     /// Records one step; returns the finished beat when the step started a new one.
     pub fn record(&mut self, network: &Network, state: &State, report: StepReport) -> Option<BeatSummary> {
+        self.record_sample(network, &Sample::of(state), report)
+    }
+
+    /// [`Self::record`] for the steps the batch kernel recorded
+    /// ([`crate::sim::schemes::Integrator::run_recorded`]: every step but the
+    /// last inside a beat, `last` the report of the last): the same
+    /// statistics and the same finished beat, bit for bit, as recording each
+    /// step's state.
+    pub fn record_rows(&mut self, network: &Network, rows: &[StepRow], last: StepReport) -> Option<BeatSummary> {
+        let (n, m) = (network.compartment_count(), network.connection_count());
+        let (final_row, before) = rows.split_last()?;
+        let inside = StepReport { dt: last.dt, beat_started: false, beat_fraction: 1.0 };
+        for row in before {
+            self.record_sample(network, &Sample::of_row(row, n, m), inside);
+        }
+        self.record_sample(network, &Sample::of_row(final_row, n, m), last)
+    }
+
+    fn record_sample(&mut self, network: &Network, state: &Sample<'_>, report: StepReport) -> Option<BeatSummary> {
         if report.beat_started {
             // Split the step at the beat boundary: the state there is
             // interpolated linearly between the step's ends (exact for RK4,
             // which steps onto the boundary).
             let f = report.beat_fraction.clamp(0.0, 1.0);
             let boundary: Vec<f64> =
-                self.prev_volumes.iter().zip(&state.volumes).map(|(a, b)| a + f * (b - a)).collect();
+                self.prev_volumes.iter().zip(state.volumes).map(|(a, b)| a + f * (b - a)).collect();
             self.sample(network, state, f * report.dt);
             let summary = self.finish(network, &boundary);
             let start_time = state.time - (1.0 - f) * report.dt;
@@ -577,7 +633,7 @@ impl BeatAnalyzer {
         }
     }
 
-    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         self.coupling.sample(network, state, weight);
         self.samples += 1;
         self.elapsed += weight;
@@ -585,7 +641,7 @@ impl BeatAnalyzer {
         // comparisons instead of f64::min/max (same result for the finite
         // values a healthy state holds; a NaN is caught by the health check).
         let sites = self.sites.iter_mut().zip(self.p_integral.iter_mut().zip(self.v_integral.iter_mut()));
-        for ((s, (pi, vi)), (&p, &v)) in sites.zip(state.pressures.iter().zip(&state.volumes)) {
+        for ((s, (pi, vi)), (&p, &v)) in sites.zip(state.pressures.iter().zip(state.volumes)) {
             if p < s.p_min {
                 s.p_min = p;
             }
@@ -601,7 +657,7 @@ impl BeatAnalyzer {
             *pi += p * weight;
             *vi += v * weight;
         }
-        for ((f, qi), &q) in self.flows.iter_mut().zip(self.q_integral.iter_mut()).zip(&state.flows) {
+        for ((f, qi), &q) in self.flows.iter_mut().zip(self.q_integral.iter_mut()).zip(state.flows) {
             if q > f.q_max {
                 f.q_max = q;
             }
@@ -875,7 +931,7 @@ struct CouplingTracker {
 }
 
 impl CouplingTracker {
-    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         if let Some(p) = network.junction_node_pressure(&state.pressures) {
             *self.junction_integral.get_or_insert(0.0) += p * weight;
         }

@@ -27,4 +27,4 @@ pub use netlist::{ModelError, Netlist};
 pub use network::{Network, State};
 pub use schemes::Scheme;
 pub use shooting::{SettleMethod, SettleReport};
-pub use simulation::{SettleJob, SimError, Simulation};
+pub use simulation::{AnalysedRun, SettleJob, SimError, Simulation};

@@ -12,7 +12,7 @@ use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
 use super::limits::{check_dt, check_dt_range};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
-use super::schemes::{Integrator, RunReport, Scheme, StepReport};
+use super::schemes::{Integrator, RunReport, Scheme, StepReport, StepRow};
 use super::shooting::{SettleMethod, SettleReport, ShootingJob, ShootingOptions, Shot};
 
 /// Beats [`Simulation::settle_reflex`] runs at most (per phase).
@@ -68,6 +68,22 @@ impl From<ModelError> for SimError {
     }
 }
 
+/// Steps [`Simulation::run_steps_analysed`] takes at most in one call (its
+/// recorded rows: 220 bytes a step).
+pub const MAX_ANALYSED_CHUNK: u64 = 1024;
+
+/// What [`Simulation::run_steps_analysed`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AnalysedRun {
+    /// Steps taken.
+    pub steps: u64,
+    /// The last step started a beat (the chunk stopped there).
+    pub beat_started: bool,
+    /// ... and the beat it ended passed the checks: its summary is
+    /// [`Simulation::last_beat`] (false with an instability).
+    pub beat_ended: bool,
+}
+
 /// A simulation run.
 #[derive(Clone, Debug)]
 pub struct Simulation {
@@ -82,6 +98,8 @@ pub struct Simulation {
     /// The last beat that passed the checks (the read-outs of `good`).
     good_beat: Option<BeatSummary>,
     instability: Option<SimError>,
+    /// Scratch for [`Self::run_steps_analysed`]'s recorded steps.
+    rows: Vec<StepRow>,
 }
 
 impl Simulation {
@@ -103,6 +121,7 @@ impl Simulation {
             last_beat: None,
             steps: 0,
             instability: None,
+            rows: Vec::new(),
         })
     }
 
@@ -234,7 +253,13 @@ impl Simulation {
     }
 
     fn after_step(&mut self, report: StepReport) -> Option<&BeatSummary> {
-        let mut beat = self.analyzer.record(&self.network, &self.state, report)?;
+        let beat = self.analyzer.record(&self.network, &self.state, report)?;
+        self.close_beat(beat)
+    }
+
+    /// What [`Self::step`] does when a beat ends: the reflex's change, the
+    /// plausibility and health checks (a roll-back on failure), the good state.
+    fn close_beat(&mut self, mut beat: BeatSummary) -> Option<&BeatSummary> {
         if let Some(previous) = self.last_beat.as_ref().filter(|_| self.network.has_controllers()) {
             beat.periodicity_error = beat.periodicity_error.max(reflex_change(previous, &beat));
         }
@@ -251,6 +276,61 @@ impl Simulation {
         self.good = Some((self.network.clone(), self.state.clone()));
         self.good_beat = self.last_beat.clone();
         self.last_beat.as_ref()
+    }
+
+    /// Up to `max_steps` steps with the same results as as many [`Self::step`]
+    /// calls — state, steps, beat read-outs, health checks and roll-back,
+    /// bit for bit — but run in chunks through the batch kernel where it
+    /// takes the model ([`Integrator::run_recorded`], the analysis fed from
+    /// the steps it recorded), else one step at a time. Stops after the
+    /// step that ends a beat (its summary is [`Self::last_beat`]; an
+    /// instability is [`Self::instability`], as after `step`) and after the
+    /// step that makes [`Self::steps`] a multiple of `stop_every` (0: never),
+    /// so a caller can record traces there (the app's live stepping), and
+    /// after at most [`MAX_ANALYSED_CHUNK`] steps: call it until the steps
+    /// wanted are taken.
+    pub fn run_steps_analysed(&mut self, max_steps: u64, stop_every: u64) -> AnalysedRun {
+        let mut steps = max_steps.min(MAX_ANALYSED_CHUNK);
+        if stop_every > 0 {
+            steps = steps.min(stop_every - self.steps % stop_every);
+        }
+        let mut run = AnalysedRun::default();
+        if steps == 0 {
+            return run;
+        }
+        if !self.network.has_dynamics() {
+            let mut rows = std::mem::take(&mut self.rows);
+            let recorded = self.integrator.run_recorded(&self.network, &mut self.state, self.dt, steps, &mut rows);
+            if let Some(last) = recorded {
+                run.steps = rows.len() as u64;
+                self.steps += run.steps;
+                run.beat_started = last.beat_started;
+                let beat = self.analyzer.record_rows(&self.network, &rows, last);
+                self.rows = rows;
+                if let Some(beat) = beat {
+                    run.beat_ended = self.close_beat(beat).is_some();
+                }
+                return run;
+            }
+            self.rows = rows;
+        }
+        // Models with a reflex or a posture change (their laws move every
+        // step), RK4 and models the batch kernel does not take.
+        while run.steps < steps {
+            let report = self.integrator.step(&self.network, &mut self.state, self.dt);
+            if self.network.has_dynamics() {
+                self.network.dynamics_step(&mut self.state, report.dt);
+            }
+            self.steps += 1;
+            run.steps += 1;
+            if report.beat_started {
+                run.beat_started = true;
+                run.beat_ended = self.after_step(report).is_some();
+                break;
+            }
+            self.after_step(report);
+        }
+        run
     }
 
     /// Checks the state; if it is not finite or physical, restores the last

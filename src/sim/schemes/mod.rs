@@ -117,9 +117,11 @@ impl Integrator {
     /// checks, no loads and stores through the state's vectors); otherwise it
     /// loops over [`Self::step`].
     pub fn run(&mut self, network: &Network, state: &mut State, dt: f64, steps: u64) -> RunReport {
+        let no_rows = &mut Vec::new();
+        let kernel = self.kernel.prepare(network);
         let batch = match self.scheme {
-            Scheme::GaussSeidel => run_fixed_dispatch::<false>(network, self.kernel.prepare(network), state, dt, steps),
-            Scheme::Jacobi => run_fixed_dispatch::<true>(network, self.kernel.prepare(network), state, dt, steps),
+            Scheme::GaussSeidel => run_fixed_dispatch::<false, false>(network, kernel, state, dt, steps, no_rows),
+            Scheme::Jacobi => run_fixed_dispatch::<true, false>(network, kernel, state, dt, steps, no_rows),
             Scheme::Rk4 => None,
         };
         match batch {
@@ -135,6 +137,59 @@ impl Integrator {
             }
         }
     }
+}
+
+impl Integrator {
+    /// Up to `steps` steps as [`Self::run`] (the same numbers, bit for bit),
+    /// stopping after the first step that starts a beat, with each step's
+    /// numbers — what the state holds after it — appended to `rows` (cleared
+    /// first), for the beat analysis to read
+    /// ([`crate::sim::beat::BeatAnalyzer::record_rows`]). Returns the
+    /// report of the last step taken; `None` (nothing done) where the batch
+    /// kernel does not take the model (RK4, couplings, inertia, more than
+    /// [`LANES`] compartments or connections, Voigt chambers, controllers):
+    /// step those one at a time.
+    pub fn run_recorded(
+        &mut self,
+        network: &Network,
+        state: &mut State,
+        dt: f64,
+        steps: u64,
+        rows: &mut Vec<StepRow>,
+    ) -> Option<StepReport> {
+        rows.clear();
+        if steps == 0 || self.scheme == Scheme::Rk4 {
+            return None;
+        }
+        let kernel = self.kernel.prepare(network);
+        if kernel.element {
+            return None;
+        }
+        let (_, fired) = match self.scheme {
+            Scheme::Jacobi => run_fixed_dispatch::<true, true>(network, kernel, state, dt, steps, rows)?,
+            _ => run_fixed_dispatch::<false, true>(network, kernel, state, dt, steps, rows)?,
+        };
+        Some(StepReport { dt, beat_started: fired.is_some(), beat_fraction: fired.unwrap_or(1.0) })
+    }
+}
+
+/// One step's numbers as the batch kernel recorded them
+/// ([`Integrator::run_recorded`]): the first `compartment_count` /
+/// `connection_count` entries are the model's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepRow {
+    /// Compartment volumes \[ml\].
+    pub volumes: [f64; LANES],
+    /// Compartment pressures \[mmHg\].
+    pub pressures: [f64; LANES],
+    /// Connection flows \[ml/s\].
+    pub flows: [f64; LANES],
+    /// Connection modes.
+    pub open: [bool; LANES],
+    /// Simulated time after the step \[s\].
+    pub time: f64,
+    /// Activation after the step.
+    pub activation: f64,
 }
 
 /// What [`Integrator::run`] did.
@@ -786,7 +841,7 @@ fn mixed_flows(kernel: &Kernel, state: &mut State, dt: f64) {
 }
 
 /// Largest compartment and connection count the batch kernel takes.
-const LANES: usize = 8;
+pub const LANES: usize = 8;
 
 /// The batch kernel's form of a reducible model of at most [`LANES`]
 /// compartments and connections (no couplings, no external pressures, no
@@ -893,14 +948,19 @@ fn lane(i: u8) -> usize {
 /// only) and the `+ 0.0` that turns a closed valve's −0 flow into +0 (a −0
 /// flow moves no volume either way). Returns the report and, if a beat
 /// started in the last step, the fraction of that step at which it did.
+///
+/// With `RECORD`, each step's numbers (what the state would hold after it)
+/// are appended to `rows`, and the run stops after the first step that
+/// starts a beat (the report's `time` is then that of the steps taken).
 #[inline(never)]
-fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usize>(
+fn run_fixed<const JACOBI: bool, const RECORD: bool, const L: usize, const NC: usize, const NV: usize>(
     network: &Network,
     f: &FixedKernel,
     caches: (&mut PhaseStepCache, &mut Option<GaussianCache>),
     state: &mut State,
     dt: f64,
     steps: u64,
+    rows: &mut Vec<StepRow>,
 ) -> (RunReport, Option<f64>) {
     // The dispatcher checked that the state's lengths are the model's.
     let n = if NC == 0 { f.compartments.min(LANES) } else { (NC + NV).min(LANES) };
@@ -943,9 +1003,11 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
     }
     // `fuse`: Gauss–Seidel with the next step's volume update fused into
     // the flow loop (every step but the last).
+    let mut taken = 0;
     for step in 0..steps {
-        let fuse = !JACOBI && step + 1 < steps;
         fired = clock.advance_with(dt, dphase, heart_rate);
+        // Recording stops after a beat's first step: no next step to fuse.
+        let fuse = !JACOBI && step + 1 < steps && !(RECORD && fired.is_some());
         time += dt;
         e = match single.as_mut() {
             Some(g) => g.activation(clock.time_in_beat, clock.beat_period),
@@ -967,11 +1029,37 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
             let at = lane(f.vessel_at[c]);
             p[at] = f.vessel_elastance[c] * (v[at] - f.vessel_v0[c]);
         }
+        let mut row = StepRow::default();
+        if RECORD && !JACOBI {
+            // Gauss–Seidel: the fused flow loop moves the next step's volumes.
+            row.volumes = v;
+        }
         if !JACOBI {
             if fuse {
                 flows_and_move_fixed(f, m, dt, &p, &mut q, &mut v);
             } else {
                 flows_fixed::<false>(f, m, &p, &mut q, &mut open);
+            }
+        }
+        taken += 1;
+        if RECORD {
+            if JACOBI {
+                row.volumes = v;
+                row.open = open;
+            } else {
+                for j in 0..m {
+                    row.open[j] = p[lane(f.from[j])] - p[lane(f.to[j])] > 0.0 || f.always_open[j];
+                }
+            }
+            row.pressures = p;
+            for (x, &y) in row.flows.iter_mut().zip(&q) {
+                *x = y + 0.0;
+            }
+            row.time = time;
+            row.activation = e;
+            rows.push(row);
+            if fired.is_some() {
+                break;
             }
         }
     }
@@ -993,7 +1081,7 @@ fn run_fixed<const JACOBI: bool, const L: usize, const NC: usize, const NV: usiz
         *x = y + 0.0;
     }
     state.open[..m].copy_from_slice(&open[..m]);
-    report.time = steps as f64 * dt;
+    report.time = taken as f64 * dt;
     (report, fired)
 }
 
@@ -1072,12 +1160,13 @@ fn flows_fixed<const MODES: bool>(
 /// Dispatches [`run_fixed`] on the model's shape.
 /// `None` if the kernel has no batch form.
 #[inline]
-fn run_fixed_dispatch<const JACOBI: bool>(
+fn run_fixed_dispatch<const JACOBI: bool, const RECORD: bool>(
     network: &Network,
     kernel: &mut Kernel,
     state: &mut State,
     dt: f64,
     steps: u64,
+    rows: &mut Vec<StepRow>,
 ) -> Option<(RunReport, Option<f64>)> {
     let Kernel { fixed: Some(f), phase_step, gaussian, .. } = kernel else { return None };
     let (n, m) = (f.compartments, f.connections);
@@ -1089,9 +1178,9 @@ fn run_fixed_dispatch<const JACOBI: bool>(
     // (six: 6 connections, 2 chambers, 4 vessels; three: 3, 1, 2), counted
     // at run time for any other shape.
     Some(match (JACOBI, f.connections, f.chambers, f.vessels, f.boundaries) {
-        (false, 6, 2, 4, 0) => run_fixed::<false, 6, 2, 4>(network, f, caches, state, dt, steps),
-        (false, 3, 1, 2, 0) => run_fixed::<false, 3, 1, 2>(network, f, caches, state, dt, steps),
-        _ => run_fixed::<JACOBI, 0, 0, 0>(network, f, caches, state, dt, steps),
+        (false, 6, 2, 4, 0) => run_fixed::<false, RECORD, 6, 2, 4>(network, f, caches, state, dt, steps, rows),
+        (false, 3, 1, 2, 0) => run_fixed::<false, RECORD, 3, 1, 2>(network, f, caches, state, dt, steps, rows),
+        _ => run_fixed::<JACOBI, RECORD, 0, 0, 0>(network, f, caches, state, dt, steps, rows),
     })
 }
 
