@@ -357,6 +357,50 @@ impl Core {
         true
     }
 
+    /// Up to `max_steps` (≥ 1) steps with the same effect as as many
+    /// [`Self::step_once`] calls, through the batch kernel
+    /// ([`Simulation::run_steps_analysed`]: chunks end at every beat end and
+    /// trace sample); a running occlusion, which observes every step, takes
+    /// one step. Returns the steps taken, and false when the run stopped on
+    /// an instability (its step not counted, as with `step_once`).
+    fn step_chunk(&mut self, max_steps: u64) -> (u64, bool) {
+        if self.manoeuvre.occlusion.is_some() {
+            return (1, self.step_once());
+        }
+        let run = self.sim.run_steps_analysed(max_steps, self.steps_per_sample);
+        if let Some(b) = self.sim.last_beat().filter(|_| run.beat_ended) {
+            self.trend.push_beat(b);
+            self.beats.push_back(BeatMark {
+                start: b.start_time,
+                duration: b.duration,
+                times: b.left.as_ref().map(|s| s.times),
+                right_times: b.right.as_ref().map(|s| s.times),
+            });
+            while self.beats.len() > BEAT_HISTORY {
+                self.beats.pop_front();
+            }
+        }
+        let taken = run.steps.saturating_sub(1);
+        if let Some(e) = self.sim.instability().cloned() {
+            self.sim.clear_instability();
+            self.on_unstable(&e);
+            return (taken, false);
+        }
+        if self.sim.steps().is_multiple_of(self.steps_per_sample) {
+            let state = self.sim.state();
+            let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
+            if bad {
+                // Do not wait for the beat's end: restore now.
+                if let Err(e) = self.sim.check_health() {
+                    self.on_unstable(&e);
+                    return (taken, false);
+                }
+            }
+            self.traces.record(self.sim.network(), self.sim.state());
+        }
+        (run.steps, true)
+    }
+
     fn on_unstable(&mut self, e: &SimError) {
         self.cancel_occlusion();
         self.status = Some(Status { text: e.to_string(), error: true });
@@ -379,12 +423,15 @@ impl Core {
         let mut steps: u64 = 0;
         let mut ok = true;
         while n > 0 {
-            if !self.step_once() {
+            // Chunks end at every 256th step, where the budget is checked.
+            let (taken, stepped) = self.step_chunk(n.min(256 - steps % 256));
+            if !stepped {
+                steps += taken;
                 ok = false;
                 break;
             }
-            n -= 1;
-            steps += 1;
+            n -= taken;
+            steps += taken;
             if steps.is_multiple_of(256) && now_ms() - start > budget_ms {
                 self.sim_time_debt = 0.0;
                 break;
@@ -579,5 +626,71 @@ impl Core {
     /// Sets an error message.
     pub fn error(&mut self, text: impl Into<String>) {
         self.status = Some(Status { text: text.into(), error: true });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+    use super::*;
+    use crate::sim::limits;
+
+    /// What the screen shows of a core, as text (`Debug`: shortest
+    /// round-trip digits, so equal text is equal numbers).
+    fn shown(core: &Core) -> String {
+        format!(
+            "{:?}\n{:?}\n{:?}\n{:?}\n{:?}\n{:?}\n{}",
+            core.traces,
+            core.trend,
+            core.beats,
+            core.status,
+            core.sim.state(),
+            core.sim.last_beat(),
+            core.sim.steps()
+        )
+    }
+
+    /// `Core::advance` (chunks through the batch kernel) and `step_once`
+    /// one step at a time show the same traces, trend, beat marks, status
+    /// and state, also across a parameter change and an instability.
+    #[test]
+    fn chunked_frames_show_what_single_steps_show() {
+        let mut unstable = 0;
+        for model in presets::model_names() {
+            let mut chunked = Core::new(model, presets::HEALTHY, false).unwrap();
+            let mut single = Core::new(model, presets::HEALTHY, false).unwrap();
+            for frame in 0..12 {
+                if frame == 5 {
+                    for core in [&mut chunked, &mut single] {
+                        core.set_param("heart_rate", 97.0).unwrap();
+                    }
+                }
+                if frame == 8 {
+                    assert!(chunked.beats.len() >= 3, "{model}: {} beats shown", chunked.beats.len());
+                    let limit =
+                        limits::stability_limit(chunked.sim.network(), chunked.sim.state(), Scheme::GaussSeidel);
+                    let Some((limit, _)) = limit else { break };
+                    let dt = (1.9 * limit).min(limits::DT_MAX_S);
+                    for core in [&mut chunked, &mut single] {
+                        core.sim.set_dt(dt).unwrap();
+                    }
+                }
+                // Uneven frames, ×10 and more (several beats in some).
+                let seconds = 0.2 + 0.37 * f64::from(frame % 4);
+                let ok = chunked.advance(seconds, f64::INFINITY);
+                let mut single_ok = true;
+                for _ in 0..chunked.frame.steps + u64::from(!ok) {
+                    if !single.step_once() {
+                        single_ok = false;
+                        break;
+                    }
+                }
+                assert_eq!(ok, single_ok, "{model} frame {frame}");
+                unstable += usize::from(!ok);
+                assert_eq!(shown(&chunked), shown(&single), "{model} frame {frame}");
+            }
+        }
+        assert!(unstable >= 2, "{unstable} models became unstable");
     }
 }
