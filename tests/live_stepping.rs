@@ -5,6 +5,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use haemolab::sim::elements::{ConnectionLaw, Resistor};
 use haemolab::sim::{Scheme, Simulation, State, limits, presets};
 
 /// Steps between trace samples in the app (1 ms at dt 1e-4 s).
@@ -164,4 +165,42 @@ fn chunks_stop_at_beat_ends_and_trace_samples() {
         assert_eq!(run.steps == 1024, !run.beat_started);
     }
     assert!(stops > 3 && calls <= 8, "{stops} stops, {calls} calls");
+}
+
+#[test]
+fn chunked_live_stepping_equals_single_steps_for_every_scenario() {
+    // Valve lesions (backflow), stenoses, heart block (no ejection: ESP from
+    // the smallest volume), reflex and posture scenarios: two beats each.
+    let mut pairs = 0;
+    for model in presets::model_names() {
+        for scenario in presets::scenarios_for(model) {
+            let netlist = presets::model_with_scenario(model, Some(&scenario.name)).unwrap();
+            let sim = Simulation::new(netlist, Scheme::GaussSeidel, 1e-4).unwrap();
+            let mut one = (sim.clone(), Record::default());
+            let mut chunked = (sim, Record::default());
+            let steps = (2.0 * 60.0 / one.0.network().heart_rate_bpm() / 1e-4) as u64 + 100;
+            by_step(&mut one.0, steps, &mut one.1);
+            by_chunks(&mut chunked.0, steps, 256, &mut chunked.1);
+            assert_same(&format!("{model} / {}", scenario.name), "two beats", &one, &chunked);
+            pairs += 1;
+        }
+    }
+    assert!(pairs >= 30, "{pairs} model × scenario pairs");
+}
+
+#[test]
+fn chunked_live_stepping_equals_single_steps_without_an_outflow_valve() {
+    // Six with its aortic valve a plain resistor: the outflow never closes,
+    // so the ESP is the pressure at the smallest volume (inside a chunk).
+    let mut netlist = presets::model("six").unwrap();
+    let av = netlist.connections.iter_mut().find(|c| c.name == "av").unwrap();
+    av.law = ConnectionLaw::Resistor(Resistor { resistance: 0.05 });
+    let sim = Simulation::new(netlist, Scheme::GaussSeidel, 1e-4).unwrap();
+    let mut one = (sim.clone(), Record::default());
+    let mut chunked = (sim, Record::default());
+    by_step(&mut one.0, 30_000, &mut one.1);
+    by_chunks(&mut chunked.0, 30_000, 256, &mut chunked.1);
+    assert_same("six, resistive outflow", "four beats", &one, &chunked);
+    let beat = one.0.last_beat().unwrap().left.unwrap();
+    assert!(beat.times.outflow_close.is_none(), "{:?}", beat.times);
 }

@@ -477,6 +477,85 @@ impl<'a> Sample<'a> {
     }
 }
 
+/// [`BeatAnalyzer`]'s per-compartment and per-connection running
+/// statistics as fixed-size lanes, for [`BeatAnalyzer::record_rows`]: the
+/// operations of `BeatAnalyzer::sample` on each number, in the same order
+/// (so the same results, bit for bit), on whole rows, which the compiler
+/// vectorises. Lanes past the model's counts hold what the rows' padding
+/// gives and are never stored.
+#[derive(Clone, Copy, Debug)]
+struct Lanes {
+    p_min: [f64; LANES],
+    p_max: [f64; LANES],
+    v_min: [f64; LANES],
+    v_max: [f64; LANES],
+    p_integral: [f64; LANES],
+    v_integral: [f64; LANES],
+    q_max: [f64; LANES],
+    q_integral: [f64; LANES],
+    forward: [f64; LANES],
+    backward: [f64; LANES],
+}
+
+impl Lanes {
+    fn load(a: &BeatAnalyzer) -> Self {
+        let mut l = Lanes {
+            p_min: [0.0; LANES],
+            p_max: [0.0; LANES],
+            v_min: [0.0; LANES],
+            v_max: [0.0; LANES],
+            p_integral: [0.0; LANES],
+            v_integral: [0.0; LANES],
+            q_max: [0.0; LANES],
+            q_integral: [0.0; LANES],
+            forward: [0.0; LANES],
+            backward: [0.0; LANES],
+        };
+        for (i, s) in a.sites.iter().enumerate().take(LANES) {
+            (l.p_min[i], l.p_max[i], l.v_min[i], l.v_max[i]) = (s.p_min, s.p_max, s.v_min, s.v_max);
+            (l.p_integral[i], l.v_integral[i]) = (a.p_integral[i], a.v_integral[i]);
+        }
+        for (j, f) in a.flows.iter().enumerate().take(LANES) {
+            (l.q_max[j], l.q_integral[j], l.forward[j], l.backward[j]) =
+                (f.q_max, a.q_integral[j], f.forward_ml, f.backward_ml);
+        }
+        l
+    }
+
+    fn store(&self, a: &mut BeatAnalyzer) {
+        for (i, s) in a.sites.iter_mut().enumerate().take(LANES) {
+            (s.p_min, s.p_max, s.v_min, s.v_max) = (self.p_min[i], self.p_max[i], self.v_min[i], self.v_max[i]);
+            (a.p_integral[i], a.v_integral[i]) = (self.p_integral[i], self.v_integral[i]);
+        }
+        for (j, f) in a.flows.iter_mut().enumerate().take(LANES) {
+            (f.q_max, a.q_integral[j], f.forward_ml, f.backward_ml) =
+                (self.q_max[j], self.q_integral[j], self.forward[j], self.backward[j]);
+        }
+    }
+
+    /// `BeatAnalyzer::sample`'s site and flow loops for one row.
+    #[inline(always)]
+    fn add(&mut self, row: &StepRow, weight: f64) {
+        for i in 0..LANES {
+            let (p, v) = (row.pressures[i], row.volumes[i]);
+            self.p_min[i] = if p < self.p_min[i] { p } else { self.p_min[i] };
+            self.p_max[i] = if p > self.p_max[i] { p } else { self.p_max[i] };
+            self.v_min[i] = if v < self.v_min[i] { v } else { self.v_min[i] };
+            self.v_max[i] = if v > self.v_max[i] { v } else { self.v_max[i] };
+            self.p_integral[i] += p * weight;
+            self.v_integral[i] += v * weight;
+        }
+        for j in 0..LANES {
+            let q = row.flows[j];
+            self.q_max[j] = if q > self.q_max[j] { q } else { self.q_max[j] };
+            let moved = q * weight;
+            self.q_integral[j] += moved;
+            self.forward[j] += moved.max(0.0);
+            self.backward[j] -= moved.min(0.0);
+        }
+    }
+}
+
 /// Pressure drop across connection `j` \[mmHg\].
 #[inline]
 fn drop(network: &Network, state: &Sample<'_>, j: usize) -> f64 {
@@ -600,9 +679,43 @@ impl BeatAnalyzer {
     pub fn record_rows(&mut self, network: &Network, rows: &[StepRow], last: StepReport) -> Option<BeatSummary> {
         let (n, m) = (network.compartment_count(), network.connection_count());
         let (final_row, before) = rows.split_last()?;
-        let inside = StepReport { dt: last.dt, beat_started: false, beat_fraction: 1.0 };
+        if n > LANES || m > LANES || self.sites.len() != n || self.flows.len() != m {
+            // Not a batch kernel's model: step by step.
+            let inside = StepReport { dt: last.dt, beat_started: false, beat_fraction: 1.0 };
+            for row in before {
+                self.record_sample(network, &Sample::of_row(row, n, m), inside);
+            }
+            return self.record_sample(network, &Sample::of_row(final_row, n, m), last);
+        }
+        // Every row but the last is inside the beat: `sample` with the
+        // compartments' and connections' statistics in lanes.
+        let weight = last.dt;
+        let mut lanes = Lanes::load(self);
+        let roles = network.roles();
+        let ventricles = [roles.left, roles.right].map(|s| s.map(|s| s.ventricle).filter(|&i| i < n));
         for row in before {
-            self.record_sample(network, &Sample::of_row(row, n, m), inside);
+            let state = Sample::of_row(row, n, m);
+            self.coupling.sample(network, &state, weight);
+            self.samples += 1;
+            self.elapsed += weight;
+            lanes.add(row, weight);
+            if !self.control_integral.is_empty() {
+                let integral = &mut self.control_integral;
+                network.for_each_controller_value(|k, value| {
+                    if let Some(x) = integral.get_mut(k) {
+                        *x += value * weight;
+                    }
+                });
+            }
+            // What `sample_sides` reads of the sites: the ventricles' V_min so far.
+            for i in ventricles.into_iter().flatten() {
+                self.sites[i].v_min = lanes.v_min[i & (LANES - 1)];
+            }
+            self.sample_sides(network, &state, weight);
+        }
+        lanes.store(self);
+        if let Some(row) = before.last() {
+            self.prev_volumes.copy_from_slice(&row.volumes[..n]);
         }
         self.record_sample(network, &Sample::of_row(final_row, n, m), last)
     }
@@ -676,6 +789,12 @@ impl BeatAnalyzer {
                 }
             });
         }
+        self.sample_sides(network, state, weight);
+    }
+
+    /// The ventricles' share of [`Self::sample`] (after the sites').
+    #[inline]
+    fn sample_sides(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         let roles = network.roles();
         let t_in_beat = state.time - self.start_time;
         for ((tracker, side), edv_volumes) in
@@ -765,7 +884,7 @@ impl BeatAnalyzer {
                 }
             }
         }
-        self.prev_open.copy_from_slice(&state.open);
+        self.prev_open.copy_from_slice(state.open);
     }
 
     fn finish(&mut self, network: &Network, end_volumes: &[f64]) -> BeatSummary {
