@@ -438,6 +438,8 @@ struct SideTracker {
     outflow_gradient: (f64, f64, f64),
     /// Inflow valve open: ∫ gradient dt, time open.
     inflow_gradient: (f64, f64),
+    /// The inflow and outflow connections.
+    valves: [Option<ValveWatch>; 2],
 }
 
 /// One step's numbers as the analyser reads them: a [`State`]'s or a row
@@ -562,7 +564,7 @@ fn drop(network: &Network, state: &Sample<'_>, j: usize) -> f64 {
     state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]]
 }
 
-/// Did valve `j` open or close between the previous sample and this one?
+/// Did a valve open or close between the previous sample and this one?
 /// Returns (open now, fraction of the step at which it switched).
 ///
 /// A valve without inertia (ideal or leaky) is open exactly while its pressure
@@ -572,28 +574,47 @@ fn drop(network: &Network, state: &Sample<'_>, j: usize) -> f64 {
 /// every scheme, instead of lagging by up to a step. A valve with inertia
 /// closes when its flow reaches zero, which the scheme itself decides: its
 /// event is the step where its mode flipped.
-#[inline]
-fn valve_event(
-    network: &Network,
+///
+/// [`ValveWatch::event`] does it, with what it needs of connection `j`
+/// looked up once per beat ([`ValveWatch::of`]).
+#[derive(Clone, Copy, Debug)]
+struct ValveWatch {
     j: usize,
-    before: f64,
-    now: f64,
-    was_open: bool,
-    is_open: bool,
-) -> Option<(bool, f64)> {
-    let law = &network.connection_laws()[j];
-    if !law.is_valve() {
-        return None;
+    from: usize,
+    to: usize,
+    /// Not a valve: no events.
+    valve: bool,
+    /// Inertial or a Voigt outflow: its event is its mode's flip.
+    by_mode: bool,
+}
+
+impl ValveWatch {
+    fn of(network: &Network, j: usize) -> Self {
+        let law = &network.connection_laws()[j];
+        Self {
+            j,
+            from: network.connection_from()[j],
+            to: network.connection_to()[j],
+            valve: law.is_valve(),
+            by_mode: law.is_inertial() || network.is_voigt_outflow(j),
+        }
     }
-    if law.is_inertial() || network.is_voigt_outflow(j) {
-        return (was_open != is_open).then_some((is_open, 1.0));
+
+    #[inline]
+    fn event(&self, before: f64, now: f64, was_open: bool, is_open: bool) -> Option<(bool, f64)> {
+        if !self.valve {
+            return None;
+        }
+        if self.by_mode {
+            return (was_open != is_open).then_some((is_open, 1.0));
+        }
+        let (was, is) = (before > 0.0, now > 0.0);
+        if was == is {
+            return None;
+        }
+        let f = if before != now { (before / (before - now)).clamp(0.0, 1.0) } else { 1.0 };
+        Some((is, f))
     }
-    let (was, is) = (before > 0.0, now > 0.0);
-    if was == is {
-        return None;
-    }
-    let f = if before != now { (before / (before - now)).clamp(0.0, 1.0) } else { 1.0 };
-    Some((is, f))
 }
 
 impl BeatAnalyzer {
@@ -645,6 +666,7 @@ impl BeatAnalyzer {
                 ..SideTracker::default()
             };
             if let Some(side) = side {
+                tracker.valves = [side.inflow, side.outflow].map(|j| j.map(|j| ValveWatch::of(network, j)));
                 tracker.prev_p = state.pressures[side.ventricle];
                 tracker.prev_drops = [side.inflow, side.outflow].map(|j| j.map_or(0.0, |j| drop(network, state, j)));
                 tracker.prev_v = state.volumes[side.ventricle];
@@ -687,8 +709,9 @@ impl BeatAnalyzer {
             }
             return self.record_sample(network, &Sample::of_row(final_row, n, m), last);
         }
-        // Every row but the last is inside the beat: `sample` with the
-        // compartments' and connections' statistics in lanes.
+        // Every row but one that starts a beat is inside the beat: `sample`
+        // with the compartments' and connections' statistics in lanes.
+        let (before, closing) = if last.beat_started { (before, Some(final_row)) } else { (rows, None) };
         let weight = last.dt;
         let mut lanes = Lanes::load(self);
         let roles = network.roles();
@@ -717,7 +740,7 @@ impl BeatAnalyzer {
         if let Some(row) = before.last() {
             self.prev_volumes.copy_from_slice(&row.volumes[..n]);
         }
-        self.record_sample(network, &Sample::of_row(final_row, n, m), last)
+        self.record_sample(network, &Sample::of_row(closing?, n, m), last)
     }
 
     fn record_sample(&mut self, network: &Network, state: &Sample<'_>, report: StepReport) -> Option<BeatSummary> {
@@ -822,13 +845,13 @@ impl BeatAnalyzer {
                 *open_time += weight;
             }
             // Valve events inside the last step, located by linear interpolation
-            // (see `valve_event`); the pressure there is interpolated the same way.
+            // (see `ValveWatch`); the pressure there is interpolated the same way.
             let mut events = [None; 2];
-            for (k, j) in [side.inflow, side.outflow].into_iter().enumerate() {
-                let Some(j) = j else { continue };
-                let now = drop(network, state, j);
+            for (k, valve) in tracker.valves.into_iter().enumerate() {
+                let Some(valve) = valve else { continue };
+                let now = state.pressures[valve.from] - state.pressures[valve.to];
                 if weight > 0.0 {
-                    events[k] = valve_event(network, j, tracker.prev_drops[k], now, self.prev_open[j], state.open[j]);
+                    events[k] = valve.event(tracker.prev_drops[k], now, self.prev_open[valve.j], state.open[valve.j]);
                 }
                 tracker.prev_drops[k] = now;
             }
