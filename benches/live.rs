@@ -24,6 +24,8 @@
 //! ```
 //! (the difference of two STEPS values over their difference is the per-step
 //! count without fixed costs; `bash .ci/bench-live` does it for every case).
+//! `HAEMOLAB_BENCH_DUMP=1` also prints the last beat's read-outs and the
+//! state after the run (to compare two builds' numbers).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -129,6 +131,10 @@ fn measure_only() -> bool {
     measured_run(&mut sim, steps, mode);
     let ns = start.elapsed().as_secs_f64() * 1e9 / steps as f64;
     println!("{model} {}: {ns:.2} ns/step over {steps} steps (t = {:.6} s)", MODES[mode], sim.state().time);
+    if std::env::var_os("HAEMOLAB_BENCH_DUMP").is_some() {
+        // The last beat's read-outs and the state, to compare two builds.
+        println!("{:?}\n{:?}", sim.last_beat(), sim.state());
+    }
     true
 }
 
