@@ -652,9 +652,9 @@ impl BeatAnalyzer {
         self.start_volumes.clear();
         self.start_volumes.extend_from_slice(start_volumes);
         self.prev_volumes.clear();
-        self.prev_volumes.extend_from_slice(&state.volumes);
+        self.prev_volumes.extend_from_slice(state.volumes);
         self.prev_open.clear();
-        self.prev_open.extend_from_slice(&state.open);
+        self.prev_open.extend_from_slice(state.open);
         self.samples = 0;
         self.control_integral.clear();
         network.for_each_controller_value(|_, _| self.control_integral.push(0.0));
@@ -760,11 +760,11 @@ impl BeatAnalyzer {
                 self.sample(network, state, (1.0 - f) * report.dt);
             }
             self.prev_volumes.clear();
-            self.prev_volumes.extend_from_slice(&state.volumes);
+            self.prev_volumes.extend_from_slice(state.volumes);
             Some(summary)
         } else {
             self.sample(network, state, report.dt);
-            self.prev_volumes.copy_from_slice(&state.volumes);
+            self.prev_volumes.copy_from_slice(state.volumes);
             None
         }
     }
@@ -872,7 +872,7 @@ impl BeatAnalyzer {
             if v > tracker.edv_captured || (rising && v >= tracker.edv_captured - 1e-9 * v.abs()) {
                 tracker.edv_captured = v;
                 edv_volumes.clear();
-                edv_volumes.extend_from_slice(&state.volumes);
+                edv_volumes.extend_from_slice(state.volumes);
             }
             let site = &self.sites[side.ventricle];
             if v <= site.v_min {
@@ -1074,13 +1074,13 @@ struct CouplingTracker {
 
 impl CouplingTracker {
     fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
-        if let Some(p) = network.junction_node_pressure(&state.pressures) {
+        if let Some(p) = network.junction_node_pressure(state.pressures) {
             *self.junction_integral.get_or_insert(0.0) += p * weight;
         }
         if !network.has_couplings() {
             return;
         }
-        let r = network.coupling_readout(&state.volumes, state.activation);
+        let r = network.coupling_readout(state.volumes, state.activation);
         if let Some(v) = r.septum_volume {
             let (lo, hi) = self.septum.unwrap_or((v, v));
             self.septum = Some((lo.min(v), hi.max(v)));
