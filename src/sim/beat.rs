@@ -43,7 +43,7 @@ use std::collections::BTreeMap;
 
 use super::elements::CompartmentLaw;
 use super::network::{HeartSide, Network, State};
-use super::schemes::StepReport;
+use super::schemes::{LANES, StepReport, StepRow};
 
 /// Default periodic-steady-state tolerance (relative volume change per beat).
 pub const STEADY_STATE_TOLERANCE: f64 = 1e-6;
@@ -438,15 +438,133 @@ struct SideTracker {
     outflow_gradient: (f64, f64, f64),
     /// Inflow valve open: ∫ gradient dt, time open.
     inflow_gradient: (f64, f64),
+    /// The inflow and outflow connections.
+    valves: [Option<ValveWatch>; 2],
+}
+
+/// One step's numbers as the analyser reads them: a [`State`]'s or a row
+/// the batch kernel recorded.
+#[derive(Clone, Copy, Debug)]
+struct Sample<'a> {
+    pressures: &'a [f64],
+    volumes: &'a [f64],
+    flows: &'a [f64],
+    open: &'a [bool],
+    time: f64,
+    activation: f64,
+}
+
+impl<'a> Sample<'a> {
+    fn of(state: &'a State) -> Self {
+        Self {
+            pressures: &state.pressures,
+            volumes: &state.volumes,
+            flows: &state.flows,
+            open: &state.open,
+            time: state.time,
+            activation: state.activation,
+        }
+    }
+
+    /// A recorded row of a model with `n` compartments and `m` connections (≤ [`LANES`]).
+    fn of_row(row: &'a StepRow, n: usize, m: usize) -> Self {
+        Self {
+            pressures: &row.pressures[..n.min(LANES)],
+            volumes: &row.volumes[..n.min(LANES)],
+            flows: &row.flows[..m.min(LANES)],
+            open: &row.open[..m.min(LANES)],
+            time: row.time,
+            activation: row.activation,
+        }
+    }
+}
+
+/// [`BeatAnalyzer`]'s per-compartment and per-connection running
+/// statistics as fixed-size lanes, for [`BeatAnalyzer::record_rows`]: the
+/// operations of `BeatAnalyzer::sample` on each number, in the same order
+/// (so the same results, bit for bit), on whole rows, which the compiler
+/// vectorises. Lanes past the model's counts hold what the rows' padding
+/// gives and are never stored.
+#[derive(Clone, Copy, Debug)]
+struct Lanes {
+    p_min: [f64; LANES],
+    p_max: [f64; LANES],
+    v_min: [f64; LANES],
+    v_max: [f64; LANES],
+    p_integral: [f64; LANES],
+    v_integral: [f64; LANES],
+    q_max: [f64; LANES],
+    q_integral: [f64; LANES],
+    forward: [f64; LANES],
+    backward: [f64; LANES],
+}
+
+impl Lanes {
+    fn load(a: &BeatAnalyzer) -> Self {
+        let mut l = Lanes {
+            p_min: [0.0; LANES],
+            p_max: [0.0; LANES],
+            v_min: [0.0; LANES],
+            v_max: [0.0; LANES],
+            p_integral: [0.0; LANES],
+            v_integral: [0.0; LANES],
+            q_max: [0.0; LANES],
+            q_integral: [0.0; LANES],
+            forward: [0.0; LANES],
+            backward: [0.0; LANES],
+        };
+        for (i, s) in a.sites.iter().enumerate().take(LANES) {
+            (l.p_min[i], l.p_max[i], l.v_min[i], l.v_max[i]) = (s.p_min, s.p_max, s.v_min, s.v_max);
+            (l.p_integral[i], l.v_integral[i]) = (a.p_integral[i], a.v_integral[i]);
+        }
+        for (j, f) in a.flows.iter().enumerate().take(LANES) {
+            (l.q_max[j], l.q_integral[j], l.forward[j], l.backward[j]) =
+                (f.q_max, a.q_integral[j], f.forward_ml, f.backward_ml);
+        }
+        l
+    }
+
+    fn store(&self, a: &mut BeatAnalyzer) {
+        for (i, s) in a.sites.iter_mut().enumerate().take(LANES) {
+            (s.p_min, s.p_max, s.v_min, s.v_max) = (self.p_min[i], self.p_max[i], self.v_min[i], self.v_max[i]);
+            (a.p_integral[i], a.v_integral[i]) = (self.p_integral[i], self.v_integral[i]);
+        }
+        for (j, f) in a.flows.iter_mut().enumerate().take(LANES) {
+            (f.q_max, a.q_integral[j], f.forward_ml, f.backward_ml) =
+                (self.q_max[j], self.q_integral[j], self.forward[j], self.backward[j]);
+        }
+    }
+
+    /// `BeatAnalyzer::sample`'s site and flow loops for one row.
+    #[inline(always)]
+    fn add(&mut self, row: &StepRow, weight: f64) {
+        for i in 0..LANES {
+            let (p, v) = (row.pressures[i], row.volumes[i]);
+            self.p_min[i] = if p < self.p_min[i] { p } else { self.p_min[i] };
+            self.p_max[i] = if p > self.p_max[i] { p } else { self.p_max[i] };
+            self.v_min[i] = if v < self.v_min[i] { v } else { self.v_min[i] };
+            self.v_max[i] = if v > self.v_max[i] { v } else { self.v_max[i] };
+            self.p_integral[i] += p * weight;
+            self.v_integral[i] += v * weight;
+        }
+        for j in 0..LANES {
+            let q = row.flows[j];
+            self.q_max[j] = if q > self.q_max[j] { q } else { self.q_max[j] };
+            let moved = q * weight;
+            self.q_integral[j] += moved;
+            self.forward[j] += moved.max(0.0);
+            self.backward[j] -= moved.min(0.0);
+        }
+    }
 }
 
 /// Pressure drop across connection `j` \[mmHg\].
 #[inline]
-fn drop(network: &Network, state: &State, j: usize) -> f64 {
+fn drop(network: &Network, state: &Sample<'_>, j: usize) -> f64 {
     state.pressures[network.connection_from()[j]] - state.pressures[network.connection_to()[j]]
 }
 
-/// Did valve `j` open or close between the previous sample and this one?
+/// Did a valve open or close between the previous sample and this one?
 /// Returns (open now, fraction of the step at which it switched).
 ///
 /// A valve without inertia (ideal or leaky) is open exactly while its pressure
@@ -456,39 +574,58 @@ fn drop(network: &Network, state: &State, j: usize) -> f64 {
 /// every scheme, instead of lagging by up to a step. A valve with inertia
 /// closes when its flow reaches zero, which the scheme itself decides: its
 /// event is the step where its mode flipped.
-#[inline]
-fn valve_event(
-    network: &Network,
+///
+/// [`ValveWatch::event`] does it, with what it needs of connection `j`
+/// looked up once per beat ([`ValveWatch::of`]).
+#[derive(Clone, Copy, Debug)]
+struct ValveWatch {
     j: usize,
-    before: f64,
-    now: f64,
-    was_open: bool,
-    is_open: bool,
-) -> Option<(bool, f64)> {
-    let law = &network.connection_laws()[j];
-    if !law.is_valve() {
-        return None;
+    from: usize,
+    to: usize,
+    /// Not a valve: no events.
+    valve: bool,
+    /// Inertial or a Voigt outflow: its event is its mode's flip.
+    by_mode: bool,
+}
+
+impl ValveWatch {
+    fn of(network: &Network, j: usize) -> Self {
+        let law = &network.connection_laws()[j];
+        Self {
+            j,
+            from: network.connection_from()[j],
+            to: network.connection_to()[j],
+            valve: law.is_valve(),
+            by_mode: law.is_inertial() || network.is_voigt_outflow(j),
+        }
     }
-    if law.is_inertial() || network.is_voigt_outflow(j) {
-        return (was_open != is_open).then_some((is_open, 1.0));
+
+    #[inline]
+    fn event(&self, before: f64, now: f64, was_open: bool, is_open: bool) -> Option<(bool, f64)> {
+        if !self.valve {
+            return None;
+        }
+        if self.by_mode {
+            return (was_open != is_open).then_some((is_open, 1.0));
+        }
+        let (was, is) = (before > 0.0, now > 0.0);
+        if was == is {
+            return None;
+        }
+        let f = if before != now { (before / (before - now)).clamp(0.0, 1.0) } else { 1.0 };
+        Some((is, f))
     }
-    let (was, is) = (before > 0.0, now > 0.0);
-    if was == is {
-        return None;
-    }
-    let f = if before != now { (before / (before - now)).clamp(0.0, 1.0) } else { 1.0 };
-    Some((is, f))
 }
 
 impl BeatAnalyzer {
     /// Starts analysing at the given state (the first beat may be partial).
     pub fn new(network: &Network, state: &State) -> Self {
         let mut a = Self::default();
-        a.begin(network, state, state.time, &state.volumes.clone());
+        a.begin(network, &Sample::of(state), state.time, &state.volumes.clone());
         a
     }
 
-    fn begin(&mut self, network: &Network, state: &State, start_time: f64, start_volumes: &[f64]) {
+    fn begin(&mut self, network: &Network, state: &Sample<'_>, start_time: f64, start_volumes: &[f64]) {
         let n = network.compartment_count();
         let m = network.connection_count();
         self.coupling = CouplingTracker::default();
@@ -515,9 +652,9 @@ impl BeatAnalyzer {
         self.start_volumes.clear();
         self.start_volumes.extend_from_slice(start_volumes);
         self.prev_volumes.clear();
-        self.prev_volumes.extend_from_slice(&state.volumes);
+        self.prev_volumes.extend_from_slice(state.volumes);
         self.prev_open.clear();
-        self.prev_open.extend_from_slice(&state.open);
+        self.prev_open.extend_from_slice(state.open);
         self.samples = 0;
         self.control_integral.clear();
         network.for_each_controller_value(|_, _| self.control_integral.push(0.0));
@@ -529,6 +666,7 @@ impl BeatAnalyzer {
                 ..SideTracker::default()
             };
             if let Some(side) = side {
+                tracker.valves = [side.inflow, side.outflow].map(|j| j.map(|j| ValveWatch::of(network, j)));
                 tracker.prev_p = state.pressures[side.ventricle];
                 tracker.prev_drops = [side.inflow, side.outflow].map(|j| j.map_or(0.0, |j| drop(network, state, j)));
                 tracker.prev_v = state.volumes[side.ventricle];
@@ -552,13 +690,67 @@ impl BeatAnalyzer {
 
     /// Records one step; returns the finished beat when the step started a new one.
     pub fn record(&mut self, network: &Network, state: &State, report: StepReport) -> Option<BeatSummary> {
+        self.record_sample(network, &Sample::of(state), report)
+    }
+
+    /// [`Self::record`] for the steps the batch kernel recorded
+    /// ([`crate::sim::schemes::Integrator::run_recorded`]: every step but the
+    /// last inside a beat, `last` the report of the last): the same
+    /// statistics and the same finished beat, bit for bit, as recording each
+    /// step's state.
+    pub fn record_rows(&mut self, network: &Network, rows: &[StepRow], last: StepReport) -> Option<BeatSummary> {
+        let (n, m) = (network.compartment_count(), network.connection_count());
+        let (final_row, before) = rows.split_last()?;
+        if n > LANES || m > LANES || self.sites.len() != n || self.flows.len() != m {
+            // Not a batch kernel's model: step by step.
+            let inside = StepReport { dt: last.dt, beat_started: false, beat_fraction: 1.0 };
+            for row in before {
+                self.record_sample(network, &Sample::of_row(row, n, m), inside);
+            }
+            return self.record_sample(network, &Sample::of_row(final_row, n, m), last);
+        }
+        // Every row but one that starts a beat is inside the beat: `sample`
+        // with the compartments' and connections' statistics in lanes.
+        let (before, closing) = if last.beat_started { (before, Some(final_row)) } else { (rows, None) };
+        let weight = last.dt;
+        let mut lanes = Lanes::load(self);
+        let roles = network.roles();
+        let ventricles = [roles.left, roles.right].map(|s| s.map(|s| s.ventricle).filter(|&i| i < n));
+        for row in before {
+            let state = Sample::of_row(row, n, m);
+            self.coupling.sample(network, &state, weight);
+            self.samples += 1;
+            self.elapsed += weight;
+            lanes.add(row, weight);
+            if !self.control_integral.is_empty() {
+                let integral = &mut self.control_integral;
+                network.for_each_controller_value(|k, value| {
+                    if let Some(x) = integral.get_mut(k) {
+                        *x += value * weight;
+                    }
+                });
+            }
+            // What `sample_sides` reads of the sites: the ventricles' V_min so far.
+            for i in ventricles.into_iter().flatten() {
+                self.sites[i].v_min = lanes.v_min[i & (LANES - 1)];
+            }
+            self.sample_sides(network, &state, weight);
+        }
+        lanes.store(self);
+        if let Some(row) = before.last() {
+            self.prev_volumes.copy_from_slice(&row.volumes[..n]);
+        }
+        self.record_sample(network, &Sample::of_row(closing?, n, m), last)
+    }
+
+    fn record_sample(&mut self, network: &Network, state: &Sample<'_>, report: StepReport) -> Option<BeatSummary> {
         if report.beat_started {
             // Split the step at the beat boundary: the state there is
             // interpolated linearly between the step's ends (exact for RK4,
             // which steps onto the boundary).
             let f = report.beat_fraction.clamp(0.0, 1.0);
             let boundary: Vec<f64> =
-                self.prev_volumes.iter().zip(&state.volumes).map(|(a, b)| a + f * (b - a)).collect();
+                self.prev_volumes.iter().zip(state.volumes).map(|(a, b)| a + f * (b - a)).collect();
             self.sample(network, state, f * report.dt);
             let summary = self.finish(network, &boundary);
             let start_time = state.time - (1.0 - f) * report.dt;
@@ -568,16 +760,16 @@ impl BeatAnalyzer {
                 self.sample(network, state, (1.0 - f) * report.dt);
             }
             self.prev_volumes.clear();
-            self.prev_volumes.extend_from_slice(&state.volumes);
+            self.prev_volumes.extend_from_slice(state.volumes);
             Some(summary)
         } else {
             self.sample(network, state, report.dt);
-            self.prev_volumes.copy_from_slice(&state.volumes);
+            self.prev_volumes.copy_from_slice(state.volumes);
             None
         }
     }
 
-    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
+    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         self.coupling.sample(network, state, weight);
         self.samples += 1;
         self.elapsed += weight;
@@ -585,7 +777,7 @@ impl BeatAnalyzer {
         // comparisons instead of f64::min/max (same result for the finite
         // values a healthy state holds; a NaN is caught by the health check).
         let sites = self.sites.iter_mut().zip(self.p_integral.iter_mut().zip(self.v_integral.iter_mut()));
-        for ((s, (pi, vi)), (&p, &v)) in sites.zip(state.pressures.iter().zip(&state.volumes)) {
+        for ((s, (pi, vi)), (&p, &v)) in sites.zip(state.pressures.iter().zip(state.volumes)) {
             if p < s.p_min {
                 s.p_min = p;
             }
@@ -601,7 +793,7 @@ impl BeatAnalyzer {
             *pi += p * weight;
             *vi += v * weight;
         }
-        for ((f, qi), &q) in self.flows.iter_mut().zip(self.q_integral.iter_mut()).zip(&state.flows) {
+        for ((f, qi), &q) in self.flows.iter_mut().zip(self.q_integral.iter_mut()).zip(state.flows) {
             if q > f.q_max {
                 f.q_max = q;
             }
@@ -620,6 +812,12 @@ impl BeatAnalyzer {
                 }
             });
         }
+        self.sample_sides(network, state, weight);
+    }
+
+    /// The ventricles' share of [`Self::sample`] (after the sites').
+    #[inline]
+    fn sample_sides(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         let roles = network.roles();
         let t_in_beat = state.time - self.start_time;
         for ((tracker, side), edv_volumes) in
@@ -647,13 +845,13 @@ impl BeatAnalyzer {
                 *open_time += weight;
             }
             // Valve events inside the last step, located by linear interpolation
-            // (see `valve_event`); the pressure there is interpolated the same way.
+            // (see `ValveWatch`); the pressure there is interpolated the same way.
             let mut events = [None; 2];
-            for (k, j) in [side.inflow, side.outflow].into_iter().enumerate() {
-                let Some(j) = j else { continue };
-                let now = drop(network, state, j);
+            for (k, valve) in tracker.valves.into_iter().enumerate() {
+                let Some(valve) = valve else { continue };
+                let now = state.pressures[valve.from] - state.pressures[valve.to];
                 if weight > 0.0 {
-                    events[k] = valve_event(network, j, tracker.prev_drops[k], now, self.prev_open[j], state.open[j]);
+                    events[k] = valve.event(tracker.prev_drops[k], now, self.prev_open[valve.j], state.open[valve.j]);
                 }
                 tracker.prev_drops[k] = now;
             }
@@ -674,7 +872,7 @@ impl BeatAnalyzer {
             if v > tracker.edv_captured || (rising && v >= tracker.edv_captured - 1e-9 * v.abs()) {
                 tracker.edv_captured = v;
                 edv_volumes.clear();
-                edv_volumes.extend_from_slice(&state.volumes);
+                edv_volumes.extend_from_slice(state.volumes);
             }
             let site = &self.sites[side.ventricle];
             if v <= site.v_min {
@@ -709,7 +907,7 @@ impl BeatAnalyzer {
                 }
             }
         }
-        self.prev_open.copy_from_slice(&state.open);
+        self.prev_open.copy_from_slice(state.open);
     }
 
     fn finish(&mut self, network: &Network, end_volumes: &[f64]) -> BeatSummary {
@@ -875,14 +1073,14 @@ struct CouplingTracker {
 }
 
 impl CouplingTracker {
-    fn sample(&mut self, network: &Network, state: &State, weight: f64) {
-        if let Some(p) = network.junction_node_pressure(&state.pressures) {
+    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
+        if let Some(p) = network.junction_node_pressure(state.pressures) {
             *self.junction_integral.get_or_insert(0.0) += p * weight;
         }
         if !network.has_couplings() {
             return;
         }
-        let r = network.coupling_readout(&state.volumes, state.activation);
+        let r = network.coupling_readout(state.volumes, state.activation);
         if let Some(v) = r.septum_volume {
             let (lo, hi) = self.septum.unwrap_or((v, v));
             self.septum = Some((lo.min(v), hi.max(v)));
