@@ -418,3 +418,32 @@ fn a_reflex_with_extreme_gains_keeps_every_parameter_in_its_range() {
         }
     }
 }
+
+/// Long command fuzz run (seed 1797356615, near case 7,000): a comparison's
+/// reflex settle never returned — a beat that does not end (a heart period
+/// gone non-finite) kept `run_beats` stepping for ever. Every beat is now
+/// bounded by `MAX_BEAT_S` (twice the slowest heart's period): past it the
+/// run stops with a message and the last good state.
+#[test]
+fn a_beat_that_never_ends_stops_with_a_message() {
+    use haemolab::sim::simulation::MAX_BEAT_S;
+    for model in ["six", "ursino"] {
+        let netlist = presets::model(model).unwrap();
+        let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, 1e-3).unwrap();
+        sim.run_beats(2).unwrap();
+        let good_time = sim.state().time;
+        let mut stuck = sim.state().clone();
+        stuck.clock.beat_period = f64::NAN;
+        stuck.clock.phase = f64::NAN;
+        sim.set_state(stuck).unwrap();
+        let before = sim.state().time;
+        let err = sim.run_beats(1).expect_err("a beat that never ends is an error").to_string();
+        // The beat's NaN may reach the state (then the health check names it) or not.
+        assert!(err.contains("without ending") || err.contains("NaN"), "{model}: {err}");
+        println!("{model}: {err}");
+        let ran = sim.state().time - before;
+        assert!(ran <= MAX_BEAT_S + 1e-9, "{model}: stopped after {ran} s");
+        assert!(sim.state().clock.beat_period.is_finite(), "{model}: a finite state restored");
+        assert!(sim.state().time <= good_time + MAX_BEAT_S, "{model}");
+    }
+}

@@ -1417,6 +1417,11 @@ impl Network {
                             }
                         }
                     }
+                    // A non-finite effector value (extreme gains) is not
+                    // applied: f64::clamp would pass a NaN through, and a NaN
+                    // heart period never ends its beat. The health check at the
+                    // beat's end then finds the controller's NaN and rolls back.
+                    _ if !value.is_finite() => {}
                     ControlTarget::HeartPeriod => {
                         let period = value.clamp(MIN_HEART_PERIOD_S, MAX_HEART_PERIOD_S);
                         netlist.heart_rate_bpm = 60.0 / period;
@@ -1753,7 +1758,11 @@ impl Network {
             let x = r.memory.x;
             let period = (r.law.period + r.law.g_period_sympathetic * x[1] + r.law.g_period_parasympathetic * x[0])
                 .clamp(MIN_HEART_PERIOD_S.max(0.25), MAX_HEART_PERIOD_S.min(3.0));
-            netlist.heart_rate_bpm = 60.0 / period;
+            // A NaN (clamp passes it through) would stop the beat clock: keep the
+            // rate; the NaN reaches the state and the beat's health check.
+            if period.is_finite() {
+                netlist.heart_rate_bpm = 60.0 / period;
+            }
             for (k, bed) in r.law.beds.iter().enumerate() {
                 r.from_r[k] = r.offset_r[k];
                 r.from_v0[k] = r.offset_v0[k];

@@ -17,6 +17,9 @@ use super::shooting::{SettleMethod, SettleReport, ShootingJob, ShootingOptions, 
 
 /// Beats [`Simulation::settle_reflex`] runs at most (per phase).
 pub const MAX_REFLEX_SETTLE_BEATS: u64 = 5000;
+/// Longest beat any run may take \[s\]: twice the slowest heart's period
+/// (10 bpm, 6 s); [`Simulation::run_beats`] stops a beat that runs past it.
+pub const MAX_BEAT_S: f64 = 2.0 * super::network::MAX_HEART_PERIOD_S;
 /// The step of [`Simulation::settle_reflex`]'s coarse phase \[s\].
 pub const REFLEX_SETTLE_DT: f64 = 1e-3;
 /// The beat-to-beat tolerance of that phase.
@@ -362,10 +365,23 @@ impl Simulation {
     /// Runs whole beats (the first beat counted from now). Stops early on instability.
     pub fn run_beats(&mut self, beats: u64) -> Result<(), SimError> {
         let target = self.state.clock.beats + beats;
+        // No beat is longer than the slowest heart allows: a beat that does
+        // not end (a heart period gone non-finite) is an error, not a hang.
+        let max_steps_in_beat = (MAX_BEAT_S / self.dt).ceil() as u64;
+        let mut steps_in_beat = 0u64;
         while self.state.clock.beats < target {
+            let beat = self.state.clock.beats;
             self.step();
             if let Some(e) = self.instability.take() {
                 return Err(e);
+            }
+            steps_in_beat = if self.state.clock.beats == beat { steps_in_beat + 1 } else { 0 };
+            if steps_in_beat > max_steps_in_beat {
+                self.check_health()?;
+                return Err(self.roll_back(format!(
+                    "a beat ran over {MAX_BEAT_S:.0} s without ending (heart period {:.3} s)",
+                    self.state.clock.beat_period
+                )));
             }
         }
         Ok(())
