@@ -29,6 +29,17 @@ fn compare(app: &mut HaemoApp, a: Choice, b: Choice) {
     app.compare.as_mut().unwrap().finish();
 }
 
+/// Ticks frames until the comparison is done; how many (fewer than `most`).
+fn frames_until_done(app: &mut HaemoApp, most: u32) -> u32 {
+    let mut frames = 0;
+    while app.compare_busy() {
+        app.tick(0.0);
+        frames += 1;
+        assert!(frames < most, "finishes within {most} frames");
+    }
+    frames
+}
+
 fn scenario(name: &str) -> Choice {
     Choice::Scenario(name.into())
 }
@@ -152,12 +163,7 @@ fn default_open_compares_current_settings_with_healthy() {
     assert!(c.a.description.contains("heart_rate"), "{}", c.a.description);
     assert!(c.busy(), "computed after the frame, not at once");
     // Split over frames within the budget: each tick does a slice of the work.
-    let mut frames = 0;
-    while app.compare_busy() {
-        app.tick(0.0);
-        frames += 1;
-        assert!(frames < 400, "finishes");
-    }
+    let frames = frames_until_done(&mut app, 400);
     let c = app.compare.as_ref().unwrap();
     assert!((c.a.result().unwrap().metrics["hr_bpm"].unwrap() - 90.0).abs() < 1e-9, "A has the slider's HR");
     assert!((c.b.result().unwrap().metrics["hr_bpm"].unwrap() - 80.0).abs() < 1e-9);
@@ -357,12 +363,7 @@ fn a_reflex_model_settles_over_frames_to_the_clis_steady_state() {
     let first = app.compare.as_ref().unwrap().a.status_text();
     let beat: u64 = first.strip_prefix("computing… beat ").and_then(|n| n.parse().ok()).unwrap_or(u64::MAX);
     assert!(beat <= 5, "one slice in the first frame, not the whole settle: {first}");
-    let mut frames = 1;
-    while app.compare_busy() {
-        app.tick(0.0);
-        frames += 1;
-        assert!(frames < 100_000, "finishes");
-    }
+    let frames = 1 + frames_until_done(&mut app, 100_000);
     let c = app.compare.as_ref().unwrap();
     for (side, name) in [(&c.a, presets::HEALTHY), (&c.b, "haemorrhage-class-ii")] {
         let got = &side.result().unwrap_or_else(|| panic!("{name}: {}", side.status_text())).metrics;

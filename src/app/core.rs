@@ -158,6 +158,20 @@ pub struct Core {
     sim_time_debt: f64,
 }
 
+/// A finished beat into the trend and the beat marks (the last [`BEAT_HISTORY`]).
+fn push_beat(trend: &mut Trend, beats: &mut VecDeque<BeatMark>, b: &crate::sim::BeatSummary) {
+    trend.push_beat(b);
+    beats.push_back(BeatMark {
+        start: b.start_time,
+        duration: b.duration,
+        times: b.left.as_ref().map(|s| s.times),
+        right_times: b.right.as_ref().map(|s| s.times),
+    });
+    while beats.len() > BEAT_HISTORY {
+        beats.pop_front();
+    }
+}
+
 impl Core {
     /// A core running a model with a scenario (`healthy` for the plain model).
     pub fn new(model: &str, scenario: &str, kpa: bool) -> Result<Self, String> {
@@ -316,22 +330,10 @@ impl Core {
             self.occlusion_before_step();
         }
         let mut finished = None;
-        let ended = self.sim.step().map(|b| {
-            self.trend.push_beat(b);
+        if let Some(b) = self.sim.step() {
+            push_beat(&mut self.trend, &mut self.beats, b);
             if occluding {
                 finished = Some(b.clone());
-            }
-            BeatMark {
-                start: b.start_time,
-                duration: b.duration,
-                times: b.left.as_ref().map(|s| s.times),
-                right_times: b.right.as_ref().map(|s| s.times),
-            }
-        });
-        if let Some(mark) = ended {
-            self.beats.push_back(mark);
-            while self.beats.len() > BEAT_HISTORY {
-                self.beats.pop_front();
             }
         }
         if let Some(e) = self.sim.instability().cloned() {
@@ -342,15 +344,18 @@ impl Core {
         if occluding {
             self.occlusion_after_step(finished.as_ref());
         }
+        self.sample_step()
+    }
+
+    /// At a trace-sample step: a non-finite state is restored at once (not
+    /// at the beat's end), else the traces record it. False on an instability.
+    fn sample_step(&mut self) -> bool {
         if self.sim.steps().is_multiple_of(self.steps_per_sample) {
             let state = self.sim.state();
             let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
-            if bad {
-                // Do not wait for the beat's end: restore now.
-                if let Err(e) = self.sim.check_health() {
-                    self.on_unstable(&e);
-                    return false;
-                }
+            if bad && let Err(e) = self.sim.check_health() {
+                self.on_unstable(&e);
+                return false;
             }
             self.traces.record(self.sim.network(), self.sim.state());
         }
@@ -369,16 +374,7 @@ impl Core {
         }
         let run = self.sim.run_steps_analysed(max_steps, self.steps_per_sample);
         if let Some(b) = self.sim.last_beat().filter(|_| run.beat_ended) {
-            self.trend.push_beat(b);
-            self.beats.push_back(BeatMark {
-                start: b.start_time,
-                duration: b.duration,
-                times: b.left.as_ref().map(|s| s.times),
-                right_times: b.right.as_ref().map(|s| s.times),
-            });
-            while self.beats.len() > BEAT_HISTORY {
-                self.beats.pop_front();
-            }
+            push_beat(&mut self.trend, &mut self.beats, b);
         }
         let taken = run.steps.saturating_sub(1);
         if let Some(e) = self.sim.instability().cloned() {
@@ -386,17 +382,8 @@ impl Core {
             self.on_unstable(&e);
             return (taken, false);
         }
-        if self.sim.steps().is_multiple_of(self.steps_per_sample) {
-            let state = self.sim.state();
-            let bad = state.pressures.iter().chain(&state.volumes).chain(&state.flows).any(|x| !x.is_finite());
-            if bad {
-                // Do not wait for the beat's end: restore now.
-                if let Err(e) = self.sim.check_health() {
-                    self.on_unstable(&e);
-                    return (taken, false);
-                }
-            }
-            self.traces.record(self.sim.network(), self.sim.state());
+        if !self.sample_step() {
+            return (taken, false);
         }
         (run.steps, true)
     }
