@@ -137,6 +137,7 @@ impl HaemoApp {
         .into_iter()
         .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group && c.shown_in(heart)))
         .collect();
+        let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
         ui.horizontal_wrapped(|ui| {
             if has_right {
                 for (h, name) in [(Heart::Left, "Left heart"), (Heart::Right, "Right heart")] {
@@ -153,18 +154,18 @@ impl HaemoApp {
             let keys = if heart == Heart::Right { ["tr_rf", "pr_rf"] } else { ["mr_rf", "ar_rf"] };
             let leaks = keys.map(|k| metrics.get(k).copied().flatten().is_some_and(|v| v > 1e-3));
             for (k, (name, color)) in PHASES.into_iter().enumerate() {
-                let (rect, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
-                ui.painter().rect_filled(rect, 2.0, color.gamma_multiply(2.5));
                 let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);
-                ui.small(if leaking { LEAKING_PHASES[k / 2] } else { name });
+                let name = if leaking { LEAKING_PHASES[k / 2] } else { name };
+                swatch_item(ui, 14.0, name, |painter, rect| {
+                    painter.rect_filled(rect, 2.0, color.gamma_multiply(2.5));
+                });
             }
-            ui.small("· dashed lines: valves open or close");
-        });
-        // One key for the stacked plots, above them (a legend inside a plot of
-        // ≈ 90 points hides its traces): a colour means one compartment in every
-        // plot, and its valve's flow.
-        let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
-        ui.horizontal_wrapped(|ui| {
+            ui.add(egui::Label::new(egui::RichText::new("· dashed: a valve opens or closes").small()).extend());
+            // One key for the stacked plots, above them (a legend inside a plot of
+            // ≈ 90 points hides its traces): a colour means one compartment in every
+            // plot, and its valve's flow. In the same wrapping rows as the phases,
+            // so a narrow window spends no more lines on keys than their text needs.
+            ui.separator();
             let mut key: Vec<(Color32, Vec<&str>)> = Vec::new();
             for (c, &color) in core.traces.channels.iter().zip(&colors).filter(|(c, _)| c.shown_in(heart)) {
                 match key.iter_mut().find(|(k, _)| *k == color) {
@@ -377,15 +378,37 @@ fn ink(dark: bool) -> Color32 {
 
 /// One entry of a key row: a short line (dashed or solid) in the trace's colour, then its name.
 fn key_entry(ui: &mut Ui, color: Color32, dashed: bool, name: &str) {
-    let (rect, _) = ui.allocate_exact_size(egui::vec2(24.0, 12.0), egui::Sense::hover());
-    let (a, b) = (rect.left_center(), rect.right_center());
-    let stroke = egui::Stroke::new(2.5, color);
-    if dashed {
-        ui.painter().extend(egui::Shape::dashed_line(&[a, b], stroke, 5.0, 3.0));
-    } else {
-        ui.painter().line_segment([a, b], stroke);
-    }
-    ui.small(name);
+    swatch_item(ui, 18.0, name, |painter, rect| {
+        let (a, b) = (rect.left_center(), rect.right_center());
+        let stroke = egui::Stroke::new(2.5, color);
+        if dashed {
+            painter.extend(egui::Shape::dashed_line(&[a, b], stroke, 5.0, 3.0));
+        } else {
+            painter.line_segment([a, b], stroke);
+        }
+    });
+}
+
+/// A swatch (`paint` draws it in its `swatch_width` × line-height rect) and
+/// its name in small text, allocated as one item: a wrapping key row moves
+/// the pair to the next line whole, never a swatch at one line's end and its
+/// name at the next one's start, nor a name broken in two.
+fn swatch_item(ui: &mut Ui, swatch_width: f32, name: &str, paint: impl FnOnce(&egui::Painter, egui::Rect)) {
+    let font = egui::TextStyle::Small.resolve(ui.style());
+    let color = ui.visuals().text_color();
+    let galley = ui.painter().layout_no_wrap(name.to_string(), font, color);
+    let gap = ui.spacing().item_spacing.x;
+    let height = galley.size().y.max(12.0);
+    let size = egui::vec2(swatch_width + gap + galley.size().x, height);
+    let (rect, response) = ui.allocate_exact_size(size, egui::Sense::hover());
+    let swatch = egui::Rect::from_center_size(
+        egui::pos2(rect.left() + swatch_width / 2.0, rect.center().y),
+        egui::vec2(swatch_width, 12.0_f32.min(height)),
+    );
+    paint(ui.painter(), swatch);
+    let text_at = egui::pos2(rect.left() + swatch_width + gap, rect.center().y - galley.size().y / 2.0);
+    ui.painter().galley(text_at, galley, color);
+    response.widget_info(|| egui::WidgetInfo::labeled(egui::accesskit::Role::Label, ui.is_enabled(), name));
 }
 
 /// The PV plots' key, one row above them: each loop, the ESPVR and EDPVR,
