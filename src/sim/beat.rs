@@ -485,7 +485,7 @@ impl<'a> Sample<'a> {
 /// (so the same results, bit for bit), on whole rows, which the compiler
 /// vectorises. Lanes past the model's counts hold what the rows' padding
 /// gives and are never stored.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Lanes {
     p_min: [f64; LANES],
     p_max: [f64; LANES],
@@ -501,18 +501,7 @@ struct Lanes {
 
 impl Lanes {
     fn load(a: &BeatAnalyzer) -> Self {
-        let mut l = Lanes {
-            p_min: [0.0; LANES],
-            p_max: [0.0; LANES],
-            v_min: [0.0; LANES],
-            v_max: [0.0; LANES],
-            p_integral: [0.0; LANES],
-            v_integral: [0.0; LANES],
-            q_max: [0.0; LANES],
-            q_integral: [0.0; LANES],
-            forward: [0.0; LANES],
-            backward: [0.0; LANES],
-        };
+        let mut l = Lanes::default();
         for (i, s) in a.sites.iter().enumerate().take(LANES) {
             (l.p_min[i], l.p_max[i], l.v_min[i], l.v_max[i]) = (s.p_min, s.p_max, s.v_min, s.v_max);
             (l.p_integral[i], l.v_integral[i]) = (a.p_integral[i], a.v_integral[i]);
@@ -718,18 +707,8 @@ impl BeatAnalyzer {
         let ventricles = [roles.left, roles.right].map(|s| s.map(|s| s.ventricle).filter(|&i| i < n));
         for row in before {
             let state = Sample::of_row(row, n, m);
-            self.coupling.sample(network, &state, weight);
-            self.samples += 1;
-            self.elapsed += weight;
+            self.sample_beside_sites(network, &state, weight);
             lanes.add(row, weight);
-            if !self.control_integral.is_empty() {
-                let integral = &mut self.control_integral;
-                network.for_each_controller_value(|k, value| {
-                    if let Some(x) = integral.get_mut(k) {
-                        *x += value * weight;
-                    }
-                });
-            }
             // What `sample_sides` reads of the sites: the ventricles' V_min so far.
             for i in ventricles.into_iter().flatten() {
                 self.sites[i].v_min = lanes.v_min[i & (LANES - 1)];
@@ -769,10 +748,26 @@ impl BeatAnalyzer {
         }
     }
 
-    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
+    /// What [`Self::sample`] does besides the sites' and flows' statistics
+    /// and the ventricles': the coupling, the counts and the controllers'
+    /// integrals (independent of the sites', so done first by both paths).
+    #[inline]
+    fn sample_beside_sites(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
         self.coupling.sample(network, state, weight);
         self.samples += 1;
         self.elapsed += weight;
+        if !self.control_integral.is_empty() {
+            let integral = &mut self.control_integral;
+            network.for_each_controller_value(|k, value| {
+                if let Some(x) = integral.get_mut(k) {
+                    *x += value * weight;
+                }
+            });
+        }
+    }
+
+    fn sample(&mut self, network: &Network, state: &Sample<'_>, weight: f64) {
+        self.sample_beside_sites(network, state, weight);
         // Hot loop (every step): zipped slices, no bounds checks; plain
         // comparisons instead of f64::min/max (same result for the finite
         // values a healthy state holds; a NaN is caught by the health check).
@@ -803,14 +798,6 @@ impl BeatAnalyzer {
             // 0.0 leaves a sum unchanged).
             f.forward_ml += moved.max(0.0);
             f.backward_ml -= moved.min(0.0);
-        }
-        if !self.control_integral.is_empty() {
-            let integral = &mut self.control_integral;
-            network.for_each_controller_value(|k, value| {
-                if let Some(x) = integral.get_mut(k) {
-                    *x += value * weight;
-                }
-            });
         }
         self.sample_sides(network, state, weight);
     }

@@ -217,11 +217,7 @@ impl Simulation {
     /// One step. Returns the finished beat when one ended.
     #[inline]
     pub fn step(&mut self) -> Option<&BeatSummary> {
-        let report = self.integrator.step(&self.network, &mut self.state, self.dt);
-        if self.network.has_dynamics() {
-            self.network.dynamics_step(&mut self.state, report.dt);
-        }
-        self.steps += 1;
+        let report = self.step_unobserved();
         self.after_step(report)
     }
 
@@ -320,11 +316,7 @@ impl Simulation {
         // Models with a reflex or a posture change (their laws move every
         // step), RK4 and models the batch kernel does not take.
         while run.steps < steps {
-            let report = self.integrator.step(&self.network, &mut self.state, self.dt);
-            if self.network.has_dynamics() {
-                self.network.dynamics_step(&mut self.state, report.dt);
-            }
-            self.steps += 1;
+            let report = self.step_unobserved();
             run.steps += 1;
             if report.beat_started {
                 run.beat_started = true;

@@ -118,10 +118,13 @@ impl Integrator {
     /// loops over [`Self::step`].
     pub fn run(&mut self, network: &Network, state: &mut State, dt: f64, steps: u64) -> RunReport {
         let no_rows = &mut Vec::new();
-        let kernel = self.kernel.prepare(network);
         let batch = match self.scheme {
-            Scheme::GaussSeidel => run_fixed_dispatch::<false, false>(network, kernel, state, dt, steps, no_rows),
-            Scheme::Jacobi => run_fixed_dispatch::<true, false>(network, kernel, state, dt, steps, no_rows),
+            Scheme::GaussSeidel => {
+                run_fixed_dispatch::<false, false>(network, self.kernel.prepare(network), state, dt, steps, no_rows)
+            }
+            Scheme::Jacobi => {
+                run_fixed_dispatch::<true, false>(network, self.kernel.prepare(network), state, dt, steps, no_rows)
+            }
             Scheme::Rk4 => None,
         };
         match batch {
