@@ -336,9 +336,7 @@ impl Core {
                 finished = Some(b.clone());
             }
         }
-        if let Some(e) = self.sim.instability().cloned() {
-            self.sim.clear_instability();
-            self.on_unstable(&e);
+        if self.took_instability() {
             return false;
         }
         if occluding {
@@ -377,15 +375,19 @@ impl Core {
             push_beat(&mut self.trend, &mut self.beats, b);
         }
         let taken = run.steps.saturating_sub(1);
-        if let Some(e) = self.sim.instability().cloned() {
-            self.sim.clear_instability();
-            self.on_unstable(&e);
-            return (taken, false);
-        }
-        if !self.sample_step() {
+        if self.took_instability() || !self.sample_step() {
             return (taken, false);
         }
         (run.steps, true)
+    }
+
+    /// If the last step ended on an instability: handles it (message, cleared
+    /// buffers) and returns true.
+    fn took_instability(&mut self) -> bool {
+        let Some(e) = self.sim.instability().cloned() else { return false };
+        self.sim.clear_instability();
+        self.on_unstable(&e);
+        true
     }
 
     fn on_unstable(&mut self, e: &SimError) {

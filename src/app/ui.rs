@@ -536,19 +536,20 @@ impl HaemoApp {
                 };
                 element = Some((row.desc.element.clone(), id));
             }
-            let under = element.as_ref().map_or(Some(None), |(_, id)| Some(*id));
-            self.param_row_under(ui, row, under);
+            let heading = element.as_ref().and_then(|(_, id)| *id);
+            self.param_row_under(ui, row, true, heading);
         }
     }
 
     /// One parameter's label, slider and number, its label naming the element too.
     pub(super) fn param_row(&mut self, ui: &mut Ui, row: &ParamRow) {
-        self.param_row_under(ui, row, None);
+        self.param_row_under(ui, row, false, None);
     }
 
-    /// [`Self::param_row`]; with `under` = `Some(heading)` the element is named
-    /// by the heading above (`Some(None)`: by the panel's own heading), not in the label.
-    fn param_row_under(&mut self, ui: &mut Ui, row: &ParamRow, under: Option<Option<egui::Id>>) {
+    /// [`Self::param_row`]; with `named_above` the element is named by a
+    /// heading above, not in the label: `heading` (its id, which the slider
+    /// is labelled by too), or the panel's own heading when `None`.
+    fn param_row_under(&mut self, ui: &mut Ui, row: &ParamRow, named_above: bool, heading: Option<egui::Id>) {
         let d = &row.desc;
         // Pressure-bearing units (pressure, elastance, compliance, resistance)
         // follow the mmHg/kPa toggle; the core always gets clinical units.
@@ -556,10 +557,9 @@ impl HaemoApp {
         let shown = |v: f64| if kpa { d.unit.to_kpa_based(v) } else { v };
         let stored = |v: f64| if kpa { d.unit.from_kpa_based(v) } else { v };
         let unit = if kpa { d.unit.kpa_symbol() } else { d.unit.symbol() };
-        let name = if under.is_some() { d.label.to_string() } else { format!("{} · {}", d.element, d.label) };
+        let name = if named_above { d.label.to_string() } else { format!("{} · {}", d.element, d.label) };
         let title = if unit.is_empty() { name } else { format!("{name} [{unit}]") };
         let label = ui.label(&title);
-        let heading = under.flatten();
         if row.backflow {
             let mut competent = d.value.is_infinite();
             let r = ui.checkbox(&mut competent, "competent (no backflow)");
