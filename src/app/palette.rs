@@ -13,6 +13,20 @@
 
 use egui::Color32;
 
+/// Okabe & Ito's colour-blind-safe colours, each named once: the plots'
+/// [`super::plots::COLORS`] and the trend's effector colours take them from here.
+pub const VERMILLION: Color32 = Color32::from_rgb(0xd5, 0x5e, 0x00);
+/// Okabe–Ito blue.
+pub const BLUE: Color32 = Color32::from_rgb(0x00, 0x72, 0xb2);
+/// Okabe–Ito bluish green.
+pub const BLUISH_GREEN: Color32 = Color32::from_rgb(0x00, 0x9e, 0x73);
+/// Okabe–Ito reddish purple.
+pub const REDDISH_PURPLE: Color32 = Color32::from_rgb(0xcc, 0x79, 0xa7);
+/// Okabe–Ito orange.
+pub const ORANGE: Color32 = Color32::from_rgb(0xe6, 0x9f, 0x00);
+/// Okabe–Ito sky blue.
+pub const SKY_BLUE: Color32 = Color32::from_rgb(0x56, 0xb4, 0xe9);
+
 /// Smallest CIEDE2000 difference between two curve colours of one plot.
 pub const MIN_DELTA_E: f64 = 10.0;
 /// Smallest contrast ratio of text against its background (WCAG AA).

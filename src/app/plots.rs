@@ -8,6 +8,7 @@ use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoint
 use super::HaemoApp;
 use super::commands::Command;
 use super::core::{BeatMark, Core};
+use super::palette;
 use super::traces::{Channel, Group, Heart, SAMPLE_INTERVAL_S, Source};
 use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
@@ -21,11 +22,11 @@ pub const BASELINE_GREY: Color32 = Color32::from_gray(110);
 /// bluish green, reddish purple, orange) and a dark brown; every pair stays
 /// ΔE00 ≥ 10 apart for deuteranopia and protanopia (`palette` tests).
 pub const COLORS: [Color32; 6] = [
-    Color32::from_rgb(0xd5, 0x5e, 0x00),
-    Color32::from_rgb(0x00, 0x72, 0xb2),
-    Color32::from_rgb(0x00, 0x9e, 0x73),
-    Color32::from_rgb(0xcc, 0x79, 0xa7),
-    Color32::from_rgb(0xe6, 0x9f, 0x00),
+    palette::VERMILLION,
+    palette::BLUE,
+    palette::BLUISH_GREEN,
+    palette::REDDISH_PURPLE,
+    palette::ORANGE,
     Color32::from_rgb(0x6b, 0x3e, 0x26),
 ];
 /// Phase shading: (name, colour).

@@ -9,6 +9,7 @@ use egui::{Color32, Pos2, RichText, Stroke, Ui, Vec2};
 
 use super::HaemoApp;
 use super::commands::Command;
+use super::palette;
 use super::reflex::ReflexSwitch;
 use super::ui::{ParamGroup, ParamRow, param_rows};
 use crate::sim::elements::ControllerLaw;
@@ -203,7 +204,7 @@ fn tilt_figure(ui: &mut Ui, angle_deg: f64, lbnp_mmhg: f64) {
         let corners = [along(-0.02 * length, -0.05 * length), along(0.5 * length, -0.05 * length)];
         let far = [along(0.5 * length, 0.2 * length), along(-0.02 * length, 0.2 * length)];
         let outline = vec![corners[0], corners[1], far[0], far[1]];
-        painter.add(egui::Shape::closed_line(outline, Stroke::new(2.0, Color32::from_rgb(0xd5, 0x5e, 0x00))));
+        painter.add(egui::Shape::closed_line(outline, Stroke::new(2.0, palette::VERMILLION)));
     }
     // The angle: an arc from the horizontal at the pivot, and its value.
     let r = 0.3 * length;

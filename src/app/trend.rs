@@ -16,6 +16,7 @@ use egui::{Color32, Ui};
 use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
 
 use super::HaemoApp;
+use super::palette;
 use super::plots::nice_axes;
 use super::traces::Ring;
 use crate::sim::beat::BeatSummary;
@@ -44,12 +45,12 @@ pub const SV_COLOR: Color32 = Color32::from_rgb(0x00, 0x80, 0x5e);
 const TILT_COLOR: Color32 = Color32::from_rgb(0x80, 0x80, 0x80);
 /// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
 pub const EFFECTOR_COLORS: [Color32; 7] = [
-    Color32::from_rgb(0xe6, 0x9f, 0x00),
-    Color32::from_rgb(0x56, 0xb4, 0xe9),
-    Color32::from_rgb(0x00, 0x9e, 0x73),
-    Color32::from_rgb(0x00, 0x72, 0xb2),
-    Color32::from_rgb(0xd5, 0x5e, 0x00),
-    Color32::from_rgb(0xcc, 0x79, 0xa7),
+    palette::ORANGE,
+    palette::SKY_BLUE,
+    palette::BLUISH_GREEN,
+    palette::BLUE,
+    palette::VERMILLION,
+    palette::REDDISH_PURPLE,
     Color32::from_rgb(0x70, 0x70, 0x70),
 ];
 
