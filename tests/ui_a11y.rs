@@ -71,13 +71,50 @@ fn an_embedded_link_draws_only_its_view() {
     assert!(harness.query_by_label("Share / export").is_some());
 }
 
+/// A node's rectangle in points.
+fn rect_of(harness: &Harness<'_, HaemoApp>, label: &str) -> egui::Rect {
+    let node = harness.get_by_label_contains(label);
+    let b = node.accesskit_node().bounding_box().unwrap();
+    let ppp = harness.ctx.pixels_per_point();
+    egui::Rect::from_min_max(egui::pos2(b.x0 as f32, b.y0 as f32) / ppp, egui::pos2(b.x1 as f32, b.y1 as f32) / ppp)
+}
+
 #[test]
-fn a_bad_view_key_says_why_and_keeps_the_view() {
+fn a_bad_view_key_says_why_inside_its_frame() {
+    // In a slide's 600 × 400 frame: the embedded view, its message on screen.
     let mut app = common::app("three");
     app.load_link("#m=six&embed=1&plots=pie");
     let status = app.core.borrow().status.clone().unwrap();
     assert!(status.error && status.text.contains("pv, wiggers, both or trend"), "{}", status.text);
-    assert!(!app.view.embed, "view unchanged");
+    assert!(app.view.embed, "still framed: the embedded view, not the full app");
+    let mut harness = frame_harness(app, [600.0, 400.0]);
+    harness.run_steps(3);
+    assert!(harness.query_by_label("Share / export").is_none(), "no full app in the frame");
+    let message = rect_of(&harness, "pv, wiggers, both or trend");
+    let frame = harness.ctx.content_rect();
+    assert!(frame.contains_rect(message), "the message {message:?} inside the frame {frame:?}");
+    // Without embed=1 a bad key leaves the full app as it was.
+    let mut app = common::app("three");
+    app.load_link("#m=six&plots=pie");
+    assert!(!app.view.embed);
+    assert!(app.core.borrow().status.as_ref().is_some_and(|s| s.error));
+}
+
+#[test]
+fn an_embedded_wiggers_diagram_with_read_outs_keeps_most_of_a_slide_frame() {
+    for model in ["ursino", "six", "smith"] {
+        let mut app = common::app("three");
+        app.load_link(&format!("#m={model}&embed=1&plots=wiggers&readouts=1"));
+        let mut harness = frame_harness(app, [600.0, 400.0]);
+        harness.run_steps(3);
+        let layout = harness.state().layout.clone();
+        let widest = layout.plot_rects.iter().map(|r| r.width()).fold(0.0, f32::max);
+        println!("{model} embedded 600 × 400 with read-outs: Wiggers plot {widest:.0} points wide, {:?} tall", layout.wiggers_heights);
+        assert!(widest >= 0.6 * 600.0, "{model}: the Wiggers plot {widest} of 600 points");
+        let readouts = layout.panels.iter().find(|(n, _)| *n == "readouts").unwrap().1;
+        assert!(readouts.width() <= 0.4 * 600.0, "{model}: read-outs {readouts:?}");
+        assert!(harness.query_by_label("BP").is_some(), "{model}: the read-outs drawn");
+    }
 }
 
 #[test]

@@ -206,9 +206,13 @@ fn styled_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
 }
 
 /// Every text and control lies inside the panel holding its centre, horizontally.
-fn nothing_spills(harness: &Harness<'_, HaemoApp>, what: &str) {
+/// What spills out of the panel holding its centre, horizontally (every text and control).
+fn spills(harness: &Harness<'_, HaemoApp>, what: &str) -> Vec<String> {
+    let mut out = Vec::new();
     let panels = harness.state().layout.panels.clone();
-    assert!(panels.len() >= 3, "{what}: panels {panels:?}");
+    if panels.len() < 3 {
+        out.push(format!("{what}: panels {panels:?}"));
+    }
     let screen = harness.ctx.content_rect();
     for node in harness.query_all_by(|_| true) {
         let ak = node.accesskit_node();
@@ -223,56 +227,190 @@ fn nothing_spills(harness: &Harness<'_, HaemoApp>, what: &str) {
             continue;
         }
         let centre = rect.center();
+        // The help window lies over the panels: what is under it may be a
+        // panel's (checked against that panel) or the window's own (inside it).
+        let help = harness.state().layout.help.filter(|h| h.contains(centre));
+        let inside_help = help.is_some_and(|h| rect.left() >= h.left() - 1.0 && rect.right() <= h.right() + 1.0);
         let Some((name, panel)) = panels.iter().find(|(_, p)| p.contains(centre)) else { continue };
+        if inside_help {
+            continue;
+        }
         // Vertical overflow scrolls; horizontal overflow clips a label.
-        assert!(
-            rect.left() >= panel.left() - 1.0 && rect.right() <= panel.right() + 1.0,
-            "{what}: {label:?} ({:?}) {rect:?} spills out of {name} {panel:?}",
-            ak.role()
-        );
-        assert!(rect.right() <= screen.right() + 1.0, "{what}: {label:?} off screen");
+        if !(rect.left() >= panel.left() - 1.0 && rect.right() <= panel.right() + 1.0) {
+            out.push(format!("{what}: {label:?} ({:?}) {rect:?} spills out of {name} {panel:?}", ak.role()));
+        }
+        if rect.right() > screen.right() + 1.0 {
+            out.push(format!("{what}: {label:?} off screen"));
+        }
+    }
+    out
+}
+
+/// Every built-in model, from the model menu's own list: a model added to
+/// the presets is covered without touching this file.
+fn every_model() -> Vec<&'static str> {
+    presets::model_menu().into_iter().map(|e| e.name).collect()
+}
+
+/// Pins the baseline, then makes a real change and runs three beats, so
+/// every Δ is populated (a zero Δ is narrower than a real one).
+fn pin_then_change(app: &mut HaemoApp) {
+    app.apply(None, Command::PinBaseline);
+    let (path, value) = {
+        let core = app.core.borrow();
+        let path = ["stressed_volume", "blood.total_volume", "lv.ees"]
+            .into_iter()
+            .find(|p| core.param(p).is_some())
+            .map(str::to_string)
+            .or_else(|| core.sim.network().params().into_iter().find(|p| p.value > 0.0).map(|p| p.path));
+        let path = path.unwrap_or_else(|| panic!("{}: no parameter to change", core.model));
+        let value = core.param(&path).unwrap() * 1.25;
+        (path, value)
+    };
+    app.apply(None, Command::SetParam { path, value });
+    for _ in 0..3 {
+        app.apply(None, Command::StepBeat);
     }
 }
 
+/// The rectangle of a node in points (AccessKit bounds are pixels; presenter mode zooms).
+fn node_rect(harness: &Harness<'_, HaemoApp>, node: &egui_kittest::Node<'_>) -> Option<egui::Rect> {
+    let b = node.accesskit_node().bounding_box()?;
+    let ppp = harness.ctx.pixels_per_point();
+    let rect = egui::Rect::from_min_max(egui::pos2(b.x0 as f32, b.y0 as f32), egui::pos2(b.x1 as f32, b.y1 as f32));
+    Some(egui::Rect::from_min_max(rect.min / ppp, rect.max / ppp))
+}
+
+/// The right heart's read-outs a lecturer points at: on screen in the
+/// read-outs panel, without scrolling.
+const RIGHT_HEART_ON_SCREEN: [&str; 3] = ["PA", "CVP", "Wedge / LA"];
+
 #[test]
-fn layouts_fit_every_projector_size_mode_and_theme() {
-    for model in ["smith", "three"] {
+fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
+    let mut heights = Vec::new();
+    // Every failure of every layout, reported together (one layout's first
+    // failure would hide what the others do).
+    let mut failures: Vec<String> = Vec::new();
+    macro_rules! check {
+        ($ok:expr, $($msg:tt)+) => {
+            if !$ok {
+                failures.push(format!($($msg)+));
+            }
+        };
+    }
+    for model in every_model() {
+        let mut app = app(model);
+        pin_then_change(&mut app);
+        let deltas = rows(&app, PressureUnit::Mmhg).iter().filter(|r| r.delta_text().chars().any(|c| matches!(c, '1'..='9'))).count();
+        let right_heart = app.core.borrow().metrics().contains_key("rv_sv_ml");
+        let test_bed = app.core.borrow().sim.network().netlist().is_numerical_test();
+        check!(deltas > 0 || test_bed, "{model}: the change moved no read-out");
+        let mut app = Some(app);
         for size in SIZES {
             for presenter in [false, true] {
-                for baseline in [false, true] {
-                    for dark in [false, true] {
-                        let mut app = app(model);
-                        app.settings.presenter = presenter;
-                        app.settings.dark = dark;
-                        if baseline {
-                            app.apply(None, Command::PinBaseline);
-                        }
-                        let what = format!("{model} {size:?} presenter {presenter} baseline {baseline} dark {dark}");
-                        let mut harness = styled_harness(app, size);
-                        harness.run_steps(3);
-                        nothing_spills(&harness, &what);
-                        let layout = harness.state().layout.clone();
-                        if size == [1280.0, 720.0] {
-                            println!("{what}: {layout:?}");
-                        }
-                        assert!(
-                            layout.wiggers_heights.iter().all(|&h| h >= MIN_WIGGERS_PLOT_PT),
-                            "{what}: Wiggers plots {:?}",
-                            layout.wiggers_heights
-                        );
-                        if presenter {
-                            // Text ≥ 18 pixels: the smallest style × the zoom.
-                            let ctx = &harness.ctx;
-                            let smallest =
-                                ctx.global_style().text_styles.values().map(|f| f.size).fold(f32::MAX, f32::min);
-                            let px = smallest * ctx.zoom_factor();
-                            assert!(px >= 18.0, "{what}: smallest text {px} px");
+                for dark in [false, true] {
+                    let what = format!("{model} {size:?} presenter {presenter} dark {dark}");
+                    // A fresh window of this size for the app as it is (Δ kept):
+                    // one frame in the other theme, so the app styles the new
+                    // context (it restyles only on a change), then this one.
+                    let mut state = app.take().unwrap();
+                    state.settings.presenter = presenter;
+                    state.settings.dark = !dark;
+                    state.settings.show_help = false;
+                    let mut harness = styled_harness(state, size);
+                    harness.run_steps(1);
+                    harness.state_mut().settings.dark = dark;
+                    harness.run_steps(3);
+                    failures.extend(spills(&harness, &what).into_iter().take(2));
+                    let layout = harness.state().layout.clone();
+                    heights.push((what.clone(), layout.wiggers_heights.first().copied()));
+                    // No key over a plot or its axis labels.
+                    for key in &layout.key_rects {
+                        for plot in &layout.plot_rects {
+                            // The plot's area with its axes: the y axis's labels
+                            // at its left, the x axis's below.
+                            let axes = egui::Rect::from_min_max(plot.min - egui::vec2(56.0, 0.0), plot.max + egui::vec2(0.0, 36.0));
+                            let overlap = key.intersect(axes);
+                            check!(
+                                overlap.width() <= 1.0 || overlap.height() <= 1.0,
+                                "{what}: a key {key:?} over a plot {plot:?}"
+                            );
                         }
                     }
+                    // The status message never runs under the timing.
+                    let (message, timing) = layout.status.unwrap_or((egui::Rect::NOTHING, egui::Rect::NOTHING));
+                    let overlap = message.intersect(timing);
+                    check!(overlap.width() <= 0.0 || overlap.height() <= 0.0, "{what}: status {message:?} under {timing:?}");
+                    check!(
+                        layout.wiggers_heights.iter().all(|&h| h >= MIN_WIGGERS_PLOT_PT),
+                        "{what}: Wiggers plots {:?} (panels {:?}, keys {:?}, plots {:?})",
+                        layout.wiggers_heights,
+                        layout.panels,
+                        layout.key_rects,
+                        layout.plot_rects
+                    );
+                    if presenter {
+                        // Text ≥ 18 pixels: the smallest style × the zoom.
+                        let ctx = &harness.ctx;
+                        let smallest = ctx.global_style().text_styles.values().map(|f| f.size).fold(f32::MAX, f32::min);
+                        let px = smallest * ctx.zoom_factor();
+                        check!(px >= 18.0, "{what}: smallest text {px} px");
+                    }
+                    // The right heart's read-outs on screen at the smallest size, no scrolling.
+                    let readouts = layout.panels.iter().find(|(n, _)| *n == "readouts").map(|p| p.1);
+                    if right_heart && size == SIZES[0] && let Some(panel) = readouts {
+                        for label in RIGHT_HEART_ON_SCREEN {
+                            let Some(node) = harness.query_by_label(label) else {
+                                failures.push(format!("{what}: no {label}"));
+                                continue;
+                            };
+                            let rect = node_rect(&harness, &node).unwrap();
+                            check!(
+                                rect.bottom() <= panel.bottom() + 1.0 && rect.top() >= panel.top(),
+                                "{what}: {label} at {rect:?}, below the read-outs panel {panel:?} (Δ below the values: {})",
+                                layout.readouts_two_line
+                            );
+                        }
+                    }
+                    // No heading cut short: a collapsing header's text fits its row.
+                    for node in harness.query_all_by_label_contains("Gains") {
+                        let label = node.accesskit_node().label().unwrap_or_default();
+                        let rect = node_rect(&harness, &node).unwrap();
+                        let font = egui::TextStyle::Button.resolve(&harness.ctx.global_style());
+                        let text = harness.ctx.fonts_mut(|f| f.layout_no_wrap(label.clone(), font, egui::Color32::WHITE).size().x);
+                        check!(text <= rect.width(), "{what}: {label:?} ({text} points) cut to {rect:?}");
+                    }
+                    // Help opens where it is seen, and its text fits.
+                    if !dark {
+                        harness.state_mut().settings.show_help = true;
+                        harness.run_steps(3);
+                        let what = format!("{what} with help");
+                        failures.extend(spills(&harness, &what).into_iter().take(2));
+                        let screen = harness.ctx.content_rect();
+                        let help = harness.state().layout.help.unwrap();
+                        check!(screen.contains_rect(help), "{what}: the help window {help:?} off screen {screen:?}");
+                        for label in ["Keyboard", "play / pause", "presenter mode (large)"] {
+                            let Some(node) = harness.query_by_label(label) else {
+                                failures.push(format!("{what}: help has no {label:?}"));
+                                continue;
+                            };
+                            let rect = node_rect(&harness, &node).unwrap();
+                            check!(help.contains_rect(rect), "{what}: help's {label:?} at {rect:?}, outside its window {help:?}");
+                        }
+                    }
+                    app = Some(harness.into_state());
                 }
             }
         }
+        println!("{model}: Wiggers pressure plot heights [points]:");
+        for (what, h) in heights.drain(..) {
+            println!("  {what}: {h:?}");
+        }
     }
+    for f in &failures {
+        println!("FAIL {f}");
+    }
+    assert!(failures.is_empty(), "{} layout failures (listed above)", failures.len());
 }
 
 /// (model, scenario, parameters changed) of a typical link.
@@ -403,3 +541,4 @@ fn each_disease_is_marked_where_it_leaves_the_resting_range() {
         }
     }
 }
+

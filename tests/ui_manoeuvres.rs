@@ -275,3 +275,91 @@ fn scripted_occlusion_runs_to_the_end_and_returns_the_fit() {
     let single = self::app("single-active");
     assert!(single.core.borrow_mut().run_manoeuvre_json("occlusion").is_err());
 }
+
+/// Every built-in model with a reflex (from the presets: a new reflex model
+/// is covered by itself).
+fn reflex_models() -> Vec<&'static str> {
+    haemolab::sim::presets::model_names()
+        .into_iter()
+        .filter(|m| haemolab::sim::presets::model(m).is_ok_and(|n| !n.controllers.is_empty()))
+        .collect()
+}
+
+/// Freezes (false) or releases (true) every reflex of the running model.
+fn set_reflex(app: &mut HaemoApp, acting: bool) {
+    let switches = app.core.borrow().reflex_switches();
+    assert!(!switches.is_empty());
+    for (path, _) in switches {
+        app.apply(None, Command::SetParam { path, value: if acting { 1.0 } else { 0.0 } });
+    }
+}
+
+fn beats(app: &HaemoApp, n: usize) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for _ in 0..n {
+        app.core.borrow_mut().step_beat().unwrap();
+        let m = app.core.borrow().metrics();
+        out.push((m["hr_bpm"].unwrap(), m["map_mmhg"].unwrap()));
+    }
+    out
+}
+
+#[test]
+fn manoeuvres_run_on_the_reflex_models_acting_and_frozen() {
+    let models = reflex_models();
+    assert!(models.contains(&"ursino") && models.contains(&"heldt"), "{models:?}");
+    for model in models {
+        let h = harness(app(model));
+        for label in ["Vena cava occlusion", "Afterload ×1.5", "Afterload ÷1.5", "Inotrope ×1.5"] {
+            assert!(!h.get_by_label(label).accesskit_node().is_disabled(), "{model}: {label} disabled");
+        }
+        assert!(h.query_by_label("Reflex acting").is_some(), "{model}: the reflex-frozen choice");
+        let mut app = h.into_state();
+
+        // Frozen: the occlusion's ESPVR is the ventricle's own.
+        set_reflex(&mut app, false);
+        let json = app.core.borrow_mut().run_manoeuvre_json("occlusion").unwrap();
+        let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
+        let (slope, ees) = (fit["slope_mmhg_per_ml"].as_f64().unwrap(), fit["model_ees_mmhg_per_ml"].as_f64().unwrap());
+        println!("{model} frozen: occlusion {json}");
+        assert!((slope / ees - 1.0).abs() < 0.15 && fit["r_squared"].as_f64().unwrap() > 0.98, "{model}: {json}");
+
+        // Frozen: an afterload step raises MAP and the rate stays.
+        let before = beats(&app, 2);
+        app.apply(None, Command::AfterloadStep(1.5));
+        let steps = app.core.borrow().manoeuvre.steps.last().cloned().unwrap();
+        assert!(steps.iter().all(|s| s.path.ends_with(".resistance") && s.after > s.before), "{model}: {steps:?}");
+        let after = beats(&app, 6);
+        let (hr0, map0) = before[1];
+        let (hr1, map1) = after[5];
+        println!("{model} frozen: afterload ×1.5 HR {hr0:.1} → {hr1:.1}, MAP {map0:.1} → {map1:.1}");
+        assert!(map1 > map0 + 5.0 && (hr1 - hr0).abs() < 0.5, "{model} frozen: HR {hr0} → {hr1}, MAP {map0} → {map1}");
+        app.apply(None, Command::UndoStep);
+        for s in &steps {
+            assert_eq!(param(&app, &s.path), s.before, "{model}: undone");
+        }
+
+        // Acting: the same step, and the reflex answers with a slower rate.
+        set_reflex(&mut app, true);
+        let before = beats(&app, 2);
+        app.apply(None, Command::AfterloadStep(1.5));
+        let after = beats(&app, 12);
+        let (hr0, map0) = before[1];
+        let (hr1, map1) = after[11];
+        println!("{model} acting: afterload ×1.5 HR {hr0:.1} → {hr1:.1}, MAP {map0:.1} → {map1:.1}");
+        assert!(map1 > map0 + 3.0 && hr1 < hr0 - 1.0, "{model} acting: HR {hr0} → {hr1}, MAP {map0} → {map1}");
+        app.apply(None, Command::UndoStep);
+
+        // Acting: an inotrope raises EF; the occlusion runs with the reflex and fits a line.
+        let ef0 = row(&app, "ef").value.unwrap();
+        app.apply(None, Command::Inotrope(1.5));
+        let _ = beats(&app, 6);
+        let ef1 = row(&app, "ef").value.unwrap();
+        assert!(ef1 > ef0 + 3.0, "{model}: inotrope EF {ef0} → {ef1}");
+        app.apply(None, Command::UndoStep);
+        let json = app.core.borrow_mut().run_manoeuvre_json("occlusion").unwrap();
+        println!("{model} acting: occlusion {json}");
+        let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert!(fit["slope_mmhg_per_ml"].as_f64().unwrap() > 0.0 && fit["beats"] == 8, "{model}: {json}");
+    }
+}

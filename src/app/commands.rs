@@ -47,6 +47,8 @@ pub enum Command {
     SetPresenter(bool),
     /// Open/close the help panel.
     ToggleHelp,
+    /// Open/close the trend strip.
+    SetTrendOpen(bool),
     /// Beats in the Wiggers diagram.
     SetBeatsShown(u32),
     /// Whose Wiggers diagram is shown.

@@ -279,7 +279,11 @@ impl Core {
         if value.is_nan() {
             return Err(format!("parameter \"{path}\": not a number"));
         }
-        if path == "stressed_volume" && self.cancel_occlusion() {
+        // Only a valve's backflow factor may be infinite (a competent valve).
+        if value.is_infinite() && !path.ends_with(".backflow_factor") {
+            return Err(format!("parameter \"{path}\": type a finite number"));
+        }
+        if matches!(path, "stressed_volume" | "blood.total_volume") && self.cancel_occlusion() {
             self.info("vena cava occlusion cancelled: the stressed volume was set by hand");
         }
         self.sim.set_param(path, value).map_err(|e| e.to_string())
@@ -295,12 +299,54 @@ impl Core {
         self.defaults.iter().find(|p| p.path == path).map(|p| p.value)
     }
 
-    /// Parameters that differ from the scenario's defaults.
+    /// Parameters a running reflex writes: its effectors' targets while the
+    /// controller and the effector are on (Ursino's Emax, resistances,
+    /// unstressed volumes and heart rate; Heldt's heart rate, chamber Ees,
+    /// bed resistances and venous unstressed volumes). Their values are the
+    /// reflex's state, not settings: a link, a save or Compare's "parameters
+    /// changed" leaves them out (the reflex sets them again where it opens).
+    pub fn controlled_params(&self) -> Vec<String> {
+        use crate::sim::elements::ControllerLaw;
+        let mut out: Vec<String> = Vec::new();
+        for c in &self.sim.network().netlist().controllers {
+            match &c.law {
+                ControllerLaw::CarotidBaroreflex(law) if law.enabled != 0.0 => {
+                    for e in law.effectors.iter().filter(|e| e.on != 0.0) {
+                        if e.target == "heart_period" {
+                            if law.heart_period_on != 0.0 {
+                                out.push("heart_rate".into());
+                            }
+                        } else {
+                            out.push(e.target.clone());
+                        }
+                    }
+                }
+                ControllerLaw::HeldtReflex(law) if law.enabled != 0.0 => {
+                    out.push("heart_rate".into());
+                    out.push(format!("{}.ees", law.lv));
+                    out.push(format!("{}.ees", law.rv));
+                    for b in &law.beds {
+                        out.push(format!("{}.resistance", b.resistance));
+                        out.push(format!("{}.unstressed_volume", b.veins));
+                    }
+                }
+                _ => {}
+            }
+        }
+        out.sort();
+        out.dedup();
+        out
+    }
+
+    /// Parameters that differ from the scenario's defaults (not those a
+    /// running reflex writes: [`Self::controlled_params`]).
     pub fn overrides(&self) -> Vec<ParamOverride> {
+        let controlled = self.controlled_params();
         self.sim
             .network()
             .params()
             .into_iter()
+            .filter(|p| !controlled.contains(&p.path))
             .filter(|p| self.default_of(&p.path).is_none_or(|d| d != p.value))
             .map(|p| ParamOverride { infinite: p.value.is_infinite(), value: p.value, path: p.path })
             .collect()

@@ -289,6 +289,9 @@ pub fn iframe_snippet(url: &str, title: &str, width: u32, height: u32) -> String
     )
 }
 
+/// The read-outs' share of an embedded frame's width, at most.
+pub const EMBED_READOUTS_SHARE: f32 = 0.33;
+
 /// Size of the iframe the embed code writes \[CSS pixels\] (16:9, a slide's half).
 pub const SNIPPET_SIZE: (u32, u32) = (800, 450);
 
@@ -340,6 +343,12 @@ impl HaemoApp {
             }
             Ok(None) => true,
             Err(e) => {
+                // A frame asked for still frames: the embedded view's defaults,
+                // so the message shows in the frame's title line, not in a
+                // full app squeezed into the slide.
+                if super::share::fragment_parts(text).any(|part| matches!(part, "embed=1" | "embed=true")) {
+                    self.view = View::embedded();
+                }
                 if let Ok(mut core) = self.core.try_borrow_mut() {
                     core.error(e);
                 }
@@ -457,7 +466,10 @@ impl HaemoApp {
             drawn.push("controls");
         }
         if view.readouts {
-            let right = egui::Panel::right("embed_readouts").default_size(260.0).show(ui, |ui| {
+            // A third of the frame (a 600-point slide frame keeps ≥ 60 % for
+            // the plots); the table's Δ goes below its value, its text is small.
+            let width = (ui.available_width() * EMBED_READOUTS_SHARE).clamp(150.0, 280.0);
+            let right = egui::Panel::right("embed_readouts").resizable(false).exact_size(width).show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| self.embed_readouts(ui));
             });
             self.layout.panels.push(("readouts", right.response.rect));
@@ -510,11 +522,10 @@ impl HaemoApp {
             |s| plain(&s.title),
         );
         let url = format!("{}{}", super::platform::page_url(), self.scenario_fragment());
+        // An error on its own wrapping line under the title, inside the frame.
+        let error = status.filter(|s| s.error).map(|s| s.text);
         ui.horizontal(|ui| {
             ui.label(RichText::new(format!("{model} · {title}")).strong());
-            if let Some(s) = status.filter(|s| s.error) {
-                ui.label(RichText::new(format!("Error: {}", s.text)).color(ui.visuals().error_fg_color));
-            }
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
                 let link = ui.link("open in HaemoLab").on_hover_text("the full app on this scenario, in a new tab");
                 if link.clicked() {
@@ -526,11 +537,22 @@ impl HaemoApp {
                 }
             });
         });
+        if let Some(e) = error {
+            let color = super::palette::error_text(ui.visuals().dark_mode);
+            ui.add(egui::Label::new(RichText::new(format!("Error: {e}")).strong().color(color)).wrap());
+        }
     }
 
     fn embed_readouts(&mut self, ui: &mut Ui) {
         let Ok(core) = self.core.try_borrow() else { return };
         let blocks = super::readouts::readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit);
+        // Small text: the panel is a third of a slide's frame.
+        for style in [egui::TextStyle::Body, egui::TextStyle::Monospace] {
+            let small = egui::TextStyle::Small.resolve(ui.style()).size;
+            if let Some(font) = ui.style_mut().text_styles.get_mut(&style) {
+                font.size = font.size.min(small + 1.0);
+            }
+        }
         for (k, (title, rows)) in blocks.into_iter().enumerate() {
             ui.label(RichText::new(title).strong().underline());
             super::ui::readout_grid(ui, ("embed_readouts", k), &rows, self.baseline.is_some(), true);

@@ -1,4 +1,4 @@
-//! Bedside manoeuvres in the app (issue 5): a live vena cava occlusion whose
+//! Bedside manoeuvres in the app: a live vena cava occlusion whose
 //! family of loops traces the ESPVR, and one-click afterload and inotrope
 //! steps that pin the loop before them as the grey baseline.
 //!
@@ -37,11 +37,9 @@ impl Core {
     /// Why this model cannot run a vena cava occlusion (None: it can).
     pub fn occlusion_unavailable(&self) -> Option<&'static str> {
         if manoeuvre::left_ventricle_espvr(&self.sim).is_none() {
-            Some(
-                "needs a left ventricle with an ESPVR: this model has no ventricle (pick three, six, smith or smith-2004)",
-            )
-        } else if self.param("stressed_volume").is_none() {
-            Some("needs a closed circulation with a stressed volume")
+            Some("needs a left ventricle with an ESPVR: this model has no ventricle (pick a clinical model)")
+        } else if manoeuvre::occlusion_volume_param(self.sim.network()).is_none() {
+            Some("needs a closed circulation with a stressed or total blood volume")
         } else {
             None
         }
@@ -49,7 +47,36 @@ impl Core {
 
     /// Why this model has no afterload step (None: it has).
     pub fn afterload_unavailable(&self) -> Option<&'static str> {
-        self.param(AFTERLOAD_PARAM).is_none().then_some("needs a systemic resistance: this model has none")
+        manoeuvre::afterload_params(self.sim.network())
+            .is_empty()
+            .then_some("needs a systemic (arteriolar) resistance: this model has none")
+    }
+
+    /// What the afterload step scales, for its button's hover text.
+    fn afterload_description(&self) -> String {
+        let paths = manoeuvre::afterload_params(self.sim.network());
+        if paths.iter().any(|p| p == AFTERLOAD_PARAM) {
+            return "systemic resistance".into();
+        }
+        let names: Vec<String> =
+            paths.iter().map(|p| super::trend::short_target_label(self.sim.network(), p)).collect();
+        let acting = paths.iter().any(|p| manoeuvre::reflex_basal_param(self.sim.network(), p).is_some());
+        let how = if acting { " (their basal values: the reflex acts on top)" } else { "" };
+        format!("arteriolar resistances {}{how}", names.join(", "))
+    }
+
+    /// The controllers' on/frozen switches (`baroreflex.enabled`), with whether each is on.
+    pub fn reflex_switches(&self) -> Vec<(String, bool)> {
+        let network = self.sim.network();
+        network
+            .netlist()
+            .controllers
+            .iter()
+            .filter_map(|c| {
+                let path = format!("{}.enabled", c.name);
+                network.param(&path).ok().map(|v| (path, v != 0.0))
+            })
+            .collect()
     }
 
     /// Why this model has no inotrope step (None: it has).
@@ -216,7 +243,7 @@ impl HaemoApp {
                     return core.error("no complete beat yet to pin: let one beat run first");
                 };
                 let steps = if afterload {
-                    manoeuvre::afterload_step(&mut core.sim, factor).map(|s| vec![s])
+                    manoeuvre::afterload_steps(&mut core.sim, factor)
                 } else {
                     manoeuvre::inotrope_ventricles(&mut core.sim, factor)
                 };
@@ -285,6 +312,21 @@ impl HaemoApp {
             if let Some(fit) = &core.traces.family.fit {
                 ui.label(RichText::new(fit_text(fit)).strong());
             }
+            // A lecturer shows both: the manoeuvre with the reflex answering, and frozen.
+            let switches = core.reflex_switches();
+            if !switches.is_empty() {
+                let mut acting = switches.iter().all(|(_, on)| *on);
+                let r = ui.checkbox(&mut acting, "Reflex acting").on_hover_text(
+                    "on: the reflex answers each manoeuvre (as in a patient); off: frozen where it is, so the \
+                     occlusion's ESPVR and the steps show the heart and vessels alone",
+                );
+                if r.changed() {
+                    for (path, _) in &switches {
+                        queue.push(Command::SetParam { path: path.clone(), value: if acting { 1.0 } else { 0.0 } });
+                    }
+                }
+            }
+            let afterload_what = core.afterload_description();
             ui.horizontal_wrapped(|ui| {
                 let after = core.afterload_unavailable();
                 let ino = core.inotrope_unavailable();
@@ -293,13 +335,13 @@ impl HaemoApp {
                     (
                         format!("Afterload ×{STEP_FACTOR}"),
                         after,
-                        format!("systemic resistance × {STEP_FACTOR}; the current loop is pinned in grey first"),
+                        format!("{afterload_what} × {STEP_FACTOR}; the current loop is pinned in grey first"),
                         Command::AfterloadStep(STEP_FACTOR),
                     ),
                     (
                         format!("Afterload ÷{STEP_FACTOR}"),
                         after,
-                        format!("systemic resistance ÷ {STEP_FACTOR}; the current loop is pinned in grey first"),
+                        format!("{afterload_what} ÷ {STEP_FACTOR}; the current loop is pinned in grey first"),
                         Command::AfterloadStep(1.0 / STEP_FACTOR),
                     ),
                     (
@@ -364,9 +406,9 @@ fn undo_text(steps: &[ParamStep]) -> String {
 }
 
 fn param_unit(path: &str) -> &'static str {
-    if path.ends_with(".ees") {
+    if path.ends_with(".ees") || path.contains("emax") {
         Unit::Elastance.symbol()
-    } else if path.ends_with(".resistance") {
+    } else if path.ends_with(".resistance") || path.contains(".r_") {
         Unit::Resistance.symbol()
     } else {
         ""

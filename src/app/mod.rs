@@ -350,6 +350,7 @@ impl HaemoApp {
             Command::SetDark(dark) => self.settings.dark = dark,
             Command::SetPresenter(on) => self.settings.presenter = on,
             Command::ToggleHelp => self.settings.show_help = !self.settings.show_help,
+            Command::SetTrendOpen(open) => self.settings.trend_open = open,
             Command::SetBeatsShown(n) => self.settings.beats_shown = n.clamp(1, 3),
             Command::SetWiggers(heart) => self.settings.wiggers = heart,
             Command::SetWiggersTab(group) => self.wiggers_tab = Some(group),

@@ -39,6 +39,11 @@ const PHASES: [(&str, Color32); 4] = [
 
 /// The names of phases 0 and 2 while a valve leaks (they are not isovolumic then).
 const LEAKING_PHASES: [&str; 2] = ["contraction, valves shut (leaking)", "relaxation, valves shut (leaking)"];
+/// The phases' short names, for a narrow plot column.
+const SHORT_PHASES: [&str; 4] = ["IVC", "ejection", "IVR", "filling"];
+const SHORT_LEAKING_PHASES: [&str; 2] = ["contraction (leak)", "relaxation (leak)"];
+/// A plot column narrower than this \[points\] keys the phases by their short names.
+const SHORT_PHASE_NAMES_BELOW_PT: f32 = 640.0;
 
 impl HaemoApp {
     /// Draws the PV loops above the stacked Wiggers plots.
@@ -49,14 +54,27 @@ impl HaemoApp {
         let width = ui.available_width();
         // Embed mode may show the loops or the Wiggers diagram alone.
         let (show_pv, show_wiggers) = self.view.plots.shows();
-        let pv_height = if show_wiggers { (height * 0.36).max(160.0) } else { (height - 40.0).max(160.0) };
+        // The loops take a third of the height, but never so much that the
+        // Wiggers diagram below (its key rows as tall as they were last frame,
+        // a tab row, one readable plot) falls under MIN_WIGGERS_PLOT_PT.
+        let remembered = |ui: &Ui, id: &str, default: f32| ui.data(|d| d.get_temp(egui::Id::unique(id))).unwrap_or(default);
+        let pv_key_height = remembered(ui, PV_KEY_HEIGHT_ID, 24.0);
+        let wiggers_needs =
+            remembered(ui, WIGGERS_KEY_HEIGHT_ID, 48.0) + ui.spacing().interact_size.y + MIN_WIGGERS_PLOT_PT + 40.0;
+        let pv_height = if show_wiggers {
+            (height * 0.36).max(160.0).min(height - pv_key_height - wiggers_needs).max(MIN_PV_PLOT_PT)
+        } else {
+            (height - 40.0).max(160.0)
+        };
         let n_pv = core.traces.pv.len().max(1);
         let period = core.sim.state().clock.beat_period;
         let loop_samples = (period / SAMPLE_INTERVAL_S).round() as usize + 1;
         let ui_dark = ui.visuals().dark_mode;
         if show_pv {
             if !core.traces.pv.is_empty() {
-                pv_key(ui, &core, self.baseline.is_some(), ui_dark);
+                let key = pv_key(ui, &core, self.baseline.is_some(), ui_dark);
+                ui.data_mut(|d| d.insert_temp(egui::Id::unique(PV_KEY_HEIGHT_ID), key.height()));
+                self.layout.key_rects.push(key);
             }
             ui.horizontal(|ui| {
                 for (k, pv) in core.traces.pv.iter().enumerate() {
@@ -66,8 +84,13 @@ impl HaemoApp {
                     let family = (k == 0).then_some(&core.traces.family).filter(|f| !f.is_empty());
                     // The key is the row above (`pv_key`): a legend inside the plot
                     // hides the occlusion's loops and fit, or a loop's corner.
-                    pv_plot(("pv", k), width / n_pv as f32 - 8.0, pv_height, format!("{} pressure [{unit}]", pv.label))
-                        .show(ui, |plot| {
+                    let shown = pv_plot(
+                        ("pv", k),
+                        width / n_pv as f32 - 8.0,
+                        pv_height,
+                        format!("{} pressure [{unit}]", pv.label),
+                    )
+                    .show(ui, |plot| {
                             if let Some(b) = baseline {
                                 plot.line(
                                     Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0),
@@ -100,23 +123,28 @@ impl HaemoApp {
                                 );
                             }
                         });
+                    self.layout.plot_rects.push(shown.response.rect);
                 }
                 if core.traces.pv.is_empty() {
                     ui.label("This model has no ventricle: no pressure–volume loop.");
                 }
             });
         }
-        let (commands, heights) = if show_wiggers { self.wiggers(ui, &core) } else { (Vec::new(), Vec::new()) };
+        let drawn = if show_wiggers { self.wiggers(ui, &core) } else { WiggersDrawn::default() };
         drop(core);
-        self.queue.extend(commands);
-        self.layout.wiggers_heights = heights;
+        self.queue.extend(drawn.commands);
+        self.layout.wiggers_heights = drawn.heights;
+        self.layout.plot_rects.extend(drawn.plot_rects);
+        self.layout.key_rects.extend(drawn.key_rects);
     }
 
     /// The stacked Wiggers plots of the heart chosen ([`Heart`]); returns the
-    /// commands its selectors queued and the plots' heights.
-    fn wiggers(&self, ui: &mut Ui, core: &Core) -> (Vec<Command>, Vec<f32>) {
+    /// commands its selectors queued and where it drew.
+    fn wiggers(&self, ui: &mut Ui, core: &Core) -> WiggersDrawn {
         let mut queue = Vec::new();
         let mut heights = Vec::new();
+        let mut plot_rects = Vec::new();
+        let mut key_rects = Vec::new();
         let heart = self.settings.wiggers;
         let has_right = core.traces.channels.iter().any(|c| c.heart == Some(Heart::Right));
         let heart = if has_right { heart } else { Heart::Left };
@@ -139,7 +167,7 @@ impl HaemoApp {
         .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group && c.shown_in(heart)))
         .collect();
         let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
-        ui.horizontal_wrapped(|ui| {
+        let key = ui.horizontal_wrapped(|ui| {
             if has_right {
                 for (h, name) in [(Heart::Left, "Left heart"), (Heart::Right, "Right heart")] {
                     if ui.selectable_label(heart == h, name).clicked() && heart != h {
@@ -154,14 +182,24 @@ impl HaemoApp {
             let metrics = core.metrics();
             let keys = if heart == Heart::Right { ["tr_rf", "pr_rf"] } else { ["mr_rf", "ar_rf"] };
             let leaks = keys.map(|k| metrics.get(k).copied().flatten().is_some_and(|v| v > 1e-3));
+            // In a narrow plot column (presenter mode at 1280 points) the short
+            // names, so the key does not take the Wiggers plot's height.
+            let short = ui.available_width() < SHORT_PHASE_NAMES_BELOW_PT;
             for (k, (name, color)) in PHASES.into_iter().enumerate() {
                 let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);
-                let name = if leaking { LEAKING_PHASES[k / 2] } else { name };
+                let name = match (leaking, short) {
+                    (true, false) => LEAKING_PHASES[k / 2],
+                    (true, true) => SHORT_LEAKING_PHASES[k / 2],
+                    (false, true) => SHORT_PHASES[k],
+                    (false, false) => name,
+                };
                 swatch_item(ui, 14.0, name, |painter, rect| {
                     painter.rect_filled(rect, 2.0, color.gamma_multiply(2.5));
                 });
             }
-            ui.add(egui::Label::new(egui::RichText::new("· dashed: a valve opens or closes").small()).extend());
+            let dashed = if short { "· dashed: valve" } else { "· dashed: a valve opens or closes" };
+            ui.add(egui::Label::new(egui::RichText::new(dashed).small()).extend())
+                .on_hover_text("dashed lines: a valve opens or closes; IVC, IVR: isovolumic contraction, relaxation");
             // One key for the stacked plots, above them (a legend inside a plot of
             // ≈ 90 points hides its traces): a colour means one compartment in every
             // plot, and its valve's flow. In the same wrapping rows as the phases,
@@ -182,6 +220,9 @@ impl HaemoApp {
                 key_entry(ui, color, false, &names.join(" / "));
             }
         });
+        let key = key.response.rect;
+        ui.data_mut(|d| d.insert_temp(egui::Id::unique(WIGGERS_KEY_HEIGHT_ID), key.height()));
+        key_rects.push(key);
         // Too little height for every plot at a readable size: the pressures and
         // one more plot picked by tabs, or (shorter still) one plot picked by tabs.
         let room = ui.available_height() - 40.0;
@@ -192,7 +233,7 @@ impl HaemoApp {
                 groups.iter().filter(|(g, _)| single || *g != Group::Pressure).collect();
             let default = if single { Group::Pressure } else { Group::Volume };
             let picked = self.wiggers_tab.filter(|t| offered.iter().any(|(g, _)| g == t)).unwrap_or(default);
-            ui.horizontal_wrapped(|ui| {
+            let tabs = ui.horizontal_wrapped(|ui| {
                 ui.small(if single { "Plot:" } else { "Below the pressures:" });
                 for (g, _) in offered {
                     if ui.selectable_label(*g == picked, group_name(*g)).clicked() && *g != picked {
@@ -200,6 +241,7 @@ impl HaemoApp {
                     }
                 }
             });
+            key_rects.push(tabs.response.rect);
             groups.into_iter().filter(|(g, _)| *g == picked || (!single && *g == Group::Pressure)).collect()
         } else {
             groups
@@ -244,7 +286,8 @@ impl HaemoApp {
                 plot = plot.include_y(mid - 0.5 * min_span).include_y(mid + 0.5 * min_span);
             }
             heights.push(plot_height);
-            plot.height(plot_height)
+            let shown = plot
+                .height(plot_height)
                 .link_axis(link, [true, false])
                 .link_cursor(link, [true, false])
                 .y_axis_label(label)
@@ -280,10 +323,29 @@ impl HaemoApp {
                         );
                     }
                 });
+            plot_rects.push(shown.response.rect);
         }
-        (queue, heights)
+        WiggersDrawn { commands: queue, heights, plot_rects, key_rects }
     }
 }
+
+/// What [`HaemoApp::wiggers`] drew: the commands its selectors queued, the
+/// plots' heights and rectangles, its key and tab rows' rectangles.
+#[derive(Default)]
+struct WiggersDrawn {
+    commands: Vec<Command>,
+    heights: Vec<f32>,
+    plot_rects: Vec<egui::Rect>,
+    key_rects: Vec<egui::Rect>,
+}
+
+/// Where the last frame's key rows' heights are remembered (egui temp data).
+const PV_KEY_HEIGHT_ID: &str = "pv_key_height";
+const WIGGERS_KEY_HEIGHT_ID: &str = "wiggers_key_height";
+
+/// The loops' plot is never shorter than this \[points\] (when the Wiggers
+/// diagram needs the height).
+pub const MIN_PV_PLOT_PT: f32 = 110.0;
 
 /// The height below which a Wiggers plot is too small to read on a projector
 /// \[points\]: fewer plots are stacked (tabs pick the second).
@@ -414,7 +476,7 @@ fn swatch_item(ui: &mut Ui, swatch_width: f32, name: &str, paint: impl FnOnce(&e
 
 /// The PV plots' key, one row above them: each loop, the ESPVR and EDPVR,
 /// the baseline and the occlusion's loops and fit when they are drawn.
-fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
+fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) -> egui::Rect {
     ui.horizontal_wrapped(|ui| {
         for (k, pv) in core.traces.pv.iter().enumerate() {
             key_entry(ui, COLORS[k % COLORS.len()], false, &format!("{} loop", pv.label));
@@ -432,7 +494,9 @@ fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
             }
         }
         ui.small("· dot: now");
-    });
+    })
+    .response
+    .rect
 }
 
 /// Colour of loop `i` of `n` of an occlusion: from violet (first, full

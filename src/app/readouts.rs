@@ -47,6 +47,42 @@ pub const RESTING_ADULT: &[(&str, f64, f64)] = &[
     ("pawp_mmhg", 6.0, 12.0),
 ];
 
+/// Values no living circulation reaches (metric key, highest, in clinical
+/// units): a model driven there by a slider end (maximum stressed volume)
+/// is marked as beyond physiology in the read-outs and the status line,
+/// never shown as a patient. Systolic pressure above 300 mmHg, a stroke
+/// volume above 250 ml, a cardiac output above 20 L/min (twice a trained
+/// adult's maximum at rest-like rates), a ventricle over 600 ml.
+pub const BEYOND_PHYSIOLOGY: &[(&str, f64)] = &[
+    ("sbp_mmhg", 300.0),
+    ("map_mmhg", 250.0),
+    ("sv_ml", 250.0),
+    ("co_l_min", 20.0),
+    ("edv_ml", 600.0),
+    ("esv_ml", 500.0),
+    ("edp_mmhg", 60.0),
+    ("rv_sbp_mmhg", 150.0),
+    ("rv_sv_ml", 250.0),
+];
+
+/// The mark of a read-out beyond physiology ([`BEYOND_PHYSIOLOGY`]).
+pub const BEYOND_FLAG: &str = "!!";
+
+/// The read-outs of `metrics` beyond physiology, as text for the status line
+/// (`SBP 462 mmHg (over 300)`); empty for a patient.
+pub fn beyond_physiology(metrics: &BTreeMap<String, Option<f64>>) -> Vec<String> {
+    let labels = READOUTS.iter().chain(RIGHT_READOUTS);
+    BEYOND_PHYSIOLOGY
+        .iter()
+        .filter_map(|&(key, limit)| {
+            let v = metrics.get(key).copied().flatten().filter(|v| *v > limit)?;
+            let (label, _, kind) = labels.clone().find(|(_, k, _)| *k == key)?;
+            let unit = symbol(*kind, PressureUnit::Mmhg);
+            Some(format!("{label} {} {unit} (over {})", fmt_with(Some(v), 0), fmt_with(Some(limit), 0)))
+        })
+        .collect()
+}
+
 /// [`RESTING_ADULT`]'s range of `key`, if it has one.
 pub fn resting_range(key: &str) -> Option<(f64, f64)> {
     RESTING_ADULT.iter().find(|(k, _, _)| *k == key).map(|&(_, lo, hi)| (lo, hi))
@@ -71,16 +107,32 @@ pub const READOUTS: &[(&str, &str, Kind)] = &[
 ];
 
 /// The right heart and pulmonary circulation (models with a right ventricle).
+/// The pressures a catheter reads first (PA, CVP, wedge), then the ventricle's.
 pub const RIGHT_READOUTS: &[(&str, &str, Kind)] = &[
-    ("RV systolic", "rv_p_max_mmhg", PRESSURE),
-    ("RV EDP", "rv_edp_mmhg", PRESSURE),
-    ("RV EF", "rv_ef", Kind::Percent),
-    ("RV SV", "rv_sv_ml", VOLUME),
     ("PA systolic", "rv_sbp_mmhg", PRESSURE),
     ("PA diastolic", "rv_dbp_mmhg", PRESSURE),
     ("PA mean", "rv_map_mmhg", PRESSURE),
     ("CVP", "cvp_mmhg", PRESSURE),
     ("Wedge / LA", "pawp_mmhg", PRESSURE),
+    ("RV EF", "rv_ef", Kind::Percent),
+    ("RV systolic", "rv_p_max_mmhg", PRESSURE),
+    ("RV EDP", "rv_edp_mmhg", PRESSURE),
+    ("RV SV", "rv_sv_ml", VOLUME),
+];
+
+/// Read-outs the side panel folds under "more" in each block (the derived
+/// indices and the septum's and ventricle's details), so that at 1280 × 720
+/// the right heart's PA, CVP and wedge are on screen without scrolling.
+pub const FOLDED_READOUTS: &[&str] = &[
+    "esp_mmhg",
+    "stroke_work_mmhg_ml",
+    "ea_mmhg_per_ml",
+    "ees_ea",
+    "spt_v_min_ml",
+    "spt_v_max_ml",
+    "rv_p_max_mmhg",
+    "rv_edp_mmhg",
+    "rv_sv_ml",
 ];
 
 /// Read-outs shown only for models that have them (Smith's septum and pericardium).
@@ -96,9 +148,9 @@ pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
     ("Pulmonary RF", "pr_rf", Kind::Percent),
     // Transvalvular gradients (src/sim/beat.rs): shown only where a valve
     // narrows the flow by a clinically visible pressure drop.
-    ("AV gradient peak", "av_gradient_peak_mmhg", PRESSURE),
-    ("AV gradient mean", "av_gradient_mean_mmhg", PRESSURE),
-    ("MV gradient mean", "mv_gradient_mean_mmhg", PRESSURE),
+    ("AV peak grad.", "av_gradient_peak_mmhg", PRESSURE),
+    ("AV mean grad.", "av_gradient_mean_mmhg", PRESSURE),
+    ("MV mean grad.", "mv_gradient_mean_mmhg", PRESSURE),
 ];
 
 /// A mean transvalvular gradient below this is not shown \[mmHg\]: a healthy
@@ -183,6 +235,14 @@ pub struct Readout {
     pub points: bool,
     /// The resting adult's range in the displayed unit ([`RESTING_ADULT`]), if it has one.
     pub resting: Option<(f64, f64)>,
+    /// Displayed value per clinical (mmHg-based) value: 1, or kPa per mmHg for
+    /// a pressure shown in kPa. The H/L mark is decided in clinical units, so
+    /// a value is marked alike in mmHg and kPa.
+    pub per_clinical: f64,
+    /// Decimals of the value in clinical units ([`max_decimals`] in mmHg).
+    pub clinical_decimals: usize,
+    /// The limit of [`BEYOND_PHYSIOLOGY`] the value passes (displayed unit), if any.
+    pub beyond: Option<f64>,
 }
 
 impl Readout {
@@ -213,8 +273,19 @@ impl Readout {
     /// no range, no value). Compared as shown (rounded), so 80.0 bpm shown as
     /// "80" is never marked above 60–80.
     pub fn flag(&self) -> &'static str {
+        if self.beyond.is_some() {
+            return BEYOND_FLAG;
+        }
         let (Some(v), Some((lo, hi))) = (self.value, self.resting) else { return "" };
-        let shown: f64 = self.value_text().parse().unwrap_or(v);
+        // Compared in clinical units as shown there (MAP 100.4 mmHg reads
+        // "100", within 70–100, and is not marked in kPa either).
+        let k = if self.per_clinical > 0.0 { self.per_clinical } else { 1.0 };
+        let clinical = fmt_with(Some(v / k), self.clinical_decimals);
+        let shown: f64 = clinical.parse().unwrap_or(v / k);
+        let (lo, hi) = (lo / k, hi / k);
+        // A range's ends as shown too (12 mmHg, not 12.0002 back from kPa).
+        let end = |x: f64| fmt_with(Some(x), self.clinical_decimals).parse().unwrap_or(x);
+        let (lo, hi) = (end(lo), end(hi));
         if shown > hi {
             "H"
         } else if shown < lo {
@@ -235,6 +306,13 @@ impl Readout {
     /// Why [`Self::flag`] marks the value, in words (`above the resting adult
     /// range 5–12 mmHg`), or None.
     pub fn range_note(&self) -> Option<String> {
+        if let Some(limit) = self.beyond {
+            let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+            return Some(format!(
+                "beyond physiology (over {}{unit}): a state no patient survives, not a patient's read-out",
+                fmt_with(Some(limit), self.decimals)
+            ));
+        }
         let (lo, hi) = self.resting?;
         let side = match self.flag() {
             "H" => "above",
@@ -248,6 +326,16 @@ impl Readout {
             if t.contains('.') { t.trim_end_matches('0').trim_end_matches('.').to_string() } else { t }
         };
         Some(format!("{side} the resting adult range {}–{}{unit}", end(lo), end(hi)))
+    }
+
+    /// [`Self::delta_text`] for the table's Δ column, whose heading says Δ
+    /// and whose unit is the value's: `+1.2`, `+3 pts` (the percentage is
+    /// the cell's hover text, [`Self::delta_text`]).
+    pub fn delta_compact(&self) -> String {
+        let Some(d) = self.delta else { return String::new() };
+        let decimals = if self.points { self.decimals + 1 } else { self.decimals };
+        let signed = signed_text(d, decimals);
+        if self.points { format!("{signed} pts") } else { signed }
     }
 
     /// `Δ +1.2 (+3.4 %)`, `Δ +3 pts` for a percentage, or empty without a baseline.
@@ -264,6 +352,84 @@ impl Readout {
             None => format!("Δ {signed}"),
         }
     }
+}
+
+/// One line of the read-outs table as drawn: a read-out, or a pressure's
+/// systolic, diastolic and mean on one line as a monitor shows them
+/// (`BP 131/88 (102) mmHg`, `PA 25/10 (15) mmHg`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShownRow {
+    /// Label (`BP`, `SV`).
+    pub label: String,
+    /// Value with unit and marks (`131/88 (102) mmHg`, `0.2 mmHg L`).
+    pub value: String,
+    /// The Δ column (`+5/+3 (+4)`, `+1.2 (+3.4%)`), or empty without a baseline.
+    pub delta: String,
+    /// The one-line Δ with its sign (`Δ +1.2 (+3.4 %)`) for a Δ below the value.
+    pub delta_long: String,
+    /// Why a value is marked (hover text), if one is.
+    pub note: Option<String>,
+}
+
+/// The (systolic, diastolic, mean) keys shown on one line, with the line's label.
+pub const PRESSURE_LINES: [(&str, [&str; 3]); 2] =
+    [("BP", ["sbp_mmhg", "dbp_mmhg", "map_mmhg"]), ("PA", ["rv_sbp_mmhg", "rv_dbp_mmhg", "rv_map_mmhg"])];
+
+/// `rows` as drawn: each of [`PRESSURE_LINES`] on one line where all three
+/// read-outs are present (at the systolic's place), every other row as it is.
+pub fn shown_rows(rows: &[Readout]) -> Vec<ShownRow> {
+    let find = |key: &str| rows.iter().find(|r| r.key == key);
+    let mut out = Vec::new();
+    for r in rows {
+        let line = PRESSURE_LINES.iter().find(|(_, keys)| keys.contains(&r.key));
+        let parts = line.and_then(|(label, keys)| {
+            let [s, d, m] = keys.map(find);
+            Some((*label, [s?, d?, m?]))
+        });
+        match parts {
+            Some((label, [s, d, m])) => {
+                if r.key != s.key {
+                    continue; // drawn on the systolic's line
+                }
+                // Whole mmHg (tenths of a kPa), as a monitor reads them.
+                let decimals = s.decimals.saturating_sub(1);
+                // One mark after the unit when the three agree (`159/107 (133) mmHg H`).
+                let flags = [s.flag(), d.flag(), m.flag()];
+                let same = flags.iter().all(|f| *f == flags[0]);
+                let mark = |x: &Readout| {
+                    let text = fmt_with(x.value, decimals);
+                    match x.flag() {
+                        flag if same || flag.is_empty() => text,
+                        flag => format!("{text} {flag}"),
+                    }
+                };
+                let mut value = format!("{}/{} ({}) {}", mark(s), mark(d), mark(m), s.unit);
+                if same && !flags[0].is_empty() {
+                    value = format!("{value} {}", flags[0]);
+                }
+                let delta = |x: &Readout| x.delta.map(|v| signed_text(v, decimals));
+                let delta = match (delta(s), delta(d), delta(m)) {
+                    (Some(a), Some(b), Some(c)) => format!("{a}/{b} ({c})"),
+                    _ => String::new(),
+                };
+                let delta_long = if delta.is_empty() { String::new() } else { format!("Δ {delta} {}", s.unit) };
+                let notes: Vec<String> = [s, d, m]
+                    .iter()
+                    .filter_map(|x| x.range_note().map(|n| format!("{}: {n}", x.label)))
+                    .collect();
+                let note = (!notes.is_empty()).then(|| notes.join("\n"));
+                out.push(ShownRow { label: label.to_string(), value, delta, delta_long, note });
+            }
+            None => out.push(ShownRow {
+                label: r.label.to_string(),
+                value: r.display_text(),
+                delta: r.delta_compact(),
+                delta_long: r.delta_text(),
+                note: r.range_note(),
+            }),
+        }
+    }
+    out
 }
 
 /// A number for the screen with 3 significant digits and at most `max_decimals`
@@ -423,7 +589,19 @@ fn rows_of(
             let decimals = max_decimals(kind, unit);
             let resting = resting_range(key)
                 .and_then(|(lo, hi)| convert(kind, unit, Some(lo)).zip(convert(kind, unit, Some(hi))));
+            let per_clinical = match kind {
+                Kind::Unit(u) if unit == PressureUnit::Kpa => u.to_kpa_based(1.0),
+                _ => 1.0,
+            };
+            let beyond = BEYOND_PHYSIOLOGY
+                .iter()
+                .find(|(k, _)| *k == key)
+                .filter(|(_, limit)| raw.is_some_and(|v| v > *limit))
+                .and_then(|&(_, limit)| convert(kind, unit, Some(limit)));
             Readout {
+                per_clinical,
+                clinical_decimals: max_decimals(kind, PressureUnit::Mmhg),
+                beyond,
                 label,
                 key,
                 value,

@@ -107,6 +107,9 @@ pub fn reflex_views(core: &super::core::Core) -> Vec<ReflexView> {
         .collect()
 }
 
+/// A reflex's name longer than this (characters) moves from its panel's heading into the panel.
+const SHORT_TITLE_CHARS: usize = 20;
+
 impl HaemoApp {
     /// The Reflex panel (nothing on a model without a controller).
     pub(super) fn reflex_panel(&mut self, ui: &mut Ui) {
@@ -117,10 +120,20 @@ impl HaemoApp {
         for view in views {
             // With a Posture panel (heldt), whose switches already turn the
             // reflexes on and off, this one starts closed: one set of switches on screen.
-            egui::CollapsingHeader::new(RichText::new(format!("Reflex · {}", view.title)).strong())
+            // A long name ("Heldt reflexes (arterial and cardiopulmonary)") would
+            // widen the panel past its edge: the heading names it when short,
+            // the full name wraps inside.
+            let short = view.title.chars().count() <= SHORT_TITLE_CHARS;
+            let heading = if short { format!("Reflex · {}", view.title) } else { "Reflex".to_string() };
+            egui::CollapsingHeader::new(RichText::new(heading).strong())
                 .id_salt(("reflex", &view.title))
                 .default_open(!posture)
-                .show(ui, |ui| self.reflex_view(ui, &view));
+                .show(ui, |ui| {
+                    if !short {
+                        ui.add(egui::Label::new(RichText::new(&view.title).small()).wrap());
+                    }
+                    self.reflex_view(ui, &view);
+                });
         }
         ui.separator();
     }
@@ -144,10 +157,13 @@ impl HaemoApp {
                 self.switch(ui, s, "off: this effector stays at its current value");
             }
         });
-        egui::CollapsingHeader::new("Gains, time constants, basal values")
+        // A short title: the left panel is ≈ 200 points wide in presenter mode,
+        // where "Gains, time constants, basal values" was cut short.
+        egui::CollapsingHeader::new("Gains and timing")
             .id_salt(("reflex_more", &view.title))
             .default_open(false)
             .show(ui, |ui| {
+                ui.add(egui::Label::new(RichText::new("Gains, time constants, delays and basal values").small()).wrap());
                 self.param_list(ui, view.other.iter(), None);
             });
     }

@@ -23,7 +23,7 @@ use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
 use super::platform;
 use super::plots::{nice_axes, pv_plot};
-use super::readouts::{Kind, Readout, max_decimals, readouts_of, signed_text};
+use super::readouts::{Kind, Readout, max_decimals, readouts_of, right_readouts, signed_text};
 use super::settings::PressureUnit;
 use super::share;
 use super::traces::SAMPLE_INTERVAL_S;
@@ -40,6 +40,9 @@ pub const COLOR_A: Color32 = Color32::from_rgb(0x7b, 0x3f, 0xb0);
 const PRESSURE_KIND: Kind = Kind::Unit(crate::sim::units::Unit::Pressure);
 /// Colour of side B (orange).
 pub const COLOR_B: Color32 = Color32::from_rgb(0xe8, 0x6a, 0x00);
+/// The start of the status line while the comparison computes.
+pub const COMPARING_STATUS: &str = "comparing:";
+
 /// Wall time the comparison may use per frame while computing \[ms\].
 pub const COMPARE_BUDGET_MS: f64 = 25.0;
 /// Beats a side runs at most looking for the steady state.
@@ -492,11 +495,20 @@ impl Comparison {
                 note: None,
                 points: false,
                 resting: None,
+                per_clinical: if unit == PressureUnit::Kpa { mmhg_to_kpa(1.0) } else { 1.0 },
+                clinical_decimals: max_decimals(PRESSURE_KIND, PressureUnit::Mmhg),
+                beyond: None,
             }
         });
         let tail = rows.split_off(at);
         rows.extend(peaks);
         rows.extend(tail);
+        // The right heart and lungs (PA, CVP, wedge) on a model that has them.
+        let right: Vec<Readout> = right_readouts(&b.metrics, Some(&a.metrics), unit)
+            .into_iter()
+            .filter(|r| !rows.iter().any(|x| x.key == r.key))
+            .collect();
+        rows.extend(right);
         rows
     }
 
@@ -668,9 +680,15 @@ impl HaemoApp {
                 let mut c = Comparison::open(&core);
                 c.set_kpa(self.settings.pressure_unit == PressureUnit::Kpa);
                 self.compare = Some(c);
-                core.info("comparing: computing both steady states…");
+                core.info(format!("{COMPARING_STATUS} computing both steady states…"));
             }
-            Command::CloseCompare => self.compare = None,
+            Command::CloseCompare => {
+                self.compare = None;
+                // Its "computing…" message would outlive it.
+                if core.status.as_ref().is_some_and(|s| !s.error && s.text.starts_with(COMPARING_STATUS)) {
+                    core.status = None;
+                }
+            }
             Command::SetCompareChoice { side, choice } => match &mut self.compare {
                 Some(c) if c.model == core.model => {
                     c.set_choice(&core, side, choice);

@@ -89,6 +89,8 @@ pub struct Settings {
     pub show_help: bool,
     /// Whose Wiggers diagram is shown (version 2).
     pub wiggers: Heart,
+    /// The trend strip open (closed: one line with the newest values).
+    pub trend_open: bool,
 }
 
 impl Default for Settings {
@@ -109,6 +111,7 @@ impl Default for Settings {
             presenter: false,
             show_help: false,
             wiggers: Heart::Left,
+            trend_open: true,
         }
     }
 }

@@ -12,10 +12,11 @@
 //! heart period 60/HR), where the closed loop settles; not the effector's θ0,
 //! which the resting sympathetic drive is added to.
 
-use egui::{Color32, Ui};
+use egui::{Color32, RichText, Ui};
 use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
 
 use super::HaemoApp;
+use super::commands::Command;
 use super::palette;
 use super::plots::nice_axes;
 use super::traces::Ring;
@@ -34,6 +35,9 @@ pub const POSTURE_TREND_WINDOW_S: f64 = 300.0;
 pub const TREND_CAPACITY: usize = 1500;
 /// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
 const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
+/// The same in presenter mode (an eighth of the window): the key's three
+/// lines are as tall as the lower bound.
+const PRESENTER_TREND_PLOT_HEIGHT: (f32, f32) = (72.0, 110.0);
 
 /// Heart rate's colour (the read-outs' quantities, strong).
 pub const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
@@ -272,10 +276,48 @@ impl HaemoApp {
     /// reflex (call before the side panels; not while comparing).
     pub(super) fn trend_panel(&mut self, ui: &mut Ui) {
         let shown = self.compare.is_none() && self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
-        if shown {
-            let height = (ui.available_height() * 0.2).clamp(TREND_PLOT_HEIGHT.0, TREND_PLOT_HEIGHT.1);
-            egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui, height));
+        if !shown {
+            return;
         }
+        // Presenter mode: shorter plots, so the Wiggers diagram keeps its height.
+        let (fraction, (lo, hi)) =
+            if self.settings.presenter { (0.12, PRESENTER_TREND_PLOT_HEIGHT) } else { (0.2, TREND_PLOT_HEIGHT) };
+        let height = (ui.available_height() * fraction).clamp(lo, hi);
+        let open = self.settings.trend_open;
+        let strip = egui::Panel::bottom("trend").resizable(false).show(ui, |ui| {
+            let header = ui.horizontal(|ui| {
+                let window = self.core.try_borrow().map_or(TREND_WINDOW_S, |c| c.trend.window_s);
+                let title = format!("Trend, last {window:.0} s");
+                let toggle = ui.selectable_label(open, RichText::new(title).strong()).on_hover_text(if open {
+                    "hide the trend strip (the plots get its height)"
+                } else {
+                    "show HR, MAP and the reflex's effectors over the last minutes"
+                });
+                if toggle.clicked() {
+                    self.queue.push(Command::SetTrendOpen(!open));
+                }
+                if !open {
+                    // Closed: the newest values on the one line.
+                    if let Ok(core) = self.core.try_borrow() {
+                        let t = &core.trend;
+                        let unit = self.settings.pressure_unit.symbol();
+                        ui.label(format!(
+                            "HR {} bpm · MAP {} {unit} · SV {} ml",
+                            last_text(&t.hr, 0),
+                            last_text(&t.map, 1),
+                            last_text(&t.sv, 0)
+                        ));
+                    }
+                } else {
+                    ui.small("one point per beat");
+                }
+            });
+            if open {
+                self.trend_strip(ui, height);
+            }
+            header.response.rect
+        });
+        self.layout.panels.push(("trend", strip.response.rect));
     }
 
     /// One row: the HR/MAP/SV key with the newest values, their plot, the
@@ -292,8 +334,12 @@ impl HaemoApp {
         let tilt = network.last_tilt_change().filter(|c| c.0 >= x0);
         let unit = self.settings.pressure_unit.symbol();
         let ink = if ui.visuals().dark_mode { Color32::from_gray(200) } else { Color32::from_gray(60) };
-        let (left_key, right_key) = (150.0, 200.0);
-        let plot_width = ((ui.available_width() - left_key - right_key - 40.0) / 2.0).max(120.0);
+        // The effectors' key: two columns of names up to "Vu extrasplanchnic".
+        let right_key = if trend.effectors.is_empty() { 200.0 } else { 340.0 };
+        let left_key = 150.0;
+        // HR, MAP and the effectors (or SV) each on its own axis: bpm and mmHg
+        // on one axis made a 6-bpm rise and a 6-mmHg fall look alike.
+        let plot_width = ((ui.available_width() - left_key - right_key - 60.0) / 3.0).max(100.0);
         let plot = |id: &'static str, y_label: &str| {
             nice_axes(Plot::new(id))
                 .width(plot_width)
@@ -318,7 +364,6 @@ impl HaemoApp {
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
                 ui.set_width(left_key);
-                ui.strong(format!("Trend, last {window:.0} s"));
                 key(ui, HR_COLOR, &format!("HR {} bpm", last_text(&trend.hr, 0)));
                 key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
                 let sv = format!("SV {} ml", last_text(&trend.sv, 0));
@@ -331,13 +376,16 @@ impl HaemoApp {
                 if network.has_posture() {
                     ui.label(format!("tilt {:.0}°", network.tilt_angle_deg()));
                 }
-                ui.small("one point per beat");
             });
             // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.
-            plot("trend_hr_map", &format!("bpm · {unit}")).show(ui, |plot| {
+            plot("trend_hr", "HR [bpm]").show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 tilt_mark(plot);
                 plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
+            });
+            plot("trend_map", &format!("MAP [{unit}]")).show(ui, |plot| {
+                plot.set_plot_bounds_x(x0..=now);
+                tilt_mark(plot);
                 plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
             });
             if trend.effectors.is_empty() {
@@ -367,13 +415,19 @@ impl HaemoApp {
                     );
                 }
             });
+            // The effectors' key in rows as wide as the column (seven names in a
+            // list were taller than the strip's plots in presenter mode).
             ui.vertical(|ui| {
                 ui.set_width(right_key);
                 ui.spacing_mut().item_spacing.y = 1.0;
-                ui.strong("Effectors, % of basal");
-                for (k, s) in trend.effectors.iter().enumerate() {
-                    key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
-                }
+                egui::Grid::new("trend_effector_key").num_columns(2).spacing([8.0, 1.0]).show(ui, |ui| {
+                    for (k, s) in trend.effectors.iter().enumerate() {
+                        key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
+                        if k % 2 == 1 {
+                            ui.end_row();
+                        }
+                    }
+                });
             });
         });
     }

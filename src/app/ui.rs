@@ -6,7 +6,7 @@ use egui::{Color32, RichText, Ui};
 use super::HaemoApp;
 use super::commands::Command;
 use super::core::{CUSTOM, Core};
-use super::readouts::{Readout, fmt, fmt_with, readout_blocks};
+use super::readouts::{FOLDED_READOUTS, Readout, ShownRow, fmt, fmt_with, readout_blocks, shown_rows};
 use super::settings::{PressureUnit, SPEED_RANGE};
 use crate::sim::elements::ParamScale;
 use crate::sim::network::ParamDesc;
@@ -110,6 +110,10 @@ pub struct ParamRow {
     pub default: Option<f64>,
     /// A valve's backflow factor: +∞ = competent (shown as a checkbox).
     pub backflow: bool,
+    /// Written by a running reflex ([`Core::controlled_params`]): greyed, its
+    /// value the last beat's (the heart rate the beat's, not the reflex's
+    /// instantaneous rate of this step).
+    pub controlled: Option<f64>,
 }
 
 /// Backflow factor offered when a competent valve is made leaky (the thesis's k).
@@ -141,6 +145,8 @@ pub fn slider_range(path: &str, scale: ParamScale, default: f64) -> (f64, f64, b
 pub fn param_rows(core: &Core) -> Vec<ParamRow> {
     let network = core.sim.network();
     let netlist = network.netlist();
+    let controlled = core.controlled_params();
+    let beat_hr = core.sim.last_beat().map(crate::sim::BeatSummary::heart_rate_bpm);
     let mut rows: Vec<ParamRow> = network
         .params()
         .into_iter()
@@ -177,7 +183,10 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
             // Never beyond the parameter table's allowed range.
             let (min, max) = (min.max(desc.min), max.min(desc.max));
             let backflow = desc.path.ends_with(".backflow_factor");
-            ParamRow { desc, group, min, max, log, default, backflow }
+            let controlled = controlled.contains(&desc.path).then(|| {
+                if desc.path == "heart_rate" { beat_hr.filter(|h| h.is_finite()).unwrap_or(desc.value) } else { desc.value }
+            });
+            ParamRow { desc, group, min, max, log, default, backflow, controlled }
         })
         .collect();
     rows.sort_by_key(|r| r.group);
@@ -239,6 +248,38 @@ impl HaemoApp {
         self.layout.panels.push(("readouts", right.response.rect));
         let central = egui::CentralPanel::default().show(ui, |ui| self.plots(ui));
         self.layout.panels.push(("central", central.response.rect));
+        if self.settings.show_help {
+            self.help_window(ui.ctx());
+        }
+    }
+
+    /// Help (H) as a window in the middle of the screen, over the plots: seen
+    /// wherever the read-outs are scrolled and whatever the window's height
+    /// (at the end of the read-outs it opened below the fold on a tall screen
+    /// and widened the panel on a narrow one). Its text wraps to the window,
+    /// which scrolls when the screen is short.
+    fn help_window(&mut self, ctx: &egui::Context) {
+        let screen = ctx.content_rect();
+        let width = (screen.width() - 40.0).clamp(200.0, HELP_WIDTH_PT);
+        let height = (screen.height() - 120.0).max(120.0);
+        let mut open = true;
+        let shown = egui::Window::new("Help")
+            .id(egui::Id::unique("help_window"))
+            .open(&mut open)
+            .collapsible(false)
+            .resizable(false)
+            .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
+            .fixed_size(egui::vec2(width, height))
+            .show(ctx, |ui| {
+                egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| {
+                    ui.set_width(ui.available_width());
+                    help(ui);
+                });
+            });
+        self.layout.help = shown.map(|r| r.response.rect);
+        if !open {
+            self.queue.push(Command::ToggleHelp);
+        }
     }
 
     /// The width the read-outs table needs in one line per row \[points\]: its
@@ -256,12 +297,13 @@ impl HaemoApp {
         let measure = |text: String, font: &egui::FontId| {
             ui.ctx().fonts_mut(|f| f.layout_no_wrap(text, font.clone(), Color32::WHITE).size().x)
         };
-        let widest = |f: &dyn Fn(&Readout) -> (String, egui::FontId)| {
+        let rows = shown_rows(&rows);
+        let widest = |f: &dyn Fn(&ShownRow) -> (String, egui::FontId)| {
             rows.iter().map(f).map(|(t, font)| measure(t, &font)).fold(0.0, f32::max)
         };
-        let label = widest(&|r| (r.label.to_string(), body.clone())) * 1.08; // strong text is wider
-        let value = widest(&|r| (r.display_text(), mono.clone()));
-        let delta = if self.baseline.is_some() { widest(&|r| (r.delta_text(), small.clone())) } else { 0.0 };
+        let label = widest(&|r| (r.label.clone(), body.clone())) * 1.08; // strong text is wider
+        let value = widest(&|r| (r.value.clone(), mono.clone()));
+        let delta = if self.baseline.is_some() { widest(&|r| (r.delta.clone(), small.clone())) } else { 0.0 };
         let columns = if self.baseline.is_some() { 3.0 } else { 2.0 };
         let spacing = style.spacing.item_spacing.x * (columns - 1.0);
         // Panel margins, the scroll bar and the grid's stripes.
@@ -477,25 +519,50 @@ impl HaemoApp {
         );
         let font = ui.style().text_styles.get(&egui::TextStyle::Small).cloned().unwrap_or_default();
         let timing_width = ui.ctx().fonts_mut(|f| f.layout_no_wrap(timing.clone(), font, Color32::WHITE).size().x);
-        ui.horizontal(|ui| {
-            let message_width = (ui.available_width() - timing_width - 24.0).max(120.0);
-            ui.allocate_ui(egui::vec2(message_width, 0.0), |ui| {
-                ui.set_max_width(message_width);
-                match &core.status {
-                    Some(s) if s.error => {
-                        let text = RichText::new(format!("Error: {}", s.text)).strong();
-                        ui.add(egui::Label::new(text.color(super::palette::error_text(ui.visuals().dark_mode))).wrap());
-                    }
-                    Some(s) => {
-                        ui.add(egui::Label::new(s.text.as_str()).wrap());
-                    }
-                    None => {
-                        ui.label(if self.settings.playing { "running" } else { "paused" });
-                    }
+        let beyond = super::readouts::beyond_physiology(&core.metrics());
+        let message = |ui: &mut Ui| {
+            // A state no circulation survives is never shown as a patient.
+            if !beyond.is_empty() {
+                let text =
+                    format!("Beyond physiology, not a patient: {} (Reset, or move the slider back)", beyond.join(", "));
+                let color = super::palette::error_text(ui.visuals().dark_mode);
+                ui.add(egui::Label::new(RichText::new(text).strong().color(color)).wrap());
+            }
+            match &core.status {
+                Some(s) if s.error => {
+                    let text = RichText::new(format!("Error: {}", s.text)).strong();
+                    ui.add(egui::Label::new(text.color(super::palette::error_text(ui.visuals().dark_mode))).wrap());
                 }
+                Some(s) => {
+                    ui.add(egui::Label::new(s.text.as_str()).wrap());
+                }
+                None => {
+                    ui.label(if self.settings.playing { "running" } else { "paused" });
+                }
+            }
+        };
+        let room = ui.available_width();
+        let message_width = room - timing_width - 24.0;
+        let (text, time) = if message_width >= MIN_STATUS_MESSAGE_PT {
+            let row = ui.horizontal(|ui| {
+                let text = ui
+                    .allocate_ui(egui::vec2(message_width, 0.0), |ui| {
+                        ui.set_max_width(message_width);
+                        message(ui);
+                    })
+                    .response
+                    .rect;
+                let time = ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| ui.small(&timing));
+                (text, time.inner.rect)
             });
-            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| ui.small(timing));
-        });
+            row.inner
+        } else {
+            // Too narrow for both on one line: the timing goes below, never under the message.
+            let text = ui.vertical(|ui| message(ui)).response.rect;
+            let time = ui.with_layout(egui::Layout::right_to_left(egui::Align::Min), |ui| ui.small(&timing));
+            (text, time.inner.rect)
+        };
+        self.layout.status = Some((text, time));
     }
 
     fn param_panel(&mut self, ui: &mut Ui) {
@@ -559,6 +626,16 @@ impl HaemoApp {
         let unit = if kpa { d.unit.kpa_symbol() } else { d.unit.symbol() };
         let name = if named_above { d.label.to_string() } else { format!("{} · {}", d.element, d.label) };
         let title = if unit.is_empty() { name } else { format!("{name} [{unit}]") };
+        if let Some(value) = row.controlled {
+            // The reflex's: greyed, the last beat's value, how to take it over.
+            ui.add_enabled_ui(false, |ui| {
+                ui.label(&title);
+                ui.label(format!("{} (set by the reflex)", fmt(Some(shown(value)))));
+            })
+            .response
+            .on_disabled_hover_text("the reflex sets this parameter: freeze the reflex (or this effector) to set it by hand");
+            return;
+        }
         let label = ui.label(&title);
         if row.backflow {
             let mut competent = d.value.is_infinite();
@@ -583,7 +660,11 @@ impl HaemoApp {
             let mut typed = current;
             let speed = (current.abs() * 0.005).max(1e-6);
             // Three significant digits on screen (typing keeps what is typed).
-            let number = egui::DragValue::new(&mut typed).speed(speed).custom_formatter(|v, _| fmt_with(Some(v), 6));
+            // Typed text that is not a finite number ("inf", "abc") leaves the value as it was.
+            let number = egui::DragValue::new(&mut typed)
+                .speed(speed)
+                .custom_formatter(|v, _| fmt_with(Some(v), 6))
+                .custom_parser(|t| t.trim().replace('−', "-").parse::<f64>().ok().filter(|v| v.is_finite()));
             let field = labelled(ui.add(number), heading, label.id).on_hover_text(format!(
                 "{} — type a value; scenario default {}",
                 d.path,
@@ -621,18 +702,42 @@ impl HaemoApp {
         };
         let current = self.scenarios(&model).iter().find(|s| s.name == scenario).cloned();
         let Ok(core) = self.core.try_borrow() else { return };
-        ui.heading("Read-outs");
+        // No heading of its own: the blocks' titles say what they are, and at
+        // 1280 × 720 its line is the wedge's.
+        let beyond = super::readouts::beyond_physiology(&core.metrics());
+        if !beyond.is_empty() {
+            let color = super::palette::error_text(ui.visuals().dark_mode);
+            ui.add(
+                egui::Label::new(RichText::new("Beyond physiology: not a patient (!! marks the values)").strong().color(color))
+                    .wrap(),
+            );
+        }
         let two_line = self.layout.readouts_two_line;
         let mut flagged = false;
         for (k, (title, rows)) in
             readout_blocks(&core, self.baseline.as_ref(), self.settings.pressure_unit).into_iter().enumerate()
         {
             ui.label(RichText::new(title).strong().underline());
-            readout_grid(ui, ("readouts", k), &rows, self.baseline.is_some(), two_line);
+            let (shown, folded): (Vec<Readout>, Vec<Readout>) =
+                rows.iter().cloned().partition(|r| !FOLDED_READOUTS.contains(&r.key));
+            readout_grid(ui, ("readouts", k), &shown, self.baseline.is_some(), two_line);
+            if !folded.is_empty() {
+                // Open at first on a tall screen, where everything fits.
+                let tall = ui.ctx().content_rect().height() >= FOLD_BELOW_PT;
+                let names: Vec<&str> = folded.iter().map(|r| r.label).collect();
+                let marked = folded.iter().filter(|r| !r.flag().is_empty()).count();
+                let title = if marked > 0 { format!("More ({marked} marked)") } else { "More".to_string() };
+                egui::CollapsingHeader::new(title)
+                    .id_salt(("readouts_more", k))
+                    .default_open(tall)
+                    .show(ui, |ui| readout_grid(ui, ("readouts_more_grid", k), &folded, self.baseline.is_some(), two_line))
+                    .header_response
+                    .on_hover_text(names.join(", "));
+            }
             flagged |= rows.iter().any(|r| !r.flag().is_empty());
         }
         if flagged {
-            ui.label("H / L: above / below a resting adult's range (hover a value for it)");
+            ui.add(egui::Label::new("H / L: above / below a resting adult's range (hover a value for it)").wrap());
         }
         let steady = core.is_steady();
         let dark = ui.visuals().dark_mode;
@@ -679,12 +784,18 @@ impl HaemoApp {
                 ui.label("Pick a scenario above to see a disease; drag the sliders to explore.");
             }
         }
-        if self.settings.show_help {
-            ui.separator();
-            help(ui);
-        }
     }
 }
+
+/// The least width the status message keeps beside the timing \[points\];
+/// narrower, the timing goes on its own line.
+pub const MIN_STATUS_MESSAGE_PT: f32 = 260.0;
+
+/// A screen at least this tall \[points\] opens the read-outs' "More" blocks.
+pub const FOLD_BELOW_PT: f32 = 860.0;
+
+/// Widest the help window is drawn \[points\] (text lines a reader follows).
+pub const HELP_WIDTH_PT: f32 = 640.0;
 
 /// The scenario menu's first entry: the model as it is.
 fn plain_model_title(test_bed: bool) -> &'static str {
@@ -701,6 +812,14 @@ pub struct Layout {
     pub readouts_two_line: bool,
     /// Heights of the Wiggers plots drawn \[points\].
     pub wiggers_heights: Vec<f32>,
+    /// The plots' rectangles, axes and their labels included.
+    pub plot_rects: Vec<egui::Rect>,
+    /// The plot keys' rectangles (a key never covers a plot or its axis labels).
+    pub key_rects: Vec<egui::Rect>,
+    /// The help window, when open.
+    pub help: Option<egui::Rect>,
+    /// The status line's message and timing rectangles (they never overlap).
+    pub status: Option<(egui::Rect, egui::Rect)>,
 }
 
 pub(super) fn readout_grid(
@@ -714,23 +833,30 @@ pub(super) fn readout_grid(
     // Grey that keeps its contrast on both themes.
     let grey = ui.visuals().weak_text_color();
     egui::Grid::new(id).striped(true).num_columns(columns).show(ui, |ui| {
-        for r in rows {
-            ui.label(RichText::new(r.label).strong());
+        if with_baseline && !two_line {
+            // The Δ column's heading (its cells are bare numbers).
+            ui.label("");
+            ui.label("");
+            ui.label(RichText::new("Δ from baseline").small().color(grey));
+            ui.end_row();
+        }
+        for r in shown_rows(rows) {
+            ui.label(RichText::new(&r.label).strong());
             let value = |ui: &mut Ui| {
-                let shown = ui.label(RichText::new(r.display_text()).monospace());
-                if let Some(note) = r.range_note() {
+                let shown = ui.label(RichText::new(&r.value).monospace());
+                if let Some(note) = &r.note {
                     shown.on_hover_text(note);
                 }
             };
             if with_baseline && two_line {
                 ui.vertical(|ui| {
                     value(ui);
-                    ui.label(RichText::new(r.delta_text()).small().color(grey));
+                    ui.label(RichText::new(&r.delta_long).small().color(grey));
                 });
             } else {
                 value(ui);
                 if with_baseline {
-                    ui.label(RichText::new(r.delta_text()).small().color(grey));
+                    ui.label(RichText::new(&r.delta).small().color(grey)).on_hover_text(&r.delta_long);
                 }
             }
             ui.end_row();
@@ -740,21 +866,31 @@ pub(super) fn readout_grid(
 
 fn help(ui: &mut Ui) {
     ui.heading("Keyboard");
-    egui::Grid::new("help").num_columns(2).show(ui, |ui| {
-        for (_, key, what) in SHORTCUTS {
-            ui.label(RichText::new(*key).monospace().strong());
-            ui.label(*what);
-            ui.end_row();
-        }
-    });
+    // The keys in a column as wide as the widest, the descriptions wrapping
+    // in the rest of the window's width.
+    let keys = SHORTCUTS.iter().map(|s| s.1).chain(super::a11y::NAVIGATION.iter().map(|n| n.0));
+    let font = egui::TextStyle::Monospace.resolve(ui.style());
+    let key_width = keys
+        .map(|k| ui.ctx().fonts_mut(|f| f.layout_no_wrap(k.to_string(), font.clone(), Color32::WHITE).size().x))
+        .fold(0.0, f32::max)
+        + 8.0;
+    let row = |ui: &mut Ui, key: &str, what: &str| {
+        ui.horizontal_top(|ui| {
+            let left = egui::Layout::left_to_right(egui::Align::Min);
+            ui.allocate_ui_with_layout(egui::vec2(key_width, 0.0), left, |ui| {
+                ui.set_min_width(key_width);
+                ui.label(RichText::new(key).monospace().strong());
+            });
+            ui.add(egui::Label::new(what).wrap());
+        });
+    };
+    for (_, key, what) in SHORTCUTS {
+        row(ui, key, what);
+    }
     ui.label(RichText::new("Without a mouse").strong());
-    egui::Grid::new("help_navigation").num_columns(2).show(ui, |ui| {
-        for (key, what) in super::a11y::NAVIGATION {
-            ui.label(RichText::new(*key).monospace().strong());
-            ui.label(*what);
-            ui.end_row();
-        }
-    });
+    for (key, what) in super::a11y::NAVIGATION {
+        row(ui, key, what);
+    }
     ui.label("Sliders: drag, or click the number to type a value. The small tick marks the scenario's value.");
     ui.label("Plots: drag to pan, scroll to zoom, double-click to reset.");
     ui.heading("Read-outs");
@@ -774,6 +910,8 @@ pub const READOUT_HELP: &[(&str, &str)] = &[
     ("no ejection", "the outflow valve did not open (heart block): SV and CO are 0, EF, ESP and Ea are not defined."),
     ("Δ", "change from the pinned baseline; for EF and the regurgitant fractions in percentage points (pts)."),
     ("CVP, wedge", "mean pressure before the tricuspid and the mitral valve (models with a right heart)."),
+    ("BP, PA", "systolic/diastolic (mean), as a monitor shows them; hover a value for the range it left."),
+    ("IVC, IVR", "isovolumic contraction and relaxation: both valves shut (the Wiggers diagram's shading)."),
 ];
 
 /// A tick under the slider at the scenario's default.

@@ -28,7 +28,8 @@
 //! often take.
 
 use super::beat::BeatSummary;
-use super::elements::CompartmentLaw;
+use super::elements::{CompartmentLaw, ControllerLaw};
+use super::network::Network;
 use super::simulation::{SimError, Simulation};
 
 /// How the end-systolic point of each beat is chosen.
@@ -158,7 +159,12 @@ pub struct Occlusion {
     params: OcclusionParams,
     lv: usize,
     model_espvr: Option<(f64, f64)>,
+    /// The parameter the balloon lowers ([`occlusion_volume_param`]).
+    volume_param: &'static str,
+    /// Its value before the occlusion \[ml\].
     baseline: f64,
+    /// Volume the ramp removes by its end \[ml\]: `reduction` × the stressed volume at the start.
+    removed_ml: f64,
     /// Start of the ramp (None while waiting for a beat boundary).
     t0: Option<f64>,
     ramp_duration: f64,
@@ -185,12 +191,21 @@ impl Occlusion {
         let Some(lv) = sim.network().roles().left.map(|s| s.ventricle) else {
             return Err(no_fit("the model has no ventricle"));
         };
-        let baseline = sim.network().param("stressed_volume")?;
+        let Some(volume_param) = occlusion_volume_param(sim.network()) else {
+            return Err(no_fit("the model has neither a stressed nor a total blood volume to lower"));
+        };
+        let baseline = sim.network().param(volume_param)?;
+        let removed_ml = params.reduction * sim.network().stressed_volume(sim.state());
+        if !(removed_ml > 0.0 && removed_ml.is_finite()) {
+            return Err(no_fit("the stressed volume is not positive"));
+        }
         Ok(Self {
             params,
             lv,
             model_espvr: left_ventricle_espvr(sim),
+            volume_param,
             baseline,
+            removed_ml,
             t0: None,
             ramp_duration: f64::from(params.beats) * 60.0 / sim.network().heart_rate_bpm(),
             next_keep: 0.0,
@@ -239,7 +254,7 @@ impl Occlusion {
         }
         if sim.state().time >= self.next_ramp - 1e-12 {
             let progress = ((sim.state().time - t0) / self.ramp_duration).clamp(0.0, 1.0);
-            sim.set_param("stressed_volume", self.baseline * (1.0 - self.params.reduction * progress))?;
+            sim.set_param(self.volume_param, self.baseline - self.removed_ml * progress)?;
             self.next_ramp += RAMP_UPDATE_S;
         }
         Ok(())
@@ -274,7 +289,7 @@ impl Occlusion {
             let samples = std::mem::take(&mut self.current_kept);
             let (es_volume, es_pressure) =
                 summary.left.as_ref().map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
-            let stressed_volume_ml = sim.network().param("stressed_volume")?;
+            let stressed_volume_ml = sim.network().stressed_volume(sim.state());
             self.beats.push(OcclusionBeat {
                 samples,
                 es_volume,
@@ -301,15 +316,23 @@ impl Occlusion {
         self.params.beats
     }
 
-    /// Stressed volume before the occlusion \[ml\].
+    /// Before the occlusion: the stressed volume, or on a model with
+    /// unstressed volumes the total blood volume \[ml\] ([`Self::volume_param`]).
     pub fn baseline_stressed_volume_ml(&self) -> f64 {
         self.baseline
     }
 
-    /// Deflates the balloon: sets the stressed volume back to its value
-    /// before the occlusion (at once, spread over the vessels as any change).
+    /// The parameter the balloon lowers: `stressed_volume`, or
+    /// `blood.total_volume` on a model with unstressed volumes (Ursino's,
+    /// Heldt's), where the volume leaves the veins.
+    pub fn volume_param(&self) -> &'static str {
+        self.volume_param
+    }
+
+    /// Deflates the balloon: sets the volume back to its value before the
+    /// occlusion (at once, spread over the vessels as any change).
     pub fn release(&self, sim: &mut Simulation) -> Result<(), SimError> {
-        sim.set_param("stressed_volume", self.baseline)?;
+        sim.set_param(self.volume_param, self.baseline)?;
         Ok(())
     }
 
@@ -377,6 +400,102 @@ fn max_elastance_point(samples: &[(f64, f64)], vd: f64) -> Option<(f64, f64)> {
         .copied()
 }
 
+/// The parameter a vena cava occlusion lowers on `network`: the stressed
+/// volume of the thesis's models, else the total blood volume (models with
+/// unstressed volumes: the balloon's volume leaves the veins, the stressed
+/// volume falls by as much); None when the model has neither.
+pub fn occlusion_volume_param(network: &Network) -> Option<&'static str> {
+    ["stressed_volume", "blood.total_volume"].into_iter().find(|p| network.param(p).is_ok())
+}
+
+/// The resistances an afterload step scales, as parameter paths: the thesis
+/// models' systemic resistance `sys.resistance`, or on a model whose reflex
+/// sets the arteriolar resistances every one of those (Ursino's splanchnic
+/// and extrasplanchnic R_sp and R_ep, Heldt's four beds): a vasoconstrictor
+/// acts on the arterioles, the reflex's own effectors. Empty: the model has
+/// no systemic resistance to step.
+pub fn afterload_params(network: &Network) -> Vec<String> {
+    if network.param("sys.resistance").is_ok() {
+        return vec!["sys.resistance".into()];
+    }
+    let mut out: Vec<String> = Vec::new();
+    for c in &network.netlist().controllers {
+        let targets: Vec<String> = match &c.law {
+            ControllerLaw::CarotidBaroreflex(law) => {
+                law.effectors.iter().filter(|e| e.target.ends_with(".resistance")).map(|e| e.target.clone()).collect()
+            }
+            ControllerLaw::HeldtReflex(law) => law.beds.iter().map(|b| format!("{}.resistance", b.resistance)).collect(),
+        };
+        for t in targets {
+            if !out.contains(&t) && network.param(&t).is_ok() {
+                out.push(t);
+            }
+        }
+    }
+    out
+}
+
+/// Where a running carotid baroreflex sets `path` (θ = θ0 + Δθ: the
+/// controller and the effector on, a basal value θ0): that basal value's
+/// parameter (`baroreflex.r_sp_basal`). None elsewhere: no reflex, a frozen
+/// one, or Heldt's, which re-bases its effectors on a value set by hand.
+pub fn reflex_basal_param(network: &Network, path: &str) -> Option<String> {
+    network.netlist().controllers.iter().find_map(|c| {
+        let ControllerLaw::CarotidBaroreflex(law) = &c.law else { return None };
+        if law.enabled == 0.0 {
+            return None;
+        }
+        law.effectors
+            .iter()
+            .find(|e| e.target == path && e.on != 0.0 && e.basal.is_some())
+            .map(|e| format!("{}.{}_basal", c.name, e.name))
+    })
+}
+
+/// Multiplies `path` by `factor` as a drug does: with a running baroreflex
+/// setting it, its basal value θ0 ([`reflex_basal_param`]) — the drug moves
+/// the effector at a given sympathetic drive, and the reflex answers the
+/// pressure change, as in a patient (scaling the value itself would only be
+/// undone by the reflex within seconds); otherwise the parameter itself.
+pub fn scale_with_reflex(sim: &mut Simulation, path: &str, factor: f64) -> Result<ParamStep, SimError> {
+    match reflex_basal_param(sim.network(), path) {
+        Some(basal) => scale_param(sim, &basal, factor),
+        None => scale_param(sim, path, factor),
+    }
+}
+
+/// Scales every parameter of `paths` ([`scale_with_reflex`]); on error
+/// nothing changes.
+fn scale_all(sim: &mut Simulation, paths: &[String], factor: f64) -> Result<Vec<ParamStep>, SimError> {
+    let mut steps: Vec<ParamStep> = Vec::new();
+    for path in paths {
+        match scale_with_reflex(sim, path, factor) {
+            Ok(step) => steps.push(step),
+            Err(e) => {
+                for step in steps.iter().rev() {
+                    step.undo(sim)?;
+                }
+                return Err(e);
+            }
+        }
+    }
+    Ok(steps)
+}
+
+/// Afterload step on any model: every resistance of [`afterload_params`] ×
+/// `factor`, with the reflex acting ([`scale_with_reflex`]). On error
+/// nothing changes.
+pub fn afterload_steps(sim: &mut Simulation, factor: f64) -> Result<Vec<ParamStep>, SimError> {
+    let paths = afterload_params(sim.network());
+    if paths.is_empty() {
+        return Err(SimError::Model(super::netlist::ModelError::new(
+            "afterload step",
+            "the model has no systemic (arteriolar) resistance",
+        )));
+    }
+    scale_all(sim, &paths, factor)
+}
+
 /// A parameter changed by a one-click step, so the app can show and undo it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamStep {
@@ -417,20 +536,13 @@ pub fn inotrope(sim: &mut Simulation, factor: f64) -> Result<ParamStep, SimError
 /// Inotrope on every ventricle: `lv.ees` and, where the model has a right
 /// ventricle, `rv.ees` × `factor` (a systemic inotrope acts on both). Returns
 /// the steps in order; on error nothing changes.
+/// With a running baroreflex setting Emax, its basal value is scaled
+/// instead ([`scale_with_reflex`]).
 pub fn inotrope_ventricles(sim: &mut Simulation, factor: f64) -> Result<Vec<ParamStep>, SimError> {
-    let mut steps = vec![inotrope(sim, factor)?];
-    if sim.network().param("rv.ees").is_ok() {
-        match scale_param(sim, "rv.ees", factor) {
-            Ok(step) => steps.push(step),
-            Err(e) => {
-                for step in &steps {
-                    step.undo(sim)?;
-                }
-                return Err(e);
-            }
-        }
-    }
-    Ok(steps)
+    sim.network().param("lv.ees")?;
+    let paths: Vec<String> =
+        ["lv.ees", "rv.ees"].into_iter().filter(|p| sim.network().param(p).is_ok()).map(str::to_string).collect();
+    scale_all(sim, &paths, factor)
 }
 
 /// Runs one whole beat from the next beat start and returns its left
@@ -451,7 +563,7 @@ pub fn record_beat(sim: &mut Simulation, sample_interval_s: f64) -> Result<Occlu
         check(sim)?;
         if let Some(summary) = finished {
             let (es_volume, es_pressure) = summary.left.map(|s| (s.esv, s.esp)).unwrap_or((f64::NAN, f64::NAN));
-            let stressed_volume_ml = sim.network().param("stressed_volume").unwrap_or(f64::NAN);
+            let stressed_volume_ml = sim.network().stressed_volume(sim.state());
             return Ok(OcclusionBeat { samples, es_volume, es_pressure, stressed_volume_ml, summary });
         }
         if sim.state().time >= next_keep - 1e-12 {
