@@ -367,8 +367,9 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                             let rect = node_rect(&harness, &node).unwrap();
                             check!(
                                 rect.bottom() <= panel.bottom() + 1.0 && rect.top() >= panel.top(),
-                                "{what}: {label} at {rect:?}, below the read-outs panel {panel:?} (Δ below the values: {})",
-                                layout.readouts_two_line
+                                "{what}: {label} at {rect:?}, below the read-outs panel {panel:?} (Δ below the values: {}, needs {})",
+                                layout.readouts_two_line,
+                                layout.readouts_needed
                             );
                         }
                     }
@@ -541,4 +542,5 @@ fn each_disease_is_marked_where_it_leaves_the_resting_range() {
         }
     }
 }
+
 

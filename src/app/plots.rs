@@ -217,7 +217,9 @@ impl HaemoApp {
                 key.push((BASELINE_GREY, vec!["baseline"]));
             }
             for (color, names) in key {
-                key_entry(ui, color, false, &names.join(" / "));
+                // Narrow: the compartment alone (its valve's flow has its colour).
+                let shown = if short { names.iter().take(1).copied().collect::<Vec<_>>() } else { names.clone() };
+                key_entry(ui, color, false, &shown.join(" / "));
             }
         });
         let key = key.response.rect;
@@ -345,7 +347,7 @@ const WIGGERS_KEY_HEIGHT_ID: &str = "wiggers_key_height";
 
 /// The loops' plot is never shorter than this \[points\] (when the Wiggers
 /// diagram needs the height).
-pub const MIN_PV_PLOT_PT: f32 = 110.0;
+pub const MIN_PV_PLOT_PT: f32 = 100.0;
 
 /// The height below which a Wiggers plot is too small to read on a projector
 /// \[points\]: fewer plots are stacked (tabs pick the second).

@@ -144,10 +144,15 @@ impl HaemoApp {
             let active = enabled || s.label == REFLEXES_LABEL || s.path == SEQUESTRATION_PATH;
             ui.add_enabled_ui(active, |ui| self.posture_switch(ui, s));
         }
-        egui::CollapsingHeader::new("Ramp, hydrostatic heads, sequestration")
+        // A short title: the left panel is ≈ 200 points wide in presenter mode.
+        egui::CollapsingHeader::new("Tilt details")
             .id_salt("posture_more")
             .default_open(false)
             .show(ui, |ui| {
+                ui.add(
+                    egui::Label::new(RichText::new("The tilt's ramp, the hydrostatic heads, the sequestration").small())
+                        .wrap(),
+                );
                 self.param_list(ui, view.other.iter(), None);
             });
     }

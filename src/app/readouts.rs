@@ -363,7 +363,7 @@ pub struct ShownRow {
     pub label: String,
     /// Value with unit and marks (`131/88 (102) mmHg`, `0.2 mmHg L`).
     pub value: String,
-    /// The Δ column (`+5/+3 (+4)`, `+1.2 (+3.4%)`), or empty without a baseline.
+    /// The Δ column (`+5/+3`, `+1.2`, `+3 pts`), or empty without a baseline.
     pub delta: String,
     /// The one-line Δ with its sign (`Δ +1.2 (+3.4 %)`) for a Δ below the value.
     pub delta_long: String,
@@ -408,11 +408,11 @@ pub fn shown_rows(rows: &[Readout]) -> Vec<ShownRow> {
                     value = format!("{value} {}", flags[0]);
                 }
                 let delta = |x: &Readout| x.delta.map(|v| signed_text(v, decimals));
-                let delta = match (delta(s), delta(d), delta(m)) {
-                    (Some(a), Some(b), Some(c)) => format!("{a}/{b} ({c})"),
-                    _ => String::new(),
+                // The column shows systolic/diastolic; the hover adds the mean.
+                let (delta, delta_long) = match (delta(s), delta(d), delta(m)) {
+                    (Some(a), Some(b), Some(c)) => (format!("{a}/{b}"), format!("Δ {a}/{b} ({c}) {}", s.unit)),
+                    _ => (String::new(), String::new()),
                 };
-                let delta_long = if delta.is_empty() { String::new() } else { format!("Δ {delta} {}", s.unit) };
                 let notes: Vec<String> = [s, d, m]
                     .iter()
                     .filter_map(|x| x.range_note().map(|n| format!("{}: {n}", x.label)))

@@ -37,7 +37,7 @@ pub const TREND_CAPACITY: usize = 1500;
 const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
 /// The same in presenter mode (an eighth of the window): the key's three
 /// lines are as tall as the lower bound.
-const PRESENTER_TREND_PLOT_HEIGHT: (f32, f32) = (72.0, 110.0);
+const PRESENTER_TREND_PLOT_HEIGHT: (f32, f32) = (66.0, 110.0);
 
 /// Heart rate's colour (the read-outs' quantities, strong).
 pub const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
@@ -281,7 +281,7 @@ impl HaemoApp {
         }
         // Presenter mode: shorter plots, so the Wiggers diagram keeps its height.
         let (fraction, (lo, hi)) =
-            if self.settings.presenter { (0.12, PRESENTER_TREND_PLOT_HEIGHT) } else { (0.2, TREND_PLOT_HEIGHT) };
+            if self.settings.presenter { (0.11, PRESENTER_TREND_PLOT_HEIGHT) } else { (0.2, TREND_PLOT_HEIGHT) };
         let height = (ui.available_height() * fraction).clamp(lo, hi);
         let open = self.settings.trend_open;
         let strip = egui::Panel::bottom("trend").resizable(false).show(ui, |ui| {
@@ -310,6 +310,12 @@ impl HaemoApp {
                     }
                 } else {
                     ui.small("one point per beat");
+                }
+                // The tilt on the header line (a fourth key line made the strip taller).
+                if let Ok(core) = self.core.try_borrow()
+                    && core.sim.network().has_posture()
+                {
+                    ui.label(format!("· tilt {:.0}°", core.sim.network().tilt_angle_deg()));
                 }
             });
             if open {
@@ -372,9 +378,6 @@ impl HaemoApp {
                 } else {
                     // Not plotted here (the effectors are): a value, not a key.
                     ui.label(sv);
-                }
-                if network.has_posture() {
-                    ui.label(format!("tilt {:.0}°", network.tilt_angle_deg()));
                 }
             });
             // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.

@@ -231,7 +231,7 @@ impl HaemoApp {
             return;
         }
         // The read-outs table never wraps: the panel is as wide as its widest
-        // row (up to 40 % of the window; beyond, Δ goes below the value).
+        // row (up to 42 % of the window; beyond, Δ goes below the value).
         // In steps of 20 points, grown at once but shrunk only by a clear margin,
         // so the panel does not twitch as the numbers change.
         let measured = (self.readout_width(ui) / 20.0).ceil() * 20.0;
@@ -239,8 +239,9 @@ impl HaemoApp {
             self.readout_panel_width = measured;
         }
         let needed = self.readout_panel_width;
-        let cap = (width * 0.40).max(240.0);
+        let cap = (width * 0.42).max(240.0);
         self.layout.readouts_two_line = needed > cap;
+        self.layout.readouts_needed = needed;
         let readouts = needed.clamp(240.0, cap)..=(width * 0.30).max(needed.clamp(240.0, cap));
         let right = egui::Panel::right("readouts").default_size(330.0).size_range(readouts).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
@@ -307,7 +308,7 @@ impl HaemoApp {
         let columns = if self.baseline.is_some() { 3.0 } else { 2.0 };
         let spacing = style.spacing.item_spacing.x * (columns - 1.0);
         // Panel margins, the scroll bar and the grid's stripes.
-        label + value + delta + spacing + 2.0 * style.spacing.window_margin.leftf() + 28.0
+        label + value + delta + spacing + 2.0 * style.spacing.window_margin.leftf() + 40.0
     }
 
     pub(super) fn top_bar(&mut self, ui: &mut Ui) {
@@ -545,8 +546,9 @@ impl HaemoApp {
         let message_width = room - timing_width - 24.0;
         let (text, time) = if message_width >= MIN_STATUS_MESSAGE_PT {
             let row = ui.horizontal(|ui| {
+                let column = egui::Layout::top_down(egui::Align::Min);
                 let text = ui
-                    .allocate_ui(egui::vec2(message_width, 0.0), |ui| {
+                    .allocate_ui_with_layout(egui::vec2(message_width, 0.0), column, |ui| {
                         ui.set_max_width(message_width);
                         message(ui);
                     })
@@ -810,6 +812,8 @@ pub struct Layout {
     pub panels: Vec<(&'static str, egui::Rect)>,
     /// The read-outs' Δ went below the values (no room for a third column).
     pub readouts_two_line: bool,
+    /// The width the read-outs table needs in one line per row \[points\].
+    pub readouts_needed: f32,
     /// Heights of the Wiggers plots drawn \[points\].
     pub wiggers_heights: Vec<f32>,
     /// The plots' rectangles, axes and their labels included.
