@@ -58,6 +58,11 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         // switch, the rest folded away.
         let posture = rows.iter().filter(|r| r.group == ParamGroup::Posture).count();
         let posture_sliders = if posture > 0 { 2 } else { 0 };
+        // What a running reflex sets is shown greyed with the beat's value, no slider.
+        let controlled = rows
+            .iter()
+            .filter(|r| r.controlled.is_some() && !matches!(r.group, ParamGroup::Reflex | ParamGroup::Posture))
+            .count();
         let mut harness = Harness::builder().with_size([1600.0, 4000.0]).build_ui_state(
             |ui, app: &mut HaemoApp| {
                 app.draw(ui);
@@ -67,7 +72,12 @@ fn sliders_exist_for_every_parameter_of_every_model() {
         harness.run_steps(2);
         let sliders = harness.query_all_by_role(egui::accesskit::Role::Slider).count();
         // the speed slider in the top bar is one more
-        assert_eq!(sliders, rows.len() - competent - reflex - posture + posture_sliders + 1, "{model}: sliders");
+        assert_eq!(
+            sliders,
+            rows.len() - competent - reflex - posture - controlled + posture_sliders + 1,
+            "{model}: sliders"
+        );
+        assert_eq!(harness.query_all_by_label_contains("(set by the reflex)").count(), controlled, "{model}");
         for r in rows.iter().filter(|r| r.backflow && r.desc.value.is_infinite()) {
             let _ = r;
         }

@@ -544,3 +544,48 @@ fn each_disease_is_marked_where_it_leaves_the_resting_range() {
 }
 
 
+
+#[test]
+fn a_state_beyond_physiology_is_marked_and_never_shown_as_a_patient() {
+    use haemolab::app::readouts::{BEYOND_FLAG, BEYOND_PHYSIOLOGY, beyond_physiology};
+    use haemolab::app::ui::param_rows;
+    for model in ["three", "six"] {
+        let mut app = app(model);
+        let max = param_rows(&app.core.borrow()).into_iter().find(|r| r.desc.path == "stressed_volume").unwrap().max;
+        app.apply(None, Command::SetParam { path: "stressed_volume".into(), value: max });
+        app.settings.playing = true;
+        app.settings.speed = 10.0;
+        for _ in 0..30 {
+            app.tick(0.1);
+        }
+        let core = app.core.borrow();
+        let metrics = core.metrics();
+        let status = core.status.clone();
+        drop(core);
+        let r = rows(&app, PressureUnit::Mmhg);
+        let beyond = beyond_physiology(&metrics);
+        println!("{model} at {max} ml: status {status:?}; beyond {beyond:?}");
+        for x in &r {
+            let limit = BEYOND_PHYSIOLOGY.iter().find(|(k, _)| *k == x.key).map(|l| l.1);
+            if let (Some(v), Some(limit)) = (x.value, limit) {
+                assert_eq!(v > limit, x.flag() == BEYOND_FLAG, "{model}: {} {}", x.label, x.display_text());
+            }
+        }
+        // A beat on screen is a beat: its stroke volume within its ventricle,
+        // its stroke work not negative (the unstable beat's were not).
+        let sv = row(&r, "sv_ml").value.unwrap();
+        assert!(sv <= row(&r, "edv_ml").value.unwrap() + 1e-6, "{model}: {r:?}");
+        assert!(row(&r, "stroke_work_mmhg_ml").value.unwrap() >= 0.0, "{model}: {r:?}");
+        // The status line and the read-outs say so.
+        let mut harness = common::frame_harness(app, [1600.0, 1000.0]);
+        harness.run_steps(2);
+        let marked = harness.query_all_by_label_contains("Beyond physiology").count();
+        assert_eq!(marked > 0, !beyond.is_empty(), "{model}: {beyond:?}");
+        if !beyond.is_empty() {
+            assert!(marked >= 2, "{model}: the status line and the read-outs both say it");
+        }
+    }
+    // A patient is never marked.
+    let app = app("ursino");
+    assert!(beyond_physiology(&app.core.borrow().metrics()).is_empty());
+}

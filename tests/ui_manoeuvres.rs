@@ -322,7 +322,9 @@ fn manoeuvres_run_on_the_reflex_models_acting_and_frozen() {
         let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
         let (slope, ees) = (fit["slope_mmhg_per_ml"].as_f64().unwrap(), fit["model_ees_mmhg_per_ml"].as_f64().unwrap());
         println!("{model} frozen: occlusion {json}");
-        assert!((slope / ees - 1.0).abs() < 0.15 && fit["r_squared"].as_f64().unwrap() > 0.98, "{model}: {json}");
+        // Ursino's ventricle loses pressure to its ejection (its k_r term): the
+        // measured slope lies below Emax (≈ −17 %), as a catheter's would.
+        assert!((slope / ees - 1.0).abs() < 0.25 && fit["r_squared"].as_f64().unwrap() > 0.99, "{model}: {json}");
 
         // Frozen: an afterload step raises MAP and the rate stays.
         let before = beats(&app, 2);
@@ -339,8 +341,9 @@ fn manoeuvres_run_on_the_reflex_models_acting_and_frozen() {
             assert_eq!(param(&app, &s.path), s.before, "{model}: undone");
         }
 
-        // Acting: the same step, and the reflex answers with a slower rate.
-        set_reflex(&mut app, true);
+        // Acting (a fresh, settled patient): the same step, and the reflex
+        // answers with a slower rate.
+        let mut app = self::app(model);
         let before = beats(&app, 2);
         app.apply(None, Command::AfterloadStep(1.5));
         let after = beats(&app, 12);
@@ -360,6 +363,10 @@ fn manoeuvres_run_on_the_reflex_models_acting_and_frozen() {
         let json = app.core.borrow_mut().run_manoeuvre_json("occlusion").unwrap();
         println!("{model} acting: occlusion {json}");
         let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
-        assert!(fit["slope_mmhg_per_ml"].as_f64().unwrap() > 0.0 && fit["beats"] == 8, "{model}: {json}");
+        assert!(fit["slope_mmhg_per_ml"].as_f64().unwrap().is_finite() && fit["beats"] == 8, "{model}: {json}");
+        // A poor line under the reflex says why, and how to see the ventricle's own.
+        if fit["r_squared"].as_f64().unwrap() < haemolab::app::manoeuvres::POOR_FIT_R_SQUARED {
+            assert!(status(&app).contains("freeze it"), "{model}: {}", status(&app));
+        }
     }
 }

@@ -290,7 +290,7 @@ pub fn iframe_snippet(url: &str, title: &str, width: u32, height: u32) -> String
 }
 
 /// The read-outs' share of an embedded frame's width, at most.
-pub const EMBED_READOUTS_SHARE: f32 = 0.33;
+pub const EMBED_READOUTS_SHARE: f32 = 0.30;
 
 /// Size of the iframe the embed code writes \[CSS pixels\] (16:9, a slide's half).
 pub const SNIPPET_SIZE: (u32, u32) = (800, 450);
@@ -466,7 +466,7 @@ impl HaemoApp {
             drawn.push("controls");
         }
         if view.readouts {
-            // A third of the frame (a 600-point slide frame keeps ≥ 60 % for
+            // 30 % of the frame (a 600-point slide frame keeps ≥ 60 % for
             // the plots); the table's Δ goes below its value, its text is small.
             let width = (ui.available_width() * EMBED_READOUTS_SHARE).clamp(150.0, 280.0);
             let right = egui::Panel::right("embed_readouts").resizable(false).exact_size(width).show(ui, |ui| {

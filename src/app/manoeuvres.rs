@@ -21,6 +21,8 @@ use crate::sim::units::Unit;
 
 /// Factor of the one-click afterload and inotrope steps.
 pub const STEP_FACTOR: f64 = 1.5;
+/// Below this r² an occlusion's ESPVR fit under a running reflex says why.
+pub const POOR_FIT_R_SQUARED: f64 = 0.9;
 /// Parameter the afterload steps change.
 pub const AFTERLOAD_PARAM: &str = "sys.resistance";
 
@@ -197,7 +199,15 @@ impl Core {
             (Some(Ok(fit)), Ok(())) => {
                 self.traces.family.set_fit(fit.slope, fit.intercept_ml, fit.r_squared, fit.model_ees);
                 let text = self.traces.family.fit.as_ref().map(fit_text).unwrap_or_default();
-                self.info(format!("{text} · balloon deflated"));
+                // With the reflex acting the end-systolic points need not lie on
+                // a line (it moves Ees and the venous volume within the run).
+                let acting = self.reflex_switches().iter().any(|(_, on)| *on);
+                let note = if acting && fit.r_squared < POOR_FIT_R_SQUARED {
+                    " · the reflex moved Ees and the veins during the run: freeze it (Reflex acting off) for the ventricle's own ESPVR"
+                } else {
+                    ""
+                };
+                self.info(format!("{text} · balloon deflated{note}"));
             }
             (Some(Err(e)), _) => self.error(format!("vena cava occlusion: no ESPVR fit ({e})")),
             (None, _) => self.error("vena cava occlusion: too few beats for a fit"),

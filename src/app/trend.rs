@@ -423,6 +423,10 @@ impl HaemoApp {
             ui.vertical(|ui| {
                 ui.set_width(right_key);
                 ui.spacing_mut().item_spacing.y = 1.0;
+                // Presenter mode: the plot's axis says "% of basal"; no line to spare.
+                if !self.settings.presenter {
+                    ui.strong("Effectors, % of basal");
+                }
                 egui::Grid::new("trend_effector_key").num_columns(2).spacing([8.0, 1.0]).show(ui, |ui| {
                     for (k, s) in trend.effectors.iter().enumerate() {
                         key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);

@@ -347,9 +347,10 @@ impl Occlusion {
             for _ in 0..50 {
                 let points: Option<Vec<(f64, f64)>> =
                     self.full.iter().map(|loop_| max_elastance_point(loop_, vd)).collect();
-                let Some(points) = points else {
-                    return Err(no_fit("a beat has no point to the right of the volume intercept"));
-                };
+                // A reflex that moves Ees during the run can put the line's
+                // intercept right of a small loop: keep the last line found
+                // (at first the valve-closure points').
+                let Some(points) = points else { break };
                 (slope, p_intercept, r_squared) =
                     least_squares(&points).ok_or_else(|| no_fit("the end-systolic points do not span a line"))?;
                 let new_vd = -p_intercept / slope;
