@@ -110,7 +110,10 @@ fn an_embedded_wiggers_diagram_with_read_outs_keeps_most_of_a_slide_frame() {
         let layout = harness.state().layout.clone();
         // The plot with its y axis (56 points wide, left of the plot's area).
         let widest = layout.plot_rects.iter().map(|r| r.width() + 56.0).fold(0.0, f32::max);
-        println!("{model} embedded 600 × 400 with read-outs: Wiggers plot {widest:.0} points wide, {:?} tall", layout.wiggers_heights);
+        println!(
+            "{model} embedded 600 × 400 with read-outs: Wiggers plot {widest:.0} points wide, {:?} tall",
+            layout.wiggers_heights
+        );
         assert!(widest >= 0.6 * 600.0, "{model}: the Wiggers plot {widest} of 600 points");
         let readouts = layout.panels.iter().find(|(n, _)| *n == "readouts").unwrap().1;
         assert!(readouts.width() <= 0.4 * 600.0, "{model}: read-outs {readouts:?}");

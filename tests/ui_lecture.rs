@@ -301,7 +301,10 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
     for model in every_model() {
         let mut app = app(model);
         pin_then_change(&mut app);
-        let deltas = rows(&app, PressureUnit::Mmhg).iter().filter(|r| r.delta_text().chars().any(|c| matches!(c, '1'..='9'))).count();
+        let deltas = rows(&app, PressureUnit::Mmhg)
+            .iter()
+            .filter(|r| r.delta_text().chars().any(|c| matches!(c, '1'..='9')))
+            .count();
         let right_heart = app.core.borrow().metrics().contains_key("rv_sv_ml");
         let test_bed = app.core.borrow().sim.network().netlist().is_numerical_test();
         check!(deltas > 0 || test_bed, "{model}: the change moved no read-out");
@@ -329,7 +332,10 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                         for plot in &layout.plot_rects {
                             // The plot's area with its axes: the y axis's labels
                             // at its left, the x axis's below.
-                            let axes = egui::Rect::from_min_max(plot.min - egui::vec2(56.0, 0.0), plot.max + egui::vec2(0.0, 36.0));
+                            let axes = egui::Rect::from_min_max(
+                                plot.min - egui::vec2(56.0, 0.0),
+                                plot.max + egui::vec2(0.0, 36.0),
+                            );
                             let overlap = key.intersect(axes);
                             check!(
                                 overlap.width() <= 1.0 || overlap.height() <= 1.0,
@@ -340,7 +346,10 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                     // The status message never runs under the timing.
                     let (message, timing) = layout.status.unwrap_or((egui::Rect::NOTHING, egui::Rect::NOTHING));
                     let overlap = message.intersect(timing);
-                    check!(overlap.width() <= 0.0 || overlap.height() <= 0.0, "{what}: status {message:?} under {timing:?}");
+                    check!(
+                        overlap.width() <= 0.0 || overlap.height() <= 0.0,
+                        "{what}: status {message:?} under {timing:?}"
+                    );
                     check!(
                         layout.wiggers_heights.iter().all(|&h| h >= MIN_WIGGERS_PLOT_PT),
                         "{what}: Wiggers plots {:?} (panels {:?}, keys {:?}, plots {:?})",
@@ -358,7 +367,10 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                     }
                     // The right heart's read-outs on screen at the smallest size, no scrolling.
                     let readouts = layout.panels.iter().find(|(n, _)| *n == "readouts").map(|p| p.1);
-                    if right_heart && size == SIZES[0] && let Some(panel) = readouts {
+                    if right_heart
+                        && size == SIZES[0]
+                        && let Some(panel) = readouts
+                    {
                         for label in RIGHT_HEART_ON_SCREEN {
                             let Some(node) = harness.query_by_label(label) else {
                                 failures.push(format!("{what}: no {label}"));
@@ -378,7 +390,9 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                         let label = node.accesskit_node().label().unwrap_or_default();
                         let rect = node_rect(&harness, &node).unwrap();
                         let font = egui::TextStyle::Button.resolve(&harness.ctx.global_style());
-                        let text = harness.ctx.fonts_mut(|f| f.layout_no_wrap(label.clone(), font, egui::Color32::WHITE).size().x);
+                        let text = harness
+                            .ctx
+                            .fonts_mut(|f| f.layout_no_wrap(label.clone(), font, egui::Color32::WHITE).size().x);
                         check!(text <= rect.width(), "{what}: {label:?} ({text} points) cut to {rect:?}");
                     }
                     // Help opens where it is seen, and its text fits.
@@ -396,7 +410,10 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
                                 continue;
                             };
                             let rect = node_rect(&harness, &node).unwrap();
-                            check!(help.contains_rect(rect), "{what}: help's {label:?} at {rect:?}, outside its window {help:?}");
+                            check!(
+                                help.contains_rect(rect),
+                                "{what}: help's {label:?} at {rect:?}, outside its window {help:?}"
+                            );
                         }
                     }
                     app = Some(harness.into_state());
@@ -543,8 +560,6 @@ fn each_disease_is_marked_where_it_leaves_the_resting_range() {
     }
 }
 
-
-
 #[test]
 fn a_state_beyond_physiology_is_marked_and_never_shown_as_a_patient() {
     use haemolab::app::readouts::{BEYOND_FLAG, BEYOND_PHYSIOLOGY, beyond_physiology};
@@ -588,4 +603,72 @@ fn a_state_beyond_physiology_is_marked_and_never_shown_as_a_patient() {
     // A patient is never marked.
     let app = app("ursino");
     assert!(beyond_physiology(&app.core.borrow().metrics()).is_empty());
+}
+
+#[test]
+fn the_default_model_opens_without_effector_noise() {
+    // A fresh open: the reflex moved its effectors, the user changed nothing.
+    let mut app = app("ursino");
+    assert_eq!(app.core.borrow().overrides(), vec![], "no parameter changed on a fresh open");
+    app.apply(None, Command::OpenCompare);
+    let a = app.compare.as_ref().unwrap().a.clone();
+    assert!(!a.description.contains("parameter"), "{}: {}", a.title, a.description);
+    // The link names the scenario and nothing else (no 16-digit effector values).
+    app.apply(None, Command::CloseCompare);
+    app.apply(None, Command::CopyLink);
+    let link = app.last_link.clone().unwrap();
+    println!("ursino's link on a fresh open: {} characters: {link}", link.len());
+    assert!(link.len() < 40 && !link.contains("p="), "{link}");
+    // Frozen, the reflex's targets are settings (where it froze them, or as
+    // set by hand), in six digits.
+    app.apply(None, Command::SetParam { path: "baroreflex.enabled".into(), value: 0.0 });
+    app.apply(None, Command::SetParam { path: "lv.ees".into(), value: 2.512_345_678 });
+    let changed = app.core.borrow().changed_params();
+    assert!(changed.contains(&("baroreflex.enabled".to_string(), 0.0)), "{changed:?}");
+    assert!(changed.contains(&("lv.ees".to_string(), 2.512_35)), "{changed:?}");
+    app.apply(None, Command::CopyLink);
+    let link = app.last_link.clone().unwrap();
+    println!("ursino frozen, Emax set: {} characters: {link}", link.len());
+    assert!(link.len() < 200, "{link}");
+    for (path, value) in &changed {
+        let digits = format!("{value}").chars().filter(char::is_ascii_digit).count();
+        assert!(digits <= 6, "{path}: {value}");
+    }
+}
+
+#[test]
+fn small_things_a_lecturer_meets() {
+    // Esc while Compare computes: the comparison and its "computing…" go.
+    let mut app = app("six");
+    app.apply(None, Command::OpenCompare);
+    assert!(app.core.borrow().status.as_ref().is_some_and(|s| s.text.contains("computing")));
+    app.apply(None, Command::CloseCompare);
+    assert!(app.core.borrow().status.as_ref().is_none_or(|s| !s.text.contains("computing")));
+    // The comparison table has the right heart (PA, CVP, wedge).
+    app.apply(None, Command::OpenCompare);
+    app.compare.as_mut().unwrap().finish();
+    let keys: Vec<&str> = app.compare.as_ref().unwrap().rows(PressureUnit::Mmhg).iter().map(|r| r.key).collect();
+    for key in ["rv_sbp_mmhg", "rv_map_mmhg", "cvp_mmhg", "pawp_mmhg"] {
+        assert!(keys.contains(&key), "{key}: {keys:?}");
+    }
+    // Typed "inf" is refused in words, the value kept.
+    let before = app.core.borrow().param("lv.ees");
+    let e = app.core.borrow_mut().set_param("lv.ees", f64::INFINITY).unwrap_err();
+    assert!(e.contains("finite number") && !e.contains("got inf"), "{e}");
+    assert_eq!(app.core.borrow().param("lv.ees"), before);
+    // MAP's mark alike in mmHg and kPa, at the range's edge (100.4 mmHg reads 100).
+    let r = rows(&app, PressureUnit::Mmhg);
+    let map = row(&r, "map_mmhg").clone();
+    let mmhg = Readout { value: Some(100.4), ..map };
+    let kpa_row = row(&rows(&app, PressureUnit::Kpa), "map_mmhg").clone();
+    let kpa = Readout { value: Some(haemolab::sim::units::mmhg_to_kpa(100.4)), ..kpa_row };
+    assert_eq!((mmhg.flag(), kpa.flag()), ("", ""), "{mmhg:?} {kpa:?}");
+    let kpa = Readout { value: Some(haemolab::sim::units::mmhg_to_kpa(100.6)), ..kpa };
+    assert_eq!(kpa.flag(), "H");
+    // The reflex's heart rate: greyed, the beat's rate (not the step's).
+    let ursino = common::app("ursino");
+    let rows = haemolab::app::ui::param_rows(&ursino.core.borrow());
+    let hr = rows.iter().find(|r| r.desc.path == "heart_rate").unwrap();
+    let beat = ursino.core.borrow().sim.last_beat().unwrap().heart_rate_bpm();
+    assert_eq!(hr.controlled, Some(beat));
 }

@@ -236,9 +236,20 @@ impl Core {
         Ok(())
     }
 
-    /// The parameters changed from the scenario's values, as (path, value).
+    /// The parameters changed from the scenario's values, as (path, value)
+    /// (a link's): a reflex's target (where the frozen reflex left it, or set
+    /// by hand while it is frozen) to six significant digits, not the
+    /// integration's sixteen; every other parameter exactly.
     pub fn changed_params(&self) -> Vec<(String, f64)> {
-        self.overrides().into_iter().map(|o| (o.path.clone(), o.number())).collect()
+        let targets = self.reflex_targets(false);
+        self.overrides()
+            .into_iter()
+            .map(|o| {
+                let v = o.number();
+                let v = if targets.contains(&o.path) { round_significant(v, 6) } else { v };
+                (o.path, v)
+            })
+            .collect()
     }
 
     /// Replaces the running netlist (a file or link); on error nothing changes.
@@ -306,14 +317,21 @@ impl Core {
     /// reflex's state, not settings: a link, a save or Compare's "parameters
     /// changed" leaves them out (the reflex sets them again where it opens).
     pub fn controlled_params(&self) -> Vec<String> {
+        self.reflex_targets(true)
+    }
+
+    /// The parameters a reflex writes when it runs; `running`: only where it
+    /// runs now (the controller and the effector on).
+    fn reflex_targets(&self, running: bool) -> Vec<String> {
         use crate::sim::elements::ControllerLaw;
+        let on = |switch: f64| !running || switch != 0.0;
         let mut out: Vec<String> = Vec::new();
         for c in &self.sim.network().netlist().controllers {
             match &c.law {
-                ControllerLaw::CarotidBaroreflex(law) if law.enabled != 0.0 => {
-                    for e in law.effectors.iter().filter(|e| e.on != 0.0) {
+                ControllerLaw::CarotidBaroreflex(law) if on(law.enabled) => {
+                    for e in law.effectors.iter().filter(|e| on(e.on)) {
                         if e.target == "heart_period" {
-                            if law.heart_period_on != 0.0 {
+                            if on(law.heart_period_on) {
                                 out.push("heart_rate".into());
                             }
                         } else {
@@ -321,7 +339,7 @@ impl Core {
                         }
                     }
                 }
-                ControllerLaw::HeldtReflex(law) if law.enabled != 0.0 => {
+                ControllerLaw::HeldtReflex(law) if on(law.enabled) => {
                     out.push("heart_rate".into());
                     out.push(format!("{}.ees", law.lv));
                     out.push(format!("{}.ees", law.rv));
@@ -662,6 +680,17 @@ impl Core {
     pub fn error(&mut self, text: impl Into<String>) {
         self.status = Some(Status { text: text.into(), error: true });
     }
+}
+
+/// `v` to `digits` significant digits (non-finite and zero as they are).
+fn round_significant(v: f64, digits: i32) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let scale = 10f64.powi(digits - 1 - v.abs().log10().floor() as i32);
+    let rounded = (v * scale).round() / scale;
+    // Text and back: the shortest decimal of the rounded value, exactly.
+    format!("{rounded}").parse().unwrap_or(v)
 }
 
 #[cfg(test)]

@@ -57,7 +57,8 @@ impl HaemoApp {
         // The loops take a third of the height, but never so much that the
         // Wiggers diagram below (its key rows as tall as they were last frame,
         // a tab row, one readable plot) falls under MIN_WIGGERS_PLOT_PT.
-        let remembered = |ui: &Ui, id: &str, default: f32| ui.data(|d| d.get_temp(egui::Id::unique(id))).unwrap_or(default);
+        let remembered =
+            |ui: &Ui, id: &str, default: f32| ui.data(|d| d.get_temp(egui::Id::unique(id))).unwrap_or(default);
         let pv_key_height = remembered(ui, PV_KEY_HEIGHT_ID, 24.0);
         let wiggers_needs =
             remembered(ui, WIGGERS_KEY_HEIGHT_ID, 48.0) + ui.spacing().interact_size.y + MIN_WIGGERS_PLOT_PT + 40.0;
@@ -91,38 +92,33 @@ impl HaemoApp {
                         format!("{} pressure [{unit}]", pv.label),
                     )
                     .show(ui, |plot| {
-                            if let Some(b) = baseline {
-                                plot.line(
-                                    Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0),
-                                );
-                            }
-                            plot.line(
-                                Line::new("ESPVR", PlotPoints::from(espvr))
-                                    .style(LineStyle::dashed_dense())
-                                    .color(COLORS[4]),
-                            );
-                            plot.line(
-                                Line::new("EDPVR", PlotPoints::from(edpvr))
-                                    .style(LineStyle::dashed_dense())
-                                    .color(COLORS[2]),
-                            );
-                            if let Some(family) = family {
-                                draw_family(plot, family, ui_dark);
-                            }
-                            plot.line(
-                                Line::new(
-                                    format!("{} loop", pv.label),
-                                    PlotPoints::Borrowed(pv.ring.tail(loop_samples)),
-                                )
+                        if let Some(b) = baseline {
+                            plot.line(Line::new("baseline", PlotPoints::Borrowed(b)).color(BASELINE_GREY).width(2.0));
+                        }
+                        plot.line(
+                            Line::new("ESPVR", PlotPoints::from(espvr))
+                                .style(LineStyle::dashed_dense())
+                                .color(COLORS[4]),
+                        );
+                        plot.line(
+                            Line::new("EDPVR", PlotPoints::from(edpvr))
+                                .style(LineStyle::dashed_dense())
+                                .color(COLORS[2]),
+                        );
+                        if let Some(family) = family {
+                            draw_family(plot, family, ui_dark);
+                        }
+                        plot.line(
+                            Line::new(format!("{} loop", pv.label), PlotPoints::Borrowed(pv.ring.tail(loop_samples)))
                                 .color(COLORS[k % COLORS.len()])
                                 .width(2.5),
+                        );
+                        if let Some(p) = pv.ring.last() {
+                            plot.points(
+                                Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(ink(ui_dark)),
                             );
-                            if let Some(p) = pv.ring.last() {
-                                plot.points(
-                                    Points::new("", PlotPoints::from(vec![[p.x, p.y]])).radius(6.0).color(ink(ui_dark)),
-                                );
-                            }
-                        });
+                        }
+                    });
                     self.layout.plot_rects.push(shown.response.rect);
                 }
                 if core.traces.pv.is_empty() {

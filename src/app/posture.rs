@@ -145,16 +145,13 @@ impl HaemoApp {
             ui.add_enabled_ui(active, |ui| self.posture_switch(ui, s));
         }
         // A short title: the left panel is ≈ 200 points wide in presenter mode.
-        egui::CollapsingHeader::new("Tilt details")
-            .id_salt("posture_more")
-            .default_open(false)
-            .show(ui, |ui| {
-                ui.add(
-                    egui::Label::new(RichText::new("The tilt's ramp, the hydrostatic heads, the sequestration").small())
-                        .wrap(),
-                );
-                self.param_list(ui, view.other.iter(), None);
-            });
+        egui::CollapsingHeader::new("Tilt details").id_salt("posture_more").default_open(false).show(ui, |ui| {
+            ui.add(
+                egui::Label::new(RichText::new("The tilt's ramp, the hydrostatic heads, the sequestration").small())
+                    .wrap(),
+            );
+            self.param_list(ui, view.other.iter(), None);
+        });
     }
 
     fn posture_switch(&mut self, ui: &mut Ui, s: &ReflexSwitch) {

@@ -413,10 +413,8 @@ pub fn shown_rows(rows: &[Readout]) -> Vec<ShownRow> {
                     (Some(a), Some(b), Some(c)) => (format!("{a}/{b}"), format!("Δ {a}/{b} ({c}) {}", s.unit)),
                     _ => (String::new(), String::new()),
                 };
-                let notes: Vec<String> = [s, d, m]
-                    .iter()
-                    .filter_map(|x| x.range_note().map(|n| format!("{}: {n}", x.label)))
-                    .collect();
+                let notes: Vec<String> =
+                    [s, d, m].iter().filter_map(|x| x.range_note().map(|n| format!("{}: {n}", x.label))).collect();
                 let note = (!notes.is_empty()).then(|| notes.join("\n"));
                 out.push(ShownRow { label: label.to_string(), value, delta, delta_long, note });
             }

@@ -159,13 +159,15 @@ impl HaemoApp {
         });
         // A short title: the left panel is ≈ 200 points wide in presenter mode,
         // where "Gains, time constants, basal values" was cut short.
-        egui::CollapsingHeader::new("Gains and timing")
-            .id_salt(("reflex_more", &view.title))
-            .default_open(false)
-            .show(ui, |ui| {
-                ui.add(egui::Label::new(RichText::new("Gains, time constants, delays and basal values").small()).wrap());
+        egui::CollapsingHeader::new("Gains and timing").id_salt(("reflex_more", &view.title)).default_open(false).show(
+            ui,
+            |ui| {
+                ui.add(
+                    egui::Label::new(RichText::new("Gains, time constants, delays and basal values").small()).wrap(),
+                );
                 self.param_list(ui, view.other.iter(), None);
-            });
+            },
+        );
     }
 
     fn switch(&mut self, ui: &mut Ui, s: &ReflexSwitch, hover: &str) {

@@ -184,7 +184,11 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
             let (min, max) = (min.max(desc.min), max.min(desc.max));
             let backflow = desc.path.ends_with(".backflow_factor");
             let controlled = controlled.contains(&desc.path).then(|| {
-                if desc.path == "heart_rate" { beat_hr.filter(|h| h.is_finite()).unwrap_or(desc.value) } else { desc.value }
+                if desc.path == "heart_rate" {
+                    beat_hr.filter(|h| h.is_finite()).unwrap_or(desc.value)
+                } else {
+                    desc.value
+                }
             });
             ParamRow { desc, group, min, max, log, default, backflow, controlled }
         })
@@ -635,7 +639,9 @@ impl HaemoApp {
                 ui.label(format!("{} (set by the reflex)", fmt(Some(shown(value)))));
             })
             .response
-            .on_disabled_hover_text("the reflex sets this parameter: freeze the reflex (or this effector) to set it by hand");
+            .on_disabled_hover_text(
+                "the reflex sets this parameter: freeze the reflex (or this effector) to set it by hand",
+            );
             return;
         }
         let label = ui.label(&title);
@@ -710,8 +716,10 @@ impl HaemoApp {
         if !beyond.is_empty() {
             let color = super::palette::error_text(ui.visuals().dark_mode);
             ui.add(
-                egui::Label::new(RichText::new("Beyond physiology: not a patient (!! marks the values)").strong().color(color))
-                    .wrap(),
+                egui::Label::new(
+                    RichText::new("Beyond physiology: not a patient (!! marks the values)").strong().color(color),
+                )
+                .wrap(),
             );
         }
         let two_line = self.layout.readouts_two_line;
@@ -732,7 +740,9 @@ impl HaemoApp {
                 egui::CollapsingHeader::new(title)
                     .id_salt(("readouts_more", k))
                     .default_open(tall)
-                    .show(ui, |ui| readout_grid(ui, ("readouts_more_grid", k), &folded, self.baseline.is_some(), two_line))
+                    .show(ui, |ui| {
+                        readout_grid(ui, ("readouts_more_grid", k), &folded, self.baseline.is_some(), two_line)
+                    })
                     .header_response
                     .on_hover_text(names.join(", "));
             }

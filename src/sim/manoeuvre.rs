@@ -425,7 +425,9 @@ pub fn afterload_params(network: &Network) -> Vec<String> {
             ControllerLaw::CarotidBaroreflex(law) => {
                 law.effectors.iter().filter(|e| e.target.ends_with(".resistance")).map(|e| e.target.clone()).collect()
             }
-            ControllerLaw::HeldtReflex(law) => law.beds.iter().map(|b| format!("{}.resistance", b.resistance)).collect(),
+            ControllerLaw::HeldtReflex(law) => {
+                law.beds.iter().map(|b| format!("{}.resistance", b.resistance)).collect()
+            }
         };
         for t in targets {
             if !out.contains(&t) && network.param(&t).is_ok() {
