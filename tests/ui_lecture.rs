@@ -293,7 +293,8 @@ fn layouts_fit_every_model_size_mode_and_theme_with_a_real_delta() {
     let mut failures: Vec<String> = Vec::new();
     macro_rules! check {
         ($ok:expr, $($msg:tt)+) => {
-            if !$ok {
+            let ok: bool = $ok;
+            if !ok {
                 failures.push(format!($($msg)+));
             }
         };
