@@ -10,7 +10,7 @@
 //! back (tilt to 0°, LBNP off) for 1 minute. Gauss–Seidel at the app's dt
 //! 1e-4 s; every run once, on its own thread, shared by the tests
 //! ([`OnceLock`]). Core only:
-//! `cargo test --no-default-features --test heldt_scenarios -- --nocapture`
+//! `cargo test --no-default-features --test all heldt_scenarios:: -- --nocapture`
 //! (prints the numbers).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

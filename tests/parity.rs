@@ -4,7 +4,7 @@
 //! (Gauss–Seidel, dt 1e-4 s) computed natively. This test recomputes them and compares at
 //! 1e-12 relative; `tests/web.rs` runs the same computation compiled to wasm in headless
 //! Chromium and compares with the same file at 1e-9. After an intended change of the
-//! core's numbers, regenerate the file with `UPDATE_PARITY=1 cargo test --test parity`.
+//! core's numbers, regenerate the file with `UPDATE_PARITY=1 cargo test --test all parity::`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -44,7 +44,7 @@ fn current() -> Result<Value, String> {
         cases.insert(model.to_string(), json!({ "steps": steps, "metrics": metrics }));
     }
     Ok(json!({
-        "about": "Native read-outs for the wasm parity test (tests/web.rs). Regenerate: UPDATE_PARITY=1 cargo test --test parity",
+        "about": "Native read-outs for the wasm parity test (tests/web.rs). Regenerate: UPDATE_PARITY=1 cargo test --test all parity::",
         "scheme": Scheme::GaussSeidel.name(),
         "dt_s": DT,
         "beats": BEATS,

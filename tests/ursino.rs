@@ -2,7 +2,7 @@
 //! own checks — the self-check against the basal values of Tables 2.9–2.10,
 //! open loop, the frozen reflex, volume conservation with moving unstressed
 //! volumes in every scheme, random reflex parameters, and time-based delays.
-//! Core only: `cargo test --no-default-features --test ursino -- --nocapture`.
+//! Core only: `cargo test --no-default-features --test all ursino:: -- --nocapture`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 

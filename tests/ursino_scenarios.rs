@@ -9,7 +9,7 @@
 //! Every run is settled with [`Simulation::settle_reflex`] (Gauss–Seidel,
 //! dt 1e-4 s) once, on its own thread, and shared by the tests
 //! ([`OnceLock`]). Core only:
-//! `cargo test --no-default-features --test ursino_scenarios -- --nocapture`
+//! `cargo test --no-default-features --test all ursino_scenarios:: -- --nocapture`
 //! (prints the achieved numbers).
 //!
 //! "Reflex frozen at the healthy operating point": the healthy closed loop is

@@ -1,5 +1,5 @@
 //! wasm-bindgen tests in headless Chromium:
-//! `cargo test --target wasm32-unknown-unknown --test web` (runner from .cargo/config.toml,
+//! `cargo test --release --target wasm32-unknown-unknown --test web` (runner from .cargo/config.toml,
 //! CHROMEDRIVER=/usr/bin/chromedriver; `bash .ci/test` sets both up).
 //!
 //! - parity: the core compiled to wasm gives the native read-outs stored in
