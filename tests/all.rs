@@ -7,6 +7,9 @@
 //!
 //! A new test file must be listed below: `every_test_file_is_a_module_of_the_suite` fails,
 //! naming it, until it is.
+// Each file keeps its own `mod common;` (as when it was a binary of its own), so the shared
+// helpers are compiled once per file that uses them.
+#![allow(clippy::duplicate_mod)]
 
 #[path = "batch.rs"]
 mod batch;
