@@ -1,9 +1,9 @@
 //! The native integration tests, in one test binary: each file of `tests/` is a module
-//! here, so the suite links once instead of once per file (the dominant cost of a test
-//! build on a small machine), and the binary `cargo test` builds is the one the desktop
-//! and CLI checks reuse. Run one file's tests with `cargo test --test all FILE::`, e.g.
+//! here, so the suite is compiled and linked once instead of once per file, and the
+//! binary `cargo test` builds (with the test build's features) is the one the desktop and
+//! Python checks reuse. Run one file's tests with `cargo test --test all FILE::`, e.g.
 //! `cargo test --test all parity::`. `tests/web.rs` is its own target: it runs in the
-//! browser (`cargo test --target wasm32-unknown-unknown --test web`).
+//! browser (`cargo test --release --target wasm32-unknown-unknown --test web`).
 //!
 //! A new test file must be listed below: `every_test_file_is_a_module_of_the_suite` fails,
 //! naming it, until it is.
