@@ -32,8 +32,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
-use crate::cli::MAX_SETTLE_BEATS;
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
+use crate::sim::limits::MAX_SETTLE_BEATS;
 use crate::sim::{Netlist, Scheme, SettleMethod, SimError, Simulation, limits, presets};
 
 /// Most rows one batch takes (a grid's product included): each result keeps

@@ -40,8 +40,7 @@ use crate::sim::presets;
 use crate::sim::protocol::Protocol;
 use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits};
 
-/// Beats run at most when waiting for the steady state.
-pub const MAX_SETTLE_BEATS: u64 = 2000;
+pub use crate::sim::limits::MAX_SETTLE_BEATS;
 /// Default wall-time limit of one `simulate` run \[s\] (`--max-wall`).
 pub const DEFAULT_MAX_WALL_S: f64 = 3600.0;
 /// Largest `--max-wall` \[s\] (one day).

@@ -18,8 +18,9 @@
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-use crate::app::clock::now_ms;
-use crate::app::core::{Core, SharedCore, benchmark_beats, timed_settle};
+use crate::app::state::clock::now_ms;
+use crate::app::state::core::{Core, SharedCore, benchmark_beats, timed_settle};
+use crate::app::view::platform::queue_from_script;
 use crate::app::{Command, HaemoApp};
 use crate::sim::fit::{FitJob, FitSpec, Target};
 use crate::sim::{SettleMethod, presets};
@@ -134,10 +135,10 @@ impl HaemoLabHook {
 
     /// Milliseconds to simulate `beats` beats of the current model in a fresh
     /// simulation, as the CLI runs them: the batch kernel, the last beat
-    /// analysed ([`crate::app::core::benchmark_beats`]; NaN if it fails).
+    /// analysed ([`crate::app::state::core::benchmark_beats`]; NaN if it fails).
     /// `beats` is 1–10,000, else an error.
     pub fn benchmark(&self, beats: u32) -> Result<f64, JsValue> {
-        let beats = crate::app::budgets::check_benchmark_beats(beats).map_err(js_err)?;
+        let beats = crate::app::state::budgets::check_benchmark_beats(beats).map_err(js_err)?;
         let Ok(netlist) = self.with(|c| c.sim.network().netlist().clone()) else { return Ok(f64::NAN) };
         Ok(benchmark_beats(netlist, beats).map_or(f64::NAN, |(_, ms)| ms))
     }
@@ -170,13 +171,13 @@ impl HaemoLabHook {
     /// next frame and settles over frames ("settling…"); returns at once.
     #[wasm_bindgen(js_name = queueScenario)]
     pub fn queue_scenario(&self, name: &str) -> Result<(), JsValue> {
-        self.peek(|c| c.script.push(Command::SetScenario(name.to_string())))
+        self.peek(|_| queue_from_script(Command::SetScenario(name.to_string())))
     }
 
     /// Switches model as the model menu does (next frame, settled over frames); returns at once.
     #[wasm_bindgen(js_name = queueModel)]
     pub fn queue_model(&self, name: &str) -> Result<(), JsValue> {
-        self.peek(|c| c.script.push(Command::SetModel(name.to_string())))
+        self.peek(|_| queue_from_script(Command::SetModel(name.to_string())))
     }
 
     /// Times a fit of the running model to `targets` (JSON object, metric key →
@@ -219,7 +220,7 @@ impl HaemoLabHook {
     #[wasm_bindgen(js_name = queueFit)]
     pub fn queue_fit(&self, targets: &str) -> Result<(), JsValue> {
         let targets = parse_fit_targets(targets).map_err(js_err)?;
-        self.peek(|c| c.script.push(Command::StartFit(targets)))
+        self.peek(|_| queue_from_script(Command::StartFit(targets)))
     }
 
     /// Every parameter as a JSON array of `{path, value, unit}` (value `null` for +∞).
@@ -287,7 +288,7 @@ impl HaemoLabHook {
     /// Sets the app's speed (simulated seconds per wall second, 0.1–10) from the next frame.
     #[wasm_bindgen(js_name = setSpeed)]
     pub fn set_speed(&self, speed: f32) -> Result<(), JsValue> {
-        self.with(|c| c.script.push(Command::SetSpeed(speed)))
+        self.with(|_| queue_from_script(Command::SetSpeed(speed)))
     }
 
     /// The trend strip's data as JSON: `samples` (beats held), the newest
@@ -295,7 +296,7 @@ impl HaemoLabHook {
     /// (% of basal), `window_s`, and `tilt_deg` (the current, ramped tilt angle).
     pub fn trend(&self) -> String {
         self.with(|c| {
-            let last = |r: &crate::app::traces::Ring| r.last().map(|p| p.y).filter(|y| y.is_finite());
+            let last = |r: &crate::app::state::traces::Ring| r.last().map(|p| p.y).filter(|y| y.is_finite());
             let t = &c.trend;
             let effectors: Vec<serde_json::Value> =
                 t.effectors.iter().map(|s| serde_json::json!({ "label": s.label, "percent": last(&s.ring) })).collect();
@@ -315,9 +316,9 @@ impl HaemoLabHook {
 
     /// Embed mode: what the last embedded frame drew, as JSON `{"embed",
     /// "plots", "controls": [parameter paths], "readouts", "panels": [names]}`
-    /// (`{}` outside embed mode) — [`crate::app::embed::last_drawn`].
+    /// (`{}` outside embed mode) — [`crate::app::state::embed::last_drawn`].
     pub fn view(&self) -> String {
-        crate::app::embed::last_drawn()
+        crate::app::state::embed::last_drawn()
     }
 
     /// The current model's name.

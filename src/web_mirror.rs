@@ -12,7 +12,7 @@
 //!   mmHg"), updated at most every [`SUMMARY_EVERY_MS`].
 //!
 //! A mirror control pushes the same [`Command`] the canvas's widget queues
-//! (into the core's script queue, applied at the app's next frame), so there
+//! (into the page's script queue, applied at the app's next frame), so there
 //! is one command path. Built with web-sys only: no inline script or style
 //! (the page's CSP stays strict); classes in `web/style.css`.
 
@@ -23,10 +23,11 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 use crate::app::Command;
-use crate::app::core::SharedCore;
-use crate::app::readouts::readout_blocks;
-use crate::app::settings::PressureUnit;
-use crate::app::ui::{ParamGroup, param_rows};
+use crate::app::state::core::SharedCore;
+use crate::app::state::readouts::readout_blocks;
+use crate::app::state::settings::PressureUnit;
+use crate::app::view::platform::queue_from_script;
+use crate::app::view::widgets::{ParamGroup, param_rows};
 use crate::sim::presets;
 
 /// Mirror refresh interval \[ms\].
@@ -91,8 +92,8 @@ fn from_position(position: f64, min: f64, max: f64, log: bool) -> f64 {
 }
 
 fn push(core: &SharedCore, command: Command) {
-    if let Ok(mut c) = core.try_borrow_mut() {
-        c.script.push(command);
+    if core.try_borrow_mut().is_ok() {
+        queue_from_script(command);
     }
     wake();
 }
@@ -214,7 +215,10 @@ impl Mirror {
 
     /// The read-outs table's structure: a caption, a header row per block, a
     /// row per read-out; its value cells are kept in `table_cells`.
-    fn build_table(&mut self, blocks: &[(&'static str, Vec<crate::app::readouts::Readout>)]) -> Result<(), JsValue> {
+    fn build_table(
+        &mut self,
+        blocks: &[(&'static str, Vec<crate::app::state::readouts::Readout>)],
+    ) -> Result<(), JsValue> {
         let d = &self.document;
         self.table.set_inner_html("");
         self.table_cells.clear();
@@ -291,7 +295,7 @@ impl Mirror {
 }
 
 fn value_text(value: f64, unit: &str) -> String {
-    let v = crate::app::readouts::fmt(Some(value));
+    let v = crate::app::state::readouts::fmt(Some(value));
     if unit.is_empty() { v } else { format!("{v} {unit}") }
 }
 
@@ -300,7 +304,7 @@ pub fn summary(core: &crate::app::Core) -> String {
     let Some(beat) = core.sim.last_beat() else { return "No complete beat yet.".into() };
     let m = core.metrics();
     let get = |k: &str| m.get(k).copied().flatten();
-    let f = |v: Option<f64>| crate::app::readouts::fmt(v);
+    let f = |v: Option<f64>| crate::app::state::readouts::fmt(v);
     let mut parts = Vec::new();
     if let Some(sv) = get("sv_ml") {
         parts.push(format!("SV {} ml", f(Some(sv))));
@@ -353,7 +357,7 @@ pub fn install(core: SharedCore) -> Result<(), JsValue> {
     let tick = {
         let mirror = mirror.clone();
         move || {
-            let now = crate::app::clock::now_ms();
+            let now = crate::app::state::clock::now_ms();
             if let Ok(mut m) = mirror.try_borrow_mut()
                 && let Err(e) = m.refresh(now)
             {

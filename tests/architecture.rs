@@ -330,7 +330,10 @@ fn parse(text: &str, module: &ModPath) -> Parsed {
                     p.uses.push((here.clone(), path, name, line));
                 }
             }
-            Tok::Ident(w) if matches!(w.as_str(), "crate" | "super" | "self" | "haemolab") && toks.get(i + 1).map(|t| &t.0) == Some(&Tok::Path) => {
+            Tok::Ident(w)
+                if matches!(w.as_str(), "crate" | "super" | "self" | "haemolab")
+                    && toks.get(i + 1).map(|t| &t.0) == Some(&Tok::Path) =>
+            {
                 let line = toks[i].1;
                 let mut path = vec![w.clone()];
                 i += 1;
@@ -406,13 +409,15 @@ impl Tree {
                 break;
             }
         }
-        if k < abs.len() && abs[k] != "*" && hops < 16 {
-            if let Some(target) = self.bound.get(&module).and_then(|b| b.get(&abs[k])) {
-                let mut followed = target.clone();
-                followed.extend(abs[k + 1..].iter().cloned());
-                if let Some(f) = self.file_of(&followed, hops + 1) {
-                    return Some(f);
-                }
+        if k < abs.len()
+            && abs[k] != "*"
+            && hops < 16
+            && let Some(target) = self.bound.get(&module).and_then(|b| b.get(&abs[k]))
+        {
+            let mut followed = target.clone();
+            followed.extend(abs[k + 1..].iter().cloned());
+            if let Some(f) = self.file_of(&followed, hops + 1) {
+                return Some(f);
             }
         }
         self.files.get(&module).cloned()
@@ -479,7 +484,11 @@ fn read_tree(src: &Path) -> Tree {
                 if let Some(seg) = abs.get(module.len()) {
                     child.push(seg.clone());
                 }
-                if abs.len() > module.len() && abs.starts_with(module) && tree.files.contains_key(&child) && p.pub_uses.contains(&(module.clone(), path.clone())) {
+                if abs.len() > module.len()
+                    && abs.starts_with(module)
+                    && tree.files.contains_key(&child)
+                    && p.pub_uses.contains(&(module.clone(), path.clone()))
+                {
                     front_door.insert((module.clone(), abs));
                 }
             }
@@ -487,7 +496,11 @@ fn read_tree(src: &Path) -> Tree {
     }
     let mut edges = BTreeMap::new();
     for (rel, p) in &parsed {
-        let written = p.uses.iter().map(|(m, path, _, line)| (m, path, *line)).chain(p.refs.iter().map(|(m, path, line)| (m, path, *line)));
+        let written = p
+            .uses
+            .iter()
+            .map(|(m, path, _, line)| (m, path, *line))
+            .chain(p.refs.iter().map(|(m, path, line)| (m, path, *line)));
         for (module, path, line) in written {
             let Some(abs) = tree.absolute(module, path) else { continue };
             if front_door.contains(&(module.clone(), abs.clone())) {
@@ -582,7 +595,12 @@ fn violations(src: &Path) -> Vec<String> {
     let tree = read_tree(src);
     let mut found = Vec::new();
     for group in loops(&tree.edges) {
-        found.push(format!("import loop among {} files [{}]: {}", group.len(), group.join(", "), one_loop(&group, &tree.edges)));
+        found.push(format!(
+            "import loop among {} files [{}]: {}",
+            group.len(),
+            group.join(", "),
+            one_loop(&group, &tree.edges)
+        ));
     }
     for ((from, to), line) in &tree.edges {
         let (lf, lt) = (layer(from), layer(to));
@@ -594,7 +612,8 @@ fn violations(src: &Path) -> Vec<String> {
 }
 
 fn src_dir() -> PathBuf {
-    std::env::var_os("HAEMOLAB_ARCH_SRC").map_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("src"), PathBuf::from)
+    std::env::var_os("HAEMOLAB_ARCH_SRC")
+        .map_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("src"), PathBuf::from)
 }
 
 #[test]

@@ -5,9 +5,9 @@
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use haemolab::app::budgets::{MAX_BENCHMARK_BEATS, MAX_SCRIPT_RUN_S, check_benchmark_beats};
 use haemolab::app::commands::Command;
-use haemolab::app::core::{DT, SETTLE_MAX_BEATS, settle_message};
+use haemolab::app::state::budgets::{MAX_BENCHMARK_BEATS, MAX_SCRIPT_RUN_S, check_benchmark_beats};
+use haemolab::app::state::core::{DT, SETTLE_MAX_BEATS, settle_message};
 use haemolab::app::{Core, MAX_FRAME_WALL_S};
 use haemolab::sim::presets;
 
@@ -109,7 +109,7 @@ fn a_vena_cava_occlusion_runs_its_planned_beats_and_no_more() {
 fn the_steady_state_search_stops_at_its_beat_cap_with_a_message() {
     // The app's cap and what it says when it is reached.
     assert!(settle_message(false).contains(&format!("{SETTLE_MAX_BEATS} beats")));
-    assert_eq!(haemolab::app::scenario_compare::MAX_COMPARE_BEATS, SETTLE_MAX_BEATS);
+    assert_eq!(haemolab::app::state::compare::MAX_COMPARE_BEATS, SETTLE_MAX_BEATS);
     // The settle job the app runs frame by frame ends within its beat budget, converged
     // or not: a budget of 3 beats on six, beat by beat (which needs about 37 from a
     // change), ends after 3 beats. (A reflex model settles under its own cap.)
@@ -136,7 +136,7 @@ fn the_steady_state_search_stops_at_its_beat_cap_with_a_message() {
 
 #[test]
 fn oversized_links_are_refused_with_their_size_in_one_short_line() {
-    use haemolab::app::share::{MAX_LINK_BYTES, parse_link};
+    use haemolab::app::state::share::{MAX_LINK_BYTES, parse_link};
     let big = "A".repeat(4 << 20);
     for link in [
         format!("#m={big}"),

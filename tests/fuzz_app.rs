@@ -25,10 +25,10 @@ use std::cell::RefCell;
 use egui_kittest::Harness;
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::core::CUSTOM;
-use haemolab::app::scenario_compare::{Choice, Side};
-use haemolab::app::share::{base64_encode, fragment_for, netlist_from_link};
-use haemolab::app::ui::param_rows;
+use haemolab::app::state::compare::{Choice, Side};
+use haemolab::app::state::core::CUSTOM;
+use haemolab::app::state::share::{base64_encode, fragment_for, netlist_from_link};
+use haemolab::app::view::widgets::param_rows;
 use haemolab::sim::presets;
 use proptest::prelude::*;
 

@@ -6,11 +6,11 @@
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use haemolab::app::commands::Command;
-use haemolab::app::readouts::readouts;
-use haemolab::app::settings::{PressureUnit, Settings};
-use haemolab::app::share::{base64_encode, compact_fragment, fragment_for};
-use haemolab::app::ui::{ParamGroup, param_rows};
-use haemolab::app::{HaemoApp, core::CUSTOM};
+use haemolab::app::state::readouts::readouts;
+use haemolab::app::state::settings::{PressureUnit, Settings};
+use haemolab::app::state::share::{base64_encode, compact_fragment, fragment_for};
+use haemolab::app::view::widgets::{ParamGroup, param_rows};
+use haemolab::app::{HaemoApp, state::core::CUSTOM};
 use haemolab::sim::presets;
 
 mod common;

@@ -11,8 +11,8 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{By, NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::embed::{self, Plots, View};
-use haemolab::app::share::{Link, parse_link};
+use haemolab::app::state::embed::{self, Plots, View};
+use haemolab::app::state::share::{Link, parse_link};
 
 mod common;
 use common::{app, frame_harness};

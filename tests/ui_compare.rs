@@ -10,11 +10,11 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::core::DT;
-use haemolab::app::readouts::{Readout, fmt};
-use haemolab::app::scenario_compare::{Choice, Side};
-use haemolab::app::settings::PressureUnit;
-use haemolab::app::share::encode_png;
+use haemolab::app::state::compare::{Choice, Side};
+use haemolab::app::state::core::DT;
+use haemolab::app::state::readouts::{Readout, fmt};
+use haemolab::app::state::settings::PressureUnit;
+use haemolab::app::state::share::encode_png;
 use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
 use haemolab::sim::{Scheme, SettleMethod, Simulation, presets};
 
@@ -234,7 +234,7 @@ fn csv_export_parses_and_matches_the_table() {
 
 #[test]
 fn csv_quotes_text_with_commas() {
-    use haemolab::app::scenario_compare::csv_text;
+    use haemolab::app::state::compare::csv_text;
     assert_eq!(csv_text("plain"), "plain");
     assert_eq!(csv_text("a, b"), "\"a, b\"");
     assert_eq!(csv_text("say \"hi\""), "\"say \"\"hi\"\"\"");

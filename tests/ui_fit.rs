@@ -95,11 +95,11 @@ fn out_of_range_or_garbled_measurements_are_refused_with_their_name() {
     let (text, error) = status(&app);
     assert!(error && text.contains("Systolic pressure must be within 40–300 mmHg"), "{text}");
     app.fit.form.fields[field("sbp_mmhg")] = "1x0".into();
-    let e = haemolab::app::fit::parse_form(&app.fit.form).unwrap_err();
+    let e = haemolab::app::state::fit::parse_form(&app.fit.form).unwrap_err();
     assert!(e.contains("not a number"), "{e}");
     app.fit.form.fields[field("sbp_mmhg")] = String::new();
     app.fit.form.fields[field("ef")] = "35".into();
-    assert_eq!(haemolab::app::fit::parse_form(&app.fit.form).unwrap(), [Target::new("ef", 0.35)]);
+    assert_eq!(haemolab::app::state::fit::parse_form(&app.fit.form).unwrap(), [Target::new("ef", 0.35)]);
     // A reflex model: a clear message, nothing runs.
     let mut ursino = common::app("ursino");
     ursino.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 130.0)]));

@@ -8,12 +8,12 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::core::CUSTOM;
-use haemolab::app::plots::MIN_WIGGERS_PLOT_PT;
-use haemolab::app::readouts::{NO_EJECTION, Readout, readout_blocks, readouts};
-use haemolab::app::settings::PressureUnit;
-use haemolab::app::share::fragment_for;
-use haemolab::app::traces::Heart;
+use haemolab::app::state::core::CUSTOM;
+use haemolab::app::state::readouts::{NO_EJECTION, Readout, readout_blocks, readouts};
+use haemolab::app::state::settings::PressureUnit;
+use haemolab::app::state::share::fragment_for;
+use haemolab::app::state::traces::Heart;
+use haemolab::app::view::plots::MIN_WIGGERS_PLOT_PT;
 use haemolab::sim::presets;
 
 mod common;
@@ -95,7 +95,7 @@ fn numbers_have_sensible_digits_and_no_minus_zero() {
     let ef = row(&r, "ef");
     assert_eq!(ef.delta_text(), "Δ 0 pts", "Δ EF in points");
     assert!(!row(&r, "sbp_mmhg").text().contains('.'), "SBP in whole mmHg: {}", row(&r, "sbp_mmhg").text());
-    assert_eq!(haemolab::app::readouts::fmt(Some(-0.00001)), "0");
+    assert_eq!(haemolab::app::state::readouts::fmt(Some(-0.00001)), "0");
     // EF rises by points, not percent.
     let ees = app.core.borrow().param("lv.ees").unwrap();
     app.apply(None, Command::SetParam { path: "lv.ees".into(), value: 2.0 * ees });

@@ -8,9 +8,9 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::readouts::{Readout, readouts};
-use haemolab::app::settings::PressureUnit;
-use haemolab::app::traces::Group;
+use haemolab::app::state::readouts::{Readout, readouts};
+use haemolab::app::state::settings::PressureUnit;
+use haemolab::app::state::traces::Group;
 
 mod common;
 use common::{app, frame_harness};

@@ -8,11 +8,11 @@ use egui::accesskit::Role;
 use egui_kittest::Harness;
 use egui_kittest::kittest::{By, Queryable};
 use haemolab::app::HaemoApp;
-use haemolab::app::posture::{
+use haemolab::app::panels::posture::{
     ARTERIAL_LABEL, CARDIOPULMONARY_LABEL, LBNP_PATH, REFLEXES_LABEL, SEQUESTRATION_LABEL, TILT_PATH, posture_view,
 };
-use haemolab::app::trend::{POSTURE_TREND_WINDOW_S, TREND_CAPACITY, TREND_WINDOW_S};
-use haemolab::app::ui::{ParamGroup, param_rows};
+use haemolab::app::state::trend::{POSTURE_TREND_WINDOW_S, TREND_CAPACITY, TREND_WINDOW_S};
+use haemolab::app::view::widgets::{ParamGroup, param_rows};
 
 mod common;
 use common::{app, frame_harness};

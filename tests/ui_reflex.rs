@@ -8,9 +8,9 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{By, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::reflex::reflex_views;
-use haemolab::app::settings::{PressureUnit, Settings};
-use haemolab::app::trend::{TREND_CAPACITY, effectors};
+use haemolab::app::panels::reflex::reflex_views;
+use haemolab::app::state::settings::{PressureUnit, Settings};
+use haemolab::app::state::trend::{TREND_CAPACITY, effectors};
 use haemolab::sim::units::mmhg_to_kpa;
 
 mod common;

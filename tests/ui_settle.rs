@@ -7,7 +7,7 @@
 
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::settings::Settings;
+use haemolab::app::state::settings::Settings;
 
 mod common;
 
@@ -202,12 +202,12 @@ fn compare_while_settling_leaves_the_job_and_its_messages_alone() {
     assert_eq!(snapshot(&app), snapshot(&common::app("ursino")));
     assert_eq!(status(&app), "comparison ready");
     let compare = app.compare.as_ref().unwrap();
-    assert!(!compare.rows(haemolab::app::settings::PressureUnit::Mmhg).is_empty());
+    assert!(!compare.rows(haemolab::app::state::settings::PressureUnit::Mmhg).is_empty());
 }
 
 #[test]
 fn the_tab_benchmark_and_settle_timing_run_what_the_cli_runs() {
-    use haemolab::app::core::{DT, benchmark_beats, timed_settle};
+    use haemolab::app::state::core::{DT, benchmark_beats, timed_settle};
     use haemolab::sim::beat::STEADY_STATE_TOLERANCE;
     use haemolab::sim::{Scheme, SettleMethod, Simulation, presets};
     for model in ["three", "six", "smith"] {

@@ -2,9 +2,10 @@
 //! and applied after it by [`super::HaemoApp::apply`], so drawing never
 //! mutates the simulation.
 
-use super::scenario_compare::{Choice, Side};
-use super::settings::PressureUnit;
-use super::traces::{Group, Heart};
+use super::state::compare::{Choice, Side};
+use super::state::embed::View;
+use super::state::settings::PressureUnit;
+use super::state::traces::{Group, Heart};
 
 /// One user action.
 #[derive(Clone, Debug, PartialEq)]
@@ -70,7 +71,7 @@ pub enum Command {
     /// Show an error in the status line.
     ShowError(String),
     /// Put the `<iframe>` snippet of this view on the clipboard (Share / export → Embed code).
-    CopyEmbedCode(super::embed::View),
+    CopyEmbedCode(View),
     // Manoeuvres (H3)
     /// Start a vena cava occlusion (stressed volume −30 % over 8 beats, loops kept, ESPVR fitted).
     StartOcclusion,

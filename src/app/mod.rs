@@ -1,47 +1,38 @@
-//! The egui front end, shared by the desktop window and the web app.
+//! The egui front end, shared by the desktop window and the web app, in
+//! layers whose imports point one way (docs/architecture.md; the test
+//! `tests/architecture.rs` holds the rule):
 //!
-//! - [`core`]: the running simulation and its traces, one handle shared with
-//!   the web scripting hook.
-//! - [`logic`](HaemoApp::tick): per-frame stepping in `App::logic`, real time × speed,
-//!   capped per frame.
-//! - [`ui`]/[`plots`]: drawing in `App::ui`; widgets only queue [`Command`]s.
-//! - [`commands`]: the commands, applied after the frame by [`HaemoApp::apply`].
-//! - [`settings`]: what persists (eframe storage → localStorage).
-//! - [`share`]: links, files, CSV, PNG.
+//! - [`state`]: what the app knows, no drawing: the running core
+//!   ([`state::core`], one handle shared with the web scripting hook), traces,
+//!   trend, baseline, settings (what persists), links/CSV/PNG, budgets.
+//! - [`commands`]: the [`Command`]s drawing queues, naming state and sim types only.
+//! - [`view`]: widgets, plots, palette, focus; they read state and queue commands.
+//! - [`panels`]: one per feature, each drawing itself from the [`view::Pieces`] it is handed.
+//! - this module: the eframe `App`: per-frame stepping in `App::logic`
+//!   ([`HaemoApp::tick`], real time × speed, capped per frame), the panels
+//!   drawn in order in `App::ui`, and the queued commands applied after the
+//!   frame ([`HaemoApp::apply`], with the feature commands in `apply.rs`).
 
-pub mod a11y;
-pub mod budgets;
-pub mod clock;
 pub mod commands;
-pub mod compare;
-pub mod core;
-pub mod embed;
-pub mod fit;
-pub mod manoeuvres;
-pub mod palette;
-pub mod platform;
-pub mod plots;
-pub mod posture;
-pub mod readouts;
-pub mod reflex;
-pub mod scenario_compare;
-pub mod settings;
-pub mod share;
-pub mod speed;
-pub mod traces;
-pub mod trend;
-pub mod ui;
+pub mod panels;
+pub mod state;
+pub mod view;
+
+mod apply;
 
 use std::sync::{Arc, Mutex};
 
 pub use commands::Command;
-pub use core::{Core, SharedCore};
-pub use settings::Settings;
+pub use state::core::{Core, SharedCore};
+pub use state::settings::Settings;
 
 use crate::sim::presets;
-use compare::Baseline;
-use platform::Inbox;
-use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
+use state::baseline::Baseline;
+use state::settings::{PressureUnit, STORAGE_KEY, clamp_speed};
+use state::{clock, compare, core, embed, fit, readouts, share, traces};
+use view::pieces::{Layout, Pieces, cached_scenarios};
+use view::platform::{self, Inbox};
+use view::{a11y, palette, widgets};
 
 /// Longest wall-clock interval one frame simulates \[s\] (a hidden tab must not
 /// come back to a minute of catching up).
@@ -64,7 +55,7 @@ pub struct HaemoApp {
     /// The pinned baseline.
     pub baseline: Option<Baseline>,
     /// The open two-scenario comparison (Compare (H4)).
-    pub compare: Option<scenario_compare::Comparison>,
+    pub compare: Option<compare::Comparison>,
     /// The text of the "load link / JSON" box.
     pub paste_text: String,
     /// The last link made by "copy link".
@@ -72,7 +63,7 @@ pub struct HaemoApp {
     /// The plot below the pressures when the Wiggers diagram has room for two.
     pub wiggers_tab: Option<traces::Group>,
     /// Where the last frame put its panels.
-    pub layout: ui::Layout,
+    pub layout: Layout,
     /// The read-outs panel's width \[points\] (what its table needs, steadied).
     readout_panel_width: f32,
     queue: Vec<Command>,
@@ -124,7 +115,7 @@ impl HaemoApp {
             paste_text: String::new(),
             last_link: None,
             wiggers_tab: None,
-            layout: ui::Layout::default(),
+            layout: Layout::default(),
             readout_panel_width: 0.0,
             queue: Vec::new(),
             inbox: Inbox::default(),
@@ -167,10 +158,32 @@ impl HaemoApp {
 
     /// The scenarios offered for a model (parsed once per model, not per frame).
     pub fn scenarios(&mut self, model: &str) -> &[presets::Scenario] {
-        if self.scenario_cache.as_ref().is_none_or(|(m, _)| m != model) {
-            self.scenario_cache = Some((model.to_string(), presets::scenarios_for(model)));
+        cached_scenarios(&mut self.scenario_cache, model)
+    }
+
+    /// What one frame's drawing is handed: the state, the panels' own state
+    /// and the command queue (not the app: drawing applies nothing).
+    pub fn pieces(&mut self) -> Pieces<'_> {
+        Pieces {
+            core: &self.core,
+            settings: &self.settings,
+            baseline: &self.baseline,
+            compare: &mut self.compare,
+            fit: &mut self.fit,
+            view: &self.view,
+            embed_choice: &mut self.embed_choice,
+            paste_text: &mut self.paste_text,
+            wiggers_tab: &self.wiggers_tab,
+            layout: &mut self.layout,
+            readout_panel_width: &mut self.readout_panel_width,
+            scenario_cache: &mut self.scenario_cache,
+            queue: &mut self.queue,
         }
-        self.scenario_cache.as_ref().map_or(&[], |(_, list)| list.as_slice())
+    }
+
+    /// Draws the whole screen into `ui` (queues commands; applies none).
+    pub fn draw(&mut self, ui: &mut egui::Ui) {
+        self.pieces().draw(ui);
     }
 
     /// Queues a command for after the frame.
@@ -184,8 +197,8 @@ impl HaemoApp {
         if let Ok(mut inbox) = self.inbox.try_borrow_mut() {
             pending.append(&mut inbox);
         }
-        if let Ok(mut core) = self.core.try_borrow_mut() {
-            pending.append(&mut core.script);
+        if self.core.try_borrow_mut().is_ok() {
+            pending.append(&mut platform::take_script());
         }
         for command in pending {
             self.apply(ctx, command);
@@ -528,7 +541,7 @@ impl HaemoApp {
         // button, arrows move a focused slider): no shortcut for them then.
         let focused = ctx.memory(|m| m.focused().is_some());
         let pressed: Vec<Key> = ctx.input(|i| {
-            ui::SHORTCUTS
+            widgets::SHORTCUTS
                 .iter()
                 .map(|s| s.0)
                 .filter(|k| i.key_pressed(*k) && !(focused && a11y::widget_key(*k)))
@@ -589,7 +602,7 @@ impl HaemoApp {
         self.style_applied = Some(want);
         ctx.set_theme(if want.0 { egui::Theme::Dark } else { egui::Theme::Light });
         ctx.all_styles_mut(|style| {
-            ui::apply_text_sizes(style, want.1);
+            widgets::apply_text_sizes(style, want.1);
             palette::accessible_visuals(&mut style.visuals);
         });
         ctx.set_zoom_factor(zoom);

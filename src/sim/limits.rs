@@ -24,6 +24,30 @@ use super::network::{Network, State};
 use super::schemes::Scheme;
 use crate::sim::elements::{CompartmentLaw, ConnectionLaw};
 
+/// Largest |pressure| \[mmHg\] a healthy state may hold.
+pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
+
+/// Beats run at most when waiting for the steady state (`simulate`, `batch`).
+pub const MAX_SETTLE_BEATS: u64 = 2000;
+
+/// The first value of a state that is not finite or physical (|P| above
+/// [`PRESSURE_LIMIT_MMHG`], anything above ten times that), if any.
+pub(crate) fn unhealthy_value(network: &Network, state: &State) -> Option<f64> {
+    // A fixed-pressure boundary's volume is only the running sum of what it gave
+    // or took (not blood in the loop): it grows without bound in a long run.
+    let laws = network.compartment_laws();
+    let loop_volumes = state.volumes.iter().zip(laws).filter(|(_, l)| !l.is_boundary()).map(|(v, _)| v);
+    state
+        .pressures
+        .iter()
+        .chain(loop_volumes)
+        .chain(&state.flows)
+        .chain(state.controllers.iter().flat_map(|c| c.delta.iter().chain([&c.filter])))
+        .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
+        .copied()
+        .or_else(|| state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied())
+}
+
 /// Smallest time step \[s\]: below it a beat takes more than 10⁶ steps.
 pub const DT_MIN_S: f64 = 1e-6;
 /// Largest time step \[s\].

@@ -25,7 +25,21 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::driver::DriverShape;
-use super::elements::{CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure, Posture};
+use super::elements::{
+    CompartmentLaw, ConnectionLaw, ControllerLaw, CouplingLaw, ExternalPressure, ParamInfo, ParamScale, Posture,
+};
+use super::units::Unit;
+
+/// Model menu group of the thesis's numerical test beds (no clinical read-outs).
+pub const TEST_GROUP: &str = "Numerical tests";
+
+/// Heart rate (model-wide `heart_rate`): 10–300 bpm. Below 10 bpm one beat
+/// lasts longer than six seconds and a run of "ten beats" minutes; above 300
+/// the activation no longer fits its beat.
+pub const HEART_RATE: ParamInfo = ParamInfo::new("heart_rate", "Heart rate", Unit::HeartRate, ParamScale::Positive);
+/// Stressed volume (model-wide `stressed_volume`) \[ml\].
+pub const STRESSED_VOLUME: ParamInfo =
+    ParamInfo::new("stressed_volume", "Stressed volume", Unit::Volume, ParamScale::Positive).range(10.0, 6000.0);
 
 /// A compartment entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -112,7 +126,7 @@ pub struct Netlist {
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
     /// Model menu group (`Clinical models`; the thesis's test beds:
-    /// [`super::presets::TEST_GROUP`], which get no clinical read-outs).
+    /// [`TEST_GROUP`], which get no clinical read-outs).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub group: String,
     /// One line for the model menu (else the description).
@@ -173,9 +187,9 @@ pub enum ControlTarget {
 }
 
 impl Netlist {
-    /// True for the thesis's numerical test beds ([`super::presets::TEST_GROUP`]).
+    /// True for the thesis's numerical test beds ([`TEST_GROUP`]).
     pub fn is_numerical_test(&self) -> bool {
-        self.group == super::presets::TEST_GROUP
+        self.group == TEST_GROUP
     }
 }
 
@@ -286,12 +300,12 @@ impl Netlist {
                 return Err(ModelError::new(model, format!("has {n} {what}; at most {MAX_ELEMENTS} are allowed")));
             }
         }
-        super::network::HEART_RATE
+        HEART_RATE
             .check(self.heart_rate_bpm)
             .map_err(|m| ModelError::new("heart_rate_bpm", m.replacen("heart_rate", "heart rate", 1)))?;
         self.driver.validate().map_err(|m| ModelError::new("driver", m))?;
         if let Some(v) = self.stressed_volume_ml {
-            super::network::STRESSED_VOLUME.check(v).map_err(|m| {
+            STRESSED_VOLUME.check(v).map_err(|m| {
                 ModelError::new("stressed_volume_ml", m.replacen("stressed_volume", "stressed volume", 1))
             })?;
         }

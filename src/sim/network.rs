@@ -12,6 +12,7 @@ use super::elements::{
     REFLEX_INTERVAL_S, Ramp, Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
+pub use super::netlist::{HEART_RATE, STRESSED_VOLUME};
 use super::units::Unit;
 
 /// The chambers and valves of one side of the heart, found from the netlist.
@@ -92,17 +93,10 @@ impl ParamDesc {
     }
 }
 
-/// Heart rate (model-wide `heart_rate`): 10–300 bpm. Below 10 bpm one beat
-/// lasts longer than six seconds and a run of "ten beats" minutes; above 300
-/// the activation no longer fits its beat.
-pub const HEART_RATE: ParamInfo = ParamInfo::new("heart_rate", "Heart rate", Unit::HeartRate, ParamScale::Positive);
 /// Total blood volume (model-wide `blood.total_volume`, models with unstressed volumes) \[ml\].
 pub const TOTAL_VOLUME: ParamInfo =
     ParamInfo::new("blood.total_volume", "Total blood volume", Unit::Volume, ParamScale::Positive)
         .range(500.0, 12000.0);
-/// Stressed volume (model-wide `stressed_volume`) \[ml\].
-pub const STRESSED_VOLUME: ParamInfo =
-    ParamInfo::new("stressed_volume", "Stressed volume", Unit::Volume, ParamScale::Positive).range(10.0, 6000.0);
 
 /// The assembled model.
 #[derive(Clone, Debug)]

@@ -71,8 +71,7 @@ pub const SCENARIO_GROUPS: &[&str] =
     &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium", "Reflex", "Posture"];
 /// The menu group of a scenario or model that names none.
 pub const OTHER_GROUP: &str = "Other";
-/// Model menu group of the thesis's numerical test beds (no clinical read-outs).
-pub const TEST_GROUP: &str = "Numerical tests";
+pub use super::netlist::TEST_GROUP;
 /// The panel showing the right heart's read-outs and Wiggers diagram.
 pub const PANEL_RIGHT_HEART: &str = "right-heart";
 

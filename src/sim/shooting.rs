@@ -32,10 +32,10 @@
 use std::sync::Arc;
 
 use super::driver::{BeatClock, DriverShape};
+use super::limits::unhealthy_value;
 use super::linalg;
 use super::network::{Network, State};
 use super::schemes::{Integrator, Scheme};
-use super::simulation::unhealthy_value;
 
 /// |F|∞ (scaled, see the module doc) at which the orbit counts as found.
 pub const SHOOTING_TOLERANCE: f64 = 1e-11;

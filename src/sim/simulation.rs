@@ -9,7 +9,8 @@
 use std::fmt;
 
 use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
-use super::limits::{check_dt, check_dt_range};
+pub use super::limits::PRESSURE_LIMIT_MMHG;
+use super::limits::{check_dt, check_dt_range, unhealthy_value};
 use super::netlist::{ModelError, Netlist};
 use super::network::{Network, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport, StepRow};
@@ -33,9 +34,6 @@ pub const SAMPLED_REFLEX_TOLERANCE: f64 = 1e-3;
 /// its 60 s impulse-response history, so a slow drift the loose tolerance
 /// cannot see has died out (MAP within 0.01 mmHg of a 10-minute run).
 pub const SAMPLED_REFLEX_MIN_S: f64 = 120.0;
-
-/// Largest |pressure| \[mmHg\] a healthy state may hold.
-pub const PRESSURE_LIMIT_MMHG: f64 = 1e5;
 
 /// Why a simulation refused to go on.
 #[derive(Clone, Debug, PartialEq)]
@@ -835,24 +833,6 @@ impl Simulation {
         report.beats = self.state.clock.beats - job.start_beats;
         report
     }
-}
-
-/// The first value of a state that is not finite or physical (|P| above
-/// [`PRESSURE_LIMIT_MMHG`], anything above ten times that), if any.
-pub(crate) fn unhealthy_value(network: &Network, state: &State) -> Option<f64> {
-    // A fixed-pressure boundary's volume is only the running sum of what it gave
-    // or took (not blood in the loop): it grows without bound in a long run.
-    let laws = network.compartment_laws();
-    let loop_volumes = state.volumes.iter().zip(laws).filter(|(_, l)| !l.is_boundary()).map(|(v, _)| v);
-    state
-        .pressures
-        .iter()
-        .chain(loop_volumes)
-        .chain(&state.flows)
-        .chain(state.controllers.iter().flat_map(|c| c.delta.iter().chain([&c.filter])))
-        .find(|x| !x.is_finite() || x.abs() > PRESSURE_LIMIT_MMHG * 10.0)
-        .copied()
-        .or_else(|| state.pressures.iter().find(|p| p.abs() > PRESSURE_LIMIT_MMHG).copied())
 }
 
 /// With a reflex, "steady" also needs the heart period, MAP and every

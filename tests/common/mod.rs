@@ -3,7 +3,7 @@
 
 use egui_kittest::Harness;
 use haemolab::app::HaemoApp;
-use haemolab::app::settings::Settings;
+use haemolab::app::state::settings::Settings;
 
 /// The app on `model` with default settings (it opens on the steady state).
 pub fn app(model: &str) -> HaemoApp {

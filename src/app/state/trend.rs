@@ -12,12 +12,6 @@
 //! heart period 60/HR), where the closed loop settles; not the effector's θ0,
 //! which the resting sympathetic drive is added to.
 
-use egui::{Color32, Ui};
-use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
-
-use super::HaemoApp;
-use super::palette;
-use super::plots::nice_axes;
 use super::traces::Ring;
 use crate::sim::beat::BeatSummary;
 use crate::sim::elements::{ControllerLaw, Drive};
@@ -32,28 +26,6 @@ pub const TREND_WINDOW_S: f64 = 120.0;
 pub const POSTURE_TREND_WINDOW_S: f64 = 300.0;
 /// Beats each trend ring holds: [`POSTURE_TREND_WINDOW_S`] at up to 300 bpm.
 pub const TREND_CAPACITY: usize = 1500;
-/// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
-const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
-
-/// Heart rate's colour (the read-outs' quantities, strong).
-pub const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
-/// MAP's colour.
-pub const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
-/// Stroke volume colour (Okabe–Ito bluish green, darkened for a projector).
-pub const SV_COLOR: Color32 = Color32::from_rgb(0x00, 0x80, 0x5e);
-/// The tilt marker's colour.
-const TILT_COLOR: Color32 = Color32::from_rgb(0x80, 0x80, 0x80);
-/// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
-pub const EFFECTOR_COLORS: [Color32; 7] = [
-    palette::ORANGE,
-    palette::SKY_BLUE,
-    palette::BLUISH_GREEN,
-    palette::BLUE,
-    palette::VERMILLION,
-    palette::REDDISH_PURPLE,
-    Color32::from_rgb(0x70, 0x70, 0x70),
-];
-
 /// One effector of a controller, as the app names it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EffectorInfo {
@@ -265,130 +237,4 @@ impl Trend {
             self.kpa = kpa;
         }
     }
-}
-
-impl HaemoApp {
-    /// The trend strip as a bottom panel across the window, on models with a
-    /// reflex (call before the side panels; not while comparing).
-    pub(super) fn trend_panel(&mut self, ui: &mut Ui) {
-        let shown = self.compare.is_none() && self.core.try_borrow().is_ok_and(|c| c.sim.network().has_controllers());
-        if shown {
-            let height = (ui.available_height() * 0.2).clamp(TREND_PLOT_HEIGHT.0, TREND_PLOT_HEIGHT.1);
-            egui::Panel::bottom("trend").resizable(false).show(ui, |ui| self.trend_strip(ui, height));
-        }
-    }
-
-    /// One row: the HR/MAP/SV key with the newest values, their plot, the
-    /// effectors' plot in % of basal and its key (on a model without trended
-    /// effectors, `heldt`: the stroke volume's plot instead); the last
-    /// [`Trend::window_s`]. A tilt's start is marked on the plots.
-    pub(super) fn trend_strip(&self, ui: &mut Ui, height: f32) {
-        let Ok(core) = self.core.try_borrow() else { return };
-        let trend = &core.trend;
-        let network = core.sim.network();
-        let now = core.sim.state().time;
-        let window = trend.window_s;
-        let x0 = now - window;
-        let tilt = network.last_tilt_change().filter(|c| c.0 >= x0);
-        let unit = self.settings.pressure_unit.symbol();
-        let ink = if ui.visuals().dark_mode { Color32::from_gray(200) } else { Color32::from_gray(60) };
-        let (left_key, right_key) = (150.0, 200.0);
-        let plot_width = ((ui.available_width() - left_key - right_key - 40.0) / 2.0).max(120.0);
-        let plot = |id: &'static str, y_label: &str| {
-            nice_axes(Plot::new(id))
-                .width(plot_width)
-                .height(height)
-                .y_axis_label(y_label.to_string())
-                .x_axis_label("time [s]")
-                .y_axis_min_width(40.0)
-                .allow_drag(false)
-                .allow_zoom(false)
-                .allow_scroll(false)
-        };
-        let tilt_mark = |plot: &mut egui_plot::PlotUi<'_>| {
-            if let Some((t, _, to)) = tilt {
-                plot.vline(
-                    egui_plot::VLine::new(format!("tilt → {to:.0}°"), t)
-                        .color(TILT_COLOR)
-                        .width(2.0)
-                        .style(LineStyle::dashed_loose()),
-                );
-            }
-        };
-        ui.horizontal_top(|ui| {
-            ui.vertical(|ui| {
-                ui.set_width(left_key);
-                ui.strong(format!("Trend, last {window:.0} s"));
-                key(ui, HR_COLOR, &format!("HR {} bpm", last_text(&trend.hr, 0)));
-                key(ui, MAP_COLOR, &format!("MAP {} {unit}", last_text(&trend.map, 1)));
-                let sv = format!("SV {} ml", last_text(&trend.sv, 0));
-                if trend.effectors.is_empty() {
-                    key(ui, SV_COLOR, &sv);
-                } else {
-                    // Not plotted here (the effectors are): a value, not a key.
-                    ui.label(sv);
-                }
-                if network.has_posture() {
-                    ui.label(format!("tilt {:.0}°", network.tilt_angle_deg()));
-                }
-                ui.small("one point per beat");
-            });
-            // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.
-            plot("trend_hr_map", &format!("bpm · {unit}")).show(ui, |plot| {
-                plot.set_plot_bounds_x(x0..=now);
-                tilt_mark(plot);
-                plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
-                plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
-            });
-            if trend.effectors.is_empty() {
-                plot("trend_sv", "SV [ml]").show(ui, |plot| {
-                    plot.set_plot_bounds_x(x0..=now);
-                    tilt_mark(plot);
-                    plot.line(Line::new("SV", PlotPoints::Borrowed(trend.sv.as_slice())).color(SV_COLOR).width(3.0));
-                });
-                ui.vertical(|ui| {
-                    ui.set_width(right_key);
-                    ui.strong("Stroke volume");
-                    key(ui, SV_COLOR, "SV, left ventricle");
-                    if tilt.is_some() {
-                        key(ui, TILT_COLOR, "tilt started");
-                    }
-                });
-                return;
-            }
-            plot("trend_effectors", "% of basal").include_y(90.0).include_y(110.0).show(ui, |plot| {
-                plot.set_plot_bounds_x(x0..=now);
-                plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
-                for (k, s) in trend.effectors.iter().enumerate() {
-                    plot.line(
-                        Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
-                            .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
-                            .width(2.5),
-                    );
-                }
-            });
-            ui.vertical(|ui| {
-                ui.set_width(right_key);
-                ui.spacing_mut().item_spacing.y = 1.0;
-                ui.strong("Effectors, % of basal");
-                for (k, s) in trend.effectors.iter().enumerate() {
-                    key(ui, EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()], &s.label);
-                }
-            });
-        });
-    }
-}
-
-/// The newest value of a ring, `decimals` after the point ("" when empty).
-fn last_text(ring: &Ring, decimals: usize) -> String {
-    ring.last().filter(|p| p.y.is_finite()).map_or_else(String::new, |p| format!("{:.*}", decimals, p.y))
-}
-
-/// A key entry: a thick line in the series' colour, then its name, body size.
-fn key(ui: &mut Ui, color: Color32, name: &str) {
-    ui.horizontal(|ui| {
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(22.0, 14.0), egui::Sense::hover());
-        ui.painter().line_segment([rect.left_center(), rect.right_center()], egui::Stroke::new(4.0, color));
-        ui.label(name);
-    });
 }

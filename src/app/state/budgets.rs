@@ -1,8 +1,8 @@
 //! Caps on the runs a script asks for (issue 12: every run bounded in
 //! simulated time and in wall time; a limit reached is a message, never a hang).
 //!
-//! The app's own runs are bounded elsewhere: playing by [`super::MAX_FRAME_WALL_S`]
-//! of wall time × speed and [`super::FRAME_BUDGET_MS`] per frame, a settle or
+//! The app's own runs are bounded elsewhere: playing by [`crate::app::MAX_FRAME_WALL_S`]
+//! of wall time × speed and [`crate::app::FRAME_BUDGET_MS`] per frame, a settle or
 //! compare side by [`super::core::SETTLE_MAX_BEATS`] beats (and, with heart rates
 //! ≥ 10 bpm, ≤ 6 s per beat) split over frames, "step one beat" by 20 s, a vena
 //! cava occlusion by its planned beats. What `window.haemolab` can ask for in one

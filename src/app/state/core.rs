@@ -7,12 +7,12 @@ use std::collections::{BTreeMap, VecDeque};
 use std::rc::Rc;
 
 use crate::sim::beat::{STEADY_STATE_TOLERANCE, ValveTimes};
+use crate::sim::manoeuvre::{Occlusion, ParamStep};
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
 use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, SettleReport, SimError, Simulation};
 
 use super::clock::now_ms;
-use super::manoeuvres::ManoeuvreState;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
 use super::trend::Trend;
@@ -125,6 +125,15 @@ pub fn timed_settle(netlist: Netlist, method: SettleMethod) -> Result<(Simulatio
     Ok((sim, report, now_ms() - start))
 }
 
+/// The manoeuvre state of a running core (gone with the core on a model or scenario change).
+#[derive(Clone, Debug, Default)]
+pub struct ManoeuvreState {
+    /// The vena cava occlusion in progress.
+    pub occlusion: Option<Occlusion>,
+    /// Afterload/inotrope steps, newest last; "back" undoes the newest.
+    pub steps: Vec<Vec<ParamStep>>,
+}
+
 /// The simulation, its scenario defaults and its traces.
 #[derive(Debug)]
 pub struct Core {
@@ -148,8 +157,6 @@ pub struct Core {
     pub frame: FrameStats,
     /// The vena cava occlusion in progress and the afterload/inotrope steps taken.
     pub manoeuvre: ManoeuvreState,
-    /// Commands from the scripting hook for the app (speed), applied after the frame with its own.
-    pub script: Vec<super::Command>,
     /// How the last jump to the steady state went.
     pub last_settle: Option<SettleReport>,
     /// The settle in progress, advanced frame by frame ([`Self::advance_settling`]).
@@ -196,7 +203,6 @@ impl Core {
             status: None,
             frame: FrameStats::default(),
             manoeuvre: ManoeuvreState::default(),
-            script: Vec::new(),
             last_settle: None,
             settling: None,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use super::compare::Baseline;
+use super::baseline::Baseline;
 use super::core::Core;
 use super::settings::PressureUnit;
 use super::share::traces_csv;

@@ -179,6 +179,40 @@ pub fn over(fg: Color32, bg: Color32) -> Color32 {
     Color32::from_rgb(mix(fg.r(), bg.r()), mix(fg.g(), bg.g()), mix(fg.b(), bg.b()))
 }
 
+/// The baseline's grey (dark enough to stay apart from every curve colour for
+/// deuteranopes and protanopes: `palette` tests).
+pub const BASELINE_GREY: Color32 = Color32::from_gray(110);
+/// Curve colours: Okabe & Ito's colour-blind-safe palette (vermillion, blue,
+/// bluish green, reddish purple, orange) and a dark brown; every pair stays
+/// ΔE00 ≥ 10 apart for deuteranopia and protanopia (`palette` tests).
+pub const COLORS: [Color32; 6] =
+    [VERMILLION, BLUE, BLUISH_GREEN, REDDISH_PURPLE, ORANGE, Color32::from_rgb(0x6b, 0x3e, 0x26)];
+/// Colour of loop `i` of `n` of an occlusion: from violet (first, full
+/// preload) to teal (last, most reduced).
+pub fn ramp_color(i: usize, n: usize) -> Color32 {
+    let t = if n > 1 { i as f32 / (n - 1) as f32 } else { 0.0 };
+    let (a, b): ([u8; 3], [u8; 3]) = ([0x7b, 0x3f, 0xb0], [0x12, 0xa4, 0x9c]);
+    let mix = |k: usize| (f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * t).round() as u8;
+    Color32::from_rgb(mix(0), mix(1), mix(2))
+}
+
+/// Heart rate's colour (the read-outs' quantities, strong).
+pub const HR_COLOR: Color32 = Color32::from_rgb(0xd6, 0x27, 0x28);
+/// MAP's colour.
+pub const MAP_COLOR: Color32 = Color32::from_rgb(0x1f, 0x4e, 0xb4);
+/// Stroke volume colour (Okabe–Ito bluish green, darkened for a projector).
+pub const SV_COLOR: Color32 = Color32::from_rgb(0x00, 0x80, 0x5e);
+/// The tilt marker's colour.
+pub const TILT_COLOR: Color32 = Color32::from_rgb(0x80, 0x80, 0x80);
+/// Effector colours: Okabe–Ito, without its yellow (invisible on a projected white).
+pub const EFFECTOR_COLORS: [Color32; 7] =
+    [ORANGE, SKY_BLUE, BLUISH_GREEN, BLUE, VERMILLION, REDDISH_PURPLE, Color32::from_rgb(0x70, 0x70, 0x70)];
+/// Colour of side A (violet: blue means the right ventricle everywhere else;
+/// distinguishable from B's orange in every common colour-vision deficiency).
+pub const COLOR_A: Color32 = Color32::from_rgb(0x7b, 0x3f, 0xb0);
+/// Colour of side B (orange).
+pub const COLOR_B: Color32 = Color32::from_rgb(0xe8, 0x6a, 0x00);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -224,9 +258,6 @@ mod tests {
 
     #[test]
     fn curve_colours_stay_apart_for_deuteranopia_and_protanopia() {
-        use super::super::plots::{BASELINE_GREY, COLORS, ramp_color};
-        use super::super::scenario_compare::{COLOR_A, COLOR_B};
-        use super::super::trend::{EFFECTOR_COLORS, HR_COLOR, MAP_COLOR, SV_COLOR};
         // Wiggers plots: any of the compartment colours may share a plot (LV,
         // RV, arteries, atria, septum, pericardium), and the baseline's grey.
         let names = ["LV", "RV", "artery", "atrium", "septum", "pericardium"];

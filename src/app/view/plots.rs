@@ -5,30 +5,16 @@
 use egui::{Color32, Ui};
 use egui_plot::{GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, PlotPoints, Points, Span, VLine};
 
-use super::HaemoApp;
-use super::commands::Command;
-use super::core::{BeatMark, Core};
-use super::palette;
-use super::traces::{Channel, Group, Heart, SAMPLE_INTERVAL_S, Source};
+use super::palette::{BASELINE_GREY, COLORS, ramp_color};
+use super::pieces::Pieces;
+use crate::app::commands::Command;
+use crate::app::state::core::{BeatMark, Core};
+use crate::app::state::traces::{Channel, Group, Heart, SAMPLE_INTERVAL_S, Source};
 use crate::sim::beat::ValveTimes;
 use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
-/// The baseline's grey (dark enough to stay apart from every curve colour for
-/// deuteranopes and protanopes: `palette` tests).
-pub const BASELINE_GREY: Color32 = Color32::from_gray(110);
-/// Curve colours: Okabe & Ito's colour-blind-safe palette (vermillion, blue,
-/// bluish green, reddish purple, orange) and a dark brown; every pair stays
-/// ΔE00 ≥ 10 apart for deuteranopia and protanopia (`palette` tests).
-pub const COLORS: [Color32; 6] = [
-    palette::VERMILLION,
-    palette::BLUE,
-    palette::BLUISH_GREEN,
-    palette::REDDISH_PURPLE,
-    palette::ORANGE,
-    Color32::from_rgb(0x6b, 0x3e, 0x26),
-];
 /// Phase shading: (name, colour).
 const PHASES: [(&str, Color32); 4] = [
     ("isovolumic contraction", Color32::from_rgba_premultiplied(60, 40, 0, 40)),
@@ -40,9 +26,9 @@ const PHASES: [(&str, Color32); 4] = [
 /// The names of phases 0 and 2 while a valve leaks (they are not isovolumic then).
 const LEAKING_PHASES: [&str; 2] = ["contraction, valves shut (leaking)", "relaxation, valves shut (leaking)"];
 
-impl HaemoApp {
+impl Pieces<'_> {
     /// Draws the PV loops above the stacked Wiggers plots.
-    pub(super) fn plots(&mut self, ui: &mut Ui) {
+    pub fn plots(&mut self, ui: &mut Ui) {
         let Ok(core) = self.core.try_borrow() else { return };
         let unit = self.settings.pressure_unit.symbol();
         let height = ui.available_height();
@@ -435,17 +421,8 @@ fn pv_key(ui: &mut Ui, core: &Core, baseline: bool, dark: bool) {
     });
 }
 
-/// Colour of loop `i` of `n` of an occlusion: from violet (first, full
-/// preload) to teal (last, most reduced).
-pub fn ramp_color(i: usize, n: usize) -> Color32 {
-    let t = if n > 1 { i as f32 / (n - 1) as f32 } else { 0.0 };
-    let (a, b): ([u8; 3], [u8; 3]) = ([0x7b, 0x3f, 0xb0], [0x12, 0xa4, 0x9c]);
-    let mix = |k: usize| (f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * t).round() as u8;
-    Color32::from_rgb(mix(0), mix(1), mix(2))
-}
-
 /// The occlusion's loops in a colour ramp, their end-systolic points and the fitted ESPVR.
-fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a super::traces::LoopFamily, dark: bool) {
+fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a crate::app::state::traces::LoopFamily, dark: bool) {
     let n = family.planned.max(family.loops.len());
     for (i, loop_) in family.loops.iter().enumerate() {
         plot.line(Line::new("occlusion loops", PlotPoints::Borrowed(loop_)).color(ramp_color(i, n)).width(1.5));
@@ -698,7 +675,7 @@ mod tests {
         use crate::sim::{Network, presets};
         for model in presets::model_names() {
             let network = Network::new(presets::model(model).unwrap()).unwrap();
-            let traces = super::super::traces::Traces::for_network(&network, false);
+            let traces = crate::app::state::traces::Traces::for_network(&network, false);
             let roles = network.roles();
             let all = channel_colors(roles, &traces.channels);
             // Within each plot of each heart's Wiggers diagram.

@@ -7,15 +7,15 @@
 
 use egui::{Color32, Pos2, RichText, Stroke, Ui, Vec2};
 
-use super::HaemoApp;
-use super::commands::Command;
-use super::palette;
 use super::reflex::ReflexSwitch;
-use super::ui::{ParamGroup, ParamRow, param_rows};
+use crate::app::commands::Command;
+use crate::app::view::Pieces;
+use crate::app::view::palette;
+
+pub use crate::app::view::widgets::{POSTURE_ELEMENTS, is_posture_element};
+use crate::app::view::widgets::{ParamGroup, ParamRow, param_rows};
 use crate::sim::elements::ControllerLaw;
 
-/// The posture's parameter prefixes (`tilt.angle`, `lbnp.pressure`, `sequestration.enabled`, …).
-pub const POSTURE_ELEMENTS: [&str; 3] = ["tilt", "lbnp", "sequestration"];
 /// The tilt angle's parameter.
 pub const TILT_PATH: &str = "tilt.angle";
 /// The LBNP level's parameter.
@@ -33,11 +33,6 @@ pub const ARTERIAL_LABEL: &str = "Arterial baroreflex";
 pub const CARDIOPULMONARY_LABEL: &str = "Cardiopulmonary reflex";
 /// Sequestration switch label.
 pub const SEQUESTRATION_LABEL: &str = "Sequestration (plasma into the tissues)";
-
-/// True if the parameter path belongs to the posture element.
-pub fn is_posture_element(element: &str) -> bool {
-    POSTURE_ELEMENTS.contains(&element)
-}
 
 /// What the panel shows.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,7 +54,7 @@ pub struct PostureView {
 }
 
 /// The panel's content (`None` on a model without a posture).
-pub fn posture_view(core: &super::core::Core) -> Option<PostureView> {
+pub fn posture_view(core: &crate::app::state::core::Core) -> Option<PostureView> {
     let network = core.sim.network();
     if !network.has_posture() {
         return None;
@@ -104,7 +99,7 @@ pub fn posture_view(core: &super::core::Core) -> Option<PostureView> {
     })
 }
 
-impl HaemoApp {
+impl Pieces<'_> {
     /// The Posture panel (nothing on a model without a posture).
     pub(super) fn posture_panel(&mut self, ui: &mut Ui) {
         let view = match self.core.try_borrow() {

@@ -9,7 +9,7 @@
 //!   egui moves a slider by one point of its rail per press);
 //! - shortcuts that yield to the focused widget (Space presses the focused
 //!   button, not play/pause; arrows move the focused slider) and Escape that
-//!   closes the help panel and the comparison ([`super::HaemoApp::handle_shortcuts`]).
+//!   closes the help panel and the comparison ([`crate::app::HaemoApp::handle_shortcuts`]).
 
 use egui::{Color32, Key, Response, Ui};
 

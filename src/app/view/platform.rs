@@ -4,10 +4,26 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
-use super::commands::Command;
+use crate::app::commands::Command;
 
 /// Commands produced outside a frame (file reads finishing on the web).
 pub type Inbox = Rc<RefCell<Vec<Command>>>;
+
+thread_local! {
+    /// Commands from the page's scripts (the scripting hook, the screen-reader
+    /// mirror) for the app, applied after its next frame with its own.
+    static SCRIPT: RefCell<Vec<Command>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Queues a command from the page's scripts for the app's next frame.
+pub fn queue_from_script(command: Command) {
+    SCRIPT.with(|s| s.borrow_mut().push(command));
+}
+
+/// Takes the commands the page's scripts queued.
+pub fn take_script() -> Vec<Command> {
+    SCRIPT.with(|s| std::mem::take(&mut *s.borrow_mut()))
+}
 
 /// Offers `bytes` as a download (web) or writes them to the working directory
 /// (desktop); returns where they went.
@@ -107,7 +123,7 @@ pub fn follow_hash_changes(_inbox: &Inbox, _ctx: &egui::Context) {
 pub fn pick_scenario_file(inbox: &Inbox) -> Result<(), String> {
     #[cfg(not(target_arch = "wasm32"))]
     {
-        let name = super::share::SCENARIO_FILE;
+        let name = crate::app::state::share::SCENARIO_FILE;
         let text = std::fs::read_to_string(name).map_err(|e| format!("could not read {name}: {e}"))?;
         inbox.borrow_mut().push(Command::LoadScenarioText(text));
         Ok(())

@@ -7,10 +7,10 @@
 
 use egui::{RichText, Ui};
 
-use super::HaemoApp;
-use super::commands::Command;
-use super::trend::effectors;
-use super::ui::{ParamGroup, ParamRow, param_rows};
+use crate::app::commands::Command;
+use crate::app::state::trend::effectors;
+use crate::app::view::Pieces;
+use crate::app::view::widgets::{ParamGroup, ParamRow, param_rows};
 use crate::sim::units::Unit;
 
 /// A controller's on/off switch key (0 freezes every effector).
@@ -52,7 +52,7 @@ pub struct ReflexView {
 
 /// The panel's content for every controller of the running model (empty
 /// without one).
-pub fn reflex_views(core: &super::core::Core) -> Vec<ReflexView> {
+pub fn reflex_views(core: &crate::app::state::core::Core) -> Vec<ReflexView> {
     let network = core.sim.network();
     let rows: Vec<ParamRow> = param_rows(core).into_iter().filter(|r| r.group == ParamGroup::Reflex).collect();
     let info = effectors(network);
@@ -107,7 +107,7 @@ pub fn reflex_views(core: &super::core::Core) -> Vec<ReflexView> {
         .collect()
 }
 
-impl HaemoApp {
+impl Pieces<'_> {
     /// The Reflex panel (nothing on a model without a controller).
     pub(super) fn reflex_panel(&mut self, ui: &mut Ui) {
         let (views, posture) = match self.core.try_borrow() {

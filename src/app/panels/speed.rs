@@ -3,13 +3,13 @@
 
 use egui::Ui;
 
-use super::HaemoApp;
-use super::commands::Command;
+use crate::app::commands::Command;
+use crate::app::view::Pieces;
 
 /// Simulated seconds per wall second offered as buttons.
 pub const SPEED_PRESETS: [f32; 4] = [1.0, 2.0, 5.0, 10.0];
 
-impl HaemoApp {
+impl Pieces<'_> {
     /// One selectable button per [`SPEED_PRESETS`] entry.
     pub(super) fn speed_presets(&mut self, ui: &mut Ui) {
         for s in SPEED_PRESETS {

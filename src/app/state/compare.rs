@@ -14,32 +14,22 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 
-use egui::{Color32, RichText, Ui};
-use egui_plot::{Line, LineStyle, Plot, PlotPoint, PlotPoints};
+use egui_plot::PlotPoint;
 
-use super::HaemoApp;
 use super::clock::now_ms;
-use super::commands::Command;
 use super::core::{CUSTOM, Core, DT, SETTLE_MAX_BEATS};
-use super::platform;
-use super::plots::{nice_axes, pv_plot};
-use super::readouts::{Kind, Readout, max_decimals, readouts_of, signed_text};
+use super::readouts::{Kind, Readout, max_decimals, readouts_of};
 use super::settings::PressureUnit;
 use super::share;
+use super::text::plain;
 use super::traces::SAMPLE_INTERVAL_S;
-use super::ui::plain;
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::presets;
 use crate::sim::units::{kpa_to_mmhg, mmhg_to_kpa};
 use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, Simulation};
 
-/// Colour of side A (violet: blue means the right ventricle everywhere else;
-/// distinguishable from B's orange in every common colour-vision deficiency).
-pub const COLOR_A: Color32 = Color32::from_rgb(0x7b, 0x3f, 0xb0);
 /// The kind of the ventricles' peak-pressure rows.
 const PRESSURE_KIND: Kind = Kind::Unit(crate::sim::units::Unit::Pressure);
-/// Colour of side B (orange).
-pub const COLOR_B: Color32 = Color32::from_rgb(0xe8, 0x6a, 0x00);
 /// Wall time the comparison may use per frame while computing \[ms\].
 pub const COMPARE_BUDGET_MS: f64 = 25.0;
 /// Beats a side runs at most looking for the steady state.
@@ -66,14 +56,6 @@ impl Side {
         match self {
             Side::A => "A",
             Side::B => "B",
-        }
-    }
-
-    /// The side's plot colour.
-    pub fn color(self) -> Color32 {
-        match self {
-            Side::A => COLOR_A,
-            Side::B => COLOR_B,
         }
     }
 }
@@ -562,7 +544,7 @@ impl Comparison {
     }
 
     /// Asks for a screenshot that [`Self::poll_screenshot`] crops to the view.
-    fn request_screenshot(&mut self, ctx: &egui::Context) {
+    pub(crate) fn request_screenshot(&mut self, ctx: &egui::Context) {
         self.screenshot_scale = ctx.pixels_per_point();
         let slot = self.screenshot.clone();
         let repaint = ctx.clone();
@@ -576,7 +558,7 @@ impl Comparison {
     }
 
     /// The PNG bytes of a screenshot that arrived (cropped to the view), if any.
-    fn poll_screenshot(&mut self) -> Option<Result<Vec<u8>, String>> {
+    pub(crate) fn poll_screenshot(&mut self) -> Option<Result<Vec<u8>, String>> {
         let image = self.screenshot.lock().ok()?.take()?;
         let s = self.screenshot_scale;
         let px = |v: f32| (v * s).round().max(0.0) as usize;
@@ -657,326 +639,4 @@ fn choice_key(choice: &Choice) -> String {
 /// A CSV field, quoted when it holds a comma, quote or line break.
 pub fn csv_text(text: &str) -> String {
     if text.contains([',', '"', '\n', '\r']) { format!("\"{}\"", text.replace('"', "\"\"")) } else { text.to_string() }
-}
-
-impl HaemoApp {
-    /// Applies one of the compare commands (the `// Compare (H4)` block).
-    pub(super) fn apply_compare(&mut self, ctx: Option<&egui::Context>, command: Command) {
-        let Ok(mut core) = self.core.try_borrow_mut() else { return };
-        match command {
-            Command::OpenCompare => {
-                let mut c = Comparison::open(&core);
-                c.set_kpa(self.settings.pressure_unit == PressureUnit::Kpa);
-                self.compare = Some(c);
-                core.info("comparing: computing both steady states…");
-            }
-            Command::CloseCompare => self.compare = None,
-            Command::SetCompareChoice { side, choice } => match &mut self.compare {
-                Some(c) if c.model == core.model => {
-                    c.set_choice(&core, side, choice);
-                    if let Some(e) = c.side(side).error() {
-                        let e = format!("comparison side {}: {e}", side.letter());
-                        core.error(e);
-                    }
-                }
-                _ => core.error("open the comparison of the running model first"),
-            },
-            Command::SwapCompare => {
-                if let Some(c) = &mut self.compare {
-                    c.swap();
-                }
-            }
-            Command::ExportCompareCsv => {
-                let result = match &self.compare {
-                    Some(c) => c.csv(self.settings.pressure_unit),
-                    None => Err("no comparison is open".into()),
-                };
-                match result.and_then(|csv| platform::save_file(CSV_FILE, "text/csv", csv.as_bytes())) {
-                    Ok(path) => core.info(format!("comparison CSV saved: {path}")),
-                    Err(e) => core.error(e),
-                }
-            }
-            Command::ExportComparePng => match (&mut self.compare, ctx) {
-                (Some(c), Some(ctx)) if !c.busy() => {
-                    c.request_screenshot(ctx);
-                    core.info("taking a picture of the comparison…");
-                }
-                (Some(_), Some(_)) => core.error("the comparison is still being computed"),
-                (Some(_), None) => core.error("pictures need a running window"),
-                (None, _) => core.error("no comparison is open"),
-            },
-            _ => {}
-        }
-    }
-
-    /// Per-frame work of the comparison (from `tick`): follow a model change,
-    /// compute within the budget, save an arrived screenshot.
-    pub(super) fn advance_compare(&mut self) {
-        let Some(c) = &mut self.compare else { return };
-        let Ok(mut core) = self.core.try_borrow_mut() else { return };
-        if c.model != core.model {
-            // Another model (a model switch, a link, a file): start over on it.
-            let kpa = c.kpa;
-            let mut fresh = Comparison::open(&core);
-            fresh.set_kpa(kpa);
-            *c = fresh;
-        }
-        if c.busy() && c.advance(COMPARE_BUDGET_MS) {
-            match (c.a.error(), c.b.error()) {
-                (Some(e), _) => core.error(format!("comparison side A: {e}")),
-                (_, Some(e)) => core.error(format!("comparison side B: {e}")),
-                _ => core.info("comparison ready"),
-            }
-        }
-        if let Some(png) = c.poll_screenshot() {
-            match png.and_then(|png| {
-                let kb = png.len().div_ceil(1024);
-                platform::save_file(PNG_FILE, "image/png", &png).map(|p| format!("{p}, {kb} kB"))
-            }) {
-                Ok(path) => core.info(format!("comparison picture saved: {path}")),
-                Err(e) => core.error(e),
-            }
-        }
-    }
-
-    /// Whether the comparison still computes (the app keeps repainting meanwhile).
-    pub fn compare_busy(&self) -> bool {
-        self.compare.as_ref().is_some_and(Comparison::busy)
-    }
-
-    /// The toolbar's "Compare" toggle.
-    pub(super) fn compare_button(&mut self, ui: &mut Ui) {
-        let open = self.compare.is_some();
-        if ui
-            .selectable_label(open, "Compare")
-            .on_hover_text("compare two scenarios of this model side by side, with a table and export")
-            .clicked()
-        {
-            self.queue.push(if open { Command::CloseCompare } else { Command::OpenCompare });
-        }
-    }
-
-    /// What the pickers offer: (choice, title).
-    fn compare_choices(&mut self, model: &str) -> Vec<(Choice, String)> {
-        let mut out = vec![(Choice::Current, "Current settings".to_string())];
-        out.push((Choice::Scenario(presets::HEALTHY.into()), "Healthy".into()));
-        out.extend(self.scenarios(model).iter().map(|s| (Choice::Scenario(s.name.clone()), plain(&s.title))));
-        out
-    }
-
-    /// The comparison view (in place of the live plots).
-    pub(super) fn compare_view(&mut self, ui: &mut Ui) {
-        let Some(model) = self.compare.as_ref().map(|c| c.model.clone()) else { return };
-        let choices = self.compare_choices(&model);
-        let unit = self.settings.pressure_unit;
-        let stale = match (self.core.try_borrow(), &self.compare) {
-            (Ok(core), Some(c)) => c.current_is_stale(&core),
-            _ => false,
-        };
-        let mut commands = Vec::new();
-        let Some(c) = &self.compare else { return };
-        let top = ui.max_rect();
-        ui.horizontal_wrapped(|ui| {
-            ui.heading(format!("Compare · {model}"));
-            ui.separator();
-            for side in [Side::A, Side::B] {
-                let s = c.side(side);
-                ui.label(RichText::new(side.letter()).strong().color(side.color()));
-                let shown = choices.iter().find(|(ch, _)| *ch == s.choice).map_or(s.title.clone(), |(_, t)| t.clone());
-                egui::ComboBox::new(("compare_pick", side.letter()), "").selected_text(shown).show_ui(ui, |ui| {
-                    for (choice, title) in &choices {
-                        if ui.selectable_label(*choice == s.choice, title).clicked() {
-                            commands.push(Command::SetCompareChoice { side, choice: choice.clone() });
-                        }
-                    }
-                });
-            }
-            if ui.button("Swap A/B").on_hover_text("Δ is B - A").clicked() {
-                commands.push(Command::SwapCompare);
-            }
-            ui.separator();
-            if ui.button("Export CSV").on_hover_text("the table (and both PV loops) as CSV").clicked() {
-                commands.push(Command::ExportCompareCsv);
-            }
-            if ui.button("Export PNG").on_hover_text("a picture of this comparison").clicked() {
-                commands.push(Command::ExportComparePng);
-            }
-            if ui.button("Close").clicked() {
-                commands.push(Command::CloseCompare);
-            }
-        });
-        if stale {
-            ui.horizontal(|ui| {
-                ui.label(RichText::new("The running scenario changed since \"current\" was captured.").italics());
-                if ui.button("Update current").clicked() {
-                    for side in [Side::A, Side::B].into_iter().filter(|s| c.side(*s).choice == Choice::Current) {
-                        commands.push(Command::SetCompareChoice { side, choice: Choice::Current });
-                    }
-                }
-            });
-        }
-        ui.columns(2, |cols| {
-            for (col, side) in cols.iter_mut().zip([Side::A, Side::B]) {
-                let s = c.side(side);
-                col.label(RichText::new(format!("{}: {}", side.letter(), s.title)).strong().color(side.color()));
-                let short = one_line(&s.description, 150);
-                col.label(short).on_hover_text(&s.description);
-                let status = s.status_text();
-                if s.error().is_some() {
-                    col.colored_label(Color32::from_rgb(0xd0, 0x30, 0x30), status);
-                } else if s.busy() {
-                    col.horizontal(|ui| {
-                        ui.spinner();
-                        ui.small(status);
-                    });
-                } else {
-                    col.small(status);
-                }
-            }
-        });
-        ui.separator();
-        let (a, b) = (c.a.result(), c.b.result());
-        let p_unit = unit.symbol();
-        let width = ui.available_width();
-        let height = ui.available_height();
-        let table_width = (width * 0.5).clamp(340.0, 640.0);
-        let plots_width = (width - table_width - 16.0).max(200.0);
-        ui.horizontal_top(|ui| {
-            ui.vertical(|ui| {
-                ui.set_width(plots_width);
-                let n_pv = a.map_or(0, |r| r.pv.len()).max(b.map_or(0, |r| r.pv.len()));
-                let pv_height = (height * 0.52).max(180.0);
-                ui.horizontal(|ui| {
-                    for k in 0..n_pv {
-                        let chamber = a.or(b).and_then(|r| r.pv.get(k)).map_or("LV".to_string(), |c| c.label.clone());
-                        // No legend: it would cover the loops; the coloured A/B
-                        // headings above name the scenarios.
-                        let width = plots_width / n_pv as f32 - 6.0;
-                        pv_plot(("compare_pv", k), width, pv_height, format!("{chamber} pressure [{p_unit}]")).show(
-                            ui,
-                            |plot| {
-                                for (side, r) in [(Side::A, a), (Side::B, b)] {
-                                    let Some(curve) = r.and_then(|r| r.pv.get(k)) else { continue };
-                                    let name = format!("{}: {}", side.letter(), c.side(side).title);
-                                    plot.line(
-                                        Line::new(name, PlotPoints::Borrowed(&curve.points))
-                                            .color(side.color())
-                                            .width(3.0),
-                                    );
-                                }
-                            },
-                        );
-                    }
-                });
-                if n_pv == 0 && a.is_some() {
-                    ui.label("This model has no ventricle: no pressure–volume loop.");
-                }
-                // A caption instead of a legend (which would cover the curves).
-                let traces = a.or(b).map(|r| r.pressures.as_slice()).unwrap_or(&[]);
-                ui.horizontal_wrapped(|ui| {
-                    ui.label("Over one beat:");
-                    if let Some((first, rest)) = traces.split_first() {
-                        ui.label(RichText::new(format!("solid = {}", first.label)).strong());
-                        if !rest.is_empty() {
-                            let names: Vec<&str> = rest.iter().map(|c| c.label.as_str()).collect();
-                            ui.label(RichText::new(format!("dashed = {}", names.join(", "))).strong());
-                        }
-                    }
-                    ui.label("·");
-                    ui.label(RichText::new("A").strong().color(Side::A.color()));
-                    ui.label(RichText::new("B").strong().color(Side::B.color()));
-                });
-                nice_axes(Plot::new("compare_pressure"))
-                    .height((ui.available_height() - 8.0).max(140.0))
-                    .x_axis_label("time from the beat's start [s]")
-                    .y_axis_label(format!("pressure [{p_unit}]"))
-                    .include_x(0.0)
-                    .include_y(0.0)
-                    .show(ui, |plot| {
-                        for (side, r) in [(Side::A, a), (Side::B, b)] {
-                            let Some(r) = r else { continue };
-                            for (k, curve) in r.pressures.iter().enumerate() {
-                                let style = if k == 0 { LineStyle::Solid } else { LineStyle::dashed_loose() };
-                                plot.line(
-                                    Line::new(
-                                        if k == 0 {
-                                            format!("{}: {}", side.letter(), curve.label)
-                                        } else {
-                                            format!("{}: {} (dashed)", side.letter(), curve.label)
-                                        },
-                                        PlotPoints::Borrowed(&curve.points),
-                                    )
-                                    .color(side.color())
-                                    .style(style)
-                                    .width(if k == 0 { 3.0 } else { 2.0 }),
-                                );
-                            }
-                        }
-                    });
-            });
-            ui.vertical(|ui| {
-                ui.set_width(table_width);
-                egui::ScrollArea::both().id_salt("compare_table").auto_shrink([false, false]).show(ui, |ui| {
-                    compare_table(ui, &c.rows(unit), c.busy());
-                });
-            });
-        });
-        let shown = egui::Rect::from_min_max(top.min, ui.min_rect().max.max(top.min));
-        if let Some(c) = &mut self.compare {
-            c.shown_rect = Some(shown);
-        }
-        self.queue.extend(commands);
-    }
-}
-
-/// The read-out table: read-out | unit | A | B | Δ (B - A) | Δ %.
-fn compare_table(ui: &mut Ui, rows: &[Readout], busy: bool) {
-    if rows.is_empty() {
-        ui.label(if busy { "computing both steady states…" } else { "no table: a side could not be computed" });
-        return;
-    }
-    egui::Grid::new("compare_table_grid").striped(true).num_columns(6).spacing([8.0, 6.0]).show(ui, |ui| {
-        for (text, color) in [
-            ("read-out", None),
-            ("unit", None),
-            ("A", Some(COLOR_A)),
-            ("B", Some(COLOR_B)),
-            ("Δ (B-A)", None),
-            ("Δ %", None),
-        ] {
-            let t = RichText::new(text).strong();
-            ui.label(color.map_or(t.clone(), |c| t.color(c)));
-        }
-        ui.end_row();
-        for r in rows {
-            ui.label(RichText::new(r.label).strong());
-            ui.label(r.unit);
-            let side = |v: Option<f64>| Readout { value: v, ..r.clone() }.value_text();
-            ui.label(RichText::new(side(r.baseline)).monospace());
-            ui.label(RichText::new(r.value_text()).monospace());
-            let decimals = if r.points { r.decimals + 1 } else { r.decimals };
-            let signed = r.delta.map_or("—".to_string(), |d| signed_text(d, decimals));
-            let signed = if r.points && r.delta.is_some() { format!("{signed} pts") } else { signed };
-            ui.label(RichText::new(signed).monospace());
-            let pct = r.percent.map_or("—".to_string(), |p| format!("{} %", signed_text(p, 1)));
-            // Large changes stand out on a projector.
-            let big = r.percent.is_some_and(|p| p.abs() >= 10.0);
-            let pct = RichText::new(pct).monospace();
-            ui.label(if big { pct.strong() } else { pct });
-            ui.end_row();
-        }
-    });
-}
-
-/// The first `max` characters of a text on one line (… when cut).
-fn one_line(text: &str, max: usize) -> String {
-    let flat: String = text.split_whitespace().collect::<Vec<_>>().join(" ");
-    if flat.chars().count() <= max {
-        return flat;
-    }
-    let mut cut: String = flat.chars().take(max).collect();
-    if let Some(i) = cut.rfind(' ') {
-        cut.truncate(i);
-    }
-    format!("{cut} …")
 }
