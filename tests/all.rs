@@ -11,6 +11,9 @@
 // helpers are compiled once per file that uses them.
 #![allow(clippy::duplicate_mod)]
 
+#[path = "architecture.rs"]
+mod architecture;
+
 #[path = "batch.rs"]
 mod batch;
 #[path = "budgets.rs"]

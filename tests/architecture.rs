@@ -16,7 +16,7 @@
 //!   with `use` (a re-export like `sim::Network`) is followed to the file that
 //!   defines it.
 //!
-//! `HAEMOLAB_ARCH_SRC=/some/checkout/src cargo test --test architecture` checks
+//! `HAEMOLAB_ARCH_SRC=/some/checkout/src cargo test --test all architecture::` checks
 //! another tree (that is how the old, single-folder app was seen to fail).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
