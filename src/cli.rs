@@ -11,8 +11,11 @@
 //!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N]
 //! haemolab batch --model <M> [--scenario NAME] (--samples FILE.csv | --grid NAME=LO:HI:N ...)
 //!                [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
+//! haemolab steady-states [--write] [--out FILE]
 //! haemolab models
 //! ```
+//! `steady-states` settles every built-in model × scenario as the app does
+//! and writes the states the app opens on ([`crate::sim::steady_states`]).
 //! `batch` runs every row to the steady state as `simulate` does
 //! ([`crate::batch`]) and writes a CSV (or Parquet) of the parameters, status,
 //! reason and metrics; a progress bar and a summary go to stderr.
@@ -186,8 +189,9 @@ pub fn run(args: &[String]) -> Result<String, CliError> {
         Some("models") => Ok(models_text()),
         Some("fit") => fit(&args[1..]),
         Some("batch") => batch(&args[1..]),
+        Some("steady-states") => steady_states(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
-        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit or models)"))),
+        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit, steady-states or models)"))),
     }
 }
 
@@ -214,6 +218,11 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                        reason and the metrics of simulate, as CSV (stdout without --out)
                        or Parquet; --max-beats bounds each row's settle (default 2000,
                        as simulate; a row that needs more is not_converged)
+  haemolab steady-states [--write] [--out FILE]
+                       settle every model × scenario as the app does and print, per
+                       state, the settle's and the restore's wall time; --write saves
+                       them to assets/steady-states.json (or FILE), which the app
+                       opens on (run from the repository's root, then rebuild)
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -1030,4 +1039,82 @@ fn batch(args: &[String]) -> Result<String, CliError> {
         }
         _ => csv(),
     }
+}
+
+/// `steady-states`: every model × scenario settled as the app settles it
+/// ([`steady_states::compute`]); a table of the settle's wall time and of
+/// restoring the state ([`steady_states::restore`] and the two beats the
+/// app then shows) on stdout; `--write` saves the file the app compiles in.
+fn steady_states(args: &[String]) -> Result<String, CliError> {
+    use crate::sim::steady_states;
+    let mut flags = Flags::new(args);
+    let mut out: Option<String> = None;
+    let mut write = false;
+    while let Some(flag) = flags.next_flag() {
+        match flag {
+            "--write" => write = true,
+            "--out" => {
+                out = Some(flags.value(flag, "a file name")?);
+                write = true;
+            }
+            other => return Err(usage(format!("steady-states: unknown flag \"{other}\" (use --write or --out FILE)"))),
+        }
+    }
+    let mut table = String::from(
+        "model\tscenario\tconverged\tmethod\tbeats\tsettle_ms\trestore_ms\thistory_passes\tfinish_beats\tchange\n",
+    );
+    let mut failed = Vec::new();
+    let mut total = (0.0, 0.0);
+    let mut timed = Instant::now();
+    let file = steady_states::compute_all(|entry, report| {
+        let settle_ms = timed.elapsed().as_secs_f64() * 1e3;
+        let started = Instant::now();
+        let restored = presets::model_with_scenario(&entry.model, Some(&entry.scenario))
+            .map_err(|e| e.to_string())
+            .and_then(|n| Simulation::new(n, steady_states::SCHEME, steady_states::DT).map_err(|e| e.to_string()))
+            .and_then(|mut sim| {
+                let r = steady_states::restore(&mut sim, entry)?;
+                sim.run_beats(2).map_err(|e| e.to_string())?;
+                Ok((r, sim.last_beat().map_or(f64::NAN, |b| b.periodicity_error)))
+            });
+        let restore_ms = started.elapsed().as_secs_f64() * 1e3;
+        let finish = match &restored {
+            Ok((r, change)) => format!("{}\t{}\t{change:.1e}", r.history_passes, r.finish_beats),
+            Err(e) => {
+                failed.push(format!("{} / {}: {e}", entry.model, entry.scenario));
+                "failed".into()
+            }
+        };
+        total = (total.0 + settle_ms, total.1 + restore_ms);
+        let _ = writeln!(
+            table,
+            "{}\t{}\t{}\t{}\t{}\t{settle_ms:.1}\t{restore_ms:.2}\t{finish}",
+            entry.model,
+            entry.scenario,
+            entry.converged,
+            report.method.name(),
+            report.beats,
+        );
+        eprint!(".");
+        timed = Instant::now();
+    })
+    .map_err(|e| CliError { message: e, code: 1 })?;
+    eprintln!();
+    let _ = writeln!(
+        table,
+        "# {} states: settling all {:.0} ms, restoring all {:.1} ms",
+        file.states.len(),
+        total.0,
+        total.1
+    );
+    if !failed.is_empty() {
+        return Err(CliError { message: format!("a stored state does not restore: {}", failed.join("; ")), code: 1 });
+    }
+    if write {
+        let path = out.unwrap_or_else(|| steady_states::PATH.to_string());
+        std::fs::write(&path, steady_states::to_json(&file))
+            .map_err(|e| CliError { message: format!("could not write {path}: {e} (run from the repository's root, or give --out)"), code: 1 })?;
+        let _ = writeln!(table, "# written to {path}: rebuild for the app to use them");
+    }
+    Ok(table)
 }

@@ -238,7 +238,8 @@ impl HaemoLabHook {
     }
 
     /// `{"frame_cpu_ms", "sim_ms", "frames", "fps", "steps", "speed", "open_ms",
-    /// "first_frame_at_ms", "settling"}` of the running app (a running settle
+    /// "first_frame_at_ms", "first_frame_beat", "first_frame_trend",
+    /// "first_frame_settling", "settling"}` of the running app (a running settle
     /// job goes on: `settling` says whether one runs).
     #[wasm_bindgen(js_name = frameStats)]
     pub fn frame_stats(&self) -> String {
@@ -254,6 +255,9 @@ impl HaemoLabHook {
                 "speed": f.speed,
                 "open_ms": f.open_ms,
                 "first_frame_at_ms": f.first_frame_at_ms,
+                "first_frame_beat": f.first_frame_beat,
+                "first_frame_trend": f.first_frame_trend,
+                "first_frame_settling": f.first_frame_settling,
             })
             .to_string()
         })

@@ -9,6 +9,7 @@ use std::rc::Rc;
 use crate::sim::beat::{STEADY_STATE_TOLERANCE, ValveTimes};
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
+use crate::sim::steady_states;
 use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, SettleReport, SimError, Simulation};
 
 use super::clock::now_ms;
@@ -41,12 +42,12 @@ struct Settling {
     announce: bool,
 }
 
-/// Step size of the live simulation \[s\].
-pub const DT: f64 = 1e-4;
+/// Step size of the live simulation \[s\] (the shipped steady states' step).
+pub const DT: f64 = steady_states::DT;
 /// Scenario name of a netlist loaded from a file or link.
 pub const CUSTOM: &str = "custom";
 /// Beats run at most by "jump to steady state".
-pub const SETTLE_MAX_BEATS: u64 = 500;
+pub const SETTLE_MAX_BEATS: u64 = steady_states::MAX_BEATS;
 /// Beats run at most by "step one beat" before giving up (a stopped heart never ends a beat).
 const STEP_BEAT_MAX_S: f64 = 20.0;
 /// Beat-to-beat change below which the read-outs show "steady".
@@ -100,6 +101,13 @@ pub struct FrameStats {
     pub open_ms: f64,
     /// Clock time of the first frame \[ms\] (web: since the page's navigation started).
     pub first_frame_at_ms: f64,
+    /// What the first frame drew: a whole beat of traces (the PV loop and
+    /// the Wiggers diagram) ...
+    pub first_frame_beat: bool,
+    /// ... the trend's samples ...
+    pub first_frame_trend: usize,
+    /// ... and whether a settle job was still running.
+    pub first_frame_settling: bool,
 }
 
 /// A fresh simulation of `netlist` (its initial state, the app's scheme and
@@ -455,6 +463,46 @@ impl Core {
         self.settled(settled)
     }
 
+    /// Opens on the shipped steady state of the running netlist if there is
+    /// one ([`steady_states::find`]: an unchanged built-in model or
+    /// scenario): restores it, shows two recorded beats of it and fills the
+    /// trend strip with its values, at once. False (nothing changes) if none
+    /// is stored or it cannot be restored; the caller then settles.
+    pub fn open_stored(&mut self) -> bool {
+        let Some(entry) = steady_states::find(self.sim.network().netlist()) else { return false };
+        let start = now_ms();
+        let mut sim = self.sim.clone();
+        let Ok(restored) = steady_states::restore(&mut sim, entry) else { return false };
+        self.settling = None;
+        self.cancel_occlusion();
+        self.sim = sim;
+        self.last_settle = Some(SettleReport {
+            method: if self.sim.network().has_controllers() { SettleMethod::Reflex } else { SettleMethod::Shooting },
+            converged: restored.converged,
+            beats: restored.finish_beats,
+            note: Some("restored from the shipped steady state".into()),
+            ..SettleReport::default()
+        });
+        self.restart_traces();
+        if let Err(e) = self.step_beat().and_then(|()| self.step_beat()) {
+            self.error(e);
+            return true;
+        }
+        if restored.converged {
+            self.fill_trend();
+        }
+        self.frame.open_ms = now_ms() - start;
+        true
+    }
+
+    /// The trend strip over its whole window: the steady state's beat
+    /// repeated back in time (a periodic orbit's past), before the beats run.
+    fn fill_trend(&mut self) {
+        if let Some(beat) = self.sim.last_beat().cloned() {
+            self.trend.fill_before(&beat);
+        }
+    }
+
     /// Starts [`Self::settle`] as a job that [`Self::advance_settling`] runs a
     /// step budget at a time (the tab stays responsive). `announce`: on
     /// success say whether it converged (the Steady-state command); otherwise
@@ -582,6 +630,9 @@ impl Core {
         self.restart_traces();
         self.step_beat()?;
         self.step_beat()?;
+        if converged {
+            self.fill_trend();
+        }
         Ok(converged)
     }
 

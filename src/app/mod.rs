@@ -662,9 +662,14 @@ fn restore_core(settings: &Settings, split: bool) -> Result<Core, String> {
 /// the first frame, not an empty plot and a settling first beat in front of a
 /// lecture hall), and so does every model, scenario, link or file it loads and
 /// a reset (parameter changes do not settle: their transient is the lesson);
-/// if it cannot settle, it opens as it is and says why. `split`: as a job
-/// the frames advance ([`Core::start_settling`]).
+/// if it cannot settle, it opens as it is and says why. A built-in model or
+/// scenario as shipped opens on its stored steady state at once
+/// ([`Core::open_stored`]); anything else settles, `split`: as a job the
+/// frames advance ([`Core::start_settling`]).
 fn open_settled(core: &mut Core, split: bool) {
+    if core.open_stored() {
+        return;
+    }
     if split {
         core.start_settling(false);
         return;
@@ -697,6 +702,14 @@ impl eframe::App for HaemoApp {
         let dt = self.last_logic_ms.map_or(0.0, |t| (now - t) / 1000.0);
         self.last_logic_ms = Some(now);
         self.tick(dt);
+        if let Ok(mut core) = self.core.try_borrow_mut()
+            && core.frame.frames == 1
+        {
+            // What the first frame is about to draw (the e2e's first-frame check).
+            core.frame.first_frame_beat = core.last_beat_range().is_some();
+            core.frame.first_frame_trend = core.trend.len();
+            core.frame.first_frame_settling = core.is_settling();
+        }
         let settling = self.core.try_borrow().is_ok_and(|c| c.is_settling());
         if self.settings.playing || self.compare_busy() || settling {
             ctx.request_repaint();

@@ -238,6 +238,42 @@ impl Trend {
         }
     }
 
+    /// Fills the window before the first sample (or before `beat`'s end if
+    /// empty) with `beat` repeated back in time, one sample a beat period,
+    /// no further back than time 0: the strip of a periodic steady state,
+    /// which has always looked like this (opening on one, or after a settle).
+    pub fn fill_before(&mut self, beat: &BeatSummary) {
+        let period = beat.duration;
+        if !(period > 0.0) {
+            return;
+        }
+        let first = self.hr.as_slice().first().map_or(beat.start_time + period, |p| p.x);
+        let from = (first - self.window_s).max(0.0);
+        let room = TREND_CAPACITY.saturating_sub(self.len());
+        let n = (((first - from) / period).floor().max(0.0) as usize).min(room);
+        if n == 0 {
+            return;
+        }
+        let kept = self.clone();
+        self.clear();
+        let mut past = beat.clone();
+        for k in (1..=n).rev() {
+            past.start_time = first - (k as f64 + 1.0) * period;
+            self.push_beat(&past);
+        }
+        let again = |to: &mut Ring, from: &Ring| {
+            for p in from.as_slice() {
+                to.push(p.x, p.y);
+            }
+        };
+        again(&mut self.hr, &kept.hr);
+        again(&mut self.map, &kept.map);
+        again(&mut self.sv, &kept.sv);
+        for (to, from) in self.effectors.iter_mut().zip(&kept.effectors) {
+            again(&mut to.ring, &from.ring);
+        }
+    }
+
     /// Beats held.
     pub fn len(&self) -> usize {
         self.hr.len()

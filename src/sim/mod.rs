@@ -20,6 +20,7 @@ pub mod protocol;
 pub mod schemes;
 pub mod shooting;
 pub mod simulation;
+pub mod steady_states;
 pub mod units;
 
 pub use beat::BeatSummary;

@@ -5,6 +5,8 @@
 //! and pressure and every connection's flow and valve mode, all named by the
 //! netlist so outputs explain themselves (`lv_p_mmhg`, `av_q_ml_s`).
 
+use serde::{Deserialize, Serialize};
+
 use super::driver::BeatClock;
 use super::elements::{
     CES_FLOOR_LV, CES_FLOOR_RV, CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw,
@@ -1232,6 +1234,67 @@ const CONTROLLED_RESISTANCE: (f64, f64) = super::elements::default_range(Unit::R
 /// The range of a controlled unstressed volume \[ml\].
 const CONTROLLED_VOLUME: (f64, f64) = super::elements::default_range(Unit::Volume, ParamScale::NonNegative);
 
+/// A controller's update writing its targets (every effector not frozen):
+/// Σ basal + Δθ of each target's effectors, within the target's range.
+fn write_targets(
+    c: &Controller,
+    st: &ControllerState,
+    laws: &mut [CompartmentLaw],
+    conns: &mut [ConnectionLaw],
+    netlist: &mut Netlist,
+    clock: &mut BeatClock,
+) {
+    for (target, effectors) in &c.targets {
+        if effectors.iter().all(|&k| c.frozen(k)) {
+            continue;
+        }
+        let value: f64 = effectors
+            .iter()
+            .map(|&k| c.law.effectors[k].basal.unwrap_or(0.0) + st.delta.get(k).copied().unwrap_or(0.0))
+            .sum();
+        match *target {
+            ControlTarget::ChamberEes(i) => {
+                let v = value.clamp(CONTROLLED_ELASTANCE.0, CONTROLLED_ELASTANCE.1);
+                if let CompartmentLaw::Chamber(x) = &mut laws[i] {
+                    x.ees = v;
+                }
+                if let CompartmentLaw::Chamber(x) = &mut netlist.compartments[i].law {
+                    x.ees = v;
+                }
+            }
+            ControlTarget::Resistance(j) => {
+                let v = value.clamp(CONTROLLED_RESISTANCE.0, CONTROLLED_RESISTANCE.1);
+                for law in [&mut conns[j], &mut netlist.connections[j].law] {
+                    if let Some(r) = law.resistance_mut() {
+                        *r = v;
+                    }
+                }
+            }
+            ControlTarget::UnstressedVolume(i) => {
+                let v = value.clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
+                for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                    if let Some(u) = law.unstressed_volume_mut() {
+                        *u = v;
+                    }
+                }
+            }
+            // A non-finite effector value (extreme gains) is not
+            // applied: f64::clamp would pass a NaN through, and a NaN
+            // heart period never ends its beat. The health check at the
+            // beat's end then finds the controller's NaN and rolls back.
+            _ if !value.is_finite() => {}
+            ControlTarget::HeartPeriod => {
+                let period = value.clamp(MIN_HEART_PERIOD_S, MAX_HEART_PERIOD_S);
+                netlist.heart_rate_bpm = 60.0 / period;
+                // Ursino's activation is a function of the phase u and
+                // the current period: t_b = u·T(t).
+                clock.beat_period = period;
+                clock.time_in_beat = clock.phase * period;
+            }
+        }
+    }
+}
+
 impl Controller {
     /// Effector `k` holds its value (reflex frozen, effector off, or its
     /// target is the heart period and that is frozen).
@@ -1274,6 +1337,20 @@ impl Controller {
 }
 
 impl Network {
+    /// A history of controller `k` (f_es, f_ev) whose last push was `value`
+    /// at `time` and whose grid samples are `at(t)`, as long as its longest
+    /// delay needs (`None`: no such controller).
+    pub fn controller_history(
+        &self,
+        k: usize,
+        time: f64,
+        value: [f64; 2],
+        at: impl Fn(f64) -> [f64; 2],
+    ) -> Option<DelayLine> {
+        let c = self.controllers.get(k)?;
+        Some(DelayLine::from_fn(time, value, c.law.longest_delay(), at))
+    }
+
     /// How many controllers keep their state in [`State::controllers`]
     /// (the carotid baroreflexes; a Heldt reflex keeps its own).
     pub fn controller_state_count(&self) -> usize {
@@ -1383,55 +1460,16 @@ impl Network {
             let h = std::mem::take(&mut st.since_update);
             let p_cs = c.sinus_pressure_at(&state.pressures);
             c.law.step(&c.rates, st, p_cs, state.time, h, |k| c.frozen(k));
-            for (target, effectors) in &c.targets {
-                if effectors.iter().all(|&k| c.frozen(k)) {
-                    continue;
-                }
-                let value: f64 = effectors
-                    .iter()
-                    .map(|&k| c.law.effectors[k].basal.unwrap_or(0.0) + st.delta.get(k).copied().unwrap_or(0.0))
-                    .sum();
-                match *target {
-                    ControlTarget::ChamberEes(i) => {
-                        let v = value.clamp(CONTROLLED_ELASTANCE.0, CONTROLLED_ELASTANCE.1);
-                        if let CompartmentLaw::Chamber(x) = &mut laws[i] {
-                            x.ees = v;
-                        }
-                        if let CompartmentLaw::Chamber(x) = &mut netlist.compartments[i].law {
-                            x.ees = v;
-                        }
-                    }
-                    ControlTarget::Resistance(j) => {
-                        let v = value.clamp(CONTROLLED_RESISTANCE.0, CONTROLLED_RESISTANCE.1);
-                        for law in [&mut conns[j], &mut netlist.connections[j].law] {
-                            if let Some(r) = law.resistance_mut() {
-                                *r = v;
-                            }
-                        }
-                    }
-                    ControlTarget::UnstressedVolume(i) => {
-                        let v = value.clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
-                        for law in [&mut laws[i], &mut netlist.compartments[i].law] {
-                            if let Some(u) = law.unstressed_volume_mut() {
-                                *u = v;
-                            }
-                        }
-                    }
-                    // A non-finite effector value (extreme gains) is not
-                    // applied: f64::clamp would pass a NaN through, and a NaN
-                    // heart period never ends its beat. The health check at the
-                    // beat's end then finds the controller's NaN and rolls back.
-                    _ if !value.is_finite() => {}
-                    ControlTarget::HeartPeriod => {
-                        let period = value.clamp(MIN_HEART_PERIOD_S, MAX_HEART_PERIOD_S);
-                        netlist.heart_rate_bpm = 60.0 / period;
-                        // Ursino's activation is a function of the phase u and
-                        // the current period: t_b = u·T(t).
-                        state.clock.beat_period = period;
-                        state.clock.time_in_beat = state.clock.phase * period;
-                    }
-                }
-            }
+            write_targets(c, st, laws, conns, netlist, &mut state.clock);
+        }
+    }
+
+    /// Writes every carotid baroreflex's targets from the effectors in
+    /// `state` (what its last update wrote): a restored state's parameters.
+    fn write_controller_targets(&mut self, state: &mut State) {
+        let Self { controllers, laws, conns, netlist, .. } = self;
+        for (c, st) in controllers.iter().zip(state.controllers.iter()) {
+            write_targets(c, st, laws, conns, netlist, &mut state.clock);
         }
     }
 
@@ -1666,6 +1704,136 @@ struct ReflexRuntime {
     /// Time since the last sample \[s\] (∞ once the interpolation has ended).
     since_sample: f64,
     memory: HeldtReflexState,
+}
+
+/// What a shipped steady state keeps of Heldt's reflex
+/// ([`super::steady_states`]); the rest follows from the model. The
+/// 60-s error histories are kept as their means (their 960 samples each
+/// would make the shipped file 30 times larger; the settle tolerance of a
+/// sampled reflex, 1e-3, allows it).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReflexSnapshot {
+    /// What the reflex adds to each bed's resistance and venous V0, and to the Ces (LV, RV).
+    pub offset_r: Vec<f64>,
+    /// (see `offset_r`)
+    pub offset_v0: Vec<f64>,
+    /// (see `offset_r`)
+    pub offset_ces: [f64; 2],
+    /// The interpolation of the R and V0 offsets between two samples: from ...
+    pub from_r: Vec<f64>,
+    /// (see `from_r`)
+    pub from_v0: Vec<f64>,
+    /// ... to.
+    pub to_r: Vec<f64>,
+    /// (see `to_r`)
+    pub to_v0: Vec<f64>,
+    /// Time since the last sample \[s\] (`None`: the interpolation has ended).
+    pub since_sample: Option<f64>,
+    /// The open bin: its time \[s\] and ∫P dt (arterial, CP).
+    pub bin_time: f64,
+    /// (see `bin_time`)
+    pub bin_sum: [f64; 2],
+    /// The last 4 bin means (arterial, CP) and how many are filled.
+    pub bins: [[f64; 4]; 2],
+    /// (see `bins`)
+    pub filled: usize,
+    /// Mean of each error history (e_A, e_CP) over its length.
+    pub error_means: [f64; 2],
+    /// The filtered signals.
+    pub x: [f64; 6],
+}
+
+impl Network {
+    /// Heldt's reflex memory as a [`ReflexSnapshot`] (`None` without one).
+    pub fn reflex_snapshot(&self) -> Option<ReflexSnapshot> {
+        let r = self.reflex.as_ref()?;
+        let m = &r.memory;
+        let mean = |e: &std::collections::VecDeque<f64>| {
+            if e.is_empty() { 0.0 } else { e.iter().sum::<f64>() / e.len() as f64 }
+        };
+        Some(ReflexSnapshot {
+            offset_r: r.offset_r.clone(),
+            offset_v0: r.offset_v0.clone(),
+            offset_ces: r.offset_ces,
+            from_r: r.from_r.clone(),
+            from_v0: r.from_v0.clone(),
+            to_r: r.to_r.clone(),
+            to_v0: r.to_v0.clone(),
+            since_sample: r.since_sample.is_finite().then_some(r.since_sample),
+            bin_time: m.bin_time,
+            bin_sum: m.bin_sum,
+            bins: m.bins,
+            filled: m.filled,
+            error_means: [mean(&m.errors[0]), mean(&m.errors[1])],
+            x: m.x,
+        })
+    }
+
+    /// Puts back a [`ReflexSnapshot`] taken at a state with `beats` beats
+    /// and the heart rate `heart_rate_bpm`, and the parameters it had
+    /// written (bed R and V0, Ces, the heart rate). False (nothing changes)
+    /// if it does not fit the model's reflex.
+    pub fn restore_reflex(&mut self, snapshot: &ReflexSnapshot, beats: u64, heart_rate_bpm: f64) -> bool {
+        let Self { reflex, laws, conns, netlist, .. } = self;
+        let Some(r) = reflex else { return false };
+        let n = r.beds.len();
+        let lens = [&snapshot.offset_r, &snapshot.offset_v0, &snapshot.from_r, &snapshot.from_v0, &snapshot.to_r, &snapshot.to_v0];
+        if lens.iter().any(|v| v.len() != n) || snapshot.filled > 4 || !(heart_rate_bpm > 0.0) {
+            return false;
+        }
+        r.offset_r.clone_from(&snapshot.offset_r);
+        r.offset_v0.clone_from(&snapshot.offset_v0);
+        r.offset_ces = snapshot.offset_ces;
+        r.from_r.clone_from(&snapshot.from_r);
+        r.from_v0.clone_from(&snapshot.from_v0);
+        r.to_r.clone_from(&snapshot.to_r);
+        r.to_v0.clone_from(&snapshot.to_v0);
+        r.since_sample = snapshot.since_sample.unwrap_or(f64::INFINITY);
+        let len = super::elements::heldt_history_len();
+        r.memory = HeldtReflexState {
+            bin_time: snapshot.bin_time,
+            bin_sum: snapshot.bin_sum,
+            bins: snapshot.bins,
+            filled: snapshot.filled,
+            errors: snapshot.error_means.map(|e| std::iter::repeat_n(e, len).collect()),
+            x: snapshot.x,
+            beats,
+        };
+        netlist.heart_rate_bpm = heart_rate_bpm;
+        // The parameters as the reflex's last step left them.
+        for (k, &(j, i)) in r.beds.iter().enumerate() {
+            let rv = (r.basal_r[k] + r.offset_r[k]).clamp(1e-3, CONTROLLED_RESISTANCE.1);
+            let v0 = (r.basal_v0[k] + r.offset_v0[k]).clamp(CONTROLLED_VOLUME.0, CONTROLLED_VOLUME.1);
+            for law in [&mut conns[j], &mut netlist.connections[j].law] {
+                if let Some(slot) = law.resistance_mut() {
+                    *slot = rv;
+                }
+            }
+            for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                if let Some(slot) = law.unstressed_volume_mut() {
+                    *slot = v0;
+                }
+            }
+        }
+        for (k, (i, floor)) in [(r.lv, CES_FLOOR_LV), (r.rv, CES_FLOOR_RV)].into_iter().enumerate() {
+            let ces = (r.basal_ces[k] + r.offset_ces[k]).max(floor);
+            for law in [&mut laws[i], &mut netlist.compartments[i].law] {
+                if let CompartmentLaw::Chamber(c) = law {
+                    c.ees = (1.0 / ces).clamp(CONTROLLED_ELASTANCE.0, CONTROLLED_ELASTANCE.1);
+                }
+            }
+        }
+        true
+    }
+
+    /// A restored state's parameters: what its controllers' effectors and
+    /// the heart rate (`heart_rate_bpm`, written by a reflex) say.
+    pub fn restore_controlled(&mut self, state: &mut State, heart_rate_bpm: f64) {
+        if self.has_controllers() && heart_rate_bpm > 0.0 {
+            self.netlist.heart_rate_bpm = heart_rate_bpm;
+        }
+        self.write_controller_targets(state);
+    }
 }
 
 impl ReflexRuntime {

@@ -11,7 +11,7 @@ use std::fmt;
 use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
 use super::limits::{check_dt, check_dt_range};
 use super::netlist::{ModelError, Netlist};
-use super::network::{Network, State};
+use super::network::{Network, ReflexSnapshot, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport, StepRow};
 use super::shooting::{SettleMethod, SettleReport, ShootingJob, ShootingOptions, Shot};
 
@@ -152,6 +152,53 @@ impl Simulation {
         self.last_beat = None;
         self.good_beat = None;
         Ok(())
+    }
+
+    /// Replaces the state by a stored steady state's ([`super::steady_states`]):
+    /// the parameters its reflexes had written come back with it (the
+    /// heart rate, the carotid baroreflexes' targets from their effectors,
+    /// Heldt's reflex from `reflex`), the algebraic values are recomputed,
+    /// the analysis restarts and it becomes the last good state. On error
+    /// nothing changes.
+    pub fn restore(
+        &mut self,
+        mut state: State,
+        heart_rate_bpm: f64,
+        reflex: Option<&ReflexSnapshot>,
+    ) -> Result<(), ModelError> {
+        if state.volumes.len() != self.network.compartment_count()
+            || state.flows.len() != self.network.connection_count()
+            || state.open.len() != self.network.connection_count()
+            || state.controllers.len() != self.network.controller_state_count()
+        {
+            return Err(ModelError::new("state", "does not match the model's compartments and connections"));
+        }
+        let mut network = self.network.clone();
+        network.restore_controlled(&mut state, heart_rate_bpm);
+        if let Some(snapshot) = reflex
+            && !network.restore_reflex(snapshot, state.clock.beats, heart_rate_bpm)
+        {
+            return Err(ModelError::new("state", "does not match the model's reflex"));
+        }
+        network.refresh_algebraic(&mut state);
+        if let Some(bad) = unhealthy_value(&network, &state) {
+            return Err(ModelError::new("state", format!("holds an unphysical value ({bad:e})")));
+        }
+        self.network = network;
+        self.integrator.invalidate();
+        self.state = state;
+        self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
+        self.last_beat = None;
+        self.good_beat = None;
+        self.instability = None;
+        self.good = Some((self.network.clone(), self.state.clone()));
+        Ok(())
+    }
+
+    /// The beat-to-beat tolerance a settle of this model ends at: the
+    /// default, or a reflex's fine tolerance.
+    pub fn settle_tolerance(&self) -> f64 {
+        if self.network.has_controllers() { self.reflex_tolerances().1 } else { STEADY_STATE_TOLERANCE }
     }
 
     /// The scheme in use.

@@ -119,6 +119,37 @@ try {
   });
 
   if (started) {
+    // Whole loops in the first frame: the app opens on its model's stored steady state, so the
+    // frame the wasm first draws already holds a beat of traces (PV loop, Wiggers diagram) and a
+    // full trend strip; nothing is left settling. frameStats() records what that frame drew;
+    // the screenshot, taken as soon as a frame has been drawn, must show the loop in the PV plot.
+    await check("first frame after start: the whole PV loop, a Wiggers beat and the trend are drawn", async () => {
+      await page.waitForFunction(() => JSON.parse(window.haemolab.frameStats()).frames >= 1, null, { timeout: START_TIMEOUT, polling: 10 });
+      const shot = await page.locator("#haemolab_canvas").screenshot();
+      const fs = JSON.parse(await page.evaluate(() => window.haemolab.frameStats()));
+      const png = decodePng(shot);
+      // The left ventricle's loop is drawn in vermillion (src/app/palette.rs VERMILLION), in the
+      // PV plot at the top of the central panel; an empty plot has at most its key's swatch.
+      const LOOP_RGB = [0xd5, 0x5e, 0x00];
+      let loopPixels = 0;
+      for (let y = 0; y < Math.floor(0.45 * png.height); y++) {
+        for (let x = Math.floor(0.15 * png.width); x < Math.floor(0.85 * png.width); x++) {
+          const i = (y * png.width + x) * png.bpp;
+          if (Math.abs(png.px[i] - LOOP_RGB[0]) + Math.abs(png.px[i + 1] - LOOP_RGB[1]) + Math.abs(png.px[i + 2] - LOOP_RGB[2]) < 60) loopPixels++;
+        }
+      }
+      report.first_frame = { screenshot_at_frame: fs.frames, beat: fs.first_frame_beat, trend_samples: fs.first_frame_trend,
+        settling: fs.first_frame_settling, open_ms: fs.open_ms, first_frame_at_ms: fs.first_frame_at_ms, loop_pixels: loopPixels };
+      mkdirSync(OUT, { recursive: true });
+      writeFileSync(join(OUT, "first-frame.png"), shot);
+      assert(fs.first_frame_beat === true, "the first frame had no whole beat of traces");
+      assert(fs.first_frame_trend >= 20, `the first frame's trend held ${fs.first_frame_trend} samples`);
+      assert(fs.first_frame_settling === false, "the first frame was still settling");
+      assert(loopPixels >= 400, `the PV loop is not drawn: ${loopPixels} loop-coloured pixels`);
+      return `frame ${fs.frames}: ${loopPixels} loop pixels, ${fs.first_frame_trend} trend samples, opened in ${fs.open_ms.toFixed(1)} ms, ` +
+        `first frame ${fs.first_frame_at_ms.toFixed(0)} ms after navigation; target/first-frame.png`;
+    });
+
     await check("loading text is gone once the app runs", async () => {
       await page.waitForFunction(() => { const e = document.getElementById("loading_text"); return !e || e.hidden || e.offsetParent === null; }, null, { timeout: 30_000 });
     });

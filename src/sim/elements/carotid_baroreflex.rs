@@ -479,6 +479,34 @@ impl DelayLine {
         self.head = capacity - 1;
     }
 
+    /// The mean of the samples held (a restored steady state's history is
+    /// that value throughout, see [`crate::sim::steady_states`]).
+    pub fn mean(&self) -> [f64; 2] {
+        let n = self.samples.len();
+        if n == 0 {
+            return self.last.1;
+        }
+        let sum = self.samples.iter().fold([0.0, 0.0], |a, s| [a[0] + s[0], a[1] + s[1]]);
+        [sum[0] / n as f64, sum[1] / n as f64]
+    }
+
+    /// A history long enough for `longest_delay` whose last push was
+    /// `value` at `time` and whose grid samples are `at(t)` at their times
+    /// (a restored steady state's, built from its orbit).
+    pub fn from_fn(time: f64, value: [f64; 2], longest_delay: f64, at: impl Fn(f64) -> [f64; 2]) -> Self {
+        let capacity = Self::capacity_for(longest_delay);
+        let newest = (time / HISTORY_INTERVAL_S).floor() as i64;
+        // Oldest first: the newest grid sample is the last.
+        let samples =
+            (0..capacity).map(|k| at((newest - (capacity - 1 - k) as i64) as f64 * HISTORY_INTERVAL_S)).collect();
+        Self { samples, head: capacity - 1, newest, last: (time, value), filled: capacity }
+    }
+
+    /// The time and value of the last push.
+    pub fn last_push(&self) -> (f64, [f64; 2]) {
+        self.last
+    }
+
     /// Records the signals' values at `time` (after the last push).
     #[inline]
     pub fn push(&mut self, time: f64, value: [f64; 2]) {

@@ -33,7 +33,7 @@ pub use exponential_compartment::ExponentialCompartment;
 pub use external_pressure::ExternalPressure;
 pub use heldt_reflex::{
     CES_FLOOR_LV, CES_FLOOR_RV, HELDT_REFLEX_PARAMS, HeldtReflex, HeldtReflexState, REFLEX_INTERVAL_S, ReflexBed,
-    Triangle,
+    Triangle, history_len as heldt_history_len,
 };
 pub use inertial_resistor::InertialResistor;
 pub use inertial_valve::InertialValve;
