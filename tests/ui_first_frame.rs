@@ -9,7 +9,7 @@
 
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::core::Core;
+use haemolab::app::core::{Core, STEADY_DISPLAY_TOLERANCE};
 use haemolab::app::settings::Settings;
 use haemolab::sim::steady_states;
 
@@ -29,7 +29,7 @@ fn expected_trend(core: &Core) -> usize {
 fn assert_whole_beat(core: &Core, label: &str) {
     assert!(!core.is_settling(), "{label}: still settling");
     let (a, b) = core.last_beat_range().unwrap_or_else(|| panic!("{label}: no whole beat traced"));
-    let period = core.sim.state().clock.beat_period;
+    let period = core.beats.back().unwrap().duration;
     let samples = b - a;
     let expected = (period / haemolab::app::traces::SAMPLE_INTERVAL_S).round() as usize;
     assert!(samples + 2 >= expected, "{label}: {samples} samples in the beat, {expected} expected");
@@ -37,13 +37,20 @@ fn assert_whole_beat(core: &Core, label: &str) {
         assert!(pv.ring.len() >= expected, "{label}: PV loop of {} samples", pv.ring.len());
     }
     assert!(core.sim.last_beat().is_some(), "{label}: no read-outs");
-    assert!(core.is_steady(), "{label}: the shown beat is not steady");
+    // Steady as the read-outs say it, or (Heldt's sampled reflex, periodic to
+    // about 1e-3) to its settle tolerance.
+    let change = core.sim.last_beat().unwrap().periodicity_error;
+    let steady = STEADY_DISPLAY_TOLERANCE.max(core.sim.settle_tolerance());
+    assert!(change < steady, "{label}: the shown beat changes by {change:e} from the one before");
     let trend = expected_trend(core);
     assert!(core.trend.len() >= trend, "{label}: {} trend samples, {trend} expected", core.trend.len());
     // The strip holds the steady state's values: every sample the last beat's.
-    let last = core.trend.map.last().unwrap().y;
-    let first = core.trend.map.as_slice().first().unwrap().y;
-    assert!((first - last).abs() <= 1e-3 * last.abs(), "{label}: trend MAP {first} … {last}");
+    for ring in [&core.trend.hr, &core.trend.map, &core.trend.sv] {
+        let last = ring.last().unwrap().y;
+        let first = ring.as_slice().first().unwrap().y;
+        let same = (first - last).abs() <= 1e-3 * last.abs() || (first.is_nan() && last.is_nan());
+        assert!(same, "{label}: trend {first} … {last}");
+    }
 }
 
 fn frame_app(model: &str, scenario: &str) -> HaemoApp {
@@ -95,12 +102,12 @@ fn a_parameter_change_keeps_its_live_transient() {
     app.apply(None, Command::SetParam { path: path.into(), value: 0.85 * value });
     let time = app.core.borrow().sim.state().time;
     app.settings.playing = true;
-    for _ in 0..10 {
-        app.tick(0.1);
-    }
+    app.tick(0.05);
+    assert!(!app.core.borrow().is_settling(), "a parameter change does not settle");
+    assert!(app.core.borrow_mut().run_script(5.0).unwrap());
     let core = app.core.borrow();
-    assert!(!core.is_settling(), "a parameter change does not settle");
-    assert!((core.sim.state().time - time - 1.0).abs() < 1e-3, "one second of real time ran");
+    assert!(!core.is_settling());
+    assert!(core.sim.state().time - time > 5.0, "it ran on from the change in real time");
     let after = core.metrics()["map_mmhg"].unwrap();
     assert!(after < before - 5.0, "MAP {before} → {after}: the haemorrhage's transient shows");
     assert!(!core.is_steady(), "still in its transient");

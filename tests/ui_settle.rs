@@ -1,19 +1,33 @@
-//! Settling frame by frame (issue 13 point 3): the app built as the desktop
-//! and web app are opens ursino with a settle job that the frames advance,
-//! says so on the status line, takes commands meanwhile and ends on the
-//! steady state of the blocking settle.
+//! Settling frame by frame: the app built as the desktop and web app are
+//! opens a changed model (here: a saved heart rate; a built-in model as
+//! shipped opens on its stored steady state at once, tests/ui_first_frame.rs)
+//! with a settle job that the frames advance, says so on the status line,
+//! takes commands meanwhile and ends on the steady state of the blocking settle.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::settings::Settings;
+use haemolab::app::settings::{ParamOverride, Settings};
 
 mod common;
 
+/// Settings that open `model` off its shipped steady state (the heart rate
+/// 3 % up, a saved change): it then settles as any changed model does.
+fn changed(model: &str) -> Settings {
+    let rate = haemolab::app::Core::new(model, "healthy", false).unwrap().param("heart_rate").unwrap();
+    let overrides = vec![ParamOverride { path: "heart_rate".into(), value: 1.03 * rate, infinite: false }];
+    Settings { model: model.into(), overrides, ..Settings::default() }
+}
+
+/// The app as the desktop and web app build it, on `model` changed ([`changed`]).
 fn settling_app(model: &str) -> HaemoApp {
-    let settings = Settings { model: model.into(), ..Settings::default() };
-    HaemoApp::new_settling_in_frames(settings).unwrap()
+    HaemoApp::new_settling_in_frames(changed(model)).unwrap()
+}
+
+/// The same opened with the blocking settle.
+fn blocking_app(model: &str) -> HaemoApp {
+    HaemoApp::new(changed(model)).unwrap()
 }
 
 fn status(app: &HaemoApp) -> String {
@@ -42,7 +56,7 @@ fn ursino_settles_over_frames_to_the_blocking_steady_state() {
     let frames = settle_frames(&mut app, 100_000);
     assert!(frames > 3, "ursino should take several frames: {frames}");
     assert!(!status(&app).starts_with("settling"), "status: {}", status(&app));
-    let blocking = common::app("ursino");
+    let blocking = blocking_app("ursino");
     let (a, b) = (app.core.borrow(), blocking.core.borrow());
     assert_eq!(format!("{:?}", a.sim.state()), format!("{:?}", b.sim.state()));
     assert_eq!(format!("{:?}", a.sim.last_beat()), format!("{:?}", b.sim.last_beat()));
@@ -61,15 +75,19 @@ fn a_parameter_change_while_settling_cancels_it_and_takes_effect() {
     assert!(!app.core.borrow().is_settling(), "a parameter change ends the settle job");
     assert_eq!(app.core.borrow().param(&path).unwrap(), value);
     assert!(!status(&app).starts_with("settling"));
-    // It runs on from there, and a reset settles again in frames.
+    // It runs on from there; a reset opens the model's shipped steady state at once.
     app.tick(1.0 / 60.0);
     app.apply(None, Command::Reset);
+    assert!(!app.core.borrow().is_settling());
+    // The Steady-state command settles in frames (Esc stops it) and says how it ended.
+    app.apply(None, Command::SetParam { path: path.clone(), value });
+    app.apply(None, Command::Settle);
     assert!(app.core.borrow().is_settling());
     app.apply(None, Command::CancelSettle);
     assert!(!app.core.borrow().is_settling());
-    // The Steady-state command settles in frames and says how it ended.
     app.apply(None, Command::SetModel("six".into()));
-    settle_frames(&mut app, 1000);
+    assert!(!app.core.borrow().is_settling(), "a model opens on its shipped steady state");
+    app.apply(None, Command::SetParam { path: "heart_rate".into(), value: 80.0 });
     app.apply(None, Command::Settle);
     settle_frames(&mut app, 1000);
     assert_eq!(status(&app), "steady state reached");
@@ -81,7 +99,7 @@ fn finishing_a_settle_at_once_gives_the_blocking_steady_state() {
     let app = settling_app("ursino");
     app.core.borrow_mut().finish_settling();
     assert!(!app.core.borrow().is_settling());
-    let blocking = common::app("ursino");
+    let blocking = blocking_app("ursino");
     let (a, b) = (app.core.borrow(), blocking.core.borrow());
     assert_eq!(format!("{:?}", a.sim.state()), format!("{:?}", b.sim.state()));
     assert!(a.frame.open_ms > 0.0, "the settle time is reported");
@@ -109,10 +127,9 @@ fn a_model_switch_while_settling_supersedes_the_job() {
     {
         let core = app.core.borrow();
         assert_eq!(core.model, "six");
-        assert!(core.is_settling(), "the new model settles in frames");
+        assert!(!core.is_settling(), "the new model opens on its shipped steady state");
     }
-    settle_frames(&mut app, 100);
-    // Nothing of ursino's job is applied: the blocking steady state of six, bit for bit.
+    // Nothing of ursino's job is applied: the steady state six opens on, bit for bit.
     assert_eq!(snapshot(&app), snapshot(&common::app("six")));
     // Many frames later ursino's result never arrives.
     for _ in 0..5 {
@@ -130,18 +147,16 @@ fn a_scenario_switch_or_reset_while_settling_starts_over() {
     app.apply(None, Command::Settle);
     assert!(app.core.borrow().is_settling());
     app.apply(None, Command::SetScenario("aortic-stenosis".into()));
-    settle_frames(&mut app, 100);
+    assert!(!app.core.borrow().is_settling(), "the scenario opens on its shipped steady state");
     let mut blocking = common::app("six");
     blocking.apply(None, Command::SetScenario("aortic-stenosis".into()));
     assert_eq!(app.core.borrow().scenario, "aortic-stenosis");
     assert_eq!(snapshot(&app), snapshot(&blocking));
-    // Reset mid-settle on ursino: a fresh job from the scenario's start, which
-    // ends where the blocking open does.
+    // Reset mid-settle on ursino: the job ends, the scenario's shipped steady
+    // state is shown at once, as the blocking open shows it.
     let mut app = ursino_mid_settle();
     app.apply(None, Command::Reset);
-    assert!(app.core.borrow().is_settling());
-    assert_eq!(app.core.borrow().sim.state().time, 0.0, "the reset starts from the scenario's initial state");
-    settle_frames(&mut app, 100_000);
+    assert!(!app.core.borrow().is_settling());
     assert_eq!(snapshot(&app), snapshot(&common::app("ursino")));
     assert_eq!(status(&app), "reset to the scenario's values");
 }
@@ -182,6 +197,8 @@ fn a_manoeuvre_while_settling_cancels_the_job() {
 #[test]
 fn compare_while_settling_leaves_the_job_and_its_messages_alone() {
     let mut app = ursino_mid_settle();
+    // Paused: the frames after the settle (Compare may still compute) take no live steps.
+    app.settings.playing = false;
     app.apply(None, Command::OpenCompare);
     assert!(app.core.borrow().is_settling(), "Compare settles its own copies");
     let mut frames = 0;
@@ -199,7 +216,7 @@ fn compare_while_settling_leaves_the_job_and_its_messages_alone() {
     }
     // The settle ended on the blocking steady state; what Compare said last is
     // still shown (the job put back no stale status line).
-    assert_eq!(snapshot(&app), snapshot(&common::app("ursino")));
+    assert_eq!(snapshot(&app), snapshot(&blocking_app("ursino")));
     assert_eq!(status(&app), "comparison ready");
     let compare = app.compare.as_ref().unwrap();
     assert!(!compare.rows(haemolab::app::settings::PressureUnit::Mmhg).is_empty());
@@ -253,7 +270,7 @@ fn smiths_shot_runs_over_frames_to_the_blocking_steady_state() {
         // model's shot (smith-2004's takes 2, smith's 3 or more).
         let frames = 1 + settle_frames(&mut app, 10_000);
         assert!(frames >= 2, "{model}: settled in {frames} frames");
-        assert_eq!(snapshot(&app), snapshot(&common::app(model)), "{model}: not the blocking steady state");
+        assert_eq!(snapshot(&app), snapshot(&blocking_app(model)), "{model}: not the blocking steady state");
         assert_eq!(app.core.borrow().last_settle.as_ref().map(|r| r.converged), Some(true), "{model}");
     }
 }

@@ -128,7 +128,9 @@ pub struct ControllerSnapshot {
 }
 
 /// A netlist's fingerprint: FNV-1a (64 bits, hex) of its JSON. Any change
-/// to the model or scenario (a parameter, an element) changes it.
+/// to the model or scenario (a parameter, an element) changes it. (Every
+/// build reads the presets' decimals to the same bits: serde_json's
+/// correctly rounded parser, `float_roundtrip`, is on in all of them.)
 pub fn fingerprint(netlist: &Netlist) -> String {
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
     for byte in netlist.to_json().bytes() {
