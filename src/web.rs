@@ -11,7 +11,7 @@
 //! haemolab.setParam("lv.ees", 1.2);        // applies at once; metrics() updates after the next beat
 //! haemolab.benchmark(20);                   // ms for 20 beats in a fresh simulation (batch kernel)
 //! JSON.parse(haemolab.settleTime("shooting")).ms; // the steady state from the scenario's start
-//! haemolab.queueScenario("aortic-stenosis"); // as the menu does: next frame, settled over frames
+//! haemolab.queueScenario("aortic-stenosis"); // as the menu does: next frame, on its shipped steady state
 //! JSON.parse(haemolab.manoeuvre("occlusion")).slope_mmhg_per_ml; // ESPVR fit ≈ Ees
 //! ```
 
@@ -167,13 +167,14 @@ impl HaemoLabHook {
     }
 
     /// Switches scenario as the scenario menu does: the app applies it in its
-    /// next frame and settles over frames ("settling…"); returns at once.
+    /// next frame, on the scenario's shipped steady state (a changed or
+    /// custom model settles over frames, "settling…"); returns at once.
     #[wasm_bindgen(js_name = queueScenario)]
     pub fn queue_scenario(&self, name: &str) -> Result<(), JsValue> {
         self.peek(|c| c.script.push(Command::SetScenario(name.to_string())))
     }
 
-    /// Switches model as the model menu does (next frame, settled over frames); returns at once.
+    /// Switches model as the model menu does (next frame, on its shipped steady state); returns at once.
     #[wasm_bindgen(js_name = queueModel)]
     pub fn queue_model(&self, name: &str) -> Result<(), JsValue> {
         self.peek(|c| c.script.push(Command::SetModel(name.to_string())))

@@ -116,8 +116,10 @@ fn after_a_haemorrhage_the_trend_shows_the_heart_rate_rise() {
         let core = app.core.borrow();
         (core.trend.hr.last().unwrap().y, core.trend.len(), core.sim.state().clock.beats)
     };
-    // It opens settled, with the two recorded beats in the trend.
-    assert_eq!(samples0, 2);
+    // It opens settled, the trend holding the steady state's beat back in time
+    // (the strip's window from time 0), the two recorded beats last.
+    let time = app.core.borrow().sim.state().time;
+    assert!(samples0 as f64 >= time.min(app.core.borrow().trend.window_s) / 1.2, "{samples0} samples at t = {time}");
     let volume = param(&app, "blood.total_volume");
     let mut app = app;
     app.apply(None, Command::SetParam { path: "blood.total_volume".into(), value: 0.9 * volume });

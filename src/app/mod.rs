@@ -48,8 +48,12 @@ use settings::{PressureUnit, STORAGE_KEY, clamp_speed};
 pub const MAX_FRAME_WALL_S: f64 = 0.1;
 /// Wall-time budget for stepping in one frame \[ms\].
 pub const FRAME_BUDGET_MS: f64 = 8.0;
-/// Wall-time budget for a settle job in one frame \[ms\].
-pub const SETTLE_FRAME_BUDGET_MS: f64 = 4.0;
+/// Wall-time budget for a settle job in one frame \[ms\]: half a 30 fps
+/// frame, so the Steady-state command on a reflex model ends within about a
+/// second there (docs/startup-and-test-time.md has the figures), while the
+/// frames go on being drawn (the status line says it is settling). Opening a
+/// built-in model or scenario needs no settle (its steady state is shipped).
+pub const SETTLE_FRAME_BUDGET_MS: f64 = 16.0;
 /// Steps a settle job takes per frame before the frame timing knows the rate.
 pub const SETTLE_FRAME_STEPS: u64 = 20_000;
 /// Presenter mode zooms no further than leaves this many points of width.

@@ -103,6 +103,9 @@ pub struct Simulation {
     instability: Option<SimError>,
     /// Scratch for [`Self::run_steps_analysed`]'s recorded steps.
     rows: Vec<StepRow>,
+    /// Simulated time of the last parameter change \[s\]: a beat that began
+    /// before it is not the current parameters' orbit, however steady it was.
+    changed_at: f64,
 }
 
 impl Simulation {
@@ -125,6 +128,7 @@ impl Simulation {
             steps: 0,
             instability: None,
             rows: Vec::new(),
+            changed_at: f64::NEG_INFINITY,
         })
     }
 
@@ -251,7 +255,9 @@ impl Simulation {
     /// Sets a parameter (clinical units). On error nothing changes.
     pub fn set_param(&mut self, path: &str, value: f64) -> Result<(), ModelError> {
         self.integrator.invalidate();
-        self.network.set_param(path, value, &mut self.state)
+        self.network.set_param(path, value, &mut self.state)?;
+        self.changed_at = self.state.time;
+        Ok(())
     }
 
     /// Replaces the model, keeping nothing of the old state.
@@ -505,6 +511,9 @@ impl Simulation {
     /// If the coarse step proves unstable, the fine run starts from the last
     /// stable state instead.
     pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
+        if self.already_steady() {
+            return Ok(true);
+        }
         let dt = self.dt;
         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
         let (coarse_tolerance, fine_tolerance) = self.reflex_tolerances();
@@ -519,6 +528,19 @@ impl Simulation {
             }
         }
         self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, fine_tolerance, not_before)
+    }
+
+    /// A carotid-baroreflex model whose last beat already met the fine
+    /// tolerance (the Steady-state command on the steady state the app
+    /// opened on): a reflex settle has nothing to do, and its coarse phase
+    /// would only lead it away and back (a full settle's time). Not under a
+    /// sampled reflex, whose loose tolerance a slow drift can meet: its
+    /// settle always runs its minimum time.
+    fn already_steady(&self) -> bool {
+        self.network.has_controllers()
+            && !self.network.has_sampled_reflex()
+            && self.last_beat.as_ref().is_some_and(|b| b.start_time >= self.changed_at)
+            && self.is_steady(self.reflex_tolerances().1)
     }
 
     /// How a reflex settle works, for its report.
@@ -743,6 +765,16 @@ impl Simulation {
             match std::mem::replace(&mut job.phase, SettlePhase::Done) {
                 SettlePhase::Done => return Ok(None),
                 SettlePhase::Start => {
+                    if self.already_steady() {
+                        job.report = SettleReport {
+                            method: SettleMethod::Reflex,
+                            converged: true,
+                            residual: self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error),
+                            note: Some(self.reflex_note().into()),
+                            ..SettleReport::default()
+                        };
+                        return Ok(Some(self.finish_settle(job)));
+                    }
                     if self.network.has_controllers() {
                         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
                         job.report = SettleReport {

@@ -376,8 +376,9 @@ try {
       return `six ${six.shooting_ms_min.toFixed(2)} ms by shooting vs ${six.beat_by_beat_ms.toFixed(1)} ms beat by beat`;
     });
 
-    // Issue 13 "Done means": the frame time of a scenario switch made as the menus make it
-    // (queued for the next frame, settled over frames), from rAF timestamps.
+    // The frame time of a scenario switch made as the menus make it (queued for the next frame,
+    // opened on the scenario's shipped steady state: the restore and two beats run in that frame,
+    // so its rAF interval holds their cost), from rAF timestamps.
     await check("frame time of scenario and model switches (rAF), no stall", async () => {
       await page.evaluate(() => { window.haemolab.setModel("six"); });
       const switches = [["scenario", "aortic-stenosis"], ["scenario", "heart-block"], ["scenario", "healthy"],

@@ -12,6 +12,8 @@
 import { join } from "node:path";
 
 const FRAME_BUDGET_MS = 8;
+// The settle job's slice a frame (src/app/mod.rs SETTLE_FRAME_BUDGET_MS).
+const SETTLE_FRAME_BUDGET_MS = 16;
 const SPEED_RUN_MS = 6_000;
 const STEPS_PER_FRAME_AT_10 = (10 / 60) / 1e-4;
 // The trend's HR colour (src/app/trend.rs HR_COLOR).
@@ -33,6 +35,35 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
     assert(m.hr_bpm > 50 && m.hr_bpm < 100, `HR ${m.hr_bpm}`);
     return `settle ${fs.open_ms.toFixed(0)} ms in the tab; first frame ${fs.first_frame_at_ms.toFixed(0)} ms after navigation; ` +
       `HR ${m.hr_bpm.toFixed(1)} bpm, MAP ${m.map_mmhg.toFixed(1)} mmHg`;
+  });
+
+  // The Steady-state command after a change on ursino: a settle job in slices of at most
+  // SETTLE_FRAME_BUDGET_MS (src/app/mod.rs) a frame. Headless software rendering draws a frame
+  // in 0.1–0.6 s, so the wall time here is the renderer's; what the check holds to the 1 s is
+  // the settle's own computing in the tab (frame.open_ms sums its slices): at 30 fps with one
+  // slice a frame it ends after ceil(computing / slice) frames of 33 ms.
+  await check("Steady state after a change on ursino: within 1 s at 30 fps", async () => {
+    const volume = JSON.parse(await page.evaluate(() => window.haemolab.params())).find((p) => p.path === "blood.total_volume").value;
+    await page.evaluate((v) => window.haemolab.setParam("blood.total_volume", v), 0.9 * volume);
+    await page.waitForTimeout(300);
+    const canvas = page.locator("#haemolab_canvas");
+    await canvas.focus();
+    const t0 = Date.now();
+    await page.keyboard.press("s");
+    await page.waitForFunction(() => JSON.parse(window.haemolab.frameStats()).settling === true, null, { timeout: 10_000, polling: 10 });
+    const f0 = (await stats()).frames;
+    await page.waitForFunction(() => JSON.parse(window.haemolab.frameStats()).settling === false, null, { timeout: 120_000, polling: 20 });
+    const fs = await stats();
+    const status = JSON.parse(await page.evaluate(() => window.haemolab.current())).status;
+    const sliceMs = SETTLE_FRAME_BUDGET_MS;
+    const framesAt30 = Math.ceil(fs.open_ms / sliceMs);
+    r.steady_state_button = { compute_ms: fs.open_ms, frames_here: fs.frames - f0, wall_ms_here: Date.now() - t0,
+      slice_ms: sliceMs, frames_at_30fps: framesAt30, wall_ms_at_30fps: (framesAt30 * 1000) / 30, status };
+    await page.evaluate((v) => window.haemolab.setParam("blood.total_volume", v), volume);
+    assert(/steady state reached/.test(status), `status: ${status}`);
+    assert(framesAt30 * 1000 / 30 <= 1000, `${fs.open_ms.toFixed(0)} ms of settling = ${framesAt30} frames of ${sliceMs} ms: over 1 s at 30 fps`);
+    return `${fs.open_ms.toFixed(0)} ms of settling in ${fs.frames - f0} frames here (${Date.now() - t0} ms wall, software-rendered); ` +
+      `${framesAt30} slices of ${sliceMs} ms → ${((framesAt30 * 1000) / 30).toFixed(0)} ms at 30 fps`;
   });
 
   await check(`speed ×10 on ursino: sim time per frame within ${FRAME_BUDGET_MS} ms`, async () => {
