@@ -94,10 +94,7 @@ fn main() {
     // A fit on six: systolic and diastolic pressure.
     let mut app = web_app("six");
     app.settings.playing = false;
-    let targets = vec![
-        Target { key: "sbp_mmhg".into(), value: 135.0 },
-        Target { key: "dbp_mmhg".into(), value: 85.0 },
-    ];
+    let targets = vec![Target { key: "sbp_mmhg".into(), value: 135.0 }, Target { key: "dbp_mmhg".into(), value: 85.0 }];
     app.apply(None, Command::StartFit(targets));
     let ms = frames(&mut app, HaemoApp::is_fitting);
     report("Fit, six (SBP 135, DBP 85)", &ms);

@@ -191,7 +191,9 @@ pub fn run(args: &[String]) -> Result<String, CliError> {
         Some("batch") => batch(&args[1..]),
         Some("steady-states") => steady_states(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
-        Some(other) => Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit, steady-states or models)"))),
+        Some(other) => {
+            Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit, steady-states or models)")))
+        }
     }
 }
 
@@ -1112,8 +1114,10 @@ fn steady_states(args: &[String]) -> Result<String, CliError> {
     }
     if write {
         let path = out.unwrap_or_else(|| steady_states::PATH.to_string());
-        std::fs::write(&path, steady_states::to_json(&file))
-            .map_err(|e| CliError { message: format!("could not write {path}: {e} (run from the repository's root, or give --out)"), code: 1 })?;
+        std::fs::write(&path, steady_states::to_json(&file)).map_err(|e| CliError {
+            message: format!("could not write {path}: {e} (run from the repository's root, or give --out)"),
+            code: 1,
+        })?;
         let _ = writeln!(table, "# written to {path}: rebuild for the app to use them");
     }
     Ok(table)

@@ -37,7 +37,12 @@ fn the_shipped_file_parses_and_covers_every_model_and_scenario() {
         regenerate()
     );
     // Nothing stale kept: one entry per preset.
-    assert_eq!(file.states.len(), steady_states::preset_pairs().len(), "entries for presets that are gone; {}", regenerate());
+    assert_eq!(
+        file.states.len(),
+        steady_states::preset_pairs().len(),
+        "entries for presets that are gone; {}",
+        regenerate()
+    );
 }
 
 /// Each entry restored (a reflex model's finished, which must meet the
@@ -97,7 +102,9 @@ fn a_changed_model_finds_no_state_and_an_old_state_is_not_periodic() {
 /// match the fresh settle's.
 #[test]
 fn restored_read_outs_match_a_fresh_settle() {
-    for (model, scenario) in [("three", presets::HEALTHY), ("six", "aortic-stenosis"), ("single-active", presets::HEALTHY)] {
+    for (model, scenario) in
+        [("three", presets::HEALTHY), ("six", "aortic-stenosis"), ("single-active", presets::HEALTHY)]
+    {
         let (computed, report) = steady_states::compute(model, scenario).unwrap();
         assert!(report.converged, "{model} / {scenario}");
         let shipped = steady_states::shipped().iter().find(|s| s.model == model && s.scenario == scenario).unwrap();
@@ -110,7 +117,11 @@ fn restored_read_outs_match_a_fresh_settle() {
         let (a, b) = (metrics(&computed), metrics(shipped));
         for (key, value) in &a {
             let (Some(x), Some(Some(y))) = (value, b.get(key)) else { continue };
-            assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "{model} / {scenario} {key}: {x} vs shipped {y}; {}", regenerate());
+            assert!(
+                (x - y).abs() <= 1e-6 * x.abs().max(1.0),
+                "{model} / {scenario} {key}: {x} vs shipped {y}; {}",
+                regenerate()
+            );
         }
     }
 }

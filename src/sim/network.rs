@@ -1777,7 +1777,14 @@ impl Network {
         let Self { reflex, laws, conns, netlist, .. } = self;
         let Some(r) = reflex else { return false };
         let n = r.beds.len();
-        let lens = [&snapshot.offset_r, &snapshot.offset_v0, &snapshot.from_r, &snapshot.from_v0, &snapshot.to_r, &snapshot.to_v0];
+        let lens = [
+            &snapshot.offset_r,
+            &snapshot.offset_v0,
+            &snapshot.from_r,
+            &snapshot.from_v0,
+            &snapshot.to_r,
+            &snapshot.to_v0,
+        ];
         if lens.iter().any(|v| v.len() != n) || snapshot.filled > 4 || !(heart_rate_bpm > 0.0) {
             return false;
         }

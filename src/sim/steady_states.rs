@@ -377,9 +377,7 @@ fn rebuild_histories(sim: &mut Simulation, entry: &SteadyState) -> Result<u32, S
 /// Every built-in model × scenario computed afresh ([`compute`]), in menu
 /// order, with the reports; `on_each` sees each as it is done (the CLI's
 /// progress).
-pub fn compute_all(
-    mut on_each: impl FnMut(&SteadyState, &SettleReport),
-) -> Result<SteadyStates, String> {
+pub fn compute_all(mut on_each: impl FnMut(&SteadyState, &SettleReport)) -> Result<SteadyStates, String> {
     let mut states = Vec::new();
     for (model, scenario) in preset_pairs() {
         let (entry, report) = compute(model, &scenario).map_err(|e| format!("{model} / {scenario}: {e}"))?;
