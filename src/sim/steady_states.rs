@@ -20,11 +20,12 @@
 //! clock and activation, and the reflexes' state. Two parts of a reflex's
 //! memory are stored as their means, because storing them whole would make
 //! the file some 30 times larger: a carotid baroreflex's delay line (5 s of
-//! f_es and f_ev at 1 ms) and Heldt's 60-s error histories. So a reflex
-//! model's restored state is its steady state to about 1e-4, and
-//! [`restore`] finishes it: it runs beats at the model's step until the
-//! beat-to-beat change meets the settle tolerance again (a few beats; at
-//! most [`MAX_FINISH_BEATS`], which the test holds every entry to).
+//! f_es and f_ev at 1 ms) and Heldt's 60-s error histories. [`restore`]
+//! rebuilds the delay line from the orbit itself (`rebuild_histories`),
+//! then runs beats at the model's step until the beat-to-beat change meets
+//! the settle tolerance again (a few beats; at most [`MAX_FINISH_BEATS`],
+//! which the test holds every entry to); Heldt's loose tolerance (1e-3)
+//! allows the means.
 
 use std::sync::OnceLock;
 
@@ -52,8 +53,10 @@ pub const MAX_FINISH_BEATS: u64 = 40;
 pub const VERSION: u32 = 1;
 /// Where the file lives in the repository.
 pub const PATH: &str = "assets/steady-states.json";
-/// The command that rewrites the file (run it from the repository's root).
-pub const REGENERATE: &str = "cargo run --release --no-default-features -- steady-states --write";
+/// The command that rewrites the file (run it from the repository's root;
+/// about 20 s in the debug build, which computes the same numbers as a
+/// release build: no step reorders floating-point arithmetic).
+pub const REGENERATE: &str = "cargo run --no-default-features -- steady-states --write";
 /// Significant digits of the stored numbers: far below the settle tolerance
 /// (1e-6), and half the size of full round-trip precision.
 const DIGITS: usize = 13;
@@ -359,7 +362,7 @@ fn rebuild_histories(sim: &mut Simulation, entry: &SteadyState) -> Result<u32, S
             let Some(line) = sim.network().controller_history(k, last, shifted(last), shifted) else { continue };
             let scale = line.mean().iter().fold(1e-12, |m: f64, v| m.max(v.abs()));
             let mut t = last;
-            while t > last - 6.0 {
+            while t > last - line.span() {
                 let (a, b) = (line.at(t), c.history.at(t));
                 moved = moved.max((a[0] - b[0]).abs().max((a[1] - b[1]).abs()) / scale);
                 t -= 1e-3;

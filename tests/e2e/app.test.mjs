@@ -124,7 +124,8 @@ try {
     // full trend strip; nothing is left settling. frameStats() records what that frame drew;
     // the screenshot, taken as soon as a frame has been drawn, must show the loop in the PV plot.
     await check("first frame after start: the whole PV loop, a Wiggers beat and the trend are drawn", async () => {
-      await page.waitForFunction(() => JSON.parse(window.haemolab.frameStats()).frames >= 1, null, { timeout: START_TIMEOUT, polling: 10 });
+      // Frame 1 has been drawn once frame 2 begins: the earliest frame a screenshot can show.
+      await page.waitForFunction(() => JSON.parse(window.haemolab.frameStats()).frames >= 2, null, { timeout: START_TIMEOUT, polling: 10 });
       const shot = await page.locator("#haemolab_canvas").screenshot();
       const fs = JSON.parse(await page.evaluate(() => window.haemolab.frameStats()));
       const png = decodePng(shot);

@@ -502,6 +502,11 @@ impl DelayLine {
         Self { samples, head: capacity - 1, newest, last: (time, value), filled: capacity }
     }
 
+    /// The time the grid samples cover \[s\].
+    pub fn span(&self) -> f64 {
+        self.samples.len() as f64 * HISTORY_INTERVAL_S
+    }
+
     /// The time and value of the last push.
     pub fn last_push(&self) -> (f64, [f64; 2]) {
         self.last
