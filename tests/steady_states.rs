@@ -74,7 +74,7 @@ fn every_shipped_state_is_the_steady_state_of_todays_code() {
         // discrete orbit repeats only to about its tolerance, so within 3×).
         sim.run_beats(2).unwrap();
         let change = sim.last_beat().unwrap().periodicity_error;
-        if !(change <= 3.0 * tolerance) {
+        if change.is_nan() || change > 3.0 * tolerance {
             stale.push(format!("{name}: beat-to-beat change {change:.2e} two beats on (tolerance {tolerance:.0e})"));
         }
     }

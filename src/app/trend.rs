@@ -244,7 +244,7 @@ impl Trend {
     /// which has always looked like this (opening on one, or after a settle).
     pub fn fill_before(&mut self, beat: &BeatSummary) {
         let period = beat.duration;
-        if !(period > 0.0) {
+        if period.is_nan() || period <= 0.0 {
             return;
         }
         let first = self.hr.as_slice().first().map_or(beat.start_time + period, |p| p.x);

@@ -1785,7 +1785,8 @@ impl Network {
             &snapshot.to_r,
             &snapshot.to_v0,
         ];
-        if lens.iter().any(|v| v.len() != n) || snapshot.filled > 4 || !(heart_rate_bpm > 0.0) {
+        if lens.iter().any(|v| v.len() != n) || snapshot.filled > 4 || heart_rate_bpm.is_nan() || heart_rate_bpm <= 0.0
+        {
             return false;
         }
         r.offset_r.clone_from(&snapshot.offset_r);

@@ -350,7 +350,7 @@ fn rebuild_histories(sim: &mut Simulation, entry: &SteadyState) -> Result<u32, S
         let mut trial = sim.clone();
         trial.run_beats(1)?;
         let period = trial.state().time - t0;
-        if !(period > 0.0) {
+        if period.is_nan() || period <= 0.0 {
             break;
         }
         let mut state = sim.state().clone();
