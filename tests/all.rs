@@ -52,12 +52,16 @@ mod shooting;
 mod shooting_job;
 #[path = "smith.rs"]
 mod smith;
+#[path = "steady_states.rs"]
+mod steady_states;
 #[path = "ui.rs"]
 mod ui;
 #[path = "ui_a11y.rs"]
 mod ui_a11y;
 #[path = "ui_compare.rs"]
 mod ui_compare;
+#[path = "ui_first_frame.rs"]
+mod ui_first_frame;
 #[path = "ui_fit.rs"]
 mod ui_fit;
 #[path = "ui_lecture.rs"]

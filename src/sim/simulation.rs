@@ -12,7 +12,7 @@ use super::beat::{BeatAnalyzer, BeatSummary, STEADY_STATE_TOLERANCE};
 pub use super::limits::PRESSURE_LIMIT_MMHG;
 use super::limits::{check_dt, check_dt_range, unhealthy_value};
 use super::netlist::{ModelError, Netlist};
-use super::network::{Network, State};
+use super::network::{Network, ReflexSnapshot, State};
 use super::schemes::{Integrator, RunReport, Scheme, StepReport, StepRow};
 use super::shooting::{SettleMethod, SettleReport, ShootingJob, ShootingOptions, Shot};
 
@@ -101,6 +101,9 @@ pub struct Simulation {
     instability: Option<SimError>,
     /// Scratch for [`Self::run_steps_analysed`]'s recorded steps.
     rows: Vec<StepRow>,
+    /// Simulated time of the last parameter change \[s\]: a beat that began
+    /// before it is not the current parameters' orbit, however steady it was.
+    changed_at: f64,
 }
 
 impl Simulation {
@@ -123,6 +126,7 @@ impl Simulation {
             steps: 0,
             instability: None,
             rows: Vec::new(),
+            changed_at: f64::NEG_INFINITY,
         })
     }
 
@@ -150,6 +154,53 @@ impl Simulation {
         self.last_beat = None;
         self.good_beat = None;
         Ok(())
+    }
+
+    /// Replaces the state by a stored steady state's ([`super::steady_states`]):
+    /// the parameters its reflexes had written come back with it (the
+    /// heart rate, the carotid baroreflexes' targets from their effectors,
+    /// Heldt's reflex from `reflex`), the algebraic values are recomputed,
+    /// the analysis restarts and it becomes the last good state. On error
+    /// nothing changes.
+    pub fn restore(
+        &mut self,
+        mut state: State,
+        heart_rate_bpm: f64,
+        reflex: Option<&ReflexSnapshot>,
+    ) -> Result<(), ModelError> {
+        if state.volumes.len() != self.network.compartment_count()
+            || state.flows.len() != self.network.connection_count()
+            || state.open.len() != self.network.connection_count()
+            || state.controllers.len() != self.network.controller_state_count()
+        {
+            return Err(ModelError::new("state", "does not match the model's compartments and connections"));
+        }
+        let mut network = self.network.clone();
+        network.restore_controlled(&mut state, heart_rate_bpm);
+        if let Some(snapshot) = reflex
+            && !network.restore_reflex(snapshot, state.clock.beats, heart_rate_bpm)
+        {
+            return Err(ModelError::new("state", "does not match the model's reflex"));
+        }
+        network.refresh_algebraic(&mut state);
+        if let Some(bad) = unhealthy_value(&network, &state) {
+            return Err(ModelError::new("state", format!("holds an unphysical value ({bad:e})")));
+        }
+        self.network = network;
+        self.integrator.invalidate();
+        self.state = state;
+        self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
+        self.last_beat = None;
+        self.good_beat = None;
+        self.instability = None;
+        self.good = Some((self.network.clone(), self.state.clone()));
+        Ok(())
+    }
+
+    /// The beat-to-beat tolerance a settle of this model ends at: the
+    /// default, or a reflex's fine tolerance.
+    pub fn settle_tolerance(&self) -> f64 {
+        if self.network.has_controllers() { self.reflex_tolerances().1 } else { STEADY_STATE_TOLERANCE }
     }
 
     /// The scheme in use.
@@ -202,7 +253,9 @@ impl Simulation {
     /// Sets a parameter (clinical units). On error nothing changes.
     pub fn set_param(&mut self, path: &str, value: f64) -> Result<(), ModelError> {
         self.integrator.invalidate();
-        self.network.set_param(path, value, &mut self.state)
+        self.network.set_param(path, value, &mut self.state)?;
+        self.changed_at = self.state.time;
+        Ok(())
     }
 
     /// Replaces the model, keeping nothing of the old state.
@@ -456,6 +509,9 @@ impl Simulation {
     /// If the coarse step proves unstable, the fine run starts from the last
     /// stable state instead.
     pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
+        if self.already_steady() {
+            return Ok(true);
+        }
         let dt = self.dt;
         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
         let (coarse_tolerance, fine_tolerance) = self.reflex_tolerances();
@@ -470,6 +526,19 @@ impl Simulation {
             }
         }
         self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, fine_tolerance, not_before)
+    }
+
+    /// A carotid-baroreflex model whose last beat already met the fine
+    /// tolerance (the Steady-state command on the steady state the app
+    /// opened on): a reflex settle has nothing to do, and its coarse phase
+    /// would only lead it away and back (a full settle's time). Not under a
+    /// sampled reflex, whose loose tolerance a slow drift can meet: its
+    /// settle always runs its minimum time.
+    fn already_steady(&self) -> bool {
+        self.network.has_controllers()
+            && !self.network.has_sampled_reflex()
+            && self.last_beat.as_ref().is_some_and(|b| b.start_time >= self.changed_at)
+            && self.is_steady(self.reflex_tolerances().1)
     }
 
     /// How a reflex settle works, for its report.
@@ -694,6 +763,16 @@ impl Simulation {
             match std::mem::replace(&mut job.phase, SettlePhase::Done) {
                 SettlePhase::Done => return Ok(None),
                 SettlePhase::Start => {
+                    if self.already_steady() {
+                        job.report = SettleReport {
+                            method: SettleMethod::Reflex,
+                            converged: true,
+                            residual: self.last_beat.as_ref().map_or(f64::NAN, |b| b.periodicity_error),
+                            note: Some(self.reflex_note().into()),
+                            ..SettleReport::default()
+                        };
+                        return Ok(Some(self.finish_settle(job)));
+                    }
                     if self.network.has_controllers() {
                         let explicit = matches!(self.scheme(), Scheme::GaussSeidel | Scheme::Jacobi);
                         job.report = SettleReport {
