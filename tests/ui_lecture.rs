@@ -8,12 +8,12 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::core::CUSTOM;
-use haemolab::app::plots::MIN_WIGGERS_PLOT_PT;
-use haemolab::app::readouts::{NO_EJECTION, Readout, readout_blocks, readouts};
-use haemolab::app::settings::PressureUnit;
-use haemolab::app::share::fragment_for;
-use haemolab::app::traces::Heart;
+use haemolab::app::state::core::CUSTOM;
+use haemolab::app::state::readouts::{NO_EJECTION, Readout, readout_blocks, readouts};
+use haemolab::app::state::settings::PressureUnit;
+use haemolab::app::state::share::fragment_for;
+use haemolab::app::state::traces::Heart;
+use haemolab::app::view::plots::MIN_WIGGERS_PLOT_PT;
 use haemolab::sim::presets;
 
 mod common;
@@ -95,7 +95,7 @@ fn numbers_have_sensible_digits_and_no_minus_zero() {
     let ef = row(&r, "ef");
     assert_eq!(ef.delta_text(), "Δ 0 pts", "Δ EF in points");
     assert!(!row(&r, "sbp_mmhg").text().contains('.'), "SBP in whole mmHg: {}", row(&r, "sbp_mmhg").text());
-    assert_eq!(haemolab::app::readouts::fmt(Some(-0.00001)), "0");
+    assert_eq!(haemolab::app::state::readouts::fmt(Some(-0.00001)), "0");
     // EF rises by points, not percent.
     let ees = app.core.borrow().param("lv.ees").unwrap();
     app.apply(None, Command::SetParam { path: "lv.ees".into(), value: 2.0 * ees });
@@ -563,8 +563,8 @@ fn each_disease_is_marked_where_it_leaves_the_resting_range() {
 
 #[test]
 fn a_state_beyond_physiology_is_marked_and_never_shown_as_a_patient() {
-    use haemolab::app::readouts::{BEYOND_FLAG, BEYOND_PHYSIOLOGY, beyond_physiology};
-    use haemolab::app::ui::param_rows;
+    use haemolab::app::state::readouts::{BEYOND_FLAG, BEYOND_PHYSIOLOGY, beyond_physiology};
+    use haemolab::app::view::widgets::param_rows;
     for model in ["three", "six"] {
         let mut app = app(model);
         let max = param_rows(&app.core.borrow()).into_iter().find(|r| r.desc.path == "stressed_volume").unwrap().max;
@@ -668,7 +668,7 @@ fn small_things_a_lecturer_meets() {
     assert_eq!(kpa.flag(), "H");
     // The reflex's heart rate: greyed, the beat's rate (not the step's).
     let ursino = common::app("ursino");
-    let rows = haemolab::app::ui::param_rows(&ursino.core.borrow());
+    let rows = haemolab::app::view::widgets::param_rows(&ursino.core.borrow());
     let hr = rows.iter().find(|r| r.desc.path == "heart_rate").unwrap();
     let beat = ursino.core.borrow().sim.last_beat().unwrap().heart_rate_bpm();
     assert_eq!(hr.controlled, Some(beat));

@@ -8,9 +8,9 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
-use haemolab::app::readouts::{Readout, readouts};
-use haemolab::app::settings::PressureUnit;
-use haemolab::app::traces::Group;
+use haemolab::app::state::readouts::{Readout, readouts};
+use haemolab::app::state::settings::PressureUnit;
+use haemolab::app::state::traces::Group;
 
 mod common;
 use common::{app, frame_harness};
@@ -365,7 +365,7 @@ fn manoeuvres_run_on_the_reflex_models_acting_and_frozen() {
         let fit: serde_json::Value = serde_json::from_str(&json).unwrap();
         assert!(fit["slope_mmhg_per_ml"].as_f64().unwrap().is_finite() && fit["beats"] == 8, "{model}: {json}");
         // A poor line under the reflex says why, and how to see the ventricle's own.
-        if fit["r_squared"].as_f64().unwrap() < haemolab::app::manoeuvres::POOR_FIT_R_SQUARED {
+        if fit["r_squared"].as_f64().unwrap() < haemolab::app::state::manoeuvre::POOR_FIT_R_SQUARED {
             assert!(status(&app).contains("freeze it"), "{model}: {}", status(&app));
         }
     }

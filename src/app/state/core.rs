@@ -7,12 +7,13 @@ use std::collections::{BTreeMap, VecDeque};
 use std::rc::Rc;
 
 use crate::sim::beat::{STEADY_STATE_TOLERANCE, ValveTimes};
+use crate::sim::manoeuvre::{Occlusion, ParamStep};
 use crate::sim::network::ParamDesc;
 use crate::sim::presets;
+use crate::sim::steady_states;
 use crate::sim::{Netlist, Scheme, SettleJob, SettleMethod, SettleReport, SimError, Simulation};
 
 use super::clock::now_ms;
-use super::manoeuvres::ManoeuvreState;
 use super::settings::ParamOverride;
 use super::traces::{SAMPLE_INTERVAL_S, Traces};
 use super::trend::Trend;
@@ -41,12 +42,12 @@ struct Settling {
     announce: bool,
 }
 
-/// Step size of the live simulation \[s\].
-pub const DT: f64 = 1e-4;
+/// Step size of the live simulation \[s\] (the shipped steady states' step).
+pub const DT: f64 = steady_states::DT;
 /// Scenario name of a netlist loaded from a file or link.
 pub const CUSTOM: &str = "custom";
 /// Beats run at most by "jump to steady state".
-pub const SETTLE_MAX_BEATS: u64 = 500;
+pub const SETTLE_MAX_BEATS: u64 = steady_states::MAX_BEATS;
 /// Beats run at most by "step one beat" before giving up (a stopped heart never ends a beat).
 const STEP_BEAT_MAX_S: f64 = 20.0;
 /// Beat-to-beat change below which the read-outs show "steady".
@@ -100,6 +101,13 @@ pub struct FrameStats {
     pub open_ms: f64,
     /// Clock time of the first frame \[ms\] (web: since the page's navigation started).
     pub first_frame_at_ms: f64,
+    /// What the first frame drew: a whole beat of traces (the PV loop and
+    /// the Wiggers diagram) ...
+    pub first_frame_beat: bool,
+    /// ... the trend's samples ...
+    pub first_frame_trend: usize,
+    /// ... and whether a settle job was still running.
+    pub first_frame_settling: bool,
 }
 
 /// A fresh simulation of `netlist` (its initial state, the app's scheme and
@@ -125,6 +133,15 @@ pub fn timed_settle(netlist: Netlist, method: SettleMethod) -> Result<(Simulatio
     Ok((sim, report, now_ms() - start))
 }
 
+/// The manoeuvre state of a running core (gone with the core on a model or scenario change).
+#[derive(Clone, Debug, Default)]
+pub struct ManoeuvreState {
+    /// The vena cava occlusion in progress.
+    pub occlusion: Option<Occlusion>,
+    /// Afterload/inotrope steps, newest last; "back" undoes the newest.
+    pub steps: Vec<Vec<ParamStep>>,
+}
+
 /// The simulation, its scenario defaults and its traces.
 #[derive(Debug)]
 pub struct Core {
@@ -148,8 +165,6 @@ pub struct Core {
     pub frame: FrameStats,
     /// The vena cava occlusion in progress and the afterload/inotrope steps taken.
     pub manoeuvre: ManoeuvreState,
-    /// Commands from the scripting hook for the app (speed), applied after the frame with its own.
-    pub script: Vec<super::Command>,
     /// How the last jump to the steady state went.
     pub last_settle: Option<SettleReport>,
     /// The settle in progress, advanced frame by frame ([`Self::advance_settling`]).
@@ -196,7 +211,6 @@ impl Core {
             status: None,
             frame: FrameStats::default(),
             manoeuvre: ManoeuvreState::default(),
-            script: Vec::new(),
             last_settle: None,
             settling: None,
             steps_per_sample: ((SAMPLE_INTERVAL_S / DT).round() as u64).max(1),
@@ -519,6 +533,46 @@ impl Core {
         self.settled(settled)
     }
 
+    /// Opens on the shipped steady state of the running netlist if there is
+    /// one ([`steady_states::find`]: an unchanged built-in model or
+    /// scenario): restores it, shows two recorded beats of it and fills the
+    /// trend strip with its values, at once. False (nothing changes) if none
+    /// is stored or it cannot be restored; the caller then settles.
+    pub fn open_stored(&mut self) -> bool {
+        let Some(entry) = steady_states::find(self.sim.network().netlist()) else { return false };
+        let start = now_ms();
+        let mut sim = self.sim.clone();
+        let Ok(restored) = steady_states::restore(&mut sim, entry) else { return false };
+        self.settling = None;
+        self.cancel_occlusion();
+        self.sim = sim;
+        self.last_settle = Some(SettleReport {
+            method: if self.sim.network().has_controllers() { SettleMethod::Reflex } else { SettleMethod::Shooting },
+            converged: restored.converged,
+            beats: restored.finish_beats,
+            note: Some("restored from the shipped steady state".into()),
+            ..SettleReport::default()
+        });
+        self.restart_traces();
+        if let Err(e) = self.step_beat().and_then(|()| self.step_beat()) {
+            self.error(e);
+            return true;
+        }
+        if restored.converged {
+            self.fill_trend();
+        }
+        self.frame.open_ms = now_ms() - start;
+        true
+    }
+
+    /// The trend strip over its whole window: the steady state's beat
+    /// repeated back in time (a periodic orbit's past), before the beats run.
+    fn fill_trend(&mut self) {
+        if let Some(beat) = self.sim.last_beat().cloned() {
+            self.trend.fill_before(&beat);
+        }
+    }
+
     /// Starts [`Self::settle`] as a job that [`Self::advance_settling`] runs a
     /// step budget at a time (the tab stays responsive). `announce`: on
     /// success say whether it converged (the Steady-state command); otherwise
@@ -646,6 +700,9 @@ impl Core {
         self.restart_traces();
         self.step_beat()?;
         self.step_beat()?;
+        if converged {
+            self.fill_trend();
+        }
         Ok(converged)
     }
 
