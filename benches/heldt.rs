@@ -1,4 +1,4 @@
-//! Heldt benchmark (issue 15, "Speed"): ns per analysed step of `heldt`
+//! Heldt benchmark: ns per analysed step of `heldt`
 //! (12 compartments, arctan veins, caval junction, posture, reflex) against
 //! the `six` analysed step, both Gauss–Seidel at dt 1e-4 s (goal: heldt ≤
 //! 3 × six), at 75° tilt with the reflex working.

@@ -1,9 +1,9 @@
-//! Live-stepping benchmark (issue 13 item 4, the app's path): ns per
+//! Live-stepping benchmark (the app's path): ns per
 //! analysed step as the app's frame loop takes them, a stop every 10 steps
 //! (its trace samples, 1 ms at dt 1e-4 s) and at every beat end, Gauss–Seidel
 //! at dt 1e-4 s, for each model:
 //!
-//! - **per step**: `Simulation::step` one at a time (the app before issue 13);
+//! - **per step**: `Simulation::step` one at a time (the app's path before it stepped in chunks);
 //! - **chunked**: `Simulation::run_steps_analysed(n, 10)` (the app now: the
 //!   batch kernel where it takes the model, the analysis fed from its rows).
 //!

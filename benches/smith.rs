@@ -1,4 +1,4 @@
-//! Smith benchmark (issue 4, "Speed"): ns per step of `smith` and `smith-2004`
+//! Smith benchmark: ns per step of `smith` and `smith-2004`
 //! against `six`, all at dt 1e-4 s (goal: Smith ≤ 3 × six), and the mean
 //! number of septum residual evaluations (Newton/bisection iterations) per step.
 //!

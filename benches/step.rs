@@ -1,4 +1,5 @@
-//! Step benchmark: `six` at dt 1e-4 s (issue 2, "Performance").
+//! Step benchmark: `six` at dt 1e-4 s against a hand-written C baseline
+//! (docs/performance.md has the figures).
 //!
 //! ```text
 //! cargo bench --no-default-features --bench step
@@ -11,7 +12,7 @@
 //! `cargo bench --no-default-features --bench step -- NONE` skips criterion
 //! (no benchmark matches) and runs only the table.
 //!
-//! The C baseline is `../shared/bench/six_gs.c` (override the path with
+//! The C baseline is `benches/c/six_gs.c` (override the path with
 //! `SIX_GS_C`): the summary builds it with `gcc -O3 -march=native` into the
 //! target directory and runs it (same dt and beats) right before each of our
 //! timed runs, so every row has its own back-to-back C figure and ratio.
@@ -123,7 +124,7 @@ criterion_group!(benches, bench_step);
 /// stderr) if it cannot be built.
 fn c_baseline() -> Option<std::path::PathBuf> {
     let source = std::env::var("SIX_GS_C")
-        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/six_gs.c").to_string());
+        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/benches/c/six_gs.c").to_string());
     let out = common::target_dir().join("six_gs");
     let built = std::process::Command::new("gcc")
         .args(["-O3", "-march=native", "-o"])

@@ -1,4 +1,4 @@
-//! Ursino benchmark (issue 10, "Speed"): ns per analysed step of `ursino`
+//! Ursino benchmark: ns per analysed step of `ursino`
 //! (Voigt ventricles, carotid baroreflex) against the `six` analysed step,
 //! both Gauss–Seidel at dt 1e-4 s (goal: ursino ≤ 2.5 × six), and the wall
 //! time of `Simulation::settle_reflex` from the model's start.

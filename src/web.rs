@@ -330,7 +330,7 @@ impl HaemoLabHook {
         self.with(|c| c.scenario.clone()).unwrap_or_default()
     }
 
-    /// Runs a manoeuvre at once (Manoeuvres (H3)): `"occlusion"` runs a vena cava
+    /// Runs a manoeuvre at once: `"occlusion"` runs a vena cava
     /// occlusion to its end and returns the ESPVR fit as JSON (`slope_mmhg_per_ml`,
     /// `model_ees_mmhg_per_ml`, `r_squared`, `intercept_ml`, `beats`); the loops
     /// stay on screen. `"clear"` forgets them, `"cancel"` stops a running one.

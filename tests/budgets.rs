@@ -1,4 +1,4 @@
-//! Every run the app makes is bounded (issue 12, point 2), checked by its
+//! Every run the app makes is bounded, checked by its
 //! step, beat or simulated-time budget (deterministic), not by timing: a
 //! frame after an hour hidden, the hook's `run` and `benchmark`, "step one
 //! beat", a vena cava occlusion, the steady-state search and a comparison side.

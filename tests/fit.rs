@@ -206,7 +206,7 @@ fn default_sets_follow_the_targets() {
     assert_eq!(p.last().map(String::as_str), Some("lv.p0"), "{p:?}");
 }
 
-/// Smith's Wiggers targets (thesis Table 2.5, MODEL.md §3.4).
+/// Smith's Wiggers targets (thesis Table 2.5, docs/models/smith.md).
 const TABLE_2_5: [(&str, f64); 10] = [
     ("ao_p_amp_mmhg", 40.0),
     ("ao_p_mean_mmhg", 100.0),

@@ -1,4 +1,4 @@
-//! Fuzz targets 3 and 4 (issue 12), on the app core (egui_kittest, no rendering):
+//! Fuzz targets 3 and 4, on the app core (egui_kittest, no rendering):
 //!
 //! 3. mutated share links and URL fragments (`share::netlist_from_link`):
 //!    truncated, wrapped by a mail program, re-encoded, damaged, huge — never a

@@ -1,4 +1,4 @@
-//! Fuzz target 2 (issue 12): mutated model and scenario JSON.
+//! Fuzz target 2: mutated model and scenario JSON.
 //!
 //! Each case takes a preset model (or scenario) file and applies a few
 //! mutations: truncation, a node replaced by a value of the wrong type, a

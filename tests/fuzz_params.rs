@@ -1,4 +1,4 @@
-//! Fuzz target 1 (issue 12): random parameter sets for every model through
+//! Fuzz target 1: random parameter sets for every model through
 //! `Simulation::set_param` and a few beats.
 //!
 //! Values: log-uniform across and two decades beyond each parameter's range,

@@ -1,6 +1,6 @@
-//! Hardening (issue 12): every parameter within its table's range, every run
+//! Hardening: every parameter within its table's range, every run
 //! bounded, nothing implausible in the read-outs — the regression tests of the
-//! defects the issue lists, and of those the fuzz targets (tests/fuzz_*.rs) found.
+//! defects found while hardening (docs/hardening.md), and of those the fuzz targets (tests/fuzz_*.rs) found.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -259,7 +259,7 @@ fn dt_far_beyond_the_stability_limit_is_refused() {
     }
 }
 
-/// The page's Content-Security-Policy stays strict (issue 12, point 6): the
+/// The page's Content-Security-Policy stays strict: the
 /// e2e test checks the browser reports no violation; this one that the policy
 /// itself allows nothing from elsewhere and nothing inline or evaluated.
 #[test]

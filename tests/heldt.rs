@@ -1,5 +1,5 @@
 //! Heldt (2002) model: volume bookkeeping with tilt, LBNP and sequestration
-//! in every scheme, the sequestration's time course (HELDT.md §7), and no
+//! in every scheme, the sequestration's time course (docs/models/heldt.md, "Sequestration"), and no
 //! NaN or panic at any tilt angle and LBNP up to 100 mmHg.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -1,5 +1,5 @@
-//! Heldt (2002): an independent integration of `../shared/spec/HELDT.md`
-//! §1–§7 — written from the spec's tables, sharing no engine code — against
+//! Heldt (2002): an independent integration of the model as
+//! docs/models/heldt.md states it (circuit, laws, posture, sequestration) — written from its tables, sharing no engine code — against
 //! the engine's `heldt` model, supine and at 75° head-up tilt without reflex.
 //!
 //! The reference is the spec's volume form (§5): 12 volumes, pressures from

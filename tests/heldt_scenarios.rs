@@ -1,5 +1,5 @@
 //! The `heldt` scenarios (`assets/scenarios/`, group "Posture") against their
-//! "what to look for" and CLINICAL.md's ranges (head-up tilt 70–80°, healthy:
+//! "what to look for" and the clinical ranges of docs/scenarios.md (head-up tilt 70–80°, healthy:
 //! HR +10–20 bpm, SV −20–40 %, MAP within ±10 mmHg of supine; orthostatic
 //! hypotension: within 3 min SBP falls ≥ 20 or DBP ≥ 10 mmHg).
 //!
@@ -192,7 +192,7 @@ fn every_posture_scenario_is_tested_here_and_starts_supine() {
 fn head_up_tilt_with_reflexes_is_compensated() {
     let c = get("head-up-tilt");
     let (s, t) = (c.supine, c.at_3_min());
-    // CLINICAL.md: HR +10–20 bpm, SV −20–40 %, MAP within ±10 mmHg.
+    // Clinical range (docs/scenarios.md): HR +10–20 bpm, SV −20–40 %, MAP within ±10 mmHg.
     let dhr = t.hr - s.hr;
     assert!((10.0..=20.0).contains(&dhr), "HR {:.1} → {:.1}", s.hr, t.hr);
     let dsv = (t.sv - s.sv) / s.sv;

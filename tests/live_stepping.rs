@@ -1,5 +1,5 @@
-//! The app's live stepping in chunks (`Simulation::run_steps_analysed`,
-//! issue 13 item 4) against one `Simulation::step` at a time: the same state,
+//! The app's live stepping in chunks (`Simulation::run_steps_analysed`)
+//! against one `Simulation::step` at a time: the same state,
 //! every beat's summary, every trace sample and every instability (step,
 //! message, rolled-back state), bit for bit, for every built-in model.
 

@@ -1,7 +1,7 @@
 //! Smith et al. (2004) models: septal interaction, pericardium, inertial valves.
 //!
 //! - agreement (0.5 %) of every read-out between the default scheme at dt 1e-4
-//!   and an independent, hand-wired RK4 integration of MODEL.md §3.4 at
+//!   and an independent, hand-wired RK4 integration of docs/models/smith.md at
 //!   h = 1e-5 s (its own parameters, septum solve and valve logic), for both
 //!   parameter sets;
 //! - volume conservation over 1000 beats;
@@ -60,7 +60,7 @@ struct P {
     c: f64,
 }
 
-/// MODEL.md §3.4 item 1, converted from SI here.
+/// docs/models/smith.md, thesis set, converted from SI here.
 fn thesis_params() -> P {
     let e = |x: f64| x * 1e-6 / PA;
     P {
@@ -96,7 +96,7 @@ fn thesis_params() -> P {
     }
 }
 
-/// MODEL.md §3.4 item 2 (CellML), already clinical.
+/// docs/models/smith-2004.md (CellML), already clinical.
 fn cellml_params() -> P {
     P {
         ees_lvf: 2.8798,

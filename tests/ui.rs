@@ -231,7 +231,7 @@ fn extreme_slider_values_never_give_nan_or_panic() {
 fn instability_is_reported_and_the_state_restored() {
     let mut app = app("three");
     run(&mut app, 2.0);
-    // Out of its range (issue 12), a tiny aortic compliance is refused with the range.
+    // Out of its range, a tiny aortic compliance is refused with the range.
     app.apply(None, Command::SetParam { path: "ao.compliance".into(), value: 1e-6 });
     let refused = app.core.borrow().status.clone().expect("a message");
     assert!(refused.error && refused.text.contains("[0.01, 10000] ml/mmHg"), "{refused:?}");

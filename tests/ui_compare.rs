@@ -1,4 +1,4 @@
-//! The two-scenario comparison (issue 5): the table against direct
+//! The two-scenario comparison: the table against direct
 //! simulations, the CSV export, the PNG encoder, model switches, and the
 //! view drawn with egui_kittest.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]

@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-//! The "Fit to patient" panel (issue 14): typed measurements, the Fit button,
+//! The "Fit to patient" panel: typed measurements, the Fit button,
 //! the fit spread over frames with the loop following it, the table, Cancel,
 //! range checks, pinning the fitted patient and sharing it.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]

@@ -1,4 +1,4 @@
-//! Lecture-readiness (issue 11): read-outs that are always true, the right
+//! Lecture-readiness: read-outs that are always true, the right
 //! heart on screen, menus for newcomers, layouts that fit a projector, and
 //! compact links.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
@@ -385,7 +385,7 @@ fn read_outs_outside_the_resting_adult_range_are_marked() {
 
 #[test]
 fn each_disease_is_marked_where_it_leaves_the_resting_range() {
-    // The defining read-outs of CLINICAL.md's disease ranges, on the physiological adult.
+    // The defining read-outs of the disease ranges in docs/scenarios.md, on the physiological adult.
     let cases: [(&str, &[(&str, &str)]); 4] = [
         ("hfref", &[("ef", "L"), ("edv_ml", "H"), ("edp_mmhg", "H")]),
         ("hypertension", &[("sbp_mmhg", "H"), ("dbp_mmhg", "H")]),

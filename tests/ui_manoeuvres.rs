@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-//! Manoeuvres in the app (issue 5) and the Smith views (issue 4): the app
+//! Manoeuvres in the app and the Smith views (septum, pericardium): the app
 //! driven through its commands and, for the widgets, egui_kittest.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
 #![allow(missing_docs)]

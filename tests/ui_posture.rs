@@ -1,4 +1,4 @@
-//! The Posture panel (issue 15, point 4) and the trend strip on `heldt`,
+//! The Posture panel and the trend strip on `heldt`,
 //! driven through the app's commands and, for the widgets, egui_kittest
 //! without rendering.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]

@@ -1,5 +1,5 @@
 //! The Reflex panel, the trend strip, the speed presets and the default
-//! model (issue 10, point 5), driven through the app's commands and, for the
+//! model, driven through the app's commands and, for the
 //! widgets, egui_kittest without rendering.
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]

@@ -1,4 +1,4 @@
-//! Settling frame by frame (issue 13 point 3): the app built as the desktop
+//! Settling frame by frame: the app built as the desktop
 //! and web app are opens ursino with a settle job that the frames advance,
 //! says so on the status line, takes commands meanwhile and ends on the
 //! steady state of the blocking settle.
@@ -237,7 +237,7 @@ fn the_tab_benchmark_and_settle_timing_run_what_the_cli_runs() {
 
 #[test]
 fn smiths_shot_runs_over_frames_to_the_blocking_steady_state() {
-    // Issue 13 point 3: the shooting solve itself pauses between its beats
+    // The shooting solve itself pauses between its beats
     // (a Smith shot took 22–48 ms in one frame in the tab).
     for model in ["smith", "smith-2004"] {
         let mut app = settling_app(model);

@@ -1,4 +1,4 @@
-//! Ursino (1998) under carotid baroreflex control (issue 10): the engine's
+//! Ursino (1998) under carotid baroreflex control: the engine's
 //! own checks — the self-check against the basal values of Tables 2.9–2.10,
 //! open loop, the frozen reflex, volume conservation with moving unstressed
 //! volumes in every scheme, random reflex parameters, and time-based delays.

@@ -1,9 +1,9 @@
 //! Ursino (1998) under carotid baroreflex control: an independent reference
-//! integration of MODEL.md §3.5 (issue 10, "An independent high-accuracy
-//! integration … agrees with the engine to 0.5 % on every read-out").
+//! integration of docs/models/ursino.md, which must agree with the engine to 0.5 %
+//! on every read-out.
 //!
-//! The reference ([`reference`]) is hand-wired from MODEL.md §3.5 and
-//! `notes/URSINO-DEFS.md` (Tables 2.9–2.11, mmHg, ml, s) and shares no code
+//! The reference ([`reference`]) is hand-wired from docs/models/ursino.md
+//! (Ursino 1998; thesis Tables 2.9–2.11, mmHg, ml, s) and shares no code
 //! with the engine. Its state: the 11 compartment volumes (atria, ventricles,
 //! the peripheral node `p` holding the splanchnic and extrasplanchnic
 //! peripheral volumes at one pressure), the two inertial flows, the afferent
@@ -50,7 +50,7 @@ use reference::{Case, READOUTS, Readouts, Reference, SETTLING, largest_change};
 // ---------------------------------------------------------------------------
 
 mod reference {
-    //! MODEL.md §3.5 wired by hand: 12 compartments (the peripheral pair as
+    //! docs/models/ursino.md wired by hand: 12 compartments (the peripheral pair as
     //! one node), two inertances, Voigt ventricles, integrate-and-fire
     //! activation, carotid baroreflex with delayed efferent signals.
 
@@ -116,7 +116,7 @@ mod reference {
         }
     }
 
-    /// Every parameter of MODEL.md §3.5 (thesis Tables 2.9–2.11 with the two print
+    /// Every parameter of docs/models/ursino.md (thesis Tables 2.9–2.11 with the two print
     /// errors fixed), in mmHg, ml, s.
     #[derive(Clone, Debug)]
     pub struct Params {
@@ -991,7 +991,7 @@ fn reference_steady_state_does_not_depend_on_the_start() {
 // The engine against the reference
 // ---------------------------------------------------------------------------
 
-/// The engine's scheme and step for the comparison (issue 10).
+/// The engine's scheme and step for the comparison: the app's default.
 const ENGINE_SCHEME: Scheme = Scheme::GaussSeidel;
 const ENGINE_DT: f64 = 1e-4;
 

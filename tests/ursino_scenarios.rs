@@ -1,5 +1,5 @@
 //! The scenario library on `ursino` against what a clinician expects to see
-//! (`spec/CLINICAL.md`): the healthy state in the adult resting ranges, each
+//! (docs/scenarios.md, "Clinical ranges"): the healthy state in the adult resting ranges, each
 //! scenario in the range that defines its condition at the severity its title
 //! names, and the carotid baroreflex at work — every disturbance buffered
 //! (compensated) against the same disturbance with the reflex frozen
@@ -38,7 +38,7 @@ const DT: f64 = 1e-4;
 type Range = (&'static str, f64, f64);
 const INF: f64 = f64::INFINITY;
 
-/// The healthy adult at rest (CLINICAL.md), the read-outs `ursino` reaches
+/// The healthy adult at rest (docs/scenarios.md), the read-outs `ursino` reaches
 /// with its published parameters.
 const HEALTHY: &[Range] = &[
     ("hr_bpm", 60.0, 80.0),
@@ -56,7 +56,7 @@ const HEALTHY: &[Range] = &[
 ];
 
 /// Healthy read-outs the published parameters put just outside the adult
-/// range (not calibrated: they are the published model's): the CLINICAL.md
+/// range (not calibrated: they are the published model's): the docs/scenarios.md
 /// range, and a band around the value `ursino` gives, so a change shows.
 /// (read-out, adult range, band around ursino's value, why).
 type Outside = (&'static str, (f64, f64), (f64, f64), &'static str);
@@ -74,7 +74,7 @@ const HEALTHY_OUTSIDE: &[Outside] = &[
     ("ivr_s", (0.06, 0.11), (0.12, 0.14), "0.13 s: the same activation relaxes slowly after ejection ends"),
 ];
 
-/// Each scenario's defining ranges (CLINICAL.md) at steady state, reflex on.
+/// Each scenario's defining ranges (docs/scenarios.md) at steady state, reflex on.
 /// Where `ursino` cannot reach a range (its only reflex is the carotid
 /// baroreflex: no cardiopulmonary, chemoreceptor or hormonal responses, no
 /// capillary refill, so the heart rate after blood loss rises less than a
@@ -129,7 +129,7 @@ const RANGES: &[(&str, &[Range])] = &[
 ];
 
 /// Open loop at the clamps of the carotid scenarios: MAP and HR of the
-/// independent RK4 integration of MODEL.md §3.5 (notes/reference-status.md),
+/// independent RK4 integration of docs/models/ursino.md (`tests/ursino_reference.rs`),
 /// to 1 %.
 const CAROTID_REFERENCE: &[(&str, f64, f64)] =
     &[("carotid-sinus-low", 174.24567, 103.10982), ("carotid-sinus-high", 47.19966, 52.87843)];

@@ -1,11 +1,12 @@
-//! Verification of the simulation core against the thesis (MODEL.md §3.1, §4, §5)
-//! and against an independent high-accuracy integration (issue 2, "Verification" 1–5).
+//! Verification of the simulation core against the thesis (docs/models/single-passive.md,
+//! docs/numerical-methods.md, docs/scenarios.md) and against an independent high-accuracy
+//! integration (docs/verification.md).
 //!
 //! Every test asserts a number. The tables (`cargo test --test verification -- --nocapture`)
 //! are also written to `target/verification-report.md` (or `$CARGO_TARGET_DIR/…`).
 //!
 //! The reference integrator at the bottom of this file ([`reference`]) is hand-wired
-//! from the thesis's SI parameter tables (MODEL.md §3.2–3.3) and shares no code with
+//! from the thesis's SI parameter tables (docs/models/three.md, six.md) and shares no code with
 //! the engine: an adaptive Dormand–Prince 5(4) with tight tolerances, valves as
 //! located events (each valve's mode fixed within a step, the crossing found by
 //! bisection on the step length), and steps restarted at beat boundaries where
@@ -86,7 +87,7 @@ fn fitted_order(points: &[(f64, f64)]) -> f64 {
     num / den
 }
 
-/// SI → clinical units (MODEL.md §1), written out independently of `units.rs`.
+/// SI → clinical units (docs/models/README.md, "Units"), written out independently of `units.rs`.
 const MMHG: f64 = 133.322;
 fn e_si(e: f64) -> f64 {
     e * 1e-6 / MMHG
@@ -119,7 +120,7 @@ fn single_passive_converges_to_thesis_value_under_every_scheme() {
     let limit = single_passive_limit();
     assert!((limit - 12.8726).abs() < 5e-5, "closed form {limit}");
     let mut table = String::from(
-        "## Single passive compartment (MODEL.md §3.1)\n\n\
+        "## Single passive compartment (docs/models/single-passive.md)\n\n\
          Converges to (R2·P1 + R1·P3)/(R1 + R2) = **12.8726 mmHg** (thesis). Ours after 3 s:\n\n\
          | scheme | dt [s] | start [mmHg] | P∞ [mmHg] | error vs 12.8726 | error vs closed form |\n|---|---|---|---|---|---|\n",
     );
@@ -141,7 +142,7 @@ fn single_passive_converges_to_thesis_value_under_every_scheme() {
 }
 
 // ---------------------------------------------------------------------------
-// 2. Stability limits of the explicit schemes (MODEL.md §4)
+// 2. Stability limits of the explicit schemes (docs/numerical-methods.md)
 // ---------------------------------------------------------------------------
 
 /// Steps `steps` times from 0 mmHg; returns (max |P − P∞| over the first 10
@@ -170,7 +171,7 @@ fn explicit_schemes_have_the_thesis_stability_limits() {
     assert!((2.0 * tau - 0.0552).abs() < 1e-4, "Gauss–Seidel limit {}", 2.0 * tau);
     let steps = 400;
     let mut table = format!(
-        "## Stability of the explicit schemes (MODEL.md §4)\n\n\
+        "## Stability of the explicit schemes (docs/numerical-methods.md)\n\n\
          single-passive from 0 mmHg, {steps} steps (the thesis used 90). Limits: Jacobi δt < C·R1R2/(R1+R2) = {:.5} s, \
          Gauss–Seidel δt < 2·C·R1R2/(R1+R2) = {:.5} s.\n\n\
          | scheme | dt [s] | thesis | max\\|P−P∞\\| first 10 steps | last 10 steps | growth/step | theory | ours |\n|---|---|---|---|---|---|---|---|\n",
@@ -410,7 +411,7 @@ fn reference_integrator_is_converged() {
 }
 
 // ---------------------------------------------------------------------------
-// 5. Scenarios move the read-outs as MODEL.md §5 says
+// 5. Scenarios move the read-outs as docs/scenarios.md says
 // ---------------------------------------------------------------------------
 
 fn steady_metrics(netlist: Netlist) -> BTreeMap<String, Option<f64>> {
@@ -425,7 +426,7 @@ fn scenarios_move_readouts_in_the_stated_directions() {
     let scenarios = presets::scenarios();
     assert_eq!(scenarios.len(), presets::SCENARIO_FILES.len(), "every scenario file parses");
     let mut table = String::from(
-        "## Scenarios (MODEL.md §5): steady state, default scheme and dt\n\n| scenario | model | read-out | base | scenario | expected | ok |\n|---|---|---|---|---|---|---|\n",
+        "## Scenarios (docs/scenarios.md): steady state, default scheme and dt\n\n| scenario | model | read-out | base | scenario | expected | ok |\n|---|---|---|---|---|---|---|\n",
     );
     let mut failures = Vec::new();
     let mut bases: BTreeMap<String, BTreeMap<String, Option<f64>>> = BTreeMap::new();
@@ -720,7 +721,7 @@ fn periodic_steady_state_flag() {
 mod reference {
     //! Hand-wired loop of linear compartments, time-varying elastance chambers,
     //! resistors and ideal valves, integrated by an adaptive Dormand–Prince 5(4)
-    //! with valves as located events. Written from MODEL.md, not from the engine.
+    //! with valves as located events. Written from docs/models/three.md and six.md, not from the engine.
 
     use std::collections::BTreeMap;
 
@@ -781,7 +782,7 @@ mod reference {
     }
 
     impl Loop {
-        /// The thesis's three- or six-compartment model, from MODEL.md §3.2–3.3 (SI).
+        /// The thesis's three- or six-compartment model, from docs/models/three.md and six.md (SI).
         pub fn thesis(model: &str) -> Self {
             let (nodes, edges) = match model {
                 "three" => (
@@ -1104,7 +1105,7 @@ mod reference {
     }
 
     impl Beat {
-        /// The engine's metric keys (MODEL.md §6) from this beat.
+        /// The engine's metric keys (docs/models/README.md, "Read-outs") from this beat.
         pub fn metrics(&self, l: &Loop) -> BTreeMap<String, f64> {
             let mut m = BTreeMap::new();
             let (lv, ao) = (l.lv, l.artery);

@@ -127,7 +127,7 @@ mod hook {
         hook.set_model("six").expect("setModel('six')");
         let ms = hook.benchmark(2).expect("benchmark(2)");
         assert!(ms.is_finite() && ms > 0.0, "benchmark(2) = {ms} ms");
-        // An endless benchmark is refused, not run (issue 12).
+        // An endless benchmark is refused, not run.
         assert!(hook.benchmark(0).is_err() && hook.benchmark(u32::MAX).is_err());
     }
 

@@ -1,4 +1,4 @@
-//! Caps on the runs a script asks for (issue 12: every run bounded in
+//! Caps on the runs a script asks for (every run is bounded in
 //! simulated time and in wall time; a limit reached is a message, never a hang).
 //!
 //! The app's own runs are bounded elsewhere: playing by [`super::MAX_FRAME_WALL_S`]

@@ -71,7 +71,7 @@ pub enum Command {
     ShowError(String),
     /// Put the `<iframe>` snippet of this view on the clipboard (Share / export → Embed code).
     CopyEmbedCode(super::embed::View),
-    // Manoeuvres (H3)
+    // Manoeuvres: vena cava occlusion, afterload and inotrope steps
     /// Start a vena cava occlusion (stressed volume −30 % over 8 beats, loops kept, ESPVR fitted).
     StartOcclusion,
     /// Stop the occlusion in progress and restore the stressed volume.
@@ -84,7 +84,7 @@ pub enum Command {
     Inotrope(f64),
     /// Undo the last afterload or inotrope step.
     UndoStep,
-    // Compare (H4)
+    // Compare two scenarios side by side
     /// Open the two-scenario comparison (A = the current settings, B = another scenario).
     OpenCompare,
     /// Close the comparison.

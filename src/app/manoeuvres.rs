@@ -1,4 +1,4 @@
-//! Bedside manoeuvres in the app (issue 5): a live vena cava occlusion whose
+//! Bedside manoeuvres in the app: a live vena cava occlusion whose
 //! family of loops traces the ESPVR, and one-click afterload and inotrope
 //! steps that pin the loop before them as the grey baseline.
 //!
@@ -187,7 +187,7 @@ pub fn fit_text(fit: &super::traces::FamilyFit) -> String {
 }
 
 impl HaemoApp {
-    /// Applies a manoeuvre command (see the `// Manoeuvres (H3)` block of [`Command`]).
+    /// Applies a manoeuvre command (see the manoeuvre commands of [`Command`]).
     pub(super) fn apply_manoeuvre(&mut self, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match command {

@@ -63,7 +63,7 @@ pub struct HaemoApp {
     pub settings: Settings,
     /// The pinned baseline.
     pub baseline: Option<Baseline>,
-    /// The open two-scenario comparison (Compare (H4)).
+    /// The open two-scenario comparison.
     pub compare: Option<scenario_compare::Comparison>,
     /// The text of the "load link / JSON" box.
     pub paste_text: String,
@@ -224,7 +224,7 @@ impl HaemoApp {
             b.align(&core);
         }
         drop(core);
-        self.advance_compare(); // Compare (H4)
+        self.advance_compare(); // the comparison's background settle
     }
 
     /// Applies one command.
@@ -344,7 +344,7 @@ impl HaemoApp {
                     b.set_kpa(kpa);
                 }
                 if let Some(c) = &mut self.compare {
-                    c.set_kpa(kpa); // Compare (H4)
+                    c.set_kpa(kpa); // the comparison table's units follow
                 }
             }
             Command::SetDark(dark) => self.settings.dark = dark,
@@ -413,7 +413,7 @@ impl HaemoApp {
                 drop(core);
                 self.copy_embed_code(ctx, &view);
             }
-            // Manoeuvres (H3)
+            // Manoeuvres
             c @ (Command::StartOcclusion
             | Command::CancelOcclusion
             | Command::ClearLoopFamily
@@ -423,7 +423,7 @@ impl HaemoApp {
                 drop(core);
                 self.apply_manoeuvre(c);
             }
-            // Compare (H4)
+            // Compare
             c @ (Command::OpenCompare
             | Command::CloseCompare
             | Command::SetCompareChoice { .. }

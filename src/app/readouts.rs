@@ -26,7 +26,9 @@ const PRESSURE: Kind = Kind::Unit(Unit::Pressure);
 const VOLUME: Kind = Kind::Unit(Unit::Volume);
 
 /// The resting, supine adult's range of a read-out, in the metric's own
-/// (clinical) units: `../shared/spec/CLINICAL.md`, "Healthy adult at rest".
+/// (clinical) units, from the published sources listed in docs/scenarios.md
+/// ("Clinical ranges": ASE/EACVI chamber quantification, the ESC/ESH hypertension and
+/// ESC/ERS pulmonary-hypertension guidelines, standard catheterisation values).
 /// A value outside it is marked on screen (H / L, as on a lab report), so a lecturer sees at a
 /// glance what a disease moved — and where a teaching circuit differs from a patient.
 pub const RESTING_ADULT: &[(&str, f64, f64)] = &[

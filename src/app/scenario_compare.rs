@@ -1,4 +1,4 @@
-//! Compare two scenarios of one model (issue 5): each side is a fresh
+//! Compare two scenarios of one model: each side is a fresh
 //! [`Simulation`] run to its periodic steady state off-frame (split over
 //! frames within [`COMPARE_BUDGET_MS`], "computing…" meanwhile), then shown
 //! overlaid: LV (and RV) PV loops, aortic and LV pressure over one beat, and
@@ -134,7 +134,7 @@ const SETTLE_CHUNK_STEPS: u64 = 2_000;
 
 /// Longest settle of a side \[s simulated\]: a reflex model whose orbit
 /// never settles (extreme gains, a 10-bpm heart) stops here and is shown as
-/// "not converged" — bounded like every run (issue 12), not minutes of "computing…".
+/// "not converged" — bounded like every run, not minutes of "computing…".
 pub const MAX_COMPARE_SETTLE_S: f64 = 600.0;
 
 impl Runner {
@@ -660,7 +660,7 @@ pub fn csv_text(text: &str) -> String {
 }
 
 impl HaemoApp {
-    /// Applies one of the compare commands (the `// Compare (H4)` block).
+    /// Applies one of the compare commands (the `// Compare two scenarios` block of [`Command`](super::commands::Command)).
     pub(super) fn apply_compare(&mut self, ctx: Option<&egui::Context>, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match command {

@@ -215,7 +215,7 @@ impl HaemoApp {
             });
         });
         self.layout.panels.push(("params", left.response.rect));
-        // Compare (H4): its table replaces the read-outs, its plots the live ones.
+        // Compare: its table replaces the read-outs, its plots the live ones.
         if self.compare.is_some() {
             let central = egui::CentralPanel::default().show(ui, |ui| self.compare_view(ui));
             self.layout.panels.push(("central", central.response.rect));
@@ -334,7 +334,7 @@ impl HaemoApp {
             {
                 self.queue.push(if pinned { Command::ClearBaseline } else { Command::PinBaseline });
             }
-            self.compare_button(ui); // Compare (H4)
+            self.compare_button(ui); // Compare two scenarios
             ui.menu_button("Share / export", |ui| self.share_menu(ui));
             ui.menu_button("View", |ui| self.view_menu(ui));
             if ui.selectable_label(self.settings.show_help, "Help").clicked() {
@@ -646,7 +646,7 @@ impl HaemoApp {
         };
         ui.label(text);
         ui.separator();
-        // Manoeuvres (H3)
+        // Manoeuvres
         drop(core);
         self.manoeuvre_panel(ui);
         ui.separator();

@@ -1,7 +1,7 @@
 //! Per-beat analysis: clinical read-outs and the periodic-steady-state test.
 //!
 //! A [`BeatAnalyzer`] is fed every accepted step and closes a
-//! [`BeatSummary`] each time the beat clock fires. Definitions (MODEL.md §6):
+//! [`BeatSummary`] each time the beat clock fires. Definitions (docs/models/README.md, "Read-outs"):
 //! ```text
 //! EDV, ESV   largest and smallest ventricular volume in the beat
 //! SV         EDV − ESV;   EF = SV / EDV

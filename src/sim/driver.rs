@@ -250,7 +250,7 @@ impl DriverShape {
 const PHASE_ROUNDING: f64 = 1e-9;
 /// Refractory period of a beat as a fraction of the previous period: the
 /// next beat cannot start sooner (Heldt 2004 §3.3's IPFM pacemaker,
-/// `../shared/spec/HELDT.md` §8.5: t − t_last ≥ 0.2·T_prev). At a steady or
+/// docs/models/heldt.md: t − t_last ≥ 0.2·T_prev). At a steady or
 /// slowly changing rate the phase reaches 1 after about a whole period, so
 /// this binds only when the period shortens fivefold within one beat.
 pub const REFRACTORY_FRACTION: f64 = 0.2;

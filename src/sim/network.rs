@@ -1657,7 +1657,7 @@ struct ReflexRuntime {
     offset_v0: Vec<f64>,
     offset_ces: [f64; 2],
     /// The R and V0 offsets are interpolated linearly between 16-Hz samples
-    /// (HELDT.md §8.3): from these at the last sample ...
+    /// (Heldt 2004 ch. 3; docs/models/heldt.md, "Reflexes"): from these at the last sample ...
     from_r: Vec<f64>,
     from_v0: Vec<f64>,
     /// ... to these one sample interval later.
@@ -1740,7 +1740,7 @@ impl Network {
     /// samples the sensed pressures; at each 16-Hz sample refilters and
     /// writes the heart period, and starts moving the bed resistances and
     /// venous V0 linearly to their new values over the next sample interval
-    /// (HELDT.md §8.3; CVSim interpolates them the same way); at each beat
+    /// (Heldt 2004 ch. 3; CVSim interpolates them the same way); at each beat
     /// onset writes the end-systolic compliances. Frozen while `enabled` is 0.
     fn reflex_step(&mut self, state: &mut State, dt: f64) {
         let sin_angle = self.posture.as_ref().map_or(0.0, |p| p.sin_angle);

@@ -11,7 +11,7 @@
 //! periodic steady state with its reflex frozen (`reflex.enabled` = 0, if it
 //! has one; shooting), then the reflex is switched back on with an empty
 //! history — with neutral set points that is the closed loop's steady state
-//! (HELDT.md §9: "history starts at zero error").
+//! (Heldt's protocol: the reflex history starts at zero error; docs/models/heldt.md).
 
 use std::collections::BTreeMap;
 

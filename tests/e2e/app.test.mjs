@@ -283,12 +283,13 @@ try {
       return `${ms.toFixed(1)} ms → ${report.benchmark.ns_per_step.toFixed(1)} ns/step (${steps} steps)`;
     });
 
-    // Issue 13: the tab's benchmark() (batch kernel, last beat analysed, as the CLI runs)
-    // against the hand-written C (gcc -O2 ../shared/bench/six_gs.c), back to back, best of 5 pairs.
+    // The tab's benchmark() (batch kernel, last beat analysed, as the CLI runs) against the
+    // hand-written C (gcc -O2 benches/c/six_gs.c), back to back, best of 5 pairs. The C is part
+    // of the repository: a missing baseline fails the check instead of skipping it.
     await check("benchmark(100) on six vs native C six_gs.c back to back: ≤ 3×", async () => {
-      const src = join(ROOT, "..", "shared", "bench", "six_gs.c");
+      const src = join(ROOT, "benches", "c", "six_gs.c");
       const exe = join(OUT, "six_gs_O2");
-      if (!existsSync(src)) return `skipped: ${src} not found`;
+      assert(existsSync(src), `the C baseline ${src} is missing`);
       mkdirSync(OUT, { recursive: true });
       execFileSync("gcc", ["-O2", "-o", exe, src, "-lm"]);
       const exe3 = join(OUT, "six_gs_O3_native"); // what `cargo bench --bench step` builds, for reference
@@ -315,7 +316,7 @@ try {
         `(all tab ${tab.map((v) => v.toFixed(0)).join("/")}, C ${c.map((v) => v.toFixed(0)).join("/")})`;
     });
 
-    // Issue 13: the steady state from each scenario's start in the tab, shooting (what the app
+    // The steady state from each scenario's start in the tab, shooting (what the app
     // does) beside beat by beat; six ≤ 16 ms (one frame).
     await check("settleTime(): steady state in the tab, shooting vs beat by beat, every model", async () => {
       const cases = [["three", "healthy"], ["six", "healthy"], ["six", "heart-block"], ["smith", "healthy"],
@@ -345,7 +346,7 @@ try {
       return `six ${six.shooting_ms_min.toFixed(2)} ms by shooting vs ${six.beat_by_beat_ms.toFixed(1)} ms beat by beat`;
     });
 
-    // Issue 13 "Done means": the frame time of a scenario switch made as the menus make it
+    // The frame time of a scenario switch made as the menus make it
     // (queued for the next frame, settled over frames), from rAF timestamps.
     await check("frame time of scenario and model switches (rAF), no stall", async () => {
       await page.evaluate(() => { window.haemolab.setModel("six"); });
@@ -421,7 +422,7 @@ try {
         `${worst.longest_frame_ms.toFixed(1)} ms (${worst.switch}); most simulation in one frame ${worstSim.longest_sim_ms.toFixed(1)} ms (${worstSim.switch})`;
     });
 
-    // Issue 14: a 5-target fit on six in the tab (≤ 3 s), timed in a copy as the CLI runs it;
+    // A 5-target fit on six in the tab (≤ 3 s), timed in a copy as the CLI runs it;
     // then the same fit as the panel's Fit button runs it, over frames, the loop following.
     await check("fitTime() on six: 5 targets × 5 parameters in the tab ≤ 3 s; queueFit() runs over frames", async () => {
       const targets = { sbp_mmhg: 150, dbp_mmhg: 95, edv_ml: 160, ef: 0.35, edp_mmhg: 15 };

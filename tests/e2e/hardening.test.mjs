@@ -1,4 +1,4 @@
-// Browser failure paths (issue 12, points 5–6) in headless Chromium, on the built page:
+// Browser failure paths in headless Chromium, on the built page:
 //
 //   HAEMOLAB_URL=http://127.0.0.1:PORT/ node tests/e2e/hardening.test.mjs
 //
@@ -8,7 +8,7 @@
 //   persist), with no error box;
 // - WebGL unavailable: getContext("webgl"/"webgl2") returns null — the page must show a
 //   readable message in place of the canvas, never a blank page;
-// - out-of-range values through the hook (the issue's hang: heart rate 1e-9) and an
+// - out-of-range values through the hook (a hang once: heart rate 1e-9) and an
 //   oversized link are refused at once with a message, and the tab stays responsive;
 // - a tab hidden for an hour and shown again resumes where it was: the page's clock
 //   jumps an hour, the next frames simulate at most 0.1 s each and none stalls;

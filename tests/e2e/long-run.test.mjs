@@ -1,4 +1,4 @@
-// The tab long run (issue 12, point 4): the built app plays at speed ×10 for MINUTES
+// The tab long run: the built app plays at speed ×10 for MINUTES
 // (default 30) minutes in headless Chromium while a slider value changes every
 // SLIDER_S (default 3) seconds, and once a minute it samples
 // - the WebAssembly memory size (window.haemolab.memoryBytes()),

@@ -1,7 +1,7 @@
-// The tilt in the browser (issue 15): the `heldt` model's head-up-tilt scenario opened through
+// The tilt in the browser: the `heldt` model's head-up-tilt scenario opened through
 // window.haemolab, 60 s supine, tilt.angle 75 (the Posture panel's command path, ramped over
 // 2 s), 3 minutes tilted; the trend's HR rises by ≥ 10 bpm with MAP within 10 mmHg of supine
-// (CLINICAL.md's healthy tilt), and the window is saved as $CARGO_TARGET_DIR/trend-tilt.png
+// (the healthy tilt's clinical range, docs/scenarios.md), and the window is saved as $CARGO_TARGET_DIR/trend-tilt.png
 // (the README's picture, copied to assets/trend-tilt.png). Run by .ci/e2e on its own server.
 
 import { createRequire } from "node:module";

@@ -1,4 +1,4 @@
-// The reflex section of the e2e (issue 10, point 5), run by app.test.mjs right after the
+// The reflex section of the e2e, run by app.test.mjs right after the
 // canvas check, while the page is still on the model it opened on:
 // - the app opens on `ursino` at its steady state; how long that took in the tab;
 // - a haemorrhage (blood.total_volume −10 %) run at ×10: the trend's HR rises, the strip is

@@ -1,5 +1,5 @@
 //! Heldt's arterial (ABR) and cardiopulmonary (CPR) reflexes (Heldt 2004
-//! ch. 3, CVSim `reflex.c`; `../shared/spec/HELDT.md` §8).
+//! ch. 3, CVSim `reflex.c`; restated in docs/models/heldt.md, "Reflexes").
 //!
 //! ```text
 //! sensed   P_A  = P_a + k_cs·sin α(t)            (carotid offset, k_cs = −18.45 mmHg)

@@ -1,5 +1,5 @@
 //! Posture: head-up tilt, lower-body negative pressure (LBNP) and
-//! interstitial sequestration (Heldt 2002/2004; `../shared/spec/HELDT.md` §6–§7).
+//! interstitial sequestration (Heldt 2002/2004; docs/models/heldt.md, "Posture" and "Sequestration").
 //!
 //! **Bias pressures.** Each listed compartment's reference (extravascular)
 //! pressure moves with the tilt angle α(t) and the LBNP level L(t) \[mmHg ≥ 0\]:
@@ -9,7 +9,7 @@
 //! (Heldt 2002's bias sources: P_max = 40 legs, 7 splanchnic, 5 abdominal
 //! veins at 90°; the sign makes dependent veins pool blood.)
 //!
-//! **Thoracic pressure with tilt** (HELDT.md §6, Heldt 2004 / CVSim; optional,
+//! **Thoracic pressure with tilt** (Heldt 2004 / CVSim; optional,
 //! default 0): the external pressure named `thoracic` falls with the tilt,
 //! `P_th(t) = P_th,0 − ΔP_th·sin α(t)` (`tilt.thoracic_drop` = ΔP_th; CVSim
 //! uses 3.5 mmHg, Ferris's fall at 90°).
