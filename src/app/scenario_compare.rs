@@ -660,7 +660,7 @@ pub fn csv_text(text: &str) -> String {
 }
 
 impl HaemoApp {
-    /// Applies one of the compare commands (the compare commands of `Command`).
+    /// Applies one of the compare commands of `Command`.
     pub(super) fn apply_compare(&mut self, ctx: Option<&egui::Context>, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match command {
