@@ -21,6 +21,7 @@ class Handler(http.server.SimpleHTTPRequestHandler):
         ".css": "text/css",
         ".png": "image/png",
         ".ico": "image/x-icon",
+        ".md": "text/markdown; charset=utf-8",  # docs/, linked from the Help panel
     }
 
     def end_headers(self):

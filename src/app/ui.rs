@@ -681,7 +681,7 @@ impl HaemoApp {
         }
         if self.settings.show_help {
             ui.separator();
-            help(ui);
+            help(ui, &model, &scenario);
         }
     }
 }
@@ -738,7 +738,7 @@ pub(super) fn readout_grid(
     });
 }
 
-fn help(ui: &mut Ui) {
+fn help(ui: &mut Ui, model: &str, scenario: &str) {
     ui.heading("Keyboard");
     egui::Grid::new("help").num_columns(2).show(ui, |ui| {
         for (_, key, what) in SHORTCUTS {
@@ -760,6 +760,74 @@ fn help(ui: &mut Ui) {
     ui.heading("Read-outs");
     for (term, meaning) in READOUT_HELP {
         ui.label(format!("{term}: {meaning}"));
+    }
+    ui.heading("Documentation");
+    let (model_page, scenario_page) = doc_links(model, scenario);
+    let link = |ui: &mut Ui, text: String, url: String| {
+        ui.add(egui::Hyperlink::from_label_and_url(text, url).open_in_new_tab(true));
+    };
+    link(ui, format!("The {model} model: circuit, equations, parameters, sources"), model_page);
+    if let Some(page) = scenario_page {
+        link(ui, format!("The {scenario} scenario: physiology, changes, what to look for"), page);
+    }
+    link(ui, "All documentation".to_owned(), docs_url("README.md"));
+}
+
+/// The documentation of a model and a scenario, as the links the Help panel opens: the
+/// model's page (`docs/models/NAME.md`; the models index for a model from a file) and the
+/// scenario's entry in `docs/scenarios.md` (none for the model as it is, or a custom set).
+pub fn doc_links(model: &str, scenario: &str) -> (String, Option<String>) {
+    let model_page = if presets::MODEL_FILES.iter().any(|(name, _)| *name == model) {
+        format!("models/{model}.md")
+    } else {
+        "models/README.md".to_owned()
+    };
+    let scenario_page =
+        presets::SCENARIO_FILES.iter().any(|(name, _)| *name == scenario).then(|| format!("scenarios.md#{scenario}"));
+    (docs_url(&model_page), scenario_page.map(|page| docs_url(&page)))
+}
+
+/// A page of `docs/`. The web build ships `docs/` beside the app (`dist/docs/`, copied by
+/// index.html), so a link relative to the page works wherever `dist/` is served; the
+/// desktop build opens the file in the source tree it was built from.
+fn docs_url(page: &str) -> String {
+    if cfg!(target_arch = "wasm32") {
+        format!("docs/{page}")
+    } else {
+        format!("file://{}/docs/{page}", env!("CARGO_MANIFEST_DIR"))
+    }
+}
+
+#[cfg(test)]
+mod doc_link_tests {
+    use super::doc_links;
+    use crate::sim::presets;
+
+    /// The page of the file a link names, in the source tree.
+    fn file_of(url: &str) -> std::path::PathBuf {
+        let path = url.strip_prefix("file://").unwrap_or(url);
+        std::path::PathBuf::from(path.split('#').next().unwrap_or(path))
+    }
+
+    #[test]
+    fn every_built_in_model_and_scenario_links_to_its_page() {
+        let catalogue = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenarios.md"))
+            .unwrap_or_default();
+        for model in presets::model_names() {
+            let (page, none) = doc_links(model, presets::HEALTHY);
+            assert!(page.ends_with(&format!("/docs/models/{model}.md")), "{model}: {page}");
+            assert!(file_of(&page).is_file(), "{model}: no page {page}");
+            assert_eq!(none, None, "the model as it is has no scenario entry");
+        }
+        for (scenario, _) in presets::SCENARIO_FILES {
+            let (_, page) = doc_links("six", scenario);
+            let page = page.unwrap_or_default();
+            assert!(page.ends_with(&format!("/docs/scenarios.md#{scenario}")), "{scenario}: {page}");
+            assert!(catalogue.contains(&format!("\n#### `{scenario}`\n")), "{scenario}: no entry in docs/scenarios.md");
+        }
+        let (page, none) = doc_links("my-own-model", "custom");
+        assert!(page.ends_with("/docs/models/README.md") && file_of(&page).is_file(), "{page}");
+        assert_eq!(none, None);
     }
 }
 
