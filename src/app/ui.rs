@@ -787,12 +787,13 @@ pub fn doc_links(model: &str, scenario: &str) -> (String, Option<String>) {
     (docs_url(&model_page), scenario_page.map(|page| docs_url(&page)))
 }
 
-/// A page of `docs/`. The web build ships `docs/` beside the app (`dist/docs/`, copied by
-/// index.html), so a link relative to the page works wherever `dist/` is served; the
-/// desktop build opens the file in the source tree it was built from.
+/// A page of `docs/` (with an optional `#heading`). The web build ships `docs/` and its
+/// viewer `docs.html` beside the app (index.html copies them into `dist/`), so a link
+/// relative to the page works wherever `dist/` is served; the desktop build opens the
+/// Markdown file in the source tree it was built from.
 fn docs_url(page: &str) -> String {
     if cfg!(target_arch = "wasm32") {
-        format!("docs/{page}")
+        format!("docs.html#{page}")
     } else {
         format!("file://{}/docs/{page}", env!("CARGO_MANIFEST_DIR"))
     }

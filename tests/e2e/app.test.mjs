@@ -12,7 +12,7 @@
 // Prints "e2e: N passed, N failed" last.
 
 import { createRequire } from "node:module";
-import { existsSync, mkdirSync, writeFileSync } from "node:fs";
+import { existsSync, mkdirSync, readdirSync, writeFileSync } from "node:fs";
 import { execFileSync } from "node:child_process";
 import { inflateSync } from "node:zlib";
 import { dirname, join } from "node:path";
@@ -463,6 +463,39 @@ try {
       }
       return `fitTime ${ms[0].toFixed(0)} ms (median ${ms[1].toFixed(0)}), ${times[0].iterations} iterations, ` +
         `${times[0].evaluations} steady states; over ${r.frames.length} frames, longest ${longest.toFixed(0)} ms`;
+    });
+
+    // The Help panel's documentation links (docs.html#models/NAME.md, docs.html#scenarios.md#NAME):
+    // the viewer shipped in dist/ renders every model's page and scrolls to a scenario's entry,
+    // in a page of its own, without errors or CSP violations.
+    await check("docs: the Help's pages render from dist/ (every model's page, a scenario's entry)", async () => {
+      const models = readdirSync(join(ROOT, "assets", "models")).filter((f) => f.endsWith(".json")).map((f) => f.slice(0, -5));
+      const docs = await context.newPage();
+      const errors = [];
+      docs.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+      docs.on("pageerror", (e) => errors.push(String(e)));
+      const show = async (hash, ready) => {
+        await docs.goto(new URL(`docs.html#${hash}`, URL_).href);
+        await docs.waitForFunction(ready, hash, { timeout: 20_000 });
+        return docs.evaluate(() => ({ h1: document.querySelector("h1")?.textContent ?? "",
+          text: document.getElementById("docs_page")?.textContent ?? "", csp: window.docsCspViolations ?? [] }));
+      };
+      const pageShown = (hash) => document.getElementById("docs_source")?.getAttribute("href") === `docs/${hash.split("#")[0]}` &&
+        !(document.getElementById("docs_page")?.textContent ?? "Loading").startsWith("Loading");
+      let csp = [];
+      for (const m of models) {
+        const r = await show(`models/${m}.md`, pageShown);
+        assert(r.h1 !== "" && r.text.length > 500 && !r.text.includes("could not be loaded"), `models/${m}.md: "${r.text.slice(0, 120)}"`);
+        csp = csp.concat(r.csp);
+      }
+      const s = await show("scenarios.md#aortic-stenosis", (hash) => document.getElementById(hash.split("#")[1]) !== null);
+      const top = await docs.evaluate(() => document.getElementById("aortic-stenosis").getBoundingClientRect().top);
+      assert(Math.abs(top) < 60, `the aortic-stenosis entry is not scrolled to (its top at ${top} px)`);
+      csp = csp.concat(s.csp);
+      await docs.close();
+      const all = [...errors, ...csp.map((v) => `CSP: ${v}`)];
+      assert(all.length === 0, all.join("\n"));
+      return `${models.length} model pages and the aortic-stenosis entry rendered`;
     });
 
     await check("no console errors and no CSP violations", async () => {
