@@ -752,7 +752,7 @@ pub fn models_text() -> String {
     out
 }
 
-/// The clinical read-outs `haemolab models` explains (per-site and timing keys are listed in the README).
+/// The clinical read-outs `haemolab models` explains (per-site and timing keys are listed in docs/guide/cli.md).
 const METRIC_KEYS: &[(&str, &str)] = &[
     ("sv_ml", "stroke volume EDV − ESV [ml]"),
     ("forward_sv_ml", "net volume through the outflow valve [ml]"),

@@ -228,7 +228,7 @@ fn smith_fitted_meets_table_2_5_and_is_what_the_fit_finds() {
     for (got, (key, want)) in readouts(&preset, &keys).iter().zip(TABLE_2_5) {
         assert!((got.value - want).abs() <= 1e-6 * want, "{key}: {} vs {want}", got.value);
     }
-    // The README's fit, from the thesis set, lands on the shipped values.
+    // The fit of docs/models/smith.md, from the thesis set, lands on the shipped values.
     let targets = TABLE_2_5.iter().map(|(k, v)| Target::new(*k, *v)).collect();
     let mut spec = FitSpec::new(targets);
     spec.params = [

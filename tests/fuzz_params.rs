@@ -25,7 +25,7 @@ use haemolab::sim::{Scheme, SimError, Simulation, presets};
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
-/// What the cases did, printed at the end (the README's figures).
+/// What the cases did, printed at the end (the figures in docs/hardening.md).
 #[derive(Default)]
 struct Tally {
     cases: Cell<u64>,

@@ -31,7 +31,7 @@ const LAYOUT_SIZES = [[1280, 720], [1366, 768], [1920, 1080], [1400, 900]];
 const VIEWPORT = { width: 1400, height: 900 };
 const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
 const DRAG_MS = 5_000;
-const DT_S = 1e-4; // the app's time step (stated in the README); used for ns/step
+const DT_S = 1e-4; // the app's time step (docs/numerical-methods.md); used for ns/step
 
 const { results, check, assert } = checker();
 const report = { url: URL_, viewport: VIEWPORT, started: new Date().toISOString() };

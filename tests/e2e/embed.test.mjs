@@ -2,7 +2,7 @@
 // slide deck or a course page is) frames the app twice with different views, and each
 // frame's `window.haemolab` must say it drew its own model and view; both canvases must
 // fill their frames and show a drawing (not a blank page). Then a slide-style page with one
-// iframe (a scenario's PV loop only) is photographed for the README.
+// iframe (a scenario's PV loop only) is photographed for docs/guide/app.md.
 //
 //   HAEMOLAB_URL=http://127.0.0.1:PORT/ node tests/e2e/embed.test.mjs
 //

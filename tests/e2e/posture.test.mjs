@@ -2,7 +2,7 @@
 // window.haemolab, 60 s supine, tilt.angle 75 (the Posture panel's command path, ramped over
 // 2 s), 3 minutes tilted; the trend's HR rises by ≥ 10 bpm with MAP within 10 mmHg of supine
 // (the healthy tilt's clinical range, docs/scenarios.md), and the window is saved as $CARGO_TARGET_DIR/trend-tilt.png
-// (the README's picture, copied to assets/trend-tilt.png). Run by .ci/e2e on its own server.
+// (the picture in docs/guide/app.md, copied to assets/trend-tilt.png). Run by .ci/e2e on its own server.
 
 import { createRequire } from "node:module";
 import { dirname, join } from "node:path";

@@ -1,4 +1,4 @@
-"""Python call overhead of `haemolab.simulate` on `six` (the README's figure; not a test).
+"""Python call overhead of `haemolab.simulate` on `six` (the figure in docs/performance.md; not a test).
 
     python tests/python/bench_overhead.py [--calls 400] [--model six]
 

@@ -1,4 +1,4 @@
-"""The Dask cohort and SALib Sobol examples run, at small size (the README's figures are full size)."""
+"""The Dask cohort and SALib Sobol examples run, at small size (the figures in docs/guide/python.md are full size)."""
 
 import pathlib
 import subprocess

@@ -4,7 +4,7 @@ SALib draws a Saltelli/Sobol' design over six parameters (±30 % around the heal
 values, heart rate 60–100 bpm), `haemolab.batch` runs every design point to the steady
 state in parallel, and SALib estimates the first-order (S1) and total (ST) indices.
 
-    python tests/python/examples/sobol_salib.py --n 512 --png assets/sobol-six.png   # README figure
+    python tests/python/examples/sobol_salib.py --n 512 --png assets/sobol-six.png   # the figure in docs/guide/python.md
     python tests/python/examples/sobol_salib.py --n 16                              # CI
 
 Design size: n × (2·6 + 2) runs (second-order terms included).
