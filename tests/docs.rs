@@ -131,9 +131,27 @@ fn nothing_points_outside_the_repository_or_cites_a_tracker_number() {
     let mut files = markdown_files();
     let code = ["src", "tests", "benches", ".ci", "assets", "web"];
     for dir in code {
-        files_under(&root().join(dir), &[".rs", ".mjs", ".js", ".json", ".py", ".toml", ".sh", ".c", ".md"], &mut files);
+        files_under(
+            &root().join(dir),
+            &[".rs", ".mjs", ".js", ".json", ".py", ".toml", ".sh", ".c", ".md"],
+            &mut files,
+        );
     }
-    for name in ["bench", "bench-live", "desktop", "e2e", "env.sh", "fuzz-long", "long-run", "python", "run", "serve", "setup", "tab-long-run", "test"] {
+    for name in [
+        "bench",
+        "bench-live",
+        "desktop",
+        "e2e",
+        "env.sh",
+        "fuzz-long",
+        "long-run",
+        "python",
+        "run",
+        "serve",
+        "setup",
+        "tab-long-run",
+        "test",
+    ] {
         files.push(root().join(".ci").join(name));
     }
     files.extend(["Cargo.toml", "Trunk.toml", "index.html"].map(|f| root().join(f)));
@@ -147,9 +165,9 @@ fn nothing_points_outside_the_repository_or_cites_a_tracker_number() {
                 found.push(format!("{shown}:{}: {}", n + 1, line.trim()));
             }
             let lower = line.to_lowercase();
-            let cites_number = lower.match_indices(&tracker).any(|(at, m)| {
-                lower[at + m.len()..].chars().next().is_some_and(|c| c.is_ascii_digit())
-            });
+            let cites_number = lower
+                .match_indices(&tracker)
+                .any(|(at, m)| lower[at + m.len()..].chars().next().is_some_and(|c| c.is_ascii_digit()));
             let tag = (0..10).any(|d| line.contains(&format!("(H{d})")));
             if is_code && (cites_number || tag) {
                 found.push(format!("{shown}:{}: {}", n + 1, line.trim()));
@@ -157,5 +175,9 @@ fn nothing_points_outside_the_repository_or_cites_a_tracker_number() {
         }
     }
     assert!(files.len() > 100, "only {} files read", files.len());
-    assert!(found.is_empty(), "lines pointing outside the repository or citing a tracker number:\n{}", found.join("\n"));
+    assert!(
+        found.is_empty(),
+        "lines pointing outside the repository or citing a tracker number:\n{}",
+        found.join("\n")
+    );
 }

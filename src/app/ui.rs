@@ -812,8 +812,8 @@ mod doc_link_tests {
 
     #[test]
     fn every_built_in_model_and_scenario_links_to_its_page() {
-        let catalogue = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenarios.md"))
-            .unwrap_or_default();
+        let catalogue =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenarios.md")).unwrap_or_default();
         for model in presets::model_names() {
             let (page, none) = doc_links(model, presets::HEALTHY);
             assert!(page.ends_with(&format!("/docs/models/{model}.md")), "{model}: {page}");
