@@ -799,39 +799,6 @@ fn docs_url(page: &str) -> String {
     }
 }
 
-#[cfg(test)]
-mod doc_link_tests {
-    use super::doc_links;
-    use crate::sim::presets;
-
-    /// The page of the file a link names, in the source tree.
-    fn file_of(url: &str) -> std::path::PathBuf {
-        let path = url.strip_prefix("file://").unwrap_or(url);
-        std::path::PathBuf::from(path.split('#').next().unwrap_or(path))
-    }
-
-    #[test]
-    fn every_built_in_model_and_scenario_links_to_its_page() {
-        let catalogue =
-            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenarios.md")).unwrap_or_default();
-        for model in presets::model_names() {
-            let (page, none) = doc_links(model, presets::HEALTHY);
-            assert!(page.ends_with(&format!("/docs/models/{model}.md")), "{model}: {page}");
-            assert!(file_of(&page).is_file(), "{model}: no page {page}");
-            assert_eq!(none, None, "the model as it is has no scenario entry");
-        }
-        for (scenario, _) in presets::SCENARIO_FILES {
-            let (_, page) = doc_links("six", scenario);
-            let page = page.unwrap_or_default();
-            assert!(page.ends_with(&format!("/docs/scenarios.md#{scenario}")), "{scenario}: {page}");
-            assert!(catalogue.contains(&format!("\n#### `{scenario}`\n")), "{scenario}: no entry in docs/scenarios.md");
-        }
-        let (page, none) = doc_links("my-own-model", "custom");
-        assert!(page.ends_with("/docs/models/README.md") && file_of(&page).is_file(), "{page}");
-        assert_eq!(none, None);
-    }
-}
-
 /// How the read-outs are read (the help panel).
 pub const READOUT_HELP: &[(&str, &str)] = &[
     ("EDV, ESV", "largest and smallest ventricular volume of the beat; SV = EDV - ESV, EF = SV / EDV."),
@@ -889,4 +856,38 @@ pub fn plain(text: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod doc_link_tests {
+    // The Help panel's documentation links (`doc_links`, next to `help`).
+    use super::doc_links;
+    use crate::sim::presets;
+
+    /// The page of the file a link names, in the source tree.
+    fn file_of(url: &str) -> std::path::PathBuf {
+        let path = url.strip_prefix("file://").unwrap_or(url);
+        std::path::PathBuf::from(path.split('#').next().unwrap_or(path))
+    }
+
+    #[test]
+    fn every_built_in_model_and_scenario_links_to_its_page() {
+        let catalogue =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenarios.md")).unwrap_or_default();
+        for model in presets::model_names() {
+            let (page, none) = doc_links(model, presets::HEALTHY);
+            assert!(page.ends_with(&format!("/docs/models/{model}.md")), "{model}: {page}");
+            assert!(file_of(&page).is_file(), "{model}: no page {page}");
+            assert_eq!(none, None, "the model as it is has no scenario entry");
+        }
+        for (scenario, _) in presets::SCENARIO_FILES {
+            let (_, page) = doc_links("six", scenario);
+            let page = page.unwrap_or_default();
+            assert!(page.ends_with(&format!("/docs/scenarios.md#{scenario}")), "{scenario}: {page}");
+            assert!(catalogue.contains(&format!("\n#### `{scenario}`\n")), "{scenario}: no entry in docs/scenarios.md");
+        }
+        let (page, none) = doc_links("my-own-model", "custom");
+        assert!(page.ends_with("/docs/models/README.md") && file_of(&page).is_file(), "{page}");
+        assert_eq!(none, None);
+    }
 }
