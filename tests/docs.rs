@@ -69,6 +69,31 @@ fn link_targets(text: &str) -> Vec<String> {
     targets
 }
 
+/// A heading's anchor as code forges (and the app's docs viewer, web/docs.js) make it: lower
+/// case, punctuation dropped, each space a hyphen.
+fn slug(heading: &str) -> String {
+    let kept: String = heading
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || c.is_whitespace() || *c == '-' || *c == '_')
+        .collect();
+    kept.trim().chars().map(|c| if c.is_whitespace() { '-' } else { c }).collect()
+}
+
+/// The anchors of a Markdown file's headings (outside code blocks).
+fn anchors(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut in_block = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            in_block = !in_block;
+        } else if !in_block && line.starts_with('#') {
+            out.push(slug(line.trim_start_matches('#')));
+        }
+    }
+    out
+}
+
 #[test]
 fn every_built_in_model_has_a_page() {
     for model in presets::model_names() {
@@ -96,20 +121,37 @@ fn every_relative_link_points_at_a_file_of_the_repository() {
     let mut checked = 0;
     for file in markdown_files() {
         let dir = file.parent().unwrap_or(Path::new("."));
-        for target in link_targets(&read(&file)) {
+        let text = read(&file);
+        for target in link_targets(&text) {
             if target.starts_with("http://") || target.starts_with("https://") || target.starts_with("mailto:") {
                 continue;
             }
             let path = target.split('#').next().unwrap_or("");
             if path.is_empty() {
-                continue; // an anchor on the same page
+                // An anchor on the same page.
+                checked += 1;
+                if !anchors(&text).iter().any(|a| *a == target[1..]) {
+                    broken.push(format!(
+                        "{}: {target} (no such heading)",
+                        file.strip_prefix(root()).unwrap_or(&file).display()
+                    ));
+                }
+                continue;
             }
             checked += 1;
             let resolved = dir.join(path);
+            let anchor = target.split_once('#').map(|(_, a)| a);
             if !resolved.exists() {
                 broken.push(format!("{}: {target}", file.strip_prefix(root()).unwrap_or(&file).display()));
             } else if !resolved.canonicalize().map(|p| p.starts_with(root().canonicalize().unwrap())).unwrap_or(false) {
                 broken.push(format!("{}: {target} (outside the repository)", file.display()));
+            } else if let Some(anchor) = anchor.filter(|_| path.ends_with(".md")) {
+                if !anchors(&read(&resolved)).iter().any(|a| a == anchor) {
+                    broken.push(format!(
+                        "{}: {target} (no such heading)",
+                        file.strip_prefix(root()).unwrap_or(&file).display()
+                    ));
+                }
             }
         }
     }
@@ -121,6 +163,11 @@ fn every_relative_link_points_at_a_file_of_the_repository() {
 fn the_link_reader_finds_links_and_skips_code() {
     let text = "see [a](a.md) and ![b](img/b.png#x)\n`not [c](c.md)`\n```\n[d](d.md)\n```\n[e](e.md#f)";
     assert_eq!(link_targets(text), ["a.md", "img/b.png#x", "e.md#f"]);
+    assert_eq!(
+        slug(" `smith-fitted`: Smith fitted to its own Wiggers targets"),
+        "smith-fitted-smith-fitted-to-its-own-wiggers-targets"
+    );
+    assert_eq!(anchors("# A\n```\n# not a heading\n```\n## B c"), ["a", "b-c"]);
 }
 
 #[test]
