@@ -145,13 +145,13 @@ fn every_relative_link_points_at_a_file_of_the_repository() {
                 broken.push(format!("{}: {target}", file.strip_prefix(root()).unwrap_or(&file).display()));
             } else if !resolved.canonicalize().map(|p| p.starts_with(root().canonicalize().unwrap())).unwrap_or(false) {
                 broken.push(format!("{}: {target} (outside the repository)", file.display()));
-            } else if let Some(anchor) = anchor.filter(|_| path.ends_with(".md")) {
-                if !anchors(&read(&resolved)).iter().any(|a| a == anchor) {
-                    broken.push(format!(
-                        "{}: {target} (no such heading)",
-                        file.strip_prefix(root()).unwrap_or(&file).display()
-                    ));
-                }
+            } else if let Some(anchor) = anchor.filter(|_| path.ends_with(".md"))
+                && !anchors(&read(&resolved)).iter().any(|a| a == anchor)
+            {
+                broken.push(format!(
+                    "{}: {target} (no such heading)",
+                    file.strip_prefix(root()).unwrap_or(&file).display()
+                ));
             }
         }
     }
