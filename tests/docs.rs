@@ -3,7 +3,7 @@
 //! `docs/scenarios.md` (the app's Help links to both), every relative link in the README,
 //! CONTRIBUTING, CHANGELOG and `docs/` points at a file of the repository, and nothing in
 //! the repository points outside it or cites a tracker number instead of saying why.
-//! Core only: `cargo test --no-default-features --test docs`.
+//! Core only: `cargo test --no-default-features --test all docs::`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
