@@ -206,7 +206,7 @@ fn default_sets_follow_the_targets() {
     assert_eq!(p.last().map(String::as_str), Some("lv.p0"), "{p:?}");
 }
 
-/// Smith's Wiggers targets (thesis Table 2.5, MODEL.md §3.4).
+/// Smith's Wiggers targets (thesis Table 2.5, docs/models/smith.md).
 const TABLE_2_5: [(&str, f64); 10] = [
     ("ao_p_amp_mmhg", 40.0),
     ("ao_p_mean_mmhg", 100.0),
@@ -228,7 +228,7 @@ fn smith_fitted_meets_table_2_5_and_is_what_the_fit_finds() {
     for (got, (key, want)) in readouts(&preset, &keys).iter().zip(TABLE_2_5) {
         assert!((got.value - want).abs() <= 1e-6 * want, "{key}: {} vs {want}", got.value);
     }
-    // The README's fit, from the thesis set, lands on the shipped values.
+    // The fit of docs/models/smith.md, from the thesis set, lands on the shipped values.
     let targets = TABLE_2_5.iter().map(|(k, v)| Target::new(*k, *v)).collect();
     let mut spec = FitSpec::new(targets);
     spec.params = [

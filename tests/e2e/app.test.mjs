@@ -12,7 +12,7 @@
 // Prints "e2e: N passed, N failed" last.
 
 import { createRequire } from "node:module";
-import { existsSync, mkdirSync, writeFileSync } from "node:fs";
+import { existsSync, mkdirSync, readdirSync, writeFileSync } from "node:fs";
 import { execFileSync } from "node:child_process";
 import { inflateSync } from "node:zlib";
 import { dirname, join } from "node:path";
@@ -31,7 +31,7 @@ const LAYOUT_SIZES = [[1280, 720], [1366, 768], [1920, 1080], [1400, 900]];
 const VIEWPORT = { width: 1400, height: 900 };
 const START_TIMEOUT = 90_000; // software WebGL on 2 busy cores
 const DRAG_MS = 5_000;
-const DT_S = 1e-4; // the app's time step (stated in the README); used for ns/step
+const DT_S = 1e-4; // the app's time step (docs/numerical-methods.md); used for ns/step
 
 const { results, check, assert } = checker();
 const report = { url: URL_, viewport: VIEWPORT, started: new Date().toISOString() };
@@ -315,12 +315,13 @@ try {
       return `${ms.toFixed(1)} ms → ${report.benchmark.ns_per_step.toFixed(1)} ns/step (${steps} steps)`;
     });
 
-    // Issue 13: the tab's benchmark() (batch kernel, last beat analysed, as the CLI runs)
-    // against the hand-written C (gcc -O2 ../shared/bench/six_gs.c), back to back, best of 5 pairs.
+    // The tab's benchmark() (batch kernel, last beat analysed, as the CLI runs) against the
+    // hand-written C (gcc -O2 benches/c/six_gs.c), back to back, best of 5 pairs. The C is part
+    // of the repository: a missing baseline fails the check instead of skipping it.
     await check("benchmark(100) on six vs native C six_gs.c back to back: ≤ 3×", async () => {
-      const src = join(ROOT, "..", "shared", "bench", "six_gs.c");
+      const src = join(ROOT, "benches", "c", "six_gs.c");
       const exe = join(OUT, "six_gs_O2");
-      if (!existsSync(src)) return `skipped: ${src} not found`;
+      assert(existsSync(src), `the C baseline ${src} is missing`);
       mkdirSync(OUT, { recursive: true });
       execFileSync("gcc", ["-O2", "-o", exe, src, "-lm"]);
       const exe3 = join(OUT, "six_gs_O3_native"); // what `cargo bench --bench step` builds, for reference
@@ -347,7 +348,7 @@ try {
         `(all tab ${tab.map((v) => v.toFixed(0)).join("/")}, C ${c.map((v) => v.toFixed(0)).join("/")})`;
     });
 
-    // Issue 13: the steady state from each scenario's start in the tab, shooting (what the app
+    // The steady state from each scenario's start in the tab, shooting (what the app
     // does) beside beat by beat; six ≤ 16 ms (one frame).
     await check("settleTime(): steady state in the tab, shooting vs beat by beat, every model", async () => {
       const cases = [["three", "healthy"], ["six", "healthy"], ["six", "heart-block"], ["smith", "healthy"],
@@ -454,7 +455,7 @@ try {
         `${worst.longest_frame_ms.toFixed(1)} ms (${worst.switch}); most simulation in one frame ${worstSim.longest_sim_ms.toFixed(1)} ms (${worstSim.switch})`;
     });
 
-    // Issue 14: a 5-target fit on six in the tab (≤ 3 s), timed in a copy as the CLI runs it;
+    // A 5-target fit on six in the tab (≤ 3 s), timed in a copy as the CLI runs it;
     // then the same fit as the panel's Fit button runs it, over frames, the loop following.
     await check("fitTime() on six: 5 targets × 5 parameters in the tab ≤ 3 s; queueFit() runs over frames", async () => {
       const targets = { sbp_mmhg: 150, dbp_mmhg: 95, edv_ml: 160, ef: 0.35, edp_mmhg: 15 };
@@ -495,6 +496,39 @@ try {
       }
       return `fitTime ${ms[0].toFixed(0)} ms (median ${ms[1].toFixed(0)}), ${times[0].iterations} iterations, ` +
         `${times[0].evaluations} steady states; over ${r.frames.length} frames, longest ${longest.toFixed(0)} ms`;
+    });
+
+    // The Help panel's documentation links (docs.html#models/NAME.md, docs.html#scenarios.md#NAME):
+    // the viewer shipped in dist/ renders every model's page and scrolls to a scenario's entry,
+    // in a page of its own, without errors or CSP violations.
+    await check("docs: the Help's pages render from dist/ (every model's page, a scenario's entry)", async () => {
+      const models = readdirSync(join(ROOT, "assets", "models")).filter((f) => f.endsWith(".json")).map((f) => f.slice(0, -5));
+      const docs = await context.newPage();
+      const errors = [];
+      docs.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+      docs.on("pageerror", (e) => errors.push(String(e)));
+      const show = async (hash, ready) => {
+        await docs.goto(new URL(`docs.html#${hash}`, URL_).href);
+        await docs.waitForFunction(ready, hash, { timeout: 20_000 });
+        return docs.evaluate(() => ({ h1: document.querySelector("h1")?.textContent ?? "",
+          text: document.getElementById("docs_page")?.textContent ?? "", csp: window.docsCspViolations ?? [] }));
+      };
+      const pageShown = (hash) => document.getElementById("docs_source")?.getAttribute("href") === `docs/${hash.split("#")[0]}` &&
+        !(document.getElementById("docs_page")?.textContent ?? "Loading").startsWith("Loading");
+      let csp = [];
+      for (const m of models) {
+        const r = await show(`models/${m}.md`, pageShown);
+        assert(r.h1 !== "" && r.text.length > 500 && !r.text.includes("could not be loaded"), `models/${m}.md: "${r.text.slice(0, 120)}"`);
+        csp = csp.concat(r.csp);
+      }
+      const s = await show("scenarios.md#aortic-stenosis", (hash) => document.getElementById(hash.split("#")[1]) !== null);
+      const top = await docs.evaluate(() => document.getElementById("aortic-stenosis").getBoundingClientRect().top);
+      assert(Math.abs(top) < 60, `the aortic-stenosis entry is not scrolled to (its top at ${top} px)`);
+      csp = csp.concat(s.csp);
+      await docs.close();
+      const all = [...errors, ...csp.map((v) => `CSP: ${v}`)];
+      assert(all.length === 0, all.join("\n"));
+      return `${models.length} model pages and the aortic-stenosis entry rendered`;
     });
 
     await check("no console errors and no CSP violations", async () => {

@@ -1,4 +1,4 @@
-//! Bedside manoeuvres in the app (issue 5): a live vena cava occlusion whose
+//! Bedside manoeuvres in the app: a live vena cava occlusion whose
 //! family of loops traces the ESPVR, and one-click afterload and inotrope
 //! steps that pin the loop before them as the grey baseline.
 //!
