@@ -20,6 +20,8 @@ mod batch;
 mod budgets;
 #[path = "cli.rs"]
 mod cli;
+#[path = "docs.rs"]
+mod docs;
 #[path = "fit.rs"]
 mod fit;
 #[path = "fuzz_app.rs"]

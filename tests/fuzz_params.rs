@@ -1,4 +1,4 @@
-//! Fuzz target 1 (issue 12): random parameter sets for every model through
+//! Fuzz target 1: random parameter sets for every model through
 //! `Simulation::set_param` and a few beats.
 //!
 //! Values: log-uniform across and two decades beyond each parameter's range,
@@ -25,7 +25,7 @@ use haemolab::sim::{Scheme, SimError, Simulation, presets};
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
-/// What the cases did, printed at the end (the README's figures).
+/// What the cases did, printed at the end (the figures in docs/hardening.md).
 #[derive(Default)]
 struct Tally {
     cases: Cell<u64>,

@@ -254,7 +254,7 @@ fn the_tab_benchmark_and_settle_timing_run_what_the_cli_runs() {
 
 #[test]
 fn smiths_shot_runs_over_frames_to_the_blocking_steady_state() {
-    // Issue 13 point 3: the shooting solve itself pauses between its beats
+    // The shooting solve itself pauses between its beats
     // (a Smith shot took 22–48 ms in one frame in the tab).
     for model in ["smith", "smith-2004"] {
         let mut app = settling_app(model);

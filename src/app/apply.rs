@@ -96,7 +96,7 @@ impl HaemoApp {
 }
 
 impl HaemoApp {
-    /// Applies a manoeuvre command (see the `// Manoeuvres (H3)` block of [`Command`]).
+    /// Applies a manoeuvre command (the manoeuvre block of [`Command`]).
     pub(crate) fn apply_manoeuvre(&mut self, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match command {
@@ -156,7 +156,7 @@ impl HaemoApp {
 }
 
 impl HaemoApp {
-    /// Applies one of the compare commands (the `// Compare (H4)` block).
+    /// Applies one of the compare commands (the compare block of `Command`).
     pub(crate) fn apply_compare(&mut self, ctx: Option<&egui::Context>, command: Command) {
         let Ok(mut core) = self.core.try_borrow_mut() else { return };
         match command {

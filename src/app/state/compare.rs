@@ -1,4 +1,4 @@
-//! Compare two scenarios of one model (issue 5): each side is a fresh
+//! Compare two scenarios of one model: each side is a fresh
 //! [`Simulation`] run to its periodic steady state off-frame (split over
 //! frames within [`COMPARE_BUDGET_MS`], "computing…" meanwhile), then shown
 //! overlaid: LV (and RV) PV loops, aortic and LV pressure over one beat, and
@@ -119,7 +119,7 @@ const SETTLE_CHUNK_STEPS: u64 = 2_000;
 
 /// Longest settle of a side \[s simulated\]: a reflex model whose orbit
 /// never settles (extreme gains, a 10-bpm heart) stops here and is shown as
-/// "not converged" — bounded like every run (issue 12), not minutes of "computing…".
+/// "not converged" — bounded like every run, not minutes of "computing…".
 pub const MAX_COMPARE_SETTLE_S: f64 = 600.0;
 
 impl Runner {
