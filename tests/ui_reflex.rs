@@ -180,10 +180,10 @@ fn the_trend_keeps_its_capacity_and_the_percentages_refer_to_basal() {
 }
 
 #[test]
-fn the_app_opens_on_ursino_at_its_steady_state() {
+fn the_app_opens_on_the_adult_at_its_steady_state() {
     let app = HaemoApp::new(Settings::default()).unwrap();
     let core = app.core.borrow();
-    assert_eq!(core.model, "ursino");
+    assert_eq!(core.model, "adult");
     assert!(core.status.is_none(), "{:?}", core.status);
     assert!(core.is_steady(), "the reflex included");
     let m = core.metrics();

@@ -94,6 +94,8 @@ pub const OPTIONAL_READOUTS: &[(&str, &str, Kind)] = &[
     ("Mitral RF", "mr_rf", Kind::Percent),
     ("Tricuspid RF", "tr_rf", Kind::Percent),
     ("Pulmonary RF", "pr_rf", Kind::Percent),
+    // Beside the total SV while a left-heart valve leaks: CO is HR × forward SV.
+    ("Forward SV (CO = HR × fwd)", "forward_sv_ml", VOLUME),
     // Transvalvular gradients (src/sim/beat.rs): shown only where a valve
     // narrows the flow by a clinically visible pressure drop.
     ("AV gradient peak", "av_gradient_peak_mmhg", PRESSURE),
@@ -132,6 +134,12 @@ fn applies(key: &str, metrics: &BTreeMap<String, Option<f64>>, base: Option<&BTr
         |limit: f64| move |m: &BTreeMap<String, Option<f64>>| m.get(key).copied().flatten().is_some_and(|v| v > limit);
     if key.ends_with("_rf") {
         above(1e-4)(metrics) || base.is_some_and(above(1e-4))
+    } else if key == "forward_sv_ml" {
+        // Differs from the total SV only while the aortic or mitral valve leaks.
+        let leaks = |m: &BTreeMap<String, Option<f64>>| {
+            ["ar_rf", "mr_rf"].iter().any(|k| m.get(*k).copied().flatten().is_some_and(|v| v > 0.01))
+        };
+        leaks(metrics) || base.is_some_and(leaks)
     } else if key.contains("_gradient_") {
         // The valve's mean gradient decides for its peak too.
         let mean = key.replace("_peak_", "_mean_");

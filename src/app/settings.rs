@@ -9,7 +9,7 @@ use super::traces::Heart;
 /// Key under which [`Settings`] are stored.
 pub const STORAGE_KEY: &str = "haemolab_settings";
 /// The model the app opens on with no link and nothing saved.
-pub const DEFAULT_MODEL: &str = "ursino";
+pub const DEFAULT_MODEL: &str = "adult";
 /// The current settings layout.
 pub const SETTINGS_VERSION: u32 = 2;
 

@@ -173,7 +173,16 @@ pub fn param_rows(core: &Core) -> Vec<ParamRow> {
                 ParamGroup::Heart
             };
             let default = core.default_of(&desc.path);
-            let (min, max, log) = slider_range(&desc.path, desc.scale, default.unwrap_or(desc.value));
+            let centre = default.unwrap_or(desc.value);
+            let (mut min, mut max, log) = slider_range(&desc.path, desc.scale, centre);
+            // A clinical model's sliders end at states a patient could be in.
+            if let Some((lo, hi)) = crate::sim::limits::physiological_span(&desc.path, desc.unit)
+                && netlist.group == "Clinical models"
+                && group != ParamGroup::Valves
+                && centre > 0.0
+            {
+                (min, max) = (centre * lo, centre * hi);
+            }
             // Never beyond the parameter table's allowed range.
             let (min, max) = (min.max(desc.min), max.min(desc.max));
             let backflow = desc.path.ends_with(".backflow_factor");

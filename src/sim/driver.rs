@@ -10,8 +10,21 @@
 //! raised_cosine  e = (1 − cos(π t_b/Ts))/2        for t_b < Ts      (Heldt)
 //!                  = (1 + cos(2π(t_b − Ts)/Ts))/2  for Ts ≤ t_b < 1.5 Ts, else 0,
 //!                Ts = k·√T, k = 0.3 s^½ (Bazett)
+//! sine_relax     e = sin(π t_b / (2 Tc′))                   for t_b < Tc′
+//!                  = (1 + cos(π (t_b − Tc′)/Tr′))/2          for Tc′ ≤ t_b < Tc′ + Tr′, else 0
+//!                Tc′ = Tc·s, Tr′ = Tr·s (the adult: contraction Tc 0.31 s,
+//!                relaxation Tr 0.10 s at 80 bpm, timing bazett)
 //! off            e = 0                                          (heart block)
 //! ```
+//! `sine_relax` rises like a sine (so the isovolumic contraction is brisk),
+//! holds near its peak through ejection and relaxes in a short half cosine
+//! (so the isovolumic relaxation is brief): the systolic time intervals of a
+//! resting adult (ejection ≈ 0.28 s, isovolumic contraction ≈ 0.05 s and
+//! relaxation ≈ 0.08 s at 70 bpm; Weissler et al. 1968) where Ursino's sin²
+//! gives 0.18 / 0.13 s. Its optional force–frequency factor scales the whole
+//! activation with the rate (the Bowditch staircase: a faster heart
+//! contracts more strongly), e ← e·(1 + k_ff·(HR/HR_ref − 1)), HR = 60/T_b:
+//! k_ff 0 is no effect.
 //! **Timing and heart rate (design decision).** A shape's times are given at
 //! the reference period T_ref = 0.75 s (80 bpm, the thesis's rate). With
 //! `timing: "bazett"` (the default) they scale like the QT interval,
@@ -34,7 +47,7 @@ use crate::sim::units::Unit;
 
 /// The shapes' settable parameters (`driver.KEY`) and their allowed ranges:
 /// Gaussian A, B, C; systole duration (sin², sine); Bazett coefficient k.
-pub const DRIVER_PARAMS: [ParamInfo; 6] = [
+pub const DRIVER_PARAMS: [ParamInfo; 9] = [
     ParamInfo::new("a", "Activation amplitude A", Unit::Ratio, ParamScale::Positive).range(0.05, 5.0),
     ParamInfo::new("b", "Activation width B", Unit::PerSecondSquared, ParamScale::Positive).range(1.0, 1e4),
     ParamInfo::new("c", "Activation peak time C", Unit::Time, ParamScale::Positive).range(0.01, 2.0),
@@ -47,6 +60,11 @@ pub const DRIVER_PARAMS: [ParamInfo; 6] = [
         ParamScale::NonNegative,
     )
     .range(0.0, 0.2),
+    ParamInfo::new("relaxation_s", "Relaxation duration", Unit::Time, ParamScale::Positive).range(0.01, 1.0),
+    ParamInfo::new("force_frequency", "Force–frequency gain k_ff", Unit::Ratio, ParamScale::NonNegative)
+        .range(0.0, 2.0),
+    ParamInfo::new("reference_rate_bpm", "Force–frequency reference rate", Unit::HeartRate, ParamScale::Positive)
+        .range(30.0, 150.0),
 ];
 
 /// Reference beat period \[s\] at which shape times are given (80 bpm).
@@ -77,6 +95,10 @@ pub struct GaussianTerm {
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn default_reference_rate() -> f64 {
+    70.0
 }
 
 fn default_raised_cosine() -> f64 {
@@ -113,6 +135,22 @@ pub enum DriverShape {
         /// Heart-rate scaling of the times.
         #[serde(default)]
         timing: Timing,
+    },
+    /// A quarter sine to the peak, then a half-cosine relaxation.
+    SineRelax {
+        /// Contraction (onset to peak) Tc \[s\] at the reference period.
+        systole_s: f64,
+        /// Relaxation (peak to zero) Tr \[s\] at the reference period.
+        relaxation_s: f64,
+        /// Heart-rate scaling of the times.
+        #[serde(default)]
+        timing: Timing,
+        /// Force–frequency gain k_ff (0: none).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        force_frequency: f64,
+        /// Rate at which the force–frequency factor is 1, HR_ref \[bpm\].
+        #[serde(default = "default_reference_rate")]
+        reference_rate_bpm: f64,
     },
     /// Heldt's raised cosine, Ts = k·√T.
     RaisedCosine {
@@ -163,6 +201,23 @@ impl DriverShape {
                 let ts = systole_s * scale(*timing);
                 if time_in_beat < ts { (std::f64::consts::PI * time_in_beat / ts).sin() } else { 0.0 }
             }
+            DriverShape::SineRelax { systole_s, relaxation_s, timing, force_frequency, reference_rate_bpm } => {
+                use std::f64::consts::PI;
+                let s = scale(*timing);
+                let (tc, tr) = (systole_s * s, relaxation_s * s);
+                let e = if time_in_beat < tc {
+                    (0.5 * PI * time_in_beat / tc).sin()
+                } else if time_in_beat < tc + tr {
+                    0.5 * (1.0 + (PI * (time_in_beat - tc) / tr).cos())
+                } else {
+                    0.0
+                };
+                if *force_frequency == 0.0 {
+                    e
+                } else {
+                    e * (1.0 + force_frequency * (60.0 / (period_s * reference_rate_bpm) - 1.0)).max(0.0)
+                }
+            }
             DriverShape::RaisedCosine { coefficient } => {
                 let ts = coefficient * period_s.sqrt();
                 use std::f64::consts::PI;
@@ -198,6 +253,12 @@ impl DriverShape {
                 check(&DRIVER_PARAMS[5], *k_sys)
             }
             DriverShape::Sine { systole_s, .. } => check(&DRIVER_PARAMS[3], *systole_s),
+            DriverShape::SineRelax { systole_s, relaxation_s, force_frequency, reference_rate_bpm, .. } => {
+                check(&DRIVER_PARAMS[3], *systole_s)?;
+                check(&DRIVER_PARAMS[6], *relaxation_s)?;
+                check(&DRIVER_PARAMS[7], *force_frequency)?;
+                check(&DRIVER_PARAMS[8], *reference_rate_bpm)
+            }
             DriverShape::RaisedCosine { coefficient } => check(&DRIVER_PARAMS[4], *coefficient),
             DriverShape::Off => Ok(()),
         }
@@ -209,6 +270,7 @@ impl DriverShape {
             DriverShape::Gaussian { .. } => "gaussian",
             DriverShape::SinSquared { .. } => "sin_squared",
             DriverShape::Sine { .. } => "sine",
+            DriverShape::SineRelax { .. } => "sine_relax",
             DriverShape::RaisedCosine { .. } => "raised_cosine",
             DriverShape::Off => "off",
         }
@@ -216,7 +278,7 @@ impl DriverShape {
 
     /// Settable parameters (their [`DRIVER_PARAMS`] entries) with their values.
     pub fn params(&self) -> Vec<(ParamInfo, f64)> {
-        let [a, b, c, systole, coefficient, shortening] = DRIVER_PARAMS;
+        let [a, b, c, systole, coefficient, shortening, relaxation, force_frequency, reference_rate] = DRIVER_PARAMS;
         match self {
             DriverShape::Gaussian { terms, .. } => match terms.first() {
                 Some(t) => vec![(a, t.a), (b, t.b), (c, t.c)],
@@ -226,6 +288,12 @@ impl DriverShape {
             DriverShape::Sine { systole_s, .. } => {
                 vec![(systole, *systole_s)]
             }
+            DriverShape::SineRelax { systole_s, relaxation_s, force_frequency: k, reference_rate_bpm, .. } => vec![
+                (systole, *systole_s),
+                (relaxation, *relaxation_s),
+                (force_frequency, *k),
+                (reference_rate, *reference_rate_bpm),
+            ],
             DriverShape::RaisedCosine { coefficient: k } => vec![(coefficient, *k)],
             DriverShape::Off => vec![],
         }
@@ -236,9 +304,15 @@ impl DriverShape {
             (DriverShape::Gaussian { terms, .. }, "a") => terms.first_mut().map(|t| &mut t.a),
             (DriverShape::Gaussian { terms, .. }, "b") => terms.first_mut().map(|t| &mut t.b),
             (DriverShape::Gaussian { terms, .. }, "c") => terms.first_mut().map(|t| &mut t.c),
-            (DriverShape::SinSquared { systole_s, .. } | DriverShape::Sine { systole_s, .. }, "systole_s") => {
-                Some(systole_s)
-            }
+            (
+                DriverShape::SinSquared { systole_s, .. }
+                | DriverShape::Sine { systole_s, .. }
+                | DriverShape::SineRelax { systole_s, .. },
+                "systole_s",
+            ) => Some(systole_s),
+            (DriverShape::SineRelax { relaxation_s, .. }, "relaxation_s") => Some(relaxation_s),
+            (DriverShape::SineRelax { force_frequency, .. }, "force_frequency") => Some(force_frequency),
+            (DriverShape::SineRelax { reference_rate_bpm, .. }, "reference_rate_bpm") => Some(reference_rate_bpm),
             (DriverShape::SinSquared { k_sys, .. }, "k_sys") => Some(k_sys),
             (DriverShape::RaisedCosine { coefficient }, "coefficient") => Some(coefficient),
             _ => None,

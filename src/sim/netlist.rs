@@ -472,8 +472,9 @@ impl Netlist {
             .is_some_and(|i| matches!(&self.compartments[i].law, CompartmentLaw::Chamber(c) if c.is_voigt()))
     }
 
-    /// A Voigt chamber has exactly one outflow valve (ideal or leaky), is in
-    /// no septum, pericardium or external pressure.
+    /// A Voigt chamber has exactly one outflow valve (ideal or leaky) and is
+    /// in no septum (a septum solves its chambers' own laws; a pericardium or
+    /// external pressure only adds to the chamber's pressure).
     fn validate_voigt(&self) -> Result<(), ModelError> {
         for c in self.compartments.iter().filter(|c| self.is_voigt_chamber(&c.name)) {
             let element = format!("compartment \"{}\"", c.name);
@@ -490,13 +491,11 @@ impl Netlist {
                     ),
                 ));
             }
-            let coupled = self.couplings.iter().any(|x| x.law.compartments().contains(&c.name.as_str()))
-                || self.external_pressures.iter().any(|x| x.law.compartments.contains(&c.name));
-            if coupled {
-                return Err(ModelError::new(
-                    element,
-                    "a Voigt chamber (k_r > 0) cannot be in a coupling or external pressure",
-                ));
+            let in_septum = self.couplings.iter().any(|x| {
+                matches!(x.law, CouplingLaw::Septum(_)) && x.law.compartments().contains(&c.name.as_str())
+            });
+            if in_septum {
+                return Err(ModelError::new(element, "a Voigt chamber (k_r > 0) cannot be in a septum"));
             }
         }
         Ok(())
@@ -544,6 +543,14 @@ impl Netlist {
                     b.validate().map_err(|m| ModelError::new(&element, m))?;
                     if self.compartment_index(&b.sensed).is_none() {
                         return Err(ModelError::new(element, format!("senses unknown compartment \"{}\"", b.sensed)));
+                    }
+                    if let Some(cp) = &b.cardiopulmonary
+                        && self.compartment_index(&cp.sensed).is_none()
+                    {
+                        return Err(ModelError::new(
+                            element,
+                            format!("cardiopulmonary afferent senses unknown compartment \"{}\"", cp.sensed),
+                        ));
                     }
                     for e in &b.effectors {
                         self.controller_target(&e.target)

@@ -9,7 +9,7 @@ use super::driver::BeatClock;
 use super::elements::{
     CES_FLOOR_LV, CES_FLOOR_RV, CONTROL_INTERVAL_S, CarotidBaroreflex, CompartmentLaw, ConnectionLaw, ControllerLaw,
     ControllerState, CouplingLaw, DelayLine, HeldtReflex, HeldtReflexState, ParamInfo, ParamScale, Posture,
-    REFLEX_INTERVAL_S, Ramp, Rates, SeptumCache, junction_pressure, lag_step, voigt_pressure,
+    REFLEX_INTERVAL_S, Ramp, Rates, SeptumCache, junction_pressure, lag_step,
 };
 use super::netlist::{ControlTarget, ModelError, Netlist};
 use super::units::Unit;
@@ -168,6 +168,11 @@ struct Voigt {
     chamber: usize,
     valve: usize,
     down: usize,
+    /// True if a pericardium, an external pressure or a posture bias adds to
+    /// the chamber's pressure: its P_max is then P_tm (its own law, the
+    /// transmural pressure the wall's viscosity scales with) plus what
+    /// surrounds it.
+    surrounded: bool,
 }
 
 /// A controller laid out for the hot loop.
@@ -176,6 +181,8 @@ struct Controller {
     law: CarotidBaroreflex,
     rates: Rates,
     sensed: usize,
+    /// The cardiopulmonary afferent's sensed compartment, if it has one.
+    cp_sensed: Option<usize>,
     /// Distinct targets, each with the effectors (indices) that write it.
     targets: Vec<(ControlTarget, Vec<usize>)>,
     /// Per effector: its target's position in `targets`.
@@ -310,8 +317,11 @@ impl Network {
                 self.from[j] == i && matches!(self.conns[j], ConnectionLaw::Valve(_) | ConnectionLaw::LeakyValve(_))
             });
             if let Some(j) = valve {
+                let surrounded = self.external.iter().any(|(_, group)| group.contains(&i))
+                    || self.couplings.iter().any(|c| c.members.contains(&i))
+                    || self.posture.as_ref().is_some_and(|p| p.sites.iter().any(|s| s.0 == i));
                 self.voigt_of[j] = Some(self.voigt.len());
-                self.voigt.push(Voigt { chamber: i, valve: j, down: self.to[j] });
+                self.voigt.push(Voigt { chamber: i, valve: j, down: self.to[j], surrounded });
             }
         }
     }
@@ -325,6 +335,14 @@ impl Network {
                 .netlist
                 .compartment_index(&law.sensed)
                 .ok_or_else(|| ModelError::new(&element, "unknown sensed compartment"))?;
+            let cp_sensed = match &law.cardiopulmonary {
+                Some(cp) => Some(
+                    self.netlist
+                        .compartment_index(&cp.sensed)
+                        .ok_or_else(|| ModelError::new(&element, "unknown cardiopulmonary sensed compartment"))?,
+                ),
+                None => None,
+            };
             let mut targets: Vec<(ControlTarget, Vec<usize>)> = Vec::new();
             let mut target_of = Vec::new();
             for (k, e) in law.effectors.iter().enumerate() {
@@ -339,7 +357,7 @@ impl Network {
                 targets[at].1.push(k);
                 target_of.push(at);
             }
-            out.push(Controller { rates: law.rates(), law: law.clone(), sensed, targets, target_of });
+            out.push(Controller { rates: law.rates(), law: law.clone(), sensed, cp_sensed, targets, target_of });
         }
         self.controllers = out;
         Ok(())
@@ -436,6 +454,9 @@ impl Network {
         // ---- Couplings (septum, pericardium): their own path, see `coupled_pressures` ----
         if !self.couplings.is_empty() {
             self.coupled_pressures(volumes, activation, pressures);
+            if !self.voigt.is_empty() {
+                self.voigt_pressures(volumes, activation, pressures, |_, _, _| {});
+            }
             return;
         }
         // ---- end couplings ----
@@ -451,7 +472,7 @@ impl Network {
         }
         self.add_bias(pressures);
         if !self.voigt.is_empty() {
-            self.voigt_pressures(pressures, |_, _, _| {});
+            self.voigt_pressures(volumes, activation, pressures, |_, _, _| {});
         }
     }
 
@@ -483,16 +504,24 @@ impl Network {
     }
 
     /// Replaces each Voigt chamber's P_max (in `pressures`) by its pressure
-    /// P_max − k_R·P_max·Q_o, calling `outflow(valve, Q_o, open)` (shut: a
-    /// leaky valve's backflow, an ideal valve's 0).
+    /// P_max − k_R·P_tm·Q_o, calling `outflow(valve, Q_o, open)` (shut: a
+    /// leaky valve's backflow, an ideal valve's 0). P_tm is the chamber's
+    /// own (transmural) law, P_max itself unless something surrounds it.
     #[inline]
-    fn voigt_pressures(&self, pressures: &mut [f64], mut outflow: impl FnMut(usize, f64, bool)) {
+    fn voigt_pressures(
+        &self,
+        volumes: &[f64],
+        activation: f64,
+        pressures: &mut [f64],
+        mut outflow: impl FnMut(usize, f64, bool),
+    ) {
         for v in &self.voigt {
             let (p_max, p_down) = (pressures[v.chamber], pressures[v.down]);
+            let p_tm = if v.surrounded { self.laws[v.chamber].pressure(volumes[v.chamber], activation) } else { p_max };
             let k_r = self.chamber_k_r(v.chamber);
             let open = p_max > p_down;
-            let q = self.voigt_flow(v, p_max, p_down, k_r, open);
-            pressures[v.chamber] = voigt_pressure(p_max, k_r, q);
+            let q = self.voigt_flow(v, p_max, p_tm, p_down, k_r, open);
+            pressures[v.chamber] = p_max - k_r * p_tm * q;
             outflow(v.valve, q, open);
         }
     }
@@ -506,23 +535,36 @@ impl Network {
     }
 
     /// Q_o through a Voigt outflow valve in a given mode: forward through
-    /// k_R·P_max + R_v while open; shut, 0 — or for a leaky valve backflow
-    /// through k_R·P_max + k·R_v.
+    /// k_R·P_tm + R_v while open; shut, 0 — or for a leaky valve backflow
+    /// through k_R·P_tm + k·R_v (P_tm: the transmural P_max, see
+    /// [`Self::voigt_pressures`]).
     #[inline]
-    fn voigt_flow(&self, v: &Voigt, p_max: f64, p_down: f64, k_r: f64, open: bool) -> f64 {
+    fn voigt_flow(&self, v: &Voigt, p_max: f64, p_tm: f64, p_down: f64, k_r: f64, open: bool) -> f64 {
         match &self.conns[v.valve] {
-            ConnectionLaw::Valve(c) if open => (p_max - p_down) / (k_r * p_max + c.resistance),
-            ConnectionLaw::LeakyValve(c) if open => (p_max - p_down) / (k_r * p_max + c.resistance),
-            ConnectionLaw::LeakyValve(c) => (p_max - p_down) / (k_r * p_max + c.backflow_factor * c.resistance),
+            ConnectionLaw::Valve(c) if open => (p_max - p_down) / (k_r * p_tm + c.resistance),
+            ConnectionLaw::LeakyValve(c) if open => (p_max - p_down) / (k_r * p_tm + c.resistance),
+            ConnectionLaw::LeakyValve(c) => (p_max - p_down) / (k_r * p_tm + c.backflow_factor * c.resistance),
             _ => 0.0,
         }
     }
 
-    /// P_max of a Voigt chamber from the volumes (its own law: validation
-    /// keeps Voigt chambers out of couplings and external pressures).
+    /// (P_max, P_tm) of a Voigt chamber from the volumes: its own law P_tm,
+    /// plus the pericardial, external and posture pressures around it.
     #[inline]
-    fn voigt_p_max(&self, v: &Voigt, volumes: &[f64], activation: f64) -> f64 {
-        self.laws[v.chamber].pressure(volumes[v.chamber], activation)
+    fn voigt_p_max(&self, v: &Voigt, volumes: &[f64], activation: f64) -> (f64, f64) {
+        let p_tm = self.laws[v.chamber].pressure(volumes[v.chamber], activation);
+        if !v.surrounded {
+            return (p_tm, p_tm);
+        }
+        let i = v.chamber;
+        let mut around: f64 = self.external.iter().filter(|(_, g)| g.contains(&i)).map(|(p, _)| *p).sum();
+        for c in self.couplings.iter().filter(|c| c.members.contains(&i)) {
+            if let CouplingLaw::Pericardium(p) = &c.law {
+                around += self.pericardial_pressure(c, p, volumes);
+            }
+        }
+        around += self.bias.iter().filter(|(k, _)| *k == i).map(|(_, b)| *b).sum::<f64>();
+        (p_tm + around, p_tm)
     }
 
     /// True if the model has Voigt chambers or controllers: the explicit
@@ -545,8 +587,8 @@ impl Network {
     pub fn algebraic_flow_at(&self, j: usize, volumes: &[f64], activation: f64, pressures: &[f64], open: bool) -> f64 {
         if let Some(Some(k)) = self.voigt_of.get(j) {
             let v = &self.voigt[*k];
-            let p_max = self.voigt_p_max(v, volumes, activation);
-            return self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open);
+            let (p_max, p_tm) = self.voigt_p_max(v, volumes, activation);
+            return self.voigt_flow(v, p_max, p_tm, pressures[v.down], self.chamber_k_r(v.chamber), open);
         }
         if let Some(Some(k)) = self.junction_of.get(j) {
             return self.junction_flow(*k, j, pressures).0;
@@ -561,7 +603,7 @@ impl Network {
     pub fn switching_drop(&self, j: usize, volumes: &[f64], activation: f64, pressures: &[f64]) -> f64 {
         if let Some(Some(k)) = self.voigt_of.get(j) {
             let v = &self.voigt[*k];
-            return self.voigt_p_max(v, volumes, activation) - pressures[v.down];
+            return self.voigt_p_max(v, volumes, activation).0 - pressures[v.down];
         }
         pressures[self.from[j]] - pressures[self.to[j]]
     }
@@ -607,20 +649,24 @@ impl Network {
         flows: &mut [f64],
         open: &mut [bool],
     ) {
-        if self.voigt.is_empty() || !self.couplings.is_empty() {
+        if self.voigt.is_empty() {
             self.compute_pressures(volumes, activation, pressures);
             return;
         }
-        for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
-            *p = law.pressure(v, activation);
-        }
-        for (pressure, group) in &self.external {
-            for &i in group {
-                pressures[i] += *pressure;
+        if self.couplings.is_empty() {
+            for ((p, law), &v) in pressures.iter_mut().zip(&self.laws).zip(volumes) {
+                *p = law.pressure(v, activation);
             }
+            for (pressure, group) in &self.external {
+                for &i in group {
+                    pressures[i] += *pressure;
+                }
+            }
+            self.add_bias(pressures);
+        } else {
+            self.coupled_pressures(volumes, activation, pressures);
         }
-        self.add_bias(pressures);
-        self.voigt_pressures(pressures, |j, q, is_open| {
+        self.voigt_pressures(volumes, activation, pressures, |j, q, is_open| {
             flows[j] = q;
             open[j] = is_open;
         });
@@ -637,9 +683,10 @@ impl Network {
     ) {
         out.clear();
         for v in &self.voigt {
-            let p_max = self.voigt_p_max(v, volumes, activation);
+            let (p_max, p_tm) = self.voigt_p_max(v, volumes, activation);
             let open = p_max > pressures[v.down];
-            out.push((v.valve, self.voigt_flow(v, p_max, pressures[v.down], self.chamber_k_r(v.chamber), open), open));
+            let q = self.voigt_flow(v, p_max, p_tm, pressures[v.down], self.chamber_k_r(v.chamber), open);
+            out.push((v.valve, q, open));
         }
     }
 
@@ -1251,7 +1298,9 @@ impl Controller {
     fn initial_state(&self, state: &State) -> ControllerState {
         let p_cs = self.sinus_pressure_at(&state.pressures);
         let filter = self.law.resting_filter_state(&self.rates, p_cs);
-        let drive = self.law.efferent(self.law.filtered_pressure(&self.rates, filter, p_cs));
+        let cp_filter = self.cp_sensed.map_or(0.0, |i| state.pressures[i]);
+        let cp_error = self.law.cardiopulmonary.as_ref().map_or(0.0, |cp| cp.error(cp_filter));
+        let drive = self.law.efferent_with(self.law.filtered_pressure(&self.rates, filter, p_cs), cp_error);
         let delta = self
             .law
             .effectors
@@ -1266,6 +1315,7 @@ impl Controller {
             .collect();
         ControllerState {
             filter,
+            cp_filter,
             delta,
             history: DelayLine::new(state.time, drive, self.law.longest_delay()),
             since_update: 0.0,
@@ -1382,7 +1432,8 @@ impl Network {
             }
             let h = std::mem::take(&mut st.since_update);
             let p_cs = c.sinus_pressure_at(&state.pressures);
-            c.law.step(&c.rates, st, p_cs, state.time, h, |k| c.frozen(k));
+            let p_cp = c.cp_sensed.map_or(0.0, |i| state.pressures[i]);
+            c.law.step(&c.rates, st, p_cs, p_cp, state.time, h, |k| c.frozen(k));
             for (target, effectors) in &c.targets {
                 if effectors.iter().all(|&k| c.frozen(k)) {
                     continue;

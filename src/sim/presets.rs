@@ -22,6 +22,7 @@ pub const MODEL_FILES: &[(&str, &str)] = &[
     ("six", include_str!("../../assets/models/six.json")),
     ("smith", include_str!("../../assets/models/smith.json")),
     ("smith-2004", include_str!("../../assets/models/smith-2004.json")),
+    ("adult", include_str!("../../assets/models/adult.json")),
     ("ursino", include_str!("../../assets/models/ursino.json")),
     ("heldt", include_str!("../../assets/models/heldt.json")),
 ];
@@ -60,6 +61,9 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("lbnp-40", include_str!("../../assets/scenarios/lbnp-40.json")),
     ("hypovolaemia-tilt", include_str!("../../assets/scenarios/hypovolaemia-tilt.json")),
     ("autonomic-failure", include_str!("../../assets/scenarios/autonomic-failure.json")),
+    ("complete-heart-block", include_str!("../../assets/scenarios/complete-heart-block.json")),
+    ("aortic-regurgitation-acute", include_str!("../../assets/scenarios/aortic-regurgitation-acute.json")),
+    ("blood-donation", include_str!("../../assets/scenarios/blood-donation.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.

@@ -33,6 +33,26 @@
 //! values in between (the slowest part of the loop is τ ≥ 1.5 s, and the
 //! delays read the history at that resolution anyway).
 //!
+//! **Cardiopulmonary (low-pressure) afferent** — an extension, absent from
+//! Ursino 1998 and present only when the netlist gives `cardiopulmonary`.
+//! Stretch receptors of the atria, great veins and lungs sense the central
+//! venous pressure; their afferent joins the carotid sinus's at the nucleus
+//! tractus solitarius, so the efferents see a shifted afferent rate (the
+//! afferents add inside the efferent laws, as in Ursino & Magosso 2000).
+//! The sensed pressure is low-pass filtered and its error saturates like
+//! Heldt's cardiopulmonary error (Heldt 2002; [`super::HeldtReflex::error`]):
+//! ```text
+//! τ_cp·dP̄_cp/dt = P_cp − P̄_cp                      (P_cp: the sensed compartment, `ra`)
+//! e_cp = s_cp·atan((P̄_cp − SP_cp)/s_cp)
+//! f_es = f_es,∞ + (f_es,0 − f_es,∞)·exp(−k_es·(f_cs + G_cp,s·e_cp))
+//! f_ev = the vagal sigmoid of f_cs + G_cp,v·e_cp
+//! ```
+//! A fall in central venous pressure (e_cp < 0) lowers the inhibitory
+//! afferent input: sympathetic outflow rises and vagal outflow falls, before
+//! the arterial pressure has fallen much (the first, "non-hypotensive" phase
+//! of blood loss). `cp_on` 0 removes the afferent (e_cp = 0: Ursino's
+//! efferents exactly); its filter keeps running.
+//!
 //! Switches: `enabled` 0 freezes every effector (and so its target) at its
 //! current value; `{effector}_on` 0 freezes one; `heart_period_on` 0 freezes
 //! the heart period. While frozen the target is an ordinary parameter the
@@ -145,6 +165,76 @@ pub struct CarotidBaroreflex {
     /// The effectors (in the order the history lookups are shared: keep
     /// equal delays adjacent).
     pub effectors: Vec<Effector>,
+    /// The cardiopulmonary (low-pressure) afferent, if the model has one
+    /// (an extension of Ursino's reflex; see the module doc).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cardiopulmonary: Option<Cardiopulmonary>,
+}
+
+/// The cardiopulmonary (low-pressure) afferent's parameters (module doc).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cardiopulmonary {
+    /// Compartment whose pressure the low-pressure receptors sense (`ra`).
+    pub sensed: String,
+    /// 1 on, 0 off (e_cp = 0).
+    #[serde(default = "one")]
+    pub on: f64,
+    /// Set point SP_cp \[mmHg\] (the resting central venous pressure).
+    pub set_point: f64,
+    /// Error scale s_cp \[mmHg\] (Heldt: 5).
+    pub scale: f64,
+    /// Filter time constant τ_cp \[s\].
+    pub tau_s: f64,
+    /// Shift of the sympathetic efferent's afferent rate per mmHg of error, G_cp,s \[spikes/s/mmHg\].
+    pub gain_sympathetic: f64,
+    /// Shift of the vagal efferent's afferent rate per mmHg of error, G_cp,v \[spikes/s/mmHg\].
+    pub gain_vagal: f64,
+}
+
+/// The cardiopulmonary afferent's parameters (`{controller}.cp_KEY`).
+const CARDIOPULMONARY: &[ParamInfo] = &[
+    ParamInfo::new("cp_on", "Cardiopulmonary reflex on (1) / off (0)", Unit::Switch, ParamScale::NonNegative)
+        .range(0.0, 1.0),
+    ParamInfo::new("cp_set_point", "Cardiopulmonary set point SP_cp", Unit::Pressure, ParamScale::Any)
+        .range(-10.0, 30.0),
+    ParamInfo::new("cp_scale", "Cardiopulmonary error scale s_cp", Unit::Pressure, ParamScale::Positive)
+        .range(0.5, 50.0),
+    ParamInfo::new("cp_tau", "Cardiopulmonary filter τ_cp", Unit::Time, ParamScale::Positive).range(0.01, 100.0),
+    ParamInfo::new(
+        "cp_gain_sympathetic",
+        "Cardiopulmonary gain on the sympathetic afferent G_cp,s",
+        Unit::Ratio,
+        ParamScale::NonNegative,
+    )
+    .range(0.0, 20.0),
+    ParamInfo::new(
+        "cp_gain_vagal",
+        "Cardiopulmonary gain on the vagal afferent G_cp,v",
+        Unit::Ratio,
+        ParamScale::NonNegative,
+    )
+    .range(0.0, 20.0),
+];
+
+impl Cardiopulmonary {
+    /// e_cp \[mmHg\] at the filtered pressure P̄_cp (0 while off).
+    #[inline]
+    pub fn error(&self, filtered: f64) -> f64 {
+        if self.on == 0.0 { 0.0 } else { super::HeldtReflex::error(filtered, self.set_point, self.scale) }
+    }
+
+    fn param_mut(&mut self, key: &str) -> Option<&mut f64> {
+        Some(match key {
+            "cp_on" => &mut self.on,
+            "cp_set_point" => &mut self.set_point,
+            "cp_scale" => &mut self.scale,
+            "cp_tau" => &mut self.tau_s,
+            "cp_gain_sympathetic" => &mut self.gain_sympathetic,
+            "cp_gain_vagal" => &mut self.gain_vagal,
+            _ => return None,
+        })
+    }
 }
 
 /// The controller-wide parameters: (key, label, unit, scale).
@@ -216,6 +306,18 @@ impl CarotidBaroreflex {
                 })
             })
             .collect();
+        for info in CARDIOPULMONARY {
+            let Some(value) = copy.param_mut(info.key).map(|v| *v) else { continue };
+            out.push(ControllerParam {
+                key: info.key.into(),
+                label: info.label,
+                unit: info.unit,
+                scale: info.scale,
+                min: info.min,
+                max: info.max,
+                value,
+            });
+        }
         for e in &self.effectors {
             let unit = target_unit(e);
             let gain_unit = match e.drive {
@@ -268,6 +370,7 @@ impl CarotidBaroreflex {
             "f_ev_inf" => &mut self.f_ev_inf,
             "k_ev" => &mut self.k_ev,
             "f_cs_0" => &mut self.f_cs_0,
+            _ if key.starts_with("cp_") => self.cardiopulmonary.as_mut()?.param_mut(key)?,
             _ => {
                 let e = self.effectors.iter_mut().find(|e| {
                     key.strip_prefix(e.name.as_str()).and_then(|rest| rest.strip_prefix('_')).is_some_and(|f| {
@@ -305,7 +408,11 @@ impl CarotidBaroreflex {
             if e.name.is_empty() || !e.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
                 return Err(format!("effector \"{}\": names use letters, digits and '_' only", e.name));
             }
-            if !names.insert(e.name.as_str()) || GLOBAL.iter().any(|g| g.key.starts_with(&format!("{}_", e.name))) {
+            let prefix = format!("{}_", e.name);
+            let ambiguous = GLOBAL.iter().chain(CARDIOPULMONARY).any(|g| g.key.starts_with(&prefix))
+                || e.name.starts_with("cp_")
+                || e.name == "cp";
+            if !names.insert(e.name.as_str()) || ambiguous {
                 return Err(format!("effector \"{}\": duplicated or ambiguous name", e.name));
             }
         }
@@ -323,6 +430,7 @@ impl CarotidBaroreflex {
             zero_over_pole: self.tau_z / self.tau_p,
             inverse_tau_p: 1.0 / self.tau_p,
             inverse_tau: self.effectors.iter().map(|e| 1.0 / e.tau_s).collect(),
+            inverse_tau_cp: self.cardiopulmonary.as_ref().map_or(0.0, |c| 1.0 / c.tau_s),
         }
     }
 
@@ -340,11 +448,22 @@ impl CarotidBaroreflex {
     /// (f_es, f_ev) \[spikes/s\] at the filtered sinus pressure P̃.
     #[inline]
     pub fn efferent(&self, filtered: f64) -> [f64; 2] {
+        self.efferent_with(filtered, 0.0)
+    }
+
+    /// (f_es, f_ev) \[spikes/s\] at the filtered sinus pressure P̃ and the
+    /// cardiopulmonary error e_cp \[mmHg\] (0: Ursino's efferents).
+    #[inline]
+    pub fn efferent_with(&self, filtered: f64, cp_error: f64) -> [f64; 2] {
         let x = ((filtered - self.p_n) / self.k_a).exp();
         // The sigmoid written for any x (exp overflow gives f_max, not NaN).
         let f_cs = if x.is_finite() { (self.f_min + self.f_max * x) / (1.0 + x) } else { self.f_max };
-        let f_es = self.f_es_inf + (self.f_es_0 - self.f_es_inf) * (-self.k_es * f_cs).exp();
-        let z = ((f_cs - self.f_cs_0) / self.k_ev).exp();
+        let (shift_s, shift_v) = match &self.cardiopulmonary {
+            Some(cp) if cp_error != 0.0 => (cp.gain_sympathetic * cp_error, cp.gain_vagal * cp_error),
+            _ => (0.0, 0.0),
+        };
+        let f_es = self.f_es_inf + (self.f_es_0 - self.f_es_inf) * (-self.k_es * (f_cs + shift_s)).exp();
+        let z = ((f_cs + shift_v - self.f_cs_0) / self.k_ev).exp();
         let f_ev = if z.is_finite() { (self.f_ev_0 + self.f_ev_inf * z) / (1.0 + z) } else { self.f_ev_inf };
         [f_es, f_ev]
     }
@@ -364,20 +483,30 @@ impl CarotidBaroreflex {
         if f_es >= self.f_es_min { (f_es - self.f_es_min + 1.0).ln() } else { 0.0 }
     }
 
-    /// One step of `dt` ending at `time`, with the sinus pressure P_cs then:
-    /// the filter, the history, and (unless frozen) every effector.
-    /// `frozen(k)` says whether effector k holds its value.
+    /// One step of `dt` ending at `time`, with the sinus pressure P_cs and
+    /// the cardiopulmonary sensed pressure P_cp then (ignored without the
+    /// afferent): the filters, the history, and (unless frozen) every
+    /// effector. `frozen(k)` says whether effector k holds its value.
+    #[allow(clippy::too_many_arguments)]
     pub fn step(
         &self,
         rates: &Rates,
         state: &mut ControllerState,
         p_cs: f64,
+        p_cp: f64,
         time: f64,
         dt: f64,
         frozen: impl Fn(usize) -> bool,
     ) {
         state.filter += dt * rates.inverse_tau_p * ((1.0 - rates.zero_over_pole) * p_cs - state.filter);
-        let rates_now = self.efferent(self.filtered_pressure(rates, state.filter, p_cs));
+        let cp_error = match &self.cardiopulmonary {
+            Some(cp) => {
+                state.cp_filter += dt * rates.inverse_tau_cp * (p_cp - state.cp_filter);
+                cp.error(state.cp_filter)
+            }
+            None => 0.0,
+        };
+        let rates_now = self.efferent_with(self.filtered_pressure(rates, state.filter, p_cs), cp_error);
         state.history.push(time, rates_now);
         // Effectors with the same drive and delay share one lookup (and one ln).
         let mut shared: Option<(Drive, f64, f64)> = None;
@@ -414,6 +543,8 @@ pub struct Rates {
     pub inverse_tau_p: f64,
     /// 1/τ per effector \[1/s\].
     pub inverse_tau: Vec<f64>,
+    /// 1/τ_cp of the cardiopulmonary filter \[1/s\] (0 without one).
+    pub inverse_tau_cp: f64,
 }
 
 /// What a controller carries in the simulation state.
@@ -421,6 +552,8 @@ pub struct Rates {
 pub struct ControllerState {
     /// The afferent filter's state y = P̃ − (τ_z/τ_p)·P_cs \[mmHg\].
     pub filter: f64,
+    /// The cardiopulmonary filter's state P̄_cp \[mmHg\] (0 without one).
+    pub cp_filter: f64,
     /// Δθ per effector (target unit).
     pub delta: Vec<f64>,
     /// History of (f_es, f_ev) for the delays.

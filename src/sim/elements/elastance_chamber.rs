@@ -24,6 +24,10 @@
 //! ```
 //! P (not P_max) is the chamber pressure every read-out shows and the inflow
 //! valve sees; the outflow valve is open exactly while P_max > P_down.
+//! A chamber inside a pericardium (or under an external pressure) has
+//! P_max = P_tm + P_around, P_tm its own law above: the wall's viscosity
+//! scales with the wall's own (transmural) pressure, so k_R·P_tm replaces
+//! k_R·P_max in both lines (identical when nothing surrounds the chamber).
 
 use serde::{Deserialize, Serialize};
 
