@@ -321,7 +321,12 @@ fn every_scenario_claim_holds_at_steady_state() {
             }
             lines.push(format!("{} {line}", if ok { "ok  " } else { "FAIL" }));
         }
-        for (_, side, phase, d) in ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name) {
+        // The adult's activation rises from the beat's first step, so its mitral
+        // valve shuts at the beat boundary and a one-beat trace from a beat start
+        // sees no closure event: its isovolumic phases are checked by their
+        // durations (tests/adult_clinical.rs), not here.
+        let isovolumic = ISOVOLUMIC.iter().filter(|(s, ..)| *s == scenario.name && model.as_str() != "adult");
+        for (_, side, phase, d) in isovolumic {
             let (b, v) = (phase_change(&base.phases, *side, *phase), phase_change(&scen.phases, *side, *phase));
             let ok = match (b, v, d) {
                 (Some(b), Some(v), Direction::Decrease) => b.abs() < ISOVOLUMIC_BASE_ML && v < -ISOVOLUMIC_LOSS_ML,

@@ -491,9 +491,10 @@ impl Netlist {
                     ),
                 ));
             }
-            let in_septum = self.couplings.iter().any(|x| {
-                matches!(x.law, CouplingLaw::Septum(_)) && x.law.compartments().contains(&c.name.as_str())
-            });
+            let in_septum = self
+                .couplings
+                .iter()
+                .any(|x| matches!(x.law, CouplingLaw::Septum(_)) && x.law.compartments().contains(&c.name.as_str()));
             if in_septum {
                 return Err(ModelError::new(element, "a Voigt chamber (k_r > 0) cannot be in a septum"));
             }

@@ -24,8 +24,8 @@ mod valve;
 
 pub use arctan_compartment::ArctanCompartment;
 pub use carotid_baroreflex::{
-    CONTROL_INTERVAL_S, Cardiopulmonary, CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive, Effector,
-    HISTORY_INTERVAL_S, MAX_DELAY_S, Rates,
+    CONTROL_INTERVAL_S, Cardiopulmonary, CarotidBaroreflex, ControllerParam, ControllerState, DelayLine, Drive,
+    Effector, HISTORY_INTERVAL_S, MAX_DELAY_S, Rates,
 };
 pub use caval_junction::{JunctionBranch, junction_pressure};
 pub use elastance_chamber::{Edpvr, ElastanceChamber, voigt_outflow, voigt_pressure};
