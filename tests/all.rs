@@ -11,6 +11,8 @@
 // helpers are compiled once per file that uses them.
 #![allow(clippy::duplicate_mod)]
 
+#[path = "adult_clinical.rs"]
+mod adult_clinical;
 #[path = "batch.rs"]
 mod batch;
 #[path = "budgets.rs"]
