@@ -87,10 +87,17 @@ fn every_test_file_is_a_module_of_the_suite() {
     let mut missing = Vec::new();
     for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".rs") && name != "all.rs" && name != "web.rs" && !this.contains(&format!("#[path = \"{name}\"]")) {
+        if name.ends_with(".rs")
+            && name != "all.rs"
+            && name != "web.rs"
+            && !this.contains(&format!("#[path = \"{name}\"]"))
+        {
             missing.push(name);
         }
     }
     missing.sort();
-    assert!(missing.is_empty(), "tests/all.rs does not list these test files, so cargo test would skip them: {missing:?}");
+    assert!(
+        missing.is_empty(),
+        "tests/all.rs does not list these test files, so cargo test would skip them: {missing:?}"
+    );
 }

@@ -326,7 +326,8 @@ fn parameters_are_grouped_heart_valves_vessels_blood() {
     let av = rows.iter().find(|r| r.desc.path == "av.backflow_factor").unwrap();
     assert!(av.backflow && av.desc.value.is_infinite(), "competent by default");
     let ees = rows.iter().find(|r| r.desc.path == "lv.ees").unwrap();
-    assert!(ees.log && (ees.max / ees.min - 100.0).abs() < 1e-9, "log, value/10..value*10");
+    // A clinical model's contractility slider spans ÷5 … ×3 (sim::limits::physiological_span).
+    assert!(ees.log && (ees.max / ees.min - 15.0).abs() < 1e-9, "log, value/5..value*3");
 }
 
 #[test]

@@ -146,6 +146,29 @@ pub fn check_run_length(what: &str, seconds: f64, dt: f64) -> Result<(), String>
     Ok(())
 }
 
+/// The span a slider offers on a clinical model, as factors of the
+/// parameter's scenario value: wide enough to reach every disease the
+/// library shows (class IV blood loss to fluid overload, a four-fold
+/// resistance or compliance change, contractility from a failing to a
+/// strongly stimulated ventricle), narrow enough that its ends are states a
+/// patient could be in — not the 460/290 mmHg of a ten-fold stressed volume.
+/// `None`: no physiological span for this parameter (valves, whose
+/// resistances grade stenoses over decades; switches; reflex constants),
+/// the slider keeps its generic range.
+pub fn physiological_span(path: &str, unit: crate::sim::units::Unit) -> Option<(f64, f64)> {
+    use crate::sim::units::Unit;
+    let key = path.rsplit_once('.').map_or(path, |(_, k)| k);
+    match (path, key, unit) {
+        // 2900–7150 ml at 5300: class IV loss (−45 %) to overload (+35 %).
+        ("blood.total_volume", _, _) => Some((0.55, 1.35)),
+        ("stressed_volume", _, _) => Some((0.4, 2.0)),
+        (_, "ees", Unit::Elastance) => Some((0.2, 3.0)),
+        (_, "compliance", Unit::Compliance) => Some((0.25, 4.0)),
+        (_, "resistance", Unit::Resistance) if !path.contains("baroreflex") => Some((0.25, 4.0)),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 mod tests {
@@ -193,28 +216,5 @@ mod tests {
         assert!(check_run_length("--duration", 1e7, 1e-4).unwrap_err().contains("one week"));
         assert!(check_run_length("--duration", 86_400.0 * 6.0, 1e-6).unwrap_err().contains("steps"));
         assert!(check_run_length("--beats", f64::INFINITY, 1e-4).is_err());
-    }
-}
-
-/// The span a slider offers on a clinical model, as factors of the
-/// parameter's scenario value: wide enough to reach every disease the
-/// library shows (class IV blood loss to fluid overload, a four-fold
-/// resistance or compliance change, contractility from a failing to a
-/// strongly stimulated ventricle), narrow enough that its ends are states a
-/// patient could be in — not the 460/290 mmHg of a ten-fold stressed volume.
-/// `None`: no physiological span for this parameter (valves, whose
-/// resistances grade stenoses over decades; switches; reflex constants),
-/// the slider keeps its generic range.
-pub fn physiological_span(path: &str, unit: crate::sim::units::Unit) -> Option<(f64, f64)> {
-    use crate::sim::units::Unit;
-    let key = path.rsplit_once('.').map_or(path, |(_, k)| k);
-    match (path, key, unit) {
-        // 2900–7150 ml at 5300: class IV loss (−45 %) to overload (+35 %).
-        ("blood.total_volume", _, _) => Some((0.55, 1.35)),
-        ("stressed_volume", _, _) => Some((0.4, 2.0)),
-        (_, "ees", Unit::Elastance) => Some((0.2, 3.0)),
-        (_, "compliance", Unit::Compliance) => Some((0.25, 4.0)),
-        (_, "resistance", Unit::Resistance) if !path.contains("baroreflex") => Some((0.25, 4.0)),
-        _ => None,
     }
 }
