@@ -11,9 +11,10 @@
 // helpers are compiled once per file that uses them.
 #![allow(clippy::duplicate_mod)]
 
+#[path = "adult_clinical.rs"]
+mod adult_clinical;
 #[path = "architecture.rs"]
 mod architecture;
-
 #[path = "batch.rs"]
 mod batch;
 #[path = "budgets.rs"]

@@ -117,11 +117,18 @@ pub struct SteadyState {
     pub reflex: Option<ReflexSnapshot>,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// A carotid baroreflex's state; its delay line as the mean drive it held.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ControllerSnapshot {
     /// The afferent filter's state \[mmHg\].
     pub filter: f64,
+    /// The cardiopulmonary afferent's filter state \[mmHg\] (0 without one).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cp_filter: f64,
     /// Δθ per effector.
     pub delta: Vec<f64>,
     /// Time since the controller's last update \[s\].
@@ -230,6 +237,7 @@ pub fn capture(sim: &Simulation, model: &str, scenario: &str, fingerprint: Strin
             .iter()
             .map(|c| ControllerSnapshot {
                 filter: round(c.filter),
+                cp_filter: round(c.cp_filter),
                 delta: rounded(&c.delta),
                 since_update: round(c.since_update),
                 drive: c.history.mean().map(round),
@@ -289,6 +297,7 @@ pub fn restore(sim: &mut Simulation, entry: &SteadyState) -> Result<Restored, St
         };
         controllers.push(ControllerState {
             filter: c.filter,
+            cp_filter: c.cp_filter,
             delta: c.delta.clone(),
             history,
             since_update: c.since_update,
