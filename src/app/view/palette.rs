@@ -14,7 +14,7 @@
 use egui::Color32;
 
 /// Okabe & Ito's colour-blind-safe colours, each named once: the plots'
-/// [`super::plots::COLORS`] and the trend's effector colours take them from here.
+/// [`COLORS`] and the trend's effector colours take them from here.
 pub const VERMILLION: Color32 = Color32::from_rgb(0xd5, 0x5e, 0x00);
 /// Okabe–Ito blue.
 pub const BLUE: Color32 = Color32::from_rgb(0x00, 0x72, 0xb2);

@@ -75,7 +75,7 @@ impl Pieces<'_> {
     /// One row: the HR/MAP/SV key with the newest values, their plot, the
     /// effectors' plot in % of basal and its key (on a model without trended
     /// effectors, `heldt`: the stroke volume's plot instead); the last
-    /// [`Trend::window_s`]. A tilt's start is marked on the plots.
+    /// [`crate::app::state::trend::Trend::window_s`]. A tilt's start is marked on the plots.
     pub fn trend_strip(&self, ui: &mut Ui, height: f32) {
         let Ok(core) = self.core.try_borrow() else { return };
         let trend = &core.trend;
