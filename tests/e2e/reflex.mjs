@@ -1,9 +1,9 @@
 // The reflex section of the e2e, run by app.test.mjs right after the
 // canvas check, while the page is still on the model it opened on:
-// - the app opens on `ursino` at its steady state; how long that took in the tab;
+// - the app opens on the default `adult` (a reflex model) at its steady state; how long that took;
 // - a haemorrhage (blood.total_volume −10 %) run at ×10: the trend's HR rises, the strip is
 //   drawn (its HR colour is on screen), saved as target/trend-haemorrhage.png;
-// - frame time at ×10 on ursino against the 8 ms budget: the app's own stepping cost per step
+// - frame time at ×10 on the adult against the 8 ms budget: the app's own stepping cost per step
 //   (frameStats() every frame) times the steps one 60 Hz frame takes at ×10 (1667 at dt 1e-4 s).
 //   Headless software rendering draws a frame in ~0.1–0.6 s, so the frames here each ask for
 //   the 0.1 s wall cap × 10 = 1 s of simulation and hit the budget: the test measures the cost,
@@ -24,9 +24,9 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
   const trend = async () => JSON.parse(await page.evaluate(() => window.haemolab.trend()));
   const r = (report.reflex = {});
 
-  await check("opens on ursino at its steady state (reflex included)", async () => {
+  await check("opens on the default adult at its steady state (reflex included)", async () => {
     const model = await page.evaluate(() => window.haemolab.model());
-    assert(model === "ursino", `opened on ${model}`);
+    assert(model === "adult", `opened on ${model}`);
     const fs = await stats();
     const m = JSON.parse(await page.evaluate(() => window.haemolab.metrics()));
     r.open_ms = fs.open_ms;
@@ -37,12 +37,12 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
       `HR ${m.hr_bpm.toFixed(1)} bpm, MAP ${m.map_mmhg.toFixed(1)} mmHg`;
   });
 
-  // The Steady-state command after a change on ursino: a settle job in slices of at most
+  // The Steady-state command after a change on the adult: a settle job in slices of at most
   // SETTLE_FRAME_BUDGET_MS (src/app/mod.rs) a frame. Headless software rendering draws a frame
   // in 0.1–0.6 s, so the wall time here is the renderer's; what the check holds to the 1 s is
   // the settle's own computing in the tab (frame.open_ms sums its slices): at 30 fps with one
   // slice a frame it ends after ceil(computing / slice) frames of 33 ms.
-  await check("Steady state after a change on ursino: within 1 s at 30 fps", async () => {
+  await check("Steady state after a change on the adult: within 1 s at 30 fps", async () => {
     const volume = JSON.parse(await page.evaluate(() => window.haemolab.params())).find((p) => p.path === "blood.total_volume").value;
     await page.evaluate((v) => window.haemolab.setParam("blood.total_volume", v), 0.9 * volume);
     await page.waitForTimeout(300);
@@ -66,7 +66,7 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
       `${framesAt30} slices of ${sliceMs} ms → ${((framesAt30 * 1000) / 30).toFixed(0)} ms at 30 fps`;
   });
 
-  await check(`speed ×10 on ursino: sim time per frame within ${FRAME_BUDGET_MS} ms`, async () => {
+  await check(`speed ×10 on the adult: sim time per frame within ${FRAME_BUDGET_MS} ms`, async () => {
     await page.evaluate(() => window.haemolab.setSpeed(10));
     const run = await page.evaluate((ms) => new Promise((resolve) => {
       const sim = [], cpu = [], steps = [];
@@ -95,7 +95,7 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
     };
     const s = r.speed10;
     s.sim_ms_per_60hz_frame_at_10 = (s.ns_per_step * STEPS_PER_FRAME_AT_10) / 1e6;
-    // The engine alone (a fresh simulation, no recording): benchmark(20) beats of ursino.
+    // The engine alone (a fresh simulation, no recording): benchmark(20) beats of the adult.
     const hr = r.healthy.hr_bpm;
     const benchMs = await page.evaluate(() => window.haemolab.benchmark(20));
     s.benchmark_ns_per_step = (benchMs * 1e6) / ((20 * 60) / hr / 1e-4);
