@@ -3,8 +3,14 @@
 // bedside scenarios (haemorrhage class II and III, tamponade, severe chronic and acute AR).
 // Not part of CI (the e2e's layout pictures are); run it against a served dist/ to refresh
 // docs/img/.
-import { chromium } from "playwright-core";
+import { createRequire } from "node:module";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
 import { launchChromium } from "./browser.mjs";
+
+// playwright-core is installed in web/ (.ci/setup), not beside this file.
+const require = createRequire(join(dirname(fileURLToPath(import.meta.url)), "..", "..", "web", "package.json"));
+const { chromium } = require("playwright-core");
 
 const [url, out] = process.argv.slice(2);
 const browser = await launchChromium(chromium);
