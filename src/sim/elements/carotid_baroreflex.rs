@@ -293,6 +293,7 @@ impl CarotidBaroreflex {
         let mut copy = self.clone();
         let mut out: Vec<ControllerParam> = GLOBAL
             .iter()
+            .chain(CARDIOPULMONARY)
             .filter_map(|info| {
                 let value = *copy.param_mut(info.key)?;
                 Some(ControllerParam {
@@ -306,18 +307,6 @@ impl CarotidBaroreflex {
                 })
             })
             .collect();
-        for info in CARDIOPULMONARY {
-            let Some(value) = copy.param_mut(info.key).map(|v| *v) else { continue };
-            out.push(ControllerParam {
-                key: info.key.into(),
-                label: info.label,
-                unit: info.unit,
-                scale: info.scale,
-                min: info.min,
-                max: info.max,
-                value,
-            });
-        }
         for e in &self.effectors {
             let unit = target_unit(e);
             let gain_unit = match e.drive {
