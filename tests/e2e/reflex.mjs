@@ -42,7 +42,7 @@ export async function reflexChecks({ page, check, assert, report, decodePng, OUT
   // in 0.1–0.6 s, so the wall time here is the renderer's; what the check holds to the 1 s is
   // the settle's own computing in the tab (frame.open_ms sums its slices): at 30 fps with one
   // slice a frame it ends after ceil(computing / slice) frames of 33 ms.
-  // The goal is 1 s at 30 fps; the adult's settle computes 435–480 ms here (28–30 slices, 0.93–1.00 s),
+  // The goal is 1 s at 30 fps; the adult's settle computes 435–520 ms here (28–33 slices, 0.93–1.10 s),
   // so the check holds it to 1.5 s, a bound a slower settle fails, and reports the figure
   // against the goal: a 1 s assertion would pass or fail by one slice from run to run.
   await check("Steady state after a change on the adult: within 1.5 s at 30 fps (goal 1 s)", async () => {
