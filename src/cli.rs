@@ -13,6 +13,8 @@
 //!                [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
 //! haemolab steady-states [--write] [--out FILE]
 //! haemolab models
+//! haemolab arteries [NETWORK|FILE.json] [--beats N] [--dx MM] [--junction total|static]
+//!                   [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
 //! ```
 //! `steady-states` settles every built-in model × scenario as the app does
 //! and writes the states the app opens on ([`crate::sim::steady_states`]).
@@ -189,10 +191,11 @@ pub fn run(args: &[String]) -> Result<String, CliError> {
         Some("fit") => fit(&args[1..]),
         Some("batch") => batch(&args[1..]),
         Some("steady-states") => steady_states(&args[1..]),
+        Some("arteries") => arteries(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
-        Some(other) => {
-            Err(usage(format!("unknown command \"{other}\" (use simulate, batch, fit, steady-states or models)")))
-        }
+        Some(other) => Err(usage(format!(
+            "unknown command \"{other}\" (use simulate, batch, fit, steady-states, arteries or models)"
+        ))),
     }
 }
 
@@ -224,6 +227,10 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                        state, the settle's and the restore's wall time; --write saves
                        them to assets/steady-states.json (or FILE), which the app
                        opens on (run from the repository's root, then rebuild)
+  haemolab arteries [NETWORK|FILE.json] [--beats N] [--dx MM] [--junction total|static]
+                    [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
+                       run a 1D arterial network (no NETWORK: list them) and print
+                       pressures and flows at its sites, arrival times and PWV (JSON)
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -1120,4 +1127,209 @@ fn steady_states(args: &[String]) -> Result<String, CliError> {
         let _ = writeln!(table, "# written to {path}: rebuild for the app to use them");
     }
     Ok(table)
+}
+
+/// `haemolab arteries`: list the 1D networks, or run one and print its read-outs as JSON.
+fn arteries(args: &[String]) -> Result<String, CliError> {
+    use crate::sim::arteries::{self, ArterialTree, BuildOptions, JunctionLaw, NetworkFile, readout};
+    let mut flags = Flags::new(args);
+    let mut network: Option<String> = None;
+    let mut beats: Option<u64> = None;
+    let mut options = BuildOptions::default();
+    let mut traces: Vec<String> = Vec::new();
+    let mut pwv: Vec<(String, String)> = Vec::new();
+    while let Some(flag) = flags.next_flag() {
+        match flag {
+            "--beats" => {
+                let n: u64 = parsed(flag, &flags.value(flag, "a number of beats")?, "a whole number")?;
+                if n == 0 || n > 10_000 {
+                    return Err(usage("--beats must be within 1…10000"));
+                }
+                beats = Some(n);
+            }
+            "--dx" => {
+                let dx: f64 = parsed(flag, &flags.value(flag, "a grid spacing in mm")?, "a number")?;
+                if !(dx.is_finite() && (0.1..=50.0).contains(&dx)) {
+                    return Err(usage("--dx must be within 0.1…50 mm"));
+                }
+                options.dx_mm = Some(dx);
+            }
+            "--stiffness" => {
+                let s: f64 = parsed(flag, &flags.value(flag, "a factor on E")?, "a number")?;
+                if !(s.is_finite() && (0.1..=10.0).contains(&s)) {
+                    return Err(usage("--stiffness must be within 0.1…10"));
+                }
+                options.stiffness_scale = Some(s);
+            }
+            "--junction" => {
+                options.junction = Some(match flags.value(flag, "total or static")?.as_str() {
+                    "total" => JunctionLaw::Total,
+                    "static" => JunctionLaw::Static,
+                    other => return Err(usage(format!("--junction: \"{other}\" is not total or static"))),
+                });
+            }
+            "--trace" => traces.push(flags.value(flag, "a site name")?),
+            "--pwv" => {
+                let text = flags.value(flag, "SITE_A:SITE_B")?;
+                let (a, b) = text
+                    .split_once(':')
+                    .ok_or_else(|| usage(format!("--pwv expects SITE_A:SITE_B, got \"{text}\"")))?;
+                pwv.push((a.to_string(), b.to_string()));
+            }
+            other if other.starts_with("--") => return Err(usage(format!("arteries: unknown option {other}"))),
+            name if network.is_none() => network = Some(name.to_string()),
+            extra => return Err(usage(format!("arteries: unexpected argument \"{extra}\""))),
+        }
+    }
+    let Some(network) = network else {
+        let mut out = String::from("1D arterial networks (haemolab arteries NETWORK):\n");
+        for name in arteries::networks() {
+            let file = arteries::network(name).map_err(|e| CliError { message: e.0, code: 1 })?;
+            let _ = writeln!(
+                out,
+                "  {name:<28} {} vessels; sites: {}",
+                file.vessels.len(),
+                file.sites.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        return Ok(out);
+    };
+    let file = if network.ends_with(".json") {
+        let text = std::fs::read_to_string(&network).map_err(|e| usage(format!("cannot read {network}: {e}")))?;
+        NetworkFile::from_json(&text)
+    } else {
+        arteries::network(&network)
+    }
+    .map_err(|e| usage(e.0))?;
+    let mut tree = ArterialTree::new(&file, &options).map_err(|e| usage(e.0))?;
+    for site in traces.iter().chain(pwv.iter().flat_map(|(a, b)| [a, b])) {
+        if !file.sites.contains_key(site) {
+            return Err(usage(format!(
+                "no site \"{site}\" in {} (sites: {})",
+                file.name,
+                file.sites.keys().cloned().collect::<Vec<_>>().join(", ")
+            )));
+        }
+    }
+    let probes: Vec<(String, arteries::Probe)> =
+        file.sites.keys().filter_map(|s| Some((s.clone(), tree.site(s)?))).collect();
+    let failed = |e: arteries::ArteryError| CliError { message: e.0, code: 1 };
+    let started = Instant::now();
+    let mut out = serde_json::Map::new();
+    out.insert("network".into(), file.name.clone().into());
+    out.insert("nodes".into(), tree.node_count().into());
+    out.insert("dt_s".into(), tree.dt().into());
+    let (recorded, period) = match tree.period() {
+        Some(period) => {
+            let beats = beats.unwrap_or(12);
+            let run = readout::run_beats(&mut tree, beats, &probes).map_err(failed)?;
+            out.insert("beats".into(), beats.into());
+            out.insert("periodic_residual_mmhg".into(), json_number(run.residual_mmhg));
+            (run.traces, period)
+        }
+        None => {
+            if beats.is_some() {
+                return Err(usage("--beats needs a periodic inflow; this network runs for its duration_s"));
+            }
+            let duration = file.duration_s.unwrap_or(1.0);
+            let n = (duration / tree.dt()).ceil() as u64;
+            (readout::record(&mut tree, &probes, n).map_err(failed)?, duration)
+        }
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let updates = tree.steps() as f64 * tree.node_count() as f64;
+    out.insert("steps".into(), tree.steps().into());
+    out.insert("wall_s".into(), json_number(wall));
+    out.insert("ns_per_node_update".into(), json_number(wall * 1e9 / updates));
+    let mut sites = serde_json::Map::new();
+    for tr in &recorded {
+        let value = if tree.period().is_some() {
+            readout::SiteReadout::of_beat(tr, period).and_then(|r| serde_json::to_value(r).ok())
+        } else {
+            Some(pulse_readout(tr, tree.initial_pressure()))
+        };
+        sites.insert(tr.name.clone(), value.unwrap_or(serde_json::Value::Null));
+    }
+    out.insert("sites".into(), sites.into());
+    if tree.period().is_some() && !pwv.is_empty() {
+        let mut list = Vec::new();
+        for (a, b) in &pwv {
+            let find =
+                |s: &str| recorded.iter().find(|t| t.name == s).and_then(|t| readout::SiteReadout::of_beat(t, period));
+            let v = find(a).zip(find(b)).and_then(|(x, y)| readout::pulse_wave_velocity(&x, &y));
+            list.push(
+                serde_json::json!({ "from": a, "to": b, "pwv_m_s": v.map_or(serde_json::Value::Null, json_number) }),
+            );
+        }
+        out.insert("pwv".into(), list.into());
+    }
+    let vessel_c: f64 = (0..tree.vessels().len()).map(|v| tree.vessel_compliance(v)).sum();
+    let wk_c: f64 = file
+        .vessels
+        .iter()
+        .filter_map(|v| match v.outlet {
+            Some(arteries::network::Outlet::Wk3 { c, .. }) => Some(c),
+            _ => None,
+        })
+        .sum();
+    out.insert(
+        "lumped".into(),
+        serde_json::json!({
+            "vessel_compliance_ml_mmhg": json_number(crate::sim::units::compliance_from_si(vessel_c)),
+            "windkessel_compliance_ml_mmhg": json_number(wk_c),
+            "total_resistance_mmhg_s_ml": file.total_resistance().map_or(serde_json::Value::Null, json_number),
+            "expected_mean_pressure_mmhg": file.inflow.mean_ml_s().zip(file.total_resistance()).map_or(serde_json::Value::Null, |(q, r)| json_number(q * r)),
+        }),
+    );
+    if !traces.is_empty() {
+        let stride = ((TRACE_INTERVAL_S / tree.dt()).round() as usize).max(1);
+        let mut list = Vec::new();
+        for name in &traces {
+            if let Some(tr) = recorded.iter().find(|t| &t.name == name) {
+                let pick = |x: &[f64], f: fn(f64) -> f64| -> Vec<serde_json::Value> {
+                    x.iter().step_by(stride).map(|v| json_number(f(*v))).collect()
+                };
+                list.push(serde_json::json!({
+                    "site": name,
+                    "t_s": pick(&tr.t, |t| t),
+                    "p_mmhg": pick(&tr.p, crate::sim::units::pressure_from_si),
+                    "q_ml_s": pick(&tr.q, crate::sim::units::flow_from_si),
+                }));
+            }
+        }
+        out.insert("traces".into(), list.into());
+    }
+    serde_json::to_string_pretty(&serde_json::Value::Object(out))
+        .map(|s| s + "\n")
+        .map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// A finite number as JSON (non-finite → null).
+fn json_number(x: f64) -> serde_json::Value {
+    serde_json::Number::from_f64(x).map_or(serde_json::Value::Null, serde_json::Value::Number)
+}
+
+/// Read-outs of a single pulse: the peak above the initial pressure, its time, the times
+/// the pressure first crosses 5 % and 50 % of that peak, and the peak flow.
+fn pulse_readout(tr: &crate::sim::arteries::readout::SiteTrace, p0: f64) -> serde_json::Value {
+    use crate::sim::units::{flow_from_si, pressure_from_si};
+    let Some((i, &peak)) = tr.p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
+        return serde_json::Value::Null;
+    };
+    let crossing = |f: f64| {
+        let level = p0 + f * (peak - p0);
+        (1..tr.p.len())
+            .find(|&k| tr.p[k - 1] < level && tr.p[k] >= level)
+            .map(|k| tr.t[k - 1] + (tr.t[k] - tr.t[k - 1]) * (level - tr.p[k - 1]) / (tr.p[k] - tr.p[k - 1]))
+    };
+    let q_peak = tr.q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let opt = |x: Option<f64>| x.map_or(serde_json::Value::Null, json_number);
+    serde_json::json!({
+        "path_mm": json_number(crate::sim::units::length_from_si(tr.probe.path_length)),
+        "peak_mmhg": json_number(pressure_from_si(peak)),
+        "t_peak_s": json_number(tr.t[i]),
+        "t_5_percent_s": opt(crossing(0.05)),
+        "t_50_percent_s": opt(crossing(0.5)),
+        "q_peak_ml_s": json_number(flow_from_si(q_peak)),
+    })
 }

@@ -15,6 +15,8 @@
 mod adult_clinical;
 #[path = "architecture.rs"]
 mod architecture;
+#[path = "arteries.rs"]
+mod arteries;
 #[path = "batch.rs"]
 mod batch;
 #[path = "budgets.rs"]

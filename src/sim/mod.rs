@@ -6,6 +6,7 @@
 //! read-outs. [`simulation::Simulation`] bundles them; [`presets`] holds the
 //! thesis's models and the scenarios as data.
 
+pub mod arteries;
 pub mod beat;
 pub mod driver;
 pub mod elements;

@@ -74,6 +74,59 @@ pub fn period_from_bpm(bpm: f64) -> f64 {
     60.0 / bpm
 }
 
+/// Metres in one millimetre (vessel lengths and radii of the 1D arterial networks).
+pub const M_PER_MM: f64 = 1e-3;
+
+/// mmHg → Pa.
+pub fn pressure_to_si(mmhg: f64) -> f64 {
+    mmhg * PA_PER_MMHG
+}
+
+/// Resistance mmHg·s/ml → Pa·s/m³ (the reciprocal of [`resistance_from_si`]).
+pub fn resistance_to_si(mmhg_s_per_ml: f64) -> f64 {
+    mmhg_s_per_ml * PA_PER_MMHG / M3_PER_ML
+}
+
+/// Compliance ml/mmHg → m³/Pa (the reciprocal of [`compliance_from_si`]).
+pub fn compliance_to_si(ml_per_mmhg: f64) -> f64 {
+    ml_per_mmhg * M3_PER_ML / PA_PER_MMHG
+}
+
+/// Flow ml/s → m³/s.
+pub fn flow_to_si(ml_per_s: f64) -> f64 {
+    ml_per_s * M3_PER_ML
+}
+
+/// Flow m³/s → ml/s.
+pub fn flow_from_si(m3_per_s: f64) -> f64 {
+    m3_per_s / M3_PER_ML
+}
+
+/// Volume m³ → ml.
+pub fn volume_from_si(m3: f64) -> f64 {
+    m3 / M3_PER_ML
+}
+
+/// Length mm → m.
+pub fn length_to_si(mm: f64) -> f64 {
+    mm * M_PER_MM
+}
+
+/// Length m → mm.
+pub fn length_from_si(m: f64) -> f64 {
+    m / M_PER_MM
+}
+
+/// Young's modulus (or any stress) kPa → Pa.
+pub fn kpa_to_pa(kpa: f64) -> f64 {
+    kpa * 1e3
+}
+
+/// Dynamic viscosity mPa·s → Pa·s.
+pub fn viscosity_to_si(mpa_s: f64) -> f64 {
+    mpa_s * 1e-3
+}
+
 /// A quantity's clinical unit, printed next to every number a person sees.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
