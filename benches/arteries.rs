@@ -66,9 +66,13 @@ fn bench_arteries(c: &mut Criterion) {
 criterion_group!(benches, bench_arteries);
 
 fn summary() {
-    let mut text = String::from("# 1D arterial tree benchmark (`cargo bench --no-default-features --bench arteries`)\n\n");
+    let mut text =
+        String::from("# 1D arterial tree benchmark (`cargo bench --no-default-features --bench arteries`)\n\n");
     let _ = writeln!(text, "Δx 2.5 mm, one simulated beat per run, best of 5; load {}.\n", common::load_average());
-    let _ = writeln!(text, "| network | nodes | dt [µs] | steps/beat | ns/node-update (wall) | ns/node-update (CPU) | ms/beat | × real time |\n|---|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        text,
+        "| network | nodes | dt [µs] | steps/beat | ns/node-update (wall) | ns/node-update (CPU) | ms/beat | × real time |\n|---|---:|---:|---:|---:|---:|---:|---:|"
+    );
     for &name in NETWORKS {
         let mut tree = ready(name);
         let n = tree.steps_per_period().unwrap();

@@ -403,3 +403,56 @@ fn beat_read_outs_of_the_aortic_bifurcation() {
     let expected = 7.9853e-6 * (6.8123e7 + 3.1013e9) / 2.0 / MMHG;
     assert!(r[0].mean_mmhg > expected && r[0].mean_mmhg < expected + 0.5, "mean {} vs {expected}", r[0].mean_mmhg);
 }
+
+#[test]
+fn the_arteries_command_prints_read_outs_and_refuses_bad_arguments() {
+    let args = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let list = haemolab::cli::run(&args(&["arteries"])).unwrap();
+    for name in arteries::networks() {
+        assert!(list.contains(name), "{list}");
+    }
+    let text = haemolab::cli::run(&args(&[
+        "arteries",
+        "boileau-aortic-bifurcation",
+        "--beats",
+        "3",
+        "--pwv",
+        "inlet:iliac_mid",
+        "--trace",
+        "aorta_mid",
+    ]))
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for key in
+        ["network", "nodes", "dt_s", "beats", "steps", "periodic_residual_mmhg", "sites", "pwv", "lumped", "traces"]
+    {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    let site = &v["sites"]["aorta_mid"];
+    for key in ["sys_mmhg", "dia_mmhg", "mean_mmhg", "q_mean_ml_s", "arrival_20_s", "path_mm"] {
+        assert!(site[key].is_number(), "aorta_mid.{key}: {site}");
+    }
+    assert_eq!(v["steps"].as_u64().unwrap(), 3 * case4(&BuildOptions::default()).steps_per_period().unwrap());
+    assert!(v["pwv"][0]["pwv_m_s"].is_number());
+    // About one sample per millisecond (every round(1 ms/Δt) steps) over the 1.1 s beat.
+    let t: Vec<f64> = v["traces"][0]["t_s"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(t.len(), v["traces"][0]["p_mmhg"].as_array().unwrap().len());
+    let spacing = t[1] - t[0];
+    assert!((0.5e-3..1.5e-3).contains(&spacing), "trace spacing {spacing} s");
+    assert!(t[t.len() - 1] - t[0] > 1.1 - 2.0 * spacing, "trace covers {} s", t[t.len() - 1] - t[0]);
+    let pulse: serde_json::Value =
+        serde_json::from_str(&haemolab::cli::run(&args(&["arteries", "formaggia-single"])).unwrap()).unwrap();
+    let x0 = pulse["sites"]["x0"]["peak_mmhg"].as_f64().unwrap();
+    assert!((x0 / (2000.0 / MMHG) - 1.0).abs() < 1e-3, "inlet peak {x0} mmHg");
+    for bad in [
+        &["arteries", "no-such-network"][..],
+        &["arteries", "adan56", "--trace", "nowhere"],
+        &["arteries", "adan56", "--dx", "0"],
+        &["arteries", "adan56", "--junction", "sideways"],
+        &["arteries", "formaggia-single", "--beats", "2"],
+        &["arteries", "adan56", "--pwv", "carotid_R_mid"],
+    ] {
+        let err = haemolab::cli::run(&args(bad)).unwrap_err();
+        assert_eq!(err.code, 2, "{bad:?}: {}", err.message);
+    }
+}

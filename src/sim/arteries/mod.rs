@@ -4,7 +4,7 @@
 //!
 //! * [`tube_law`]: the elastic wall (pressure ↔ area, wave speed, compliance) and a
 //!   vessel's lumped R, L, C [thesis 2.12–2.14];
-//! * [`network`]: the JSON format, its validation and the tree's connectivity;
+//! * [`network`](mod@network): the JSON format, its validation and the tree's connectivity;
 //! * [`tree`]: the grids, the two-step Lax–Wendroff scheme, the characteristic boundary
 //!   relation and its closures (inflow, junction, Windkessel, absorbing);
 //! * [`readout`]: waveforms at sites, beat read-outs, arrival times, pulse-wave velocity.
