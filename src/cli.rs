@@ -1219,13 +1219,16 @@ fn arteries(args: &[String]) -> Result<String, CliError> {
     out.insert("network".into(), file.name.clone().into());
     out.insert("nodes".into(), tree.node_count().into());
     out.insert("dt_s".into(), tree.dt().into());
+    let mut periodic_run = None;
     let (recorded, period) = match tree.period() {
         Some(period) => {
             let beats = beats.unwrap_or(12);
             let run = readout::run_beats(&mut tree, beats, &probes).map_err(failed)?;
             out.insert("beats".into(), beats.into());
             out.insert("periodic_residual_mmhg".into(), json_number(run.residual_mmhg));
-            (run.traces, period)
+            let traces = run.traces.clone();
+            periodic_run = Some(run);
+            (traces, period)
         }
         None => {
             if beats.is_some() {
@@ -1257,8 +1260,14 @@ fn arteries(args: &[String]) -> Result<String, CliError> {
             let find =
                 |s: &str| recorded.iter().find(|t| t.name == s).and_then(|t| readout::SiteReadout::of_beat(t, period));
             let v = find(a).zip(find(b)).and_then(|(x, y)| readout::pulse_wave_velocity(&x, &y));
+            let theory = periodic_run
+                .as_ref()
+                .zip(tree.site(a))
+                .zip(tree.site(b))
+                .and_then(|((run, pa), pb)| readout::wave_speed_pwv(&tree, run, &pa, &pb));
+            let number = |x: Option<f64>| x.map_or(serde_json::Value::Null, json_number);
             list.push(
-                serde_json::json!({ "from": a, "to": b, "pwv_m_s": v.map_or(serde_json::Value::Null, json_number) }),
+                serde_json::json!({ "from": a, "to": b, "pwv_m_s": number(v), "pwv_wave_speed_m_s": number(theory) }),
             );
         }
         out.insert("pwv".into(), list.into());

@@ -399,6 +399,14 @@ fn beat_read_outs_of_the_aortic_bifurcation() {
     let pwv = readout::pulse_wave_velocity(&r[0], &r[2]).unwrap();
     eprintln!("case 4: residual {} mmHg, PWV inlet → iliac mid {pwv} m/s, {r:?}", run.residual_mmhg);
     assert!(pwv > 6.0, "PWV {pwv} m/s");
+    // The wave-speed PWV at the diastolic state: P_dia ≈ P_d, so ≈ the Moens–Korteweg speeds
+    // of the given E, h, r over the path (8.6 cm of aorta, 4.25 cm of iliac).
+    let c_aorta = tube_law::moens_korteweg(500e3, 1.032e-3, 8.6e-3, 1060.0);
+    let c_iliac = tube_law::moens_korteweg(700e3, 0.72e-3, 6e-3, 1060.0);
+    let expected_pwv = 0.1285 / (0.086 / c_aorta + 0.0425 / c_iliac);
+    let theory = readout::wave_speed_pwv(&tree, &run, &probes[0].1, &probes[2].1).unwrap();
+    eprintln!("case 4: wave-speed PWV {theory} m/s, Moens–Korteweg over the path {expected_pwv} m/s");
+    assert!((theory / expected_pwv - 1.0).abs() < 0.01, "wave-speed PWV {theory} vs {expected_pwv} m/s");
     // Mean pressure at the inlet ≈ mean inflow × (R1 + R2)/2 plus the small friction drop.
     let expected = 7.9853e-6 * (6.8123e7 + 3.1013e9) / 2.0 / MMHG;
     assert!(r[0].mean_mmhg > expected && r[0].mean_mmhg < expected + 0.5, "mean {} vs {expected}", r[0].mean_mmhg);
@@ -433,7 +441,7 @@ fn the_arteries_command_prints_read_outs_and_refuses_bad_arguments() {
         assert!(site[key].is_number(), "aorta_mid.{key}: {site}");
     }
     assert_eq!(v["steps"].as_u64().unwrap(), 3 * case4(&BuildOptions::default()).steps_per_period().unwrap());
-    assert!(v["pwv"][0]["pwv_m_s"].is_number());
+    assert!(v["pwv"][0]["pwv_m_s"].is_number() && v["pwv"][0]["pwv_wave_speed_m_s"].is_number());
     // About one sample per millisecond (every round(1 ms/Δt) steps) over the 1.1 s beat.
     let t: Vec<f64> = v["traces"][0]["t_s"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     assert_eq!(t.len(), v["traces"][0]["p_mmhg"].as_array().unwrap().len());

@@ -8,7 +8,9 @@
 //! * threshold arrival: inside the window \[t_min, t_min + 0.3 T\] (t_min = time of the
 //!   minimum of P in the first half of the beat) the first time P crosses
 //!   P_dia + f·PP (f = 0.2, also 0.1), linearly interpolated;
-//! * PWV between a proximal and a distal site = Δ path length / Δ arrival time.
+//! * PWV between a proximal and a distal site = Δ path length / Δ arrival time;
+//! * PWV from the wave speed (theory, robust) = Δ path length / Δ transit time, transit
+//!   time Σ ∫ dx/c(A_dia) along the path, A_dia the smallest area of each node over the beat.
 
 use serde::Serialize;
 
@@ -75,6 +77,8 @@ pub struct PeriodicRun {
     pub traces: Vec<SiteTrace>,
     /// max |P(t) − P(t − T)| over the last beat and the probes \[mmHg\].
     pub residual_mmhg: f64,
+    /// The smallest area of every node over the last beat \[m²\] (the diastolic state).
+    pub min_areas: Vec<f64>,
 }
 
 /// Runs `beats` periods from the tree's current state; records the last.
@@ -85,17 +89,24 @@ pub fn run_beats(tree: &mut ArterialTree, beats: u64, probes: &[(String, Probe)]
     }
     let mut traces: Vec<SiteTrace> = probes.iter().map(|(name, p)| SiteTrace::new(name, *p)).collect();
     let mut previous: Vec<Vec<f64>> = vec![Vec::new(); probes.len()];
+    let mut min_areas = vec![f64::INFINITY; tree.node_count()];
     for beat in 0..beats {
         for (tr, prev) in traces.iter_mut().zip(&mut previous) {
             *prev = std::mem::take(&mut tr.p);
             tr.clear();
         }
         let last_two = beat + 2 >= beats;
+        let last = beat + 1 == beats;
         for _ in 0..n {
             tree.step()?;
             if last_two {
                 for tr in &mut traces {
                     tr.push(tree);
+                }
+            }
+            if last {
+                for (m, a) in min_areas.iter_mut().zip(tree.node_areas()) {
+                    *m = m.min(*a);
                 }
             }
         }
@@ -105,7 +116,7 @@ pub fn run_beats(tree: &mut ArterialTree, beats: u64, probes: &[(String, Probe)]
         .zip(&previous)
         .flat_map(|(tr, prev)| tr.p.iter().zip(prev).map(|(a, b)| (a - b).abs()))
         .fold(if beats > 1 { 0.0 } else { f64::NAN }, f64::max);
-    Ok(PeriodicRun { beats, traces, residual_mmhg: units::pressure_from_si(residual) })
+    Ok(PeriodicRun { beats, traces, residual_mmhg: units::pressure_from_si(residual), min_areas })
 }
 
 /// The read-outs of one beat at one site (clinical units).
@@ -196,4 +207,15 @@ pub fn pulse_wave_velocity(proximal: &SiteReadout, distal: &SiteReadout) -> Opti
     let dt = distal.arrival_20_s? - proximal.arrival_20_s?;
     let dx = units::length_to_si(distal.path_mm - proximal.path_mm);
     (dt > 0.0).then(|| dx / dt)
+}
+
+/// Pulse-wave velocity \[m/s\] from the wave speed at the beat's diastolic state: Δ path
+/// length / Δ transit time Σ ∫ dx/c(A_dia) (`run` from [`run_beats`] on `tree`).
+pub fn wave_speed_pwv(tree: &ArterialTree, run: &PeriodicRun, proximal: &Probe, distal: &Probe) -> Option<f64> {
+    if run.min_areas.len() != tree.node_count() {
+        return None;
+    }
+    let dt = tree.transit_time(distal, &run.min_areas) - tree.transit_time(proximal, &run.min_areas);
+    let dx = distal.path_length - proximal.path_length;
+    (dt > 0.0 && dt.is_finite()).then(|| dx / dt)
 }

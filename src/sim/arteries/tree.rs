@@ -458,6 +458,31 @@ impl ArterialTree {
         Some(self.probe(self.file.vessel_index(vessel)?, *fraction))
     }
 
+    /// Areas \[m²\] at every node (flat, all vessels).
+    pub fn node_areas(&self) -> &[f64] {
+        &self.a
+    }
+
+    /// Wave-speed transit time \[s\] from the root's inlet to a probe, Σ ∫ dx/c(A) along the
+    /// path, c from `areas` (one per node, e.g. a beat's minimum areas: the diastolic state).
+    pub fn transit_time(&self, probe: &Probe, areas: &[f64]) -> f64 {
+        let slowness = |j: usize| 1.0 / self.laws[j].wave_speed(areas[j], self.rho);
+        let mut total = 0.0;
+        let mut up = self.topology.parent[probe.vessel];
+        while let Some(v) = up {
+            let g = &self.vessels[v];
+            let f: f64 = (g.start..=g.end()).map(slowness).sum();
+            total += g.dx * (f - 0.5 * (slowness(g.start) + slowness(g.end())));
+            up = self.topology.parent[v];
+        }
+        let g = &self.vessels[probe.vessel];
+        for j in g.start..probe.node {
+            total += 0.5 * g.dx * (slowness(j) + slowness(j + 1));
+        }
+        let (f0, f1, w) = (slowness(probe.node), slowness(probe.node + 1), probe.weight);
+        total + g.dx * (w * f0 + 0.5 * w * w * (f1 - f0))
+    }
+
     /// (P \[Pa\], Q \[m³/s\], A \[m²\]) at a probe.
     pub fn sample(&self, probe: &Probe) -> (f64, f64, f64) {
         let (i, w) = (probe.node, probe.weight);
