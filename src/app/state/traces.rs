@@ -76,6 +76,11 @@ impl Ring {
         self.buf.get(end - n..end).unwrap_or(&[])
     }
 
+    /// The y values held, oldest first.
+    pub fn ys(&self) -> impl Iterator<Item = f64> + '_ {
+        self.as_slice().iter().map(|p| p.y)
+    }
+
     /// The newest sample.
     pub fn last(&self) -> Option<PlotPoint> {
         self.tail(1).first().copied()

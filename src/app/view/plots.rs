@@ -15,18 +15,23 @@ use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
-/// Phase shading: (name, colour).
-const PHASES: [(&str, Color32); 4] = [
+/// Phase shading: (name, colour). The fifth, diastasis with the inflow valve
+/// shut, is keyed only where it occurs: filling that stopped before the next
+/// contraction (a slow rate, tamponade's stiff pericardium).
+const PHASES: [(&str, Color32); 5] = [
     ("isovolumic contraction", Color32::from_rgba_premultiplied(60, 40, 0, 40)),
     ("ejection", Color32::from_rgba_premultiplied(60, 0, 0, 40)),
     ("isovolumic relaxation", Color32::from_rgba_premultiplied(0, 20, 60, 40)),
     ("filling", Color32::from_rgba_premultiplied(0, 50, 10, 40)),
+    ("diastasis, valves shut", Color32::from_rgba_premultiplied(30, 30, 30, 30)),
 ];
+/// The index of the diastasis phase in [`PHASES`].
+const DIASTASIS: usize = 4;
 
 /// The names of phases 0 and 2 while a valve leaks (they are not isovolumic then).
 const LEAKING_PHASES: [&str; 2] = ["contraction, valves shut (leaking)", "relaxation, valves shut (leaking)"];
 /// The phases' short names, for a narrow plot column.
-const SHORT_PHASES: [&str; 4] = ["IVC", "ejection", "IVR", "filling"];
+const SHORT_PHASES: [&str; 5] = ["IVC", "ejection", "IVR", "filling", "diastasis"];
 const SHORT_LEAKING_PHASES: [&str; 2] = ["contraction (leak)", "relaxation (leak)"];
 /// A plot column narrower than this \[points\] keys the phases by their short names.
 const SHORT_PHASE_NAMES_BELOW_PT: f32 = 640.0;
@@ -75,7 +80,7 @@ impl Pieces<'_> {
                         ("pv", k),
                         width / n_pv as f32 - 8.0,
                         pv_height,
-                        format!("{} pressure [{unit}]", pv.label),
+                        pv_axis_label(ui, &pv.label, unit, pv_height),
                     )
                     .show(ui, |plot| {
                         if let Some(b) = baseline {
@@ -149,6 +154,8 @@ impl Pieces<'_> {
         .filter(|(group, _)| core.traces.channels.iter().any(|c| c.group == *group && c.shown_in(heart)))
         .collect();
         let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
+        let marks = phase_marks(core, x0, now, heart);
+        let diastasis_shown = marks.iter().any(|m| m.2 == DIASTASIS);
         let key = ui.horizontal_wrapped(|ui| {
             if has_right {
                 for (h, name) in [(Heart::Left, "Left heart"), (Heart::Right, "Right heart")] {
@@ -168,6 +175,9 @@ impl Pieces<'_> {
             // names, so the key does not take the Wiggers plot's height.
             let short = ui.available_width() < SHORT_PHASE_NAMES_BELOW_PT;
             for (k, (name, color)) in PHASES.into_iter().enumerate() {
+                if k == DIASTASIS && !diastasis_shown {
+                    continue;
+                }
                 let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);
                 let name = match (leaking, short) {
                     (true, false) => LEAKING_PHASES[k / 2],
@@ -232,7 +242,6 @@ impl Pieces<'_> {
         };
         let n_plots = groups.len().max(1);
         let plot_height = ((ui.available_height() - 12.0) / n_plots as f32).max(60.0);
-        let marks = phase_marks(core, x0, now, heart);
         let dark = ui.visuals().dark_mode;
         for (g, (group, label)) in groups.into_iter().enumerate() {
             let channels: Vec<_> = core
@@ -259,16 +268,9 @@ impl Pieces<'_> {
             // A flat trace (a stopped heart) would autoscale to a sliver and its
             // axis to a dozen digits: keep a minimum span.
             let values = channels.iter().flat_map(|(c, _)| c.ring.tail(samples)).map(|p| p.y);
-            let (lo, hi) = values
-                .filter(|v| v.is_finite())
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-            let min_span = min_axis_span(group, core.traces.kpa);
-            let mid = 0.5 * (lo + hi);
+            let plot =
+                with_min_span(nice_axes(Plot::new(("wiggers", g))), values, min_axis_span(group, core.traces.kpa));
             let last = g + 1 == n_plots;
-            let mut plot = nice_axes(Plot::new(("wiggers", g)));
-            if hi - lo < min_span && mid.is_finite() {
-                plot = plot.include_y(mid - 0.5 * min_span).include_y(mid + 0.5 * min_span);
-            }
             heights.push(plot_height);
             let shown = plot
                 .height(plot_height)
@@ -506,6 +508,17 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a crate::app::sta
     }
 }
 
+/// The PV plot's pressure axis label: "LV pressure [mmHg]", or "LV P [mmHg]"
+/// when the long one is taller than the plot (turned on its side, it stood
+/// above the plot, over the key).
+fn pv_axis_label(ui: &Ui, chamber: &str, unit: &str, plot_height: f32) -> String {
+    let long = format!("{chamber} pressure [{unit}]");
+    let font = ui.style().text_styles.get(&egui::TextStyle::Body).cloned().unwrap_or_default();
+    let width = ui.ctx().fonts_mut(|f| f.layout_no_wrap(long.clone(), font, Color32::WHITE).size().x);
+    // The x axis (ticks and its label) takes about 40 points of the height.
+    if width <= plot_height - 40.0 { long } else { format!("{chamber} P [{unit}]") }
+}
+
 /// A pressure–volume plot: volume \[ml\] across, `pressure_label` up, both axes
 /// from 0 and 1–2–5 grids (the live loops and the compare view share it).
 pub fn pv_plot<'a>(id: impl egui::AsIdSalt, width: f32, height: f32, pressure_label: String) -> Plot<'a> {
@@ -516,6 +529,27 @@ pub fn pv_plot<'a>(id: impl egui::AsIdSalt, width: f32, height: f32, pressure_la
         .y_axis_label(pressure_label)
         .include_x(0.0)
         .include_y(0.0)
+}
+
+/// `plot` with a y span of at least `span` (in the values' unit) about the
+/// middle of `values`: a flat trace (a stopped heart, a steady state's trend)
+/// would autoscale to a sliver and its axis to a dozen digits.
+pub fn with_min_span<'a>(plot: Plot<'a>, values: impl IntoIterator<Item = f64>, span: f64) -> Plot<'a> {
+    match min_span_bounds(values, span) {
+        Some((lo, hi)) => plot.include_y(lo).include_y(hi),
+        None => plot,
+    }
+}
+
+/// The bounds [`with_min_span`] adds: `None` when the finite values already
+/// span `span`, or there are none.
+fn min_span_bounds(values: impl IntoIterator<Item = f64>, span: f64) -> Option<(f64, f64)> {
+    let (lo, hi) = values
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let mid = 0.5 * (lo + hi);
+    (hi - lo < span && mid.is_finite()).then_some((mid - 0.5 * span, mid + 0.5 * span))
 }
 
 /// 1–2–5 grids ([`nice_grid_x`], [`nice_grid_y`]) with tick labels to match
@@ -616,10 +650,12 @@ fn phase_marks(core: &Core, x0: f64, now: f64, heart: Heart) -> Vec<(f64, f64, u
 /// valve event), seconds from the beat's start, tiling [0, duration]. Each
 /// valve event starts a phase (inflow closes: isovolumic contraction; outflow
 /// opens: ejection; outflow closes: isovolumic relaxation; inflow opens:
-/// filling), in whatever order the events fall in the beat: at a slow rate the
-/// inflow valve shuts in diastasis, after this beat's ejection, so the beat
-/// begins in isovolumic contraction rather than in filling. Empty if an event
-/// is missing.
+/// filling), in whatever order the events fall in the beat: at a slow rate (or
+/// in tamponade) the inflow valve shuts in diastasis, after this beat's
+/// ejection and filling, so the beat ends in diastasis with the valves shut
+/// ([`DIASTASIS`]: the ventricle is not contracting yet) and begins in
+/// isovolumic contraction (the contraction starts with the beat). Empty if an
+/// event is missing.
 fn beat_phase_spans(t: ValveTimes, duration: f64) -> Vec<(f64, f64, usize, bool)> {
     let (Some(ic), Some(oo), Some(oc), Some(io)) = (t.inflow_close, t.outflow_open, t.outflow_close, t.inflow_open)
     else {
@@ -630,9 +666,12 @@ fn beat_phase_spans(t: ValveTimes, duration: f64) -> Vec<(f64, f64, usize, bool)
     // The beat starts in the phase the cyclically last event began.
     let mut from = (0.0, events[3].1);
     let mut out = Vec::with_capacity(5);
+    // The inflow valve shut after it opened in this beat: diastasis to the beat's end.
+    let diastolic_close = ic > io;
     for (k, &(at, phase)) in events.iter().chain([(duration, 0)].iter()).enumerate() {
         if at > from.0 {
-            out.push((from.0, at, from.1, k > 0));
+            let shown = if from.1 == 0 && k == 4 && diastolic_close { DIASTASIS } else { from.1 };
+            out.push((from.0, at, shown, k > 0));
         }
         from = (at, phase);
     }
@@ -697,6 +736,16 @@ mod tests {
     }
 
     #[test]
+    fn a_flat_trace_gets_the_minimum_span_about_its_value() {
+        assert_eq!(min_span_bounds([72.0, 72.0, 72.0], 10.0), Some((67.0, 77.0)));
+        assert_eq!(min_span_bounds([70.0, f64::NAN, 74.0], 10.0), Some((67.0, 77.0)));
+        // Wide enough already, or nothing finite: no bound added.
+        assert_eq!(min_span_bounds([60.0, 95.0, 80.0], 10.0), None);
+        assert_eq!(min_span_bounds([], 10.0), None);
+        assert_eq!(min_span_bounds([f64::NAN, f64::INFINITY], 10.0), None);
+    }
+
+    #[test]
     fn phase_spans_tile_the_beat_in_any_event_order() {
         let times = |ic, oo, oc, io| ValveTimes {
             inflow_close: Some(ic),
@@ -716,7 +765,8 @@ mod tests {
                 (0.46, 0.75, 3, true)
             ]
         );
-        // … or in diastasis after ejection (Smith at 50 bpm): the beat starts in IVC.
+        // … or in diastasis after filling (Smith at 50 bpm, tamponade): the beat
+        // starts in IVC and ends in diastasis with the valves shut, not in IVC.
         let late = beat_phase_spans(times(1.07, 0.15, 0.36, 0.58), 1.2);
         assert_eq!(
             late,
@@ -725,7 +775,7 @@ mod tests {
                 (0.15, 0.36, 1, true),
                 (0.36, 0.58, 2, true),
                 (0.58, 1.07, 3, true),
-                (1.07, 1.2, 0, true)
+                (1.07, 1.2, DIASTASIS, true)
             ]
         );
         let missing = ValveTimes { inflow_open: None, ..times(0.1, 0.2, 0.3, 0.4) };

@@ -6,10 +6,12 @@ use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
 
 use super::palette::{EFFECTOR_COLORS, HR_COLOR, MAP_COLOR, SV_COLOR, TILT_COLOR};
 use super::pieces::Pieces;
-use super::plots::nice_axes;
+use super::plots::{nice_axes, with_min_span};
 use crate::app::commands::Command;
+use crate::app::state::settings::PressureUnit;
 use crate::app::state::traces::Ring;
 use crate::app::state::trend::TREND_WINDOW_S;
+use crate::sim::units::mmhg_to_kpa;
 
 /// Height of the strip's plots \[points\]: a fifth of the window, within these bounds.
 const TREND_PLOT_HEIGHT: (f32, f32) = (100.0, 170.0);
@@ -126,19 +128,25 @@ impl Pieces<'_> {
                     ui.label(sv);
                 }
             });
-            // Autoscaled to the data (not from 0): a 6 bpm rise must be visible.
-            plot("trend_hr", "HR [bpm]").show(ui, |plot| {
+            // Autoscaled to the data (not from 0): a 6 bpm rise must be visible;
+            // but never to less than a readable span, or a flat line (a steady
+            // state) gets ticks 0.00001 apart.
+            let map_span = match self.settings.pressure_unit {
+                PressureUnit::Mmhg => MIN_MAP_SPAN_MMHG,
+                PressureUnit::Kpa => mmhg_to_kpa(MIN_MAP_SPAN_MMHG),
+            };
+            with_min_span(plot("trend_hr", "HR [bpm]"), trend.hr.ys(), MIN_HR_SPAN_BPM).show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 tilt_mark(plot);
                 plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
             });
-            plot("trend_map", &format!("MAP [{unit}]")).show(ui, |plot| {
+            with_min_span(plot("trend_map", &format!("MAP [{unit}]")), trend.map.ys(), map_span).show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 tilt_mark(plot);
                 plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
             });
             if trend.effectors.is_empty() {
-                plot("trend_sv", "SV [ml]").show(ui, |plot| {
+                with_min_span(plot("trend_sv", "SV [ml]"), trend.sv.ys(), MIN_SV_SPAN_ML).show(ui, |plot| {
                     plot.set_plot_bounds_x(x0..=now);
                     tilt_mark(plot);
                     plot.line(Line::new("SV", PlotPoints::Borrowed(trend.sv.as_slice())).color(SV_COLOR).width(3.0));
@@ -185,6 +193,12 @@ impl Pieces<'_> {
         });
     }
 }
+
+/// The smallest y span of the HR, MAP and SV plots: a steady state's flat
+/// line sits in the middle of it.
+const MIN_HR_SPAN_BPM: f64 = 10.0;
+const MIN_MAP_SPAN_MMHG: f64 = 10.0;
+const MIN_SV_SPAN_ML: f64 = 10.0;
 
 /// The newest value of a ring, `decimals` after the point ("" when empty).
 fn last_text(ring: &Ring, decimals: usize) -> String {
