@@ -12,7 +12,7 @@ use crate::app::state::settings::{PressureUnit, SPEED_RANGE};
 use crate::app::state::text::plain;
 use crate::app::view::Pieces;
 use crate::app::view::pieces::Layout;
-use crate::app::view::widgets::{ParamGroup, ParamRow, SHORTCUTS, param_rows, readout_grid};
+use crate::app::view::widgets::{DELTA_HEADING, ParamGroup, ParamRow, SHORTCUTS, param_rows, readout_grid};
 use crate::sim::presets;
 
 impl Pieces<'_> {
@@ -129,7 +129,12 @@ impl Pieces<'_> {
         };
         let label = widest(&|r| (r.label.clone(), body.clone())) * 1.08; // strong text is wider
         let value = widest(&|r| (r.value.clone(), mono.clone()));
-        let delta = if self.baseline.is_some() { widest(&|r| (r.delta.clone(), small.clone())) } else { 0.0 };
+        // The Δ column is as wide as its widest cell or its heading.
+        let delta = if self.baseline.is_some() {
+            widest(&|r| (r.delta.clone(), small.clone())).max(measure(DELTA_HEADING.to_string(), &small))
+        } else {
+            0.0
+        };
         let columns = if self.baseline.is_some() { 3.0 } else { 2.0 };
         let spacing = style.spacing.item_spacing.x * (columns - 1.0);
         // Panel margins, the scroll bar and the grid's stripes.

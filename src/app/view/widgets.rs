@@ -327,6 +327,9 @@ impl Pieces<'_> {
     }
 }
 
+/// The heading of the read-outs' Δ column.
+pub const DELTA_HEADING: &str = "Δ from baseline";
+
 /// Read-out rows as a grid: label, value (its range on hover), and the Δ from
 /// the baseline beside the value, or under it with `two_line`.
 pub fn readout_grid(ui: &mut Ui, id: impl egui::AsIdSalt, rows: &[Readout], with_baseline: bool, two_line: bool) {
@@ -338,7 +341,7 @@ pub fn readout_grid(ui: &mut Ui, id: impl egui::AsIdSalt, rows: &[Readout], with
             // The Δ column's heading (its cells are bare numbers).
             ui.label("");
             ui.label("");
-            ui.label(RichText::new("Δ from baseline").small().color(grey));
+            ui.label(RichText::new(DELTA_HEADING).small().color(grey));
             ui.end_row();
         }
         for r in shown_rows(rows) {
