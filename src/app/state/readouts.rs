@@ -47,6 +47,14 @@ pub const RESTING_ADULT: &[(&str, f64, f64)] = &[
     ("rv_map_mmhg", 10.0, 20.0),
     ("cvp_mmhg", 2.0, 8.0),
     ("pawp_mmhg", 6.0, 12.0),
+    // A normal aortic valve: peak velocity under 2.5 m/s (4v² = 25 mmHg) and a
+    // mean gradient under 10 mmHg (mild stenosis begins above); a normal
+    // mitral valve: mean gradient under 5 mmHg (ASE/EACVI valve stenosis
+    // recommendations). Shown only where a valve narrows (see `applies`), so
+    // these mark a teaching model whose published valves are narrow.
+    ("av_gradient_peak_mmhg", 0.0, 25.0),
+    ("av_gradient_mean_mmhg", 0.0, 10.0),
+    ("mv_gradient_mean_mmhg", 0.0, 5.0),
 ];
 
 /// Values no living circulation reaches (metric key, highest, in clinical
