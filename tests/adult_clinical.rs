@@ -46,6 +46,7 @@ const HEALTHY: &[Range] = &[
     ("ra_p_mean_mmhg", 2.0, 8.0),
     ("pa_p_max_mmhg", 15.0, 30.0),
     ("pa_p_mean_mmhg", 10.0, 20.0),
+    ("pa_p_min_mmhg", 4.0, 12.0),
     ("ejection_s", 0.25, 0.32),
     ("ivc_s", 0.03, 0.07),
     ("ivr_s", 0.06, 0.11),
@@ -54,7 +55,17 @@ const HEALTHY: &[Range] = &[
 /// Each scenario's defining ranges at steady state, reflex on (only those
 /// the adult reaches; the rest are in [`GAPS`]).
 const RANGES: &[(&str, &[Range])] = &[
-    ("hfref", &[("ef", 0.0, 0.40), ("edp_mmhg", 15.0, INF), ("la_p_mean_mmhg", 15.0, INF), ("co_l_min", 3.0, 4.5)]),
+    (
+        "hfref",
+        &[
+            ("ef", 0.0, 0.40),
+            ("edv_ml", 180.0, INF),
+            ("edp_mmhg", 15.0, INF),
+            ("la_p_mean_mmhg", 15.0, INF),
+            ("co_l_min", 3.0, 4.5),
+            ("hr_bpm", 80.0, 100.0),
+        ],
+    ),
     (
         "hfpef",
         &[
@@ -71,8 +82,12 @@ const RANGES: &[(&str, &[Range])] = &[
     ),
     ("aortic-regurgitation-mild", &[("ar_rf", 0.05, 0.30)]),
     ("aortic-regurgitation-moderate", &[("ar_rf", 0.30, 0.50)]),
-    // Chronic: "LV EDV raised" — above the healthy 160 ml.
-    ("aortic-regurgitation-severe", &[("ar_rf", 0.50, 1.0), ("dbp_mmhg", 0.0, 60.0), ("edv_ml", 160.0, INF)]),
+    // Chronic: "LV EDV raised" — above the healthy 160 ml — in a compensated,
+    // dilated ventricle whose filling pressure stays at most 20 mmHg.
+    (
+        "aortic-regurgitation-severe",
+        &[("ar_rf", 0.50, 1.0), ("dbp_mmhg", 0.0, 60.0), ("edv_ml", 160.0, INF), ("edp_mmhg", 0.0, 20.0)],
+    ),
     // Acute: the same leak into a ventricle that has not dilated: high LVEDP.
     ("aortic-regurgitation-acute", &[("ar_rf", 0.50, 1.0), ("edp_mmhg", 25.0, INF), ("edv_ml", 0.0, 240.0)]),
     ("mitral-regurgitation", &[("mr_rf", 0.30, 0.50)]),
@@ -86,8 +101,11 @@ const RANGES: &[(&str, &[Range])] = &[
     ("pulmonary-hypertension", &[("pa_p_mean_mmhg", 25.0, INF), ("ra_p_mean_mmhg", 9.0, INF)]),
     ("right-heart-failure", &[("ra_p_mean_mmhg", 10.0, INF), ("rv_ef", 0.0, 0.40)]),
     ("hypertension", &[("sbp_mmhg", 140.0, INF), ("dbp_mmhg", 90.0, INF)]),
-    // Class II: SBP near normal, pulse pressure narrowed (the heart rate: GAPS).
-    ("haemorrhage-class-ii", &[("sbp_mmhg", 95.0, 130.0), ("pp_mmhg", 0.0, 35.0), ("ef", 0.55, 0.70)]),
+    // Class II: tachycardia, SBP near normal, pulse pressure narrowed.
+    (
+        "haemorrhage-class-ii",
+        &[("hr_bpm", 95.0, 120.0), ("sbp_mmhg", 95.0, 130.0), ("pp_mmhg", 0.0, 35.0), ("ef", 0.55, 0.70)],
+    ),
     // Class III: HR ≥ 115–120, SBP < 90.
     ("haemorrhage-class-iii", &[("hr_bpm", 115.0, 150.0), ("sbp_mmhg", 0.0, 90.0)]),
     // Tachycardia and low output (the level of the equalised pressures: GAPS).
@@ -104,27 +122,18 @@ const RANGES: &[(&str, &[Range])] = &[
 /// "Known limits").
 type Gap = (&'static str, &'static str, (f64, f64), (f64, f64), &'static str);
 const GAPS: &[Gap] = &[
-    ("healthy", "pa_p_min_mmhg", (4.0, 12.0), (12.2, 13.2), "Ursino's pulmonary circulation: PA diastolic 12.6"),
-    ("hfref", "edv_ml", (180.0, INF), (165.0, 180.0), "the reflex-compensated ventricle dilates to about 176 ml"),
-    ("hfref", "hr_bpm", (80.0, 100.0), (72.0, 80.0), "the reflex holds the pressure at about 77 bpm"),
-    (
-        "aortic-regurgitation-severe",
-        "edp_mmhg",
-        (0.0, 20.0),
-        (30.0, 45.0),
-        "regurgitant filling at aortic diastolic pressure",
-    ),
     ("mitral-regurgitation-severe", "la_v_wave_mmhg", (8.0, INF), (3.5, 8.0), "passive LA with pulmonary veins lumped"),
-    ("haemorrhage-class-ii", "hr_bpm", (95.0, 120.0), (90.0, 95.0), "94 bpm: short of ATLS's > 100"),
     (
         "haemorrhage-class-iii",
         "ef",
         (0.59, 1.0),
         (0.40, 0.55),
-        "EDV falls to about 47 ml and the short systole of 138 bpm",
+        "EDV falls to about 48 ml, near the ventricle's unstressed volume, at 136 bpm",
     ),
     ("tamponade", "ra_p_mean_mmhg", (15.0, 20.0), (10.0, 15.0), "equalised at 11–13 mmHg: compliant Ursino veins"),
     ("tamponade", "peri_p_mean_mmhg", (12.0, 22.0), (4.0, 10.0), "the beat-mean pericardial pressure"),
+    // A donor's heart rate barely moves (the healthy 71 bpm + a few).
+    ("blood-donation", "hr_bpm", (70.0, 78.0), (80.0, 90.0), "the low-pressure afferent's vagal share: +15 bpm"),
 ];
 
 struct Runs {
