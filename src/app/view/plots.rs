@@ -16,14 +16,16 @@ use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
 /// Phase shading: (name, colour). The fifth, diastasis with the inflow valve
-/// shut, is keyed only where it occurs: filling that stopped before the next
-/// contraction (a slow rate, tamponade's stiff pericardium).
+/// shut (filling that stopped before the next contraction: a slow rate,
+/// tamponade's stiff pericardium, a model without atria), is left unshaded
+/// and unkeyed: no phase of the heart's own, between the dashed line of the
+/// valve's closing and the contraction.
 const PHASES: [(&str, Color32); 5] = [
     ("isovolumic contraction", Color32::from_rgba_premultiplied(60, 40, 0, 40)),
     ("ejection", Color32::from_rgba_premultiplied(60, 0, 0, 40)),
     ("isovolumic relaxation", Color32::from_rgba_premultiplied(0, 20, 60, 40)),
     ("filling", Color32::from_rgba_premultiplied(0, 50, 10, 40)),
-    ("diastasis, valves shut", Color32::from_rgba_premultiplied(30, 30, 30, 30)),
+    ("diastasis, valves shut", Color32::TRANSPARENT),
 ];
 /// The index of the diastasis phase in [`PHASES`].
 const DIASTASIS: usize = 4;
@@ -155,7 +157,6 @@ impl Pieces<'_> {
         .collect();
         let colors = channel_colors(core.sim.network().roles(), &core.traces.channels);
         let marks = phase_marks(core, x0, now, heart);
-        let diastasis_shown = marks.iter().any(|m| m.2 == DIASTASIS);
         let key = ui.horizontal_wrapped(|ui| {
             if has_right {
                 for (h, name) in [(Heart::Left, "Left heart"), (Heart::Right, "Right heart")] {
@@ -175,7 +176,7 @@ impl Pieces<'_> {
             // names, so the key does not take the Wiggers plot's height.
             let short = ui.available_width() < SHORT_PHASE_NAMES_BELOW_PT;
             for (k, (name, color)) in PHASES.into_iter().enumerate() {
-                if k == DIASTASIS && !diastasis_shown {
+                if k == DIASTASIS {
                     continue;
                 }
                 let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);

@@ -327,8 +327,10 @@ impl Pieces<'_> {
     }
 }
 
-/// The heading of the read-outs' Δ column.
-pub const DELTA_HEADING: &str = "Δ from baseline";
+/// The heading of the read-outs' Δ column: one symbol, no wider than its
+/// numbers ("Δ from baseline" widened the panel past its room in presenter
+/// mode); the status line and the hover say what it is.
+pub const DELTA_HEADING: &str = "Δ";
 
 /// Read-out rows as a grid: label, value (its range on hover), and the Δ from
 /// the baseline beside the value, or under it with `two_line`.
@@ -341,7 +343,7 @@ pub fn readout_grid(ui: &mut Ui, id: impl egui::AsIdSalt, rows: &[Readout], with
             // The Δ column's heading (its cells are bare numbers).
             ui.label("");
             ui.label("");
-            ui.label(RichText::new(DELTA_HEADING).small().color(grey));
+            ui.label(RichText::new(DELTA_HEADING).small().color(grey)).on_hover_text("change from the pinned baseline");
             ui.end_row();
         }
         for r in shown_rows(rows) {
