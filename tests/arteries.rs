@@ -412,6 +412,8 @@ fn beat_read_outs_of_the_aortic_bifurcation() {
     assert!(r[0].mean_mmhg > expected && r[0].mean_mmhg < expected + 0.5, "mean {} vs {expected}", r[0].mean_mmhg);
 }
 
+// The command line is native only (not built for wasm32).
+#[cfg(not(target_arch = "wasm32"))]
 #[test]
 fn the_arteries_command_prints_read_outs_and_refuses_bad_arguments() {
     let args = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
