@@ -15,25 +15,24 @@ use crate::sim::elements::CompartmentLaw;
 use crate::sim::network::Roles;
 use crate::sim::units::mmhg_to_kpa;
 
-/// Phase shading: (name, colour). The fifth, diastasis with the inflow valve
-/// shut (filling that stopped before the next contraction: a slow rate,
-/// tamponade's stiff pericardium, a model without atria), is left unshaded
-/// and unkeyed: no phase of the heart's own, between the dashed line of the
-/// valve's closing and the contraction.
-const PHASES: [(&str, Color32); 5] = [
+/// Phase shading: (name, colour).
+const PHASES: [(&str, Color32); 4] = [
     ("isovolumic contraction", Color32::from_rgba_premultiplied(60, 40, 0, 40)),
     ("ejection", Color32::from_rgba_premultiplied(60, 0, 0, 40)),
     ("isovolumic relaxation", Color32::from_rgba_premultiplied(0, 20, 60, 40)),
     ("filling", Color32::from_rgba_premultiplied(0, 50, 10, 40)),
-    ("diastasis, valves shut", Color32::TRANSPARENT),
 ];
-/// The index of the diastasis phase in [`PHASES`].
-const DIASTASIS: usize = 4;
+/// The phase index of diastasis with the inflow valve shut (filling that
+/// stopped before the next contraction: a slow rate, tamponade's stiff
+/// pericardium, a model without atria): past [`PHASES`], so it is left
+/// unshaded and unkeyed, between the dashed line of the valve's closing and
+/// the contraction.
+const DIASTASIS: usize = PHASES.len();
 
 /// The names of phases 0 and 2 while a valve leaks (they are not isovolumic then).
 const LEAKING_PHASES: [&str; 2] = ["contraction, valves shut (leaking)", "relaxation, valves shut (leaking)"];
 /// The phases' short names, for a narrow plot column.
-const SHORT_PHASES: [&str; 5] = ["IVC", "ejection", "IVR", "filling", "diastasis"];
+const SHORT_PHASES: [&str; 4] = ["IVC", "ejection", "IVR", "filling"];
 const SHORT_LEAKING_PHASES: [&str; 2] = ["contraction (leak)", "relaxation (leak)"];
 /// A plot column narrower than this \[points\] keys the phases by their short names.
 const SHORT_PHASE_NAMES_BELOW_PT: f32 = 640.0;
@@ -176,9 +175,6 @@ impl Pieces<'_> {
             // names, so the key does not take the Wiggers plot's height.
             let short = ui.available_width() < SHORT_PHASE_NAMES_BELOW_PT;
             for (k, (name, color)) in PHASES.into_iter().enumerate() {
-                if k == DIASTASIS {
-                    continue;
-                }
                 let leaking = (k == 0 || k == 2) && leaks.iter().any(|&l| l);
                 let name = match (leaking, short) {
                     (true, false) => LEAKING_PHASES[k / 2],
