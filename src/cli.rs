@@ -8,7 +8,7 @@
 //! haemolab simulate --model heldt --protocol tilt-75|lbnp-40|stand-and-sit|FILE.json
 //!                   [--beats-csv FILE.csv]
 //! haemolab fit --model <M> [--scenario NAME] [--set NAME=VALUE]... --target METRIC=VALUE...
-//!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N]
+//!              [--fit PARAM,...] [--max-iterations N] [--max-evaluations N] [--priors on|off|auto]
 //! haemolab batch --model <M> [--scenario NAME] (--samples FILE.csv | --grid NAME=LO:HI:N ...)
 //!                [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
 //! haemolab steady-states [--write] [--out FILE]
@@ -40,8 +40,9 @@ use serde::Serialize;
 
 use crate::sim::beat::STEADY_STATE_TOLERANCE;
 use crate::sim::elements::show_value;
-use crate::sim::fit::{FitJob, FitSpec, Target};
+use crate::sim::fit::{FitJob, FitSpec, Priors, Target};
 use crate::sim::presets;
+use crate::sim::priors::Axis;
 use crate::sim::protocol::Protocol;
 use crate::sim::{Network, Scheme, SettleMethod, SettleReport, Simulation, limits};
 
@@ -209,7 +210,8 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                     [--beats-csv FILE.csv] [--set PARAM=VALUE]... [--dt S] [--scheme …]
   haemolab fit --model NAME [--scenario NAME] [--set PARAM=VALUE]...
                --target METRIC=VALUE... [--fit PARAM,PARAM,...]
-               [--max-iterations N] [--max-evaluations N]
+               [--max-iterations N] [--max-evaluations N] [--priors on|off|auto]
+               [--height-cm H --weight-kg W]   (targets also lvidd_cm, ci_l_min_m2, ef_percent)
                        fit parameters so that the steady state shows the targets
                        (sbp_mmhg, dbp_mmhg, map_mmhg, sv_ml, edv_ml, esv_ml, ef,
                        co_l_min, edp_mmhg, cvp_mmhg, pa_p_mean_mmhg, pawp_mmhg,
@@ -815,8 +817,30 @@ struct FitOutput {
     dt_s: f64,
     singular_values: Vec<f64>,
     flat_directions: Vec<Vec<String>>,
+    /// Whether the fit used the physiological priors (maximum a posteriori).
+    priors: bool,
+    /// Parameters whose range or absence kept a target from being met.
+    limits: Vec<FitLimitOutput>,
     /// `--set` arguments reproducing the fitted model (with the same `--model`/`--scenario`).
     set_args: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct FitLimitOutput {
+    param: String,
+    kind: &'static str,
+    targets: Vec<String>,
+    direction: &'static str,
+    advice: String,
+}
+
+#[derive(Serialize)]
+struct FitPriorOutput {
+    centre: f64,
+    /// Spread: of ln p (`log`), or in the parameter's unit (`linear`).
+    sd: f64,
+    axis: &'static str,
+    basis: &'static str,
 }
 
 #[derive(Serialize)]
@@ -827,6 +851,16 @@ struct FitParamOutput {
     fitted: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     at_bound: Option<&'static str>,
+    /// The range it was kept in: plausible (with priors) or allowed.
+    range: [f64; 2],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    prior: Option<FitPriorOutput>,
+    /// One SD of uncertainty (first order, from the Jacobian at the optimum).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sd: Option<f64>,
+    /// Share of its variance each target accounts for (the rest: `prior_share`).
+    drivers: Vec<(String, f64)>,
+    prior_share: f64,
 }
 
 #[derive(Serialize)]
@@ -844,6 +878,8 @@ fn fit(args: &[String]) -> Result<String, CliError> {
     let mut targets: Vec<Target> = Vec::new();
     let mut params: Vec<String> = Vec::new();
     let (mut max_iterations, mut max_evaluations) = (None, None);
+    let mut priors = Priors::Auto;
+    let (mut height_cm, mut weight_kg) = (None, None);
     let pair = |flag: &str, text: &str| -> Result<(String, f64), CliError> {
         let (name, v) = name_value(flag, text)?;
         if !v.is_finite() {
@@ -868,6 +904,8 @@ fn fit(args: &[String]) -> Result<String, CliError> {
                 let (k, v) = pair("--target", &value("METRIC=VALUE")?)?;
                 targets.push(Target::new(k, v));
             }
+            "--height-cm" => height_cm = Some(pair("--height-cm", &format!("h={}", value("a height in cm")?))?.1),
+            "--weight-kg" => weight_kg = Some(pair("--weight-kg", &format!("w={}", value("a weight in kg")?))?.1),
             "--fit" => params.extend(
                 value("a comma-separated parameter list")?
                     .split(',')
@@ -876,10 +914,19 @@ fn fit(args: &[String]) -> Result<String, CliError> {
             ),
             "--max-iterations" => max_iterations = Some(count(flag, &value("a number")?)?),
             "--max-evaluations" => max_evaluations = Some(count(flag, &value("a number")?)?),
+            "--priors" => {
+                priors = match value("on, off or auto")?.as_str() {
+                    "on" => Priors::On,
+                    "off" => Priors::Off,
+                    "auto" => Priors::Auto,
+                    other => return Err(usage(format!("--priors must be on, off or auto, got \"{other}\""))),
+                }
+            }
             other => return Err(usage(format!("unknown option \"{other}\" for fit"))),
         }
     }
     let model = model.ok_or_else(|| usage(format!("fit needs --model ({})", presets::model_names().join("|"))))?;
+    let targets = clinical_targets(targets, height_cm, weight_kg)?;
     if targets.is_empty() {
         return Err(usage("fit needs at least one --target METRIC=VALUE (e.g. --target sbp_mmhg=150)"));
     }
@@ -894,6 +941,7 @@ fn fit(args: &[String]) -> Result<String, CliError> {
     sim.set_state(start).map_err(|e| usage(e.to_string()))?;
     let mut spec = FitSpec::new(targets);
     spec.params = params;
+    spec.priors = priors;
     if let Some(n) = max_iterations {
         spec.max_iterations = n;
     }
@@ -924,6 +972,16 @@ fn fit(args: &[String]) -> Result<String, CliError> {
                 initial: p.initial,
                 fitted: p.value,
                 at_bound: p.at_bound,
+                range: [p.range.0, p.range.1],
+                prior: p.prior.as_ref().map(|q| FitPriorOutput {
+                    centre: q.centre,
+                    sd: q.sd,
+                    axis: if q.axis == Axis::Log { "log" } else { "linear" },
+                    basis: q.basis,
+                }),
+                sd: p.sd.filter(|v| v.is_finite()),
+                drivers: p.drivers.clone(),
+                prior_share: p.prior_share,
             })
             .collect(),
         targets: result
@@ -944,9 +1002,59 @@ fn fit(args: &[String]) -> Result<String, CliError> {
         dt_s: result.dt,
         singular_values: result.singular_values.clone(),
         flat_directions: result.flat_directions.clone(),
+        priors: result.priors,
+        limits: result
+            .limits
+            .iter()
+            .map(|l| FitLimitOutput {
+                param: l.path.clone(),
+                kind: l.kind,
+                targets: l.targets.clone(),
+                direction: if l.direction > 0.0 { "higher" } else { "lower" },
+                advice: l.advice.clone(),
+            })
+            .collect(),
         set_args,
     };
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// Clinical inputs as the clinic writes them, turned into the model's
+/// read-outs: `lvidd_cm` (LV internal diameter in diastole) → `edv_ml` by
+/// Teichholz; `ci_l_min_m2` (cardiac index) → `co_l_min` with the BSA by
+/// Mosteller from `--height-cm` and `--weight-kg`; `ef_percent` → `ef`.
+fn clinical_targets(
+    targets: Vec<Target>,
+    height_cm: Option<f64>,
+    weight_kg: Option<f64>,
+) -> Result<Vec<Target>, CliError> {
+    use crate::sim::units::{cardiac_output_from_index, mosteller_bsa_m2, percent_to_fraction, teichholz_volume_ml};
+    let mut out = Vec::with_capacity(targets.len());
+    for t in targets {
+        let converted = match t.key.as_str() {
+            "lvidd_cm" => {
+                if !(2.0..=10.0).contains(&t.value) {
+                    return Err(usage(format!("lvidd_cm = {} cm is outside [2, 10] cm", t.value)));
+                }
+                Target::new("edv_ml", teichholz_volume_ml(t.value))
+            }
+            "ci_l_min_m2" => {
+                let (Some(h), Some(w)) = (height_cm, weight_kg) else {
+                    return Err(usage("ci_l_min_m2 needs --height-cm and --weight-kg (BSA by Mosteller)"));
+                };
+                if !(100.0..=230.0).contains(&h) || !(20.0..=300.0).contains(&w) {
+                    return Err(usage(format!(
+                        "height {h} cm or weight {w} kg out of range ([100, 230] cm, [20, 300] kg)"
+                    )));
+                }
+                Target::new("co_l_min", cardiac_output_from_index(t.value, mosteller_bsa_m2(h, w)))
+            }
+            "ef_percent" => Target::new("ef", percent_to_fraction(t.value)),
+            _ => t,
+        };
+        out.push(converted);
+    }
+    Ok(out)
 }
 
 /// `haemolab batch`: parses its options, runs the rows ([`crate::batch`]), writes the CSV.

@@ -205,7 +205,16 @@ fn fit_prints_the_fit_and_its_set_args_rebuild_it() {
         assert!(t["rel_error"].as_f64().unwrap().abs() < 1e-3, "{t}");
     }
     let params: Vec<&str> = v["params"].as_array().unwrap().iter().map(|p| p["path"].as_str().unwrap()).collect();
-    assert_eq!(params, ["heart_rate", "sys.resistance", "lv.ees", "stressed_volume", "ao.compliance"]);
+    // With EDV a target the LV remodelling parameters join the default set.
+    assert_eq!(
+        params,
+        ["heart_rate", "sys.resistance", "lv.ees", "stressed_volume", "ao.compliance", "lv.v0", "lv.eed"]
+    );
+    assert_eq!(v["priors"], true);
+    for p in &v["params"].as_array().unwrap()[1..] {
+        assert!(p["sd"].as_f64().unwrap() > 0.0 && p["range"].as_array().unwrap().len() == 2, "{p}");
+        assert!(p["prior"]["basis"].is_string() && p["prior_share"].is_f64(), "{p}");
+    }
     // simulate with the printed --set arguments (and dt) shows the targets.
     let dt = v["dt_s"].as_f64().unwrap().to_string();
     let mut args = vec!["simulate".to_string(), "--model".into(), "six".into(), "--dt".into(), dt];
@@ -246,6 +255,33 @@ fn fit_takes_a_scenario_a_parameter_list_and_sets() {
 }
 
 #[test]
+fn clinical_inputs_are_converted_as_stated() {
+    // LVIDd 6 cm: Teichholz 7/8.4 · 216 = 180 ml; CI 2.5 at 180 cm, 80 kg: BSA 2 m², CO 5 L/min.
+    let v = json(&[
+        "fit",
+        "--model",
+        "six",
+        "--target",
+        "lvidd_cm=6",
+        "--target",
+        "ci_l_min_m2=2.5",
+        "--height-cm",
+        "180",
+        "--weight-kg",
+        "80",
+        "--target",
+        "ef_percent=40",
+        "--max-iterations",
+        "1",
+    ]);
+    let targets = v["targets"].as_array().unwrap();
+    let get = |k: &str| targets.iter().find(|t| t["metric"] == k).unwrap()["target"].as_f64().unwrap();
+    assert!((get("edv_ml") - 180.0).abs() < 1e-9, "{}", get("edv_ml"));
+    assert!((get("co_l_min") - 5.0).abs() < 1e-9, "{}", get("co_l_min"));
+    assert!((get("ef") - 0.4).abs() < 1e-12);
+}
+
+#[test]
 fn unreachable_targets_say_so_without_nan() {
     let out =
         haemolab(&["fit", "--model", "six", "--target", "ef=0.9", "--target", "sv_ml=20", "--target", "edv_ml=160"]);
@@ -265,7 +301,9 @@ fn bad_fit_arguments_are_one_line_errors() {
         (vec!["fit", "--model", "six", "--target", "sbp_mmhg=abc"], "not a number"),
         (vec!["fit", "--model", "six", "--target", "sbp_mmhg=900"], "plausible range"),
         (vec!["fit", "--model", "six", "--target", "sbp_mmhg=120", "--fit", "lv.vd"], "zero or negative"),
-        (vec!["fit", "--model", "ursino", "--target", "sbp_mmhg=120"], "reflex"),
+        (vec!["fit", "--model", "heldt", "--target", "sbp_mmhg=120"], "reflex"),
+        (vec!["fit", "--model", "six", "--target", "ci_l_min_m2=2.5"], "--height-cm"),
+        (vec!["fit", "--model", "six", "--target", "sbp_mmhg=120", "--priors", "maybe"], "--priors"),
         (vec!["fit", "--model", "six", "--target", "sbp_mmhg=120", "--max-iterations", "0"], "--max-iterations"),
         (vec!["fit", "--model", "six", "--bogus"], "unknown option"),
     ] {

@@ -87,7 +87,8 @@ fn unreachable_targets_end_with_a_clear_verdict_and_no_nan() {
             assert!(result.message.contains(&t.key), "{} not named in: {}", t.key, result.message);
         }
     }
-    assert!(result.params.iter().all(|p| p.value.is_finite() && p.value > 0.0));
+    // Every value finite; positive but for the EDPVR intercept (a volume that may be negative).
+    assert!(result.params.iter().all(|p| p.value.is_finite() && (p.value > 0.0 || p.path.ends_with(".v0"))));
     assert!(result.iterations <= haemolab::sim::fit::MAX_ITERATIONS);
     assert!(result.evaluations <= haemolab::sim::fit::MAX_EVALUATIONS + 1);
 }
@@ -184,7 +185,8 @@ fn refuses_what_it_cannot_fit_with_a_message() {
     assert!(e.contains("at least one target"), "{e}");
     let e = bad(vec![Target::new("sbp_mmhg", f64::NAN)], &[]);
     assert!(e.contains("not a number"), "{e}");
-    let e = FitJob::new(&sim("ursino"), FitSpec::new(vec![Target::new("sbp_mmhg", 120.0)])).err().unwrap();
+    // Heldt's sampled reflex cannot be opened (the carotid baroreflex models can: see below).
+    let e = FitJob::new(&sim("heldt"), FitSpec::new(vec![Target::new("sbp_mmhg", 120.0)])).err().unwrap();
     assert!(e.contains("reflex"), "{e}");
 }
 
@@ -192,18 +194,23 @@ fn refuses_what_it_cannot_fit_with_a_message() {
 fn default_sets_follow_the_targets() {
     let six = sim("six");
     let t = |keys: &[&str]| keys.iter().map(|k| Target::new(*k, 1.0)).collect::<Vec<_>>();
+    // With a ventricular volume among the targets the remodelling parameters
+    // (EDPVR intercept and stiffness) join the default set beyond the count.
     assert_eq!(
         default_params(six.network(), &t(&["hr_bpm", "sbp_mmhg", "dbp_mmhg", "edv_ml", "ef"])),
-        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance"]
+        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance", "lv.v0", "lv.eed"]
     );
     assert_eq!(
         default_params(six.network(), &t(&["sbp_mmhg", "dbp_mmhg", "edv_ml", "ef", "edp_mmhg"])),
-        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance", "lv.eed"]
+        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance", "lv.eed", "lv.v0"]
     );
-    // Smith's exponential EDPVR: its scale P0 instead of Eed.
+    // Without one, the set is as long as the targets.
+    assert_eq!(default_params(six.network(), &t(&["sbp_mmhg", "dbp_mmhg"])), ["sys.resistance", "lv.ees"]);
+    // Smith's exponential EDPVR: its scale P0 instead of Eed, and the pericardium's size.
     let smith = sim("smith");
     let p = default_params(smith.network(), &t(&["sbp_mmhg", "dbp_mmhg", "edv_ml", "ef", "edp_mmhg"]));
-    assert_eq!(p.last().map(String::as_str), Some("lv.p0"), "{p:?}");
+    assert!(p.iter().any(|x| x == "lv.p0") && !p.iter().any(|x| x == "lv.eed"), "{p:?}");
+    assert_eq!(&p[p.len() - 2..], ["lv.v0", "pcd.v0"], "{p:?}");
 }
 
 /// Smith's Wiggers targets (thesis Table 2.5, docs/models/smith.md).
@@ -250,5 +257,179 @@ fn smith_fitted_meets_table_2_5_and_is_what_the_fit_finds() {
     for p in &result.params {
         let shipped = preset.network().param(&p.path).unwrap();
         assert!((p.value - shipped).abs() <= 1e-6 * shipped, "{}: fit {} vs shipped {shipped}", p.path, p.value);
+    }
+}
+
+/// The heart-failure clinic's patient: BP 150/90 mmHg, HR 88 bpm, EF 35 %, EDV 190 ml.
+fn clinic_patient() -> Vec<Target> {
+    vec![
+        Target::new("sbp_mmhg", 150.0),
+        Target::new("dbp_mmhg", 90.0),
+        Target::new("hr_bpm", 88.0),
+        Target::new("ef", 0.35),
+        Target::new("edv_ml", 190.0),
+    ]
+}
+
+#[test]
+fn the_clinic_patient_converges_on_smith_to_a_remodelled_ventricle_not_six_litres_of_blood() {
+    let start = sim("smith");
+    let healthy_stressed = start.network().param("stressed_volume").unwrap();
+    let result = fit(&start, FitSpec::new(clinic_patient())).unwrap();
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    assert!(result.priors);
+    for t in &result.targets {
+        assert!(t.met && t.rel_error.abs() <= 1e-3, "{t:?}");
+    }
+    for p in result.params.iter().filter(|p| p.path != "heart_rate") {
+        let prior = p.prior.as_ref().unwrap();
+        assert!(
+            p.value >= prior.min && p.value <= prior.max,
+            "{} = {} outside [{}, {}]",
+            p.path,
+            p.value,
+            prior.min,
+            prior.max
+        );
+        assert!(p.at_bound.is_none(), "{} at its {:?}", p.path, p.at_bound);
+        let sd = p.sd.unwrap();
+        assert!(sd.is_finite() && sd > 0.0, "{}: sd {sd}", p.path);
+        assert!((0.0..=1.0 + 1e-9).contains(&p.prior_share), "{}: {}", p.path, p.prior_share);
+    }
+    let get = |path: &str| result.params.iter().find(|p| p.path == path).unwrap();
+    let stressed = get("stressed_volume").value;
+    assert!(
+        (stressed / healthy_stressed - 1.0).abs() <= 0.2,
+        "stressed volume {stressed} vs healthy {healthy_stressed}"
+    );
+    // The ventricle is what dilated (the old fit ran the stressed volume to its 6000 ml ceiling).
+    assert!(get("lv.v0").value > 20.0, "lv.v0 {}", get("lv.v0").value);
+    // EF is what tells the contractility: it is among lv.ees's drivers.
+    assert!(get("lv.ees").drivers.iter().any(|(k, _)| k == "ef"), "{:?}", get("lv.ees").drivers);
+    assert!(result.evaluations <= 150, "{} evaluations", result.evaluations);
+}
+
+#[test]
+fn without_the_remodelling_parameters_the_fit_names_lv_v0() {
+    let mut spec = FitSpec::new(clinic_patient());
+    spec.params =
+        ["sys.resistance", "lv.ees", "stressed_volume", "ao.compliance"].iter().map(|s| s.to_string()).collect();
+    let result = fit(&sim("smith"), spec).unwrap();
+    assert_eq!(result.verdict, Verdict::TargetsNotMet, "{}", result.message);
+    let v0 = result.limits.iter().find(|l| l.path == "lv.v0").unwrap_or_else(|| panic!("{:?}", result.limits));
+    assert_eq!((v0.kind, v0.direction), ("not_fitted", 1.0));
+    assert!(v0.targets.iter().any(|t| t == "edv_ml"), "{v0:?}");
+    assert!(
+        result.message.contains("a larger ventricle") && result.message.contains("allow lv.v0"),
+        "{}",
+        result.message
+    );
+    // The stressed volume at its allowed ceiling is named too.
+    assert!(result.limits.iter().any(|l| l.path == "stressed_volume" && l.kind == "at_max"), "{:?}", result.limits);
+}
+
+#[test]
+fn an_impossible_patient_on_smith_is_named_as_such_within_the_budget() {
+    let targets = vec![Target::new("ef", 0.9), Target::new("sv_ml", 20.0), Target::new("edv_ml", 160.0)];
+    let result = fit(&sim("smith"), FitSpec::new(targets)).unwrap();
+    assert_eq!(result.verdict, Verdict::TargetsNotMet, "{}", result.message);
+    assert!(result.message.contains("contradict each other"), "{}", result.message);
+    assert!(result.message.contains("EF × EDV = 144.0 ml"), "{}", result.message);
+    for t in &result.targets {
+        assert!(t.achieved.is_finite() && t.rel_error.is_finite(), "{t:?}");
+    }
+    for p in &result.params {
+        assert!(p.value.is_finite() && p.sd.is_none_or(f64::is_finite), "{p:?}");
+        let prior = p.prior.as_ref().unwrap();
+        assert!(p.value >= prior.min && p.value <= prior.max, "{p:?}");
+    }
+    assert!(result.iterations <= haemolab::sim::fit::MAX_ITERATIONS);
+    assert!(result.evaluations <= haemolab::sim::fit::MAX_EVALUATIONS);
+}
+
+#[test]
+fn map_fits_recover_perturbed_patients_within_their_reported_uncertainty() {
+    // Seeded patients: six's healthy set with four parameters perturbed by up to ±30 %;
+    // their read-outs are the targets; the MAP fit (priors on, default set) must
+    // meet them and land within 3 reported SDs of the truth.
+    let mut rng = Rng(0x5eed_0000_fade_0002);
+    let params = ["sys.resistance", "lv.ees", "ao.compliance", "stressed_volume"];
+    let keys = ["sbp_mmhg", "dbp_mmhg", "sv_ml", "edv_ml", "ef"];
+    for case in 0..3 {
+        let mut truth = sim("six");
+        for p in params {
+            let v = truth.network().param(p).unwrap();
+            truth.set_param(p, v * (0.7 + 0.6 * rng.next())).unwrap();
+        }
+        let state = truth.state().clone();
+        truth.set_state(state).unwrap();
+        let targets = readouts(&truth, &keys);
+        let result = fit(&sim("six"), FitSpec::new(targets)).unwrap();
+        assert_eq!(result.verdict, Verdict::Converged, "case {case}: {}", result.message);
+        for t in &result.targets {
+            assert!(t.rel_error.abs() <= 1e-3, "case {case}: {t:?}");
+        }
+        for p in result.params.iter().filter(|p| params.contains(&p.path.as_str())) {
+            let want = truth.network().param(&p.path).unwrap();
+            let sd = p.sd.unwrap();
+            assert!((p.value - want).abs() <= 3.0 * sd, "case {case}: {} = {} ± {sd}, truth {want}", p.path, p.value);
+        }
+    }
+}
+
+/// Runs `job` to its end; the result and the model it leaves running.
+fn run_job(mut job: FitJob) -> (haemolab::sim::fit::FitResult, Simulation) {
+    loop {
+        if let FitProgress::Done(r) = job.advance(u64::MAX) {
+            return (*r, job.current_simulation().clone());
+        }
+    }
+}
+
+#[test]
+fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters() {
+    let start = sim("ursino");
+    let mut healthy = start.clone();
+    healthy.settle_reflex().unwrap();
+    let healthy_stressed = healthy.network().stressed_volume(healthy.state());
+    let job = FitJob::new(&start, FitSpec::new(clinic_patient())).unwrap();
+    let (result, fitted) = run_job(job);
+    assert!(fitted.network().has_controllers(), "the result runs closed loop");
+    assert!(result.message.contains("closed loop"), "{}", result.message);
+    for t in &result.targets {
+        assert!(t.achieved.is_finite() && t.rel_error.abs() < 0.01, "{t:?}: {}", result.message);
+    }
+    for p in result.params.iter().filter(|p| p.path != "heart_rate") {
+        let prior = p.prior.as_ref().unwrap();
+        assert!(
+            p.value >= prior.min && p.value <= prior.max,
+            "{} = {} outside [{}, {}]",
+            p.path,
+            p.value,
+            prior.min,
+            prior.max
+        );
+    }
+    if result.verdict != Verdict::Converged {
+        // What kept it from the last 0.1 % is named.
+        assert!(!result.limits.is_empty() && result.message.contains("limited by"), "{}", result.message);
+    }
+    let stressed = fitted.network().stressed_volume(fitted.state());
+    assert!(
+        (stressed / healthy_stressed - 1.0).abs() <= 0.2,
+        "stressed volume {stressed} vs healthy {healthy_stressed}"
+    );
+    // The reset reflex holds the fitted patient: its settings on a fresh ursino settle there.
+    let mut check = Simulation::new(presets::model("ursino").unwrap(), Scheme::default(), result.dt).unwrap();
+    for arg in result.set_args() {
+        let (name, value) = arg.split_once('=').unwrap();
+        check.set_param(name, value.parse().unwrap()).unwrap();
+    }
+    assert!(result.set_args().iter().any(|a| a.starts_with("baroreflex.p_n=")), "{:?}", result.set_args());
+    check.settle_reflex().unwrap();
+    let m = check.last_beat().unwrap().metrics(check.network());
+    for t in &result.targets {
+        let got = m[&t.key].unwrap();
+        assert!((got - t.achieved).abs() <= 5e-3 * t.achieved.abs(), "{}: {got} vs the fit's {}", t.key, t.achieved);
     }
 }

@@ -100,11 +100,11 @@ fn out_of_range_or_garbled_measurements_are_refused_with_their_name() {
     app.fit.form.fields[field("sbp_mmhg")] = String::new();
     app.fit.form.fields[field("ef")] = "35".into();
     assert_eq!(haemolab::app::state::fit::parse_form(&app.fit.form).unwrap(), [Target::new("ef", 0.35)]);
-    // A reflex model: a clear message, nothing runs.
-    let mut ursino = common::app("ursino");
-    ursino.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 130.0)]));
-    assert!(!ursino.is_fitting());
-    let (text, error) = status(&ursino);
+    // Heldt's sampled reflex: a clear message, nothing runs.
+    let mut heldt = common::app("heldt");
+    heldt.apply(None, Command::StartFit(vec![Target::new("sbp_mmhg", 130.0)]));
+    assert!(!heldt.is_fitting());
+    let (text, error) = status(&heldt);
     assert!(error && text.contains("reflex"), "{text}");
 }
 

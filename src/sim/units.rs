@@ -74,6 +74,22 @@ pub fn period_from_bpm(bpm: f64) -> f64 {
     60.0 / bpm
 }
 
+/// LV end-diastolic volume \[ml\] from the M-mode/2-D internal diameter
+/// LVIDd \[cm\] by Teichholz (1976): V = 7/(2.4 + D) · D³.
+pub fn teichholz_volume_ml(diameter_cm: f64) -> f64 {
+    7.0 / (2.4 + diameter_cm) * diameter_cm.powi(3)
+}
+
+/// Body surface area \[m²\] by Mosteller (1987): √(height \[cm\] · weight \[kg\] / 3600).
+pub fn mosteller_bsa_m2(height_cm: f64, weight_kg: f64) -> f64 {
+    (height_cm * weight_kg / 3600.0).sqrt()
+}
+
+/// Cardiac output \[L/min\] from the cardiac index \[L/min/m²\] and the BSA \[m²\].
+pub fn cardiac_output_from_index(index_l_min_m2: f64, bsa_m2: f64) -> f64 {
+    index_l_min_m2 * bsa_m2
+}
+
 /// Metres in one millimetre (vessel lengths and radii of the 1D arterial networks).
 pub const M_PER_MM: f64 = 1e-3;
 
@@ -263,5 +279,18 @@ mod tests {
             assert!((unit.from_kpa_based(unit.to_kpa_based(3.7)) - 3.7).abs() < 1e-12, "{unit:?}");
             assert!(!unit.kpa_symbol().contains("mmHg"), "{unit:?}");
         }
+    }
+}
+
+#[cfg(test)]
+mod clinical_tests {
+    use super::*;
+
+    #[test]
+    fn teichholz_and_mosteller_give_their_published_figures() {
+        // D = 5 cm: 7/7.4 · 125 = 118.243 ml; 170 cm, 70 kg: √(11900/3600) = 1.8181 m².
+        assert!((teichholz_volume_ml(5.0) - 118.243_243).abs() < 1e-5, "{}", teichholz_volume_ml(5.0));
+        assert!((mosteller_bsa_m2(170.0, 70.0) - 1.818_118).abs() < 1e-5, "{}", mosteller_bsa_m2(170.0, 70.0));
+        assert!((cardiac_output_from_index(2.5, 2.0) - 5.0).abs() < 1e-12);
     }
 }

@@ -76,8 +76,31 @@ impl Pieces<'_> {
                     }
                 });
                 ui.label(RichText::new("Fitted parameters").strong());
-                for p in &result.params {
-                    ui.label(format!("{}: {:.4} to {:.4} {}", p.path, p.initial, p.value, p.unit.symbol()));
+                egui::Grid::new("fit-params").num_columns(3).striped(true).show(ui, |ui| {
+                    for h in ["parameter", "fitted ± 1 SD", "range"] {
+                        ui.label(RichText::new(h).strong());
+                    }
+                    ui.end_row();
+                    for p in &result.params {
+                        let unit = p.unit.symbol();
+                        let prior = p.prior.as_ref().map_or_else(String::new, |q| format!("\nprior: {}", q.basis));
+                        ui.label(&p.path).on_hover_text(format!(
+                            "driven by: {}{prior}",
+                            drivers_text(&p.drivers, p.prior_share, result.priors)
+                        ));
+                        let sd = p.sd.map_or_else(String::new, |sd| format!(" ± {sd:.3}"));
+                        ui.label(format!("{:.4}{sd} {unit}", p.value))
+                            .on_hover_text(format!("started at {:.4} {unit}", p.initial));
+                        let bound = p.at_bound.map_or(String::new(), |b| format!(" (at {b})"));
+                        ui.label(format!("{:.3}–{:.3}{bound}", p.range.0, p.range.1));
+                        ui.end_row();
+                    }
+                });
+                if !result.limits.is_empty() {
+                    ui.label(RichText::new("What limited the fit").strong());
+                    for l in &result.limits {
+                        ui.label(format!("• {}", l.advice));
+                    }
                 }
                 ui.label(&result.message);
             }
@@ -86,4 +109,13 @@ impl Pieces<'_> {
             self.push(c);
         }
     }
+}
+
+/// "ef 62 %, edv_ml 20 %, prior 18 %": who sets a parameter.
+fn drivers_text(drivers: &[(String, f64)], prior_share: f64, priors: bool) -> String {
+    let mut parts: Vec<String> = drivers.iter().map(|(k, s)| format!("{k} {:.0} %", 100.0 * s)).collect();
+    if priors && prior_share >= 0.05 {
+        parts.push(format!("prior {:.0} %", 100.0 * prior_share));
+    }
+    if parts.is_empty() { "—".into() } else { parts.join(", ") }
 }
