@@ -433,3 +433,31 @@ fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters(
         assert!((got - t.achieved).abs() <= 5e-3 * t.achieved.abs(), "{}: {got} vs the fit's {}", t.key, t.achieved);
     }
 }
+
+#[test]
+fn the_browser_checks_five_target_fit_on_six_converges_with_priors_inside_their_ranges() {
+    // The tab's fitTime() case (tests/e2e/app.test.mjs): a stiff, hypertensive
+    // ventricle (EDP 15 mmHg at EDV 160 ml) on six, whose healthy EDPVR is so
+    // compliant that its EDP is below 1 mmHg; default set, priors on.
+    let targets = vec![
+        Target::new("sbp_mmhg", 150.0),
+        Target::new("dbp_mmhg", 95.0),
+        Target::new("edv_ml", 160.0),
+        Target::new("ef", 0.35),
+        Target::new("edp_mmhg", 15.0),
+    ];
+    let result = fit(&sim("six"), FitSpec::new(targets)).unwrap();
+    assert!(result.priors);
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    for t in &result.targets {
+        assert!(t.met && t.rel_error.abs() <= 1e-3, "{t:?}");
+    }
+    for p in &result.params {
+        let prior = p.prior.as_ref().unwrap();
+        assert!(p.value >= prior.min && p.value <= prior.max, "{p:?}");
+    }
+    // The stiffening is the EDPVR's, within its widened plausible range.
+    let eed = result.params.iter().find(|p| p.path == "lv.eed").unwrap();
+    assert!(eed.value > 6.0 * eed.initial && eed.at_bound.is_none(), "{eed:?}");
+    assert!(result.evaluations <= 150, "{} evaluations", result.evaluations);
+}

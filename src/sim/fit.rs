@@ -43,10 +43,13 @@ use super::linalg;
 use super::netlist::Netlist;
 use super::network::Network;
 use super::presets;
-use super::priors::{Axis, Prior, has_linear_prior, measurement_sd, prior_for};
+use super::priors::{
+    Axis, Prior, filling_pressure, has_linear_prior, measurement_sd, prior_for, widen_to_filling_pressure,
+};
 use super::reflex_fit::ReflexLoop;
 use super::shooting::SettleMethod;
 use super::simulation::Simulation;
+use super::steady_states;
 use super::units::Unit;
 
 /// max |r_i| (relative) at which the fit stops as converged.
@@ -517,7 +520,8 @@ impl FitJob {
             return Err("give at least one target (e.g. sbp_mmhg=120)".into());
         }
         if !sim.network().has_controllers() {
-            return Self::build(sim, spec, healthy_values(sim.network()), None);
+            let readouts = healthy_readouts(sim);
+            return Self::build(sim, spec, healthy_values(sim.network()), readouts, None);
         }
         // A reflex model: fit the open loop at its operating point, then close it.
         let (reflex, open, _) = ReflexLoop::open(sim)?;
@@ -529,17 +533,21 @@ impl FitJob {
         {
             healthy.extend(h.2);
         }
-        let mut job = Self::build(&open, spec, healthy, Some(reflex))?;
+        let readouts = healthy_readouts(sim);
+        let mut job = Self::build(&open, spec, healthy, readouts, Some(reflex))?;
         job.original = Some(sim.clone());
         Ok(job)
     }
 
     /// [`Self::new`] on a model without a reflex (the open loop of one with
-    /// `reflex`), the priors centred on `healthy`.
+    /// `reflex`), the priors centred on `healthy`, the EDPVR ranges reaching
+    /// plausible filling pressures from the healthy model's `readouts`
+    /// (`None`: the starting model's).
     fn build(
         sim: &Simulation,
         spec: FitSpec,
         healthy: BTreeMap<String, f64>,
+        readouts: Option<BTreeMap<String, Option<f64>>>,
         reflex: Option<ReflexLoop>,
     ) -> Result<Self, String> {
         let network = sim.network();
@@ -547,6 +555,7 @@ impl FitJob {
         let mut heart_rate = None;
         let mut targets = Vec::new();
         let probe = probe_metrics(&base)?;
+        let healthy_readouts = readouts.as_ref().unwrap_or(&probe);
         for t in &spec.targets {
             if !t.value.is_finite() {
                 return Err(format!("target {}: {} is not a number", t.key, t.value));
@@ -621,6 +630,15 @@ impl FitJob {
             }
             let centre = healthy.get(path).copied().unwrap_or(d.value);
             let prior = prior_for(path, centre, d.min, d.max).or_else(|| prior_for(path, d.value, d.min, d.max));
+            // An EDPVR stiffness or scale may reach a real ventricle's filling
+            // pressures even where the healthy model's is far from them.
+            let prior = prior.map(|p| match filling_pressure(path) {
+                Some((key, plausible)) => match healthy_readouts.get(key).copied().flatten() {
+                    Some(edp) => widen_to_filling_pressure(p, edp, plausible, d.min, d.max),
+                    None => p,
+                },
+                None => p,
+            });
             if with_priors && prior.is_none() {
                 return Err(format!("parameter {path} has no prior: its healthy value {centre} does not suit one"));
             }
@@ -1484,6 +1502,30 @@ fn healthy_values(network: &Network) -> BTreeMap<String, f64> {
     let Ok(netlist) = presets::model(name) else { return BTreeMap::new() };
     let Ok(healthy) = Network::new(netlist) else { return BTreeMap::new() };
     healthy.params().into_iter().map(|d| (d.path, d.value)).collect()
+}
+
+/// The read-outs of the healthy adult of `sim`'s model (the built-in model of
+/// that name, at its shipped steady state or settled), for the EDPVR's
+/// plausible range; `None` for a model that is not built in or whose
+/// healthy state is not at hand without a reflex settle.
+fn healthy_readouts(sim: &Simulation) -> Option<BTreeMap<String, Option<f64>>> {
+    let netlist = presets::model(&sim.network().netlist().name).ok()?;
+    let mut healthy = Simulation::new(netlist, sim.scheme(), sim.dt()).ok()?;
+    let shipped = steady_states::find(healthy.network().netlist());
+    match shipped {
+        Some(entry) if steady_states::restore(&mut healthy, entry).is_ok() => {}
+        _ if !healthy.network().has_controllers() => {
+            let report = healthy
+                .reach_steady_state(SettleMethod::Shooting, MAX_EVALUATION_BEATS, STEADY_STATE_TOLERANCE)
+                .ok()?;
+            if !report.converged {
+                return None;
+            }
+        }
+        _ => return None,
+    }
+    healthy.run_beats(1).ok()?;
+    healthy.last_beat().map(|b| b.metrics(healthy.network()))
 }
 
 /// Parameters not fitted that an unmet target might need: the default

@@ -178,6 +178,62 @@ pub fn prior_for(path: &str, healthy: f64, allowed_min: f64, allowed_max: f64) -
     Some(Prior { centre: healthy.clamp(min, max), axis, sd: row.sd, min, max, basis: row.basis })
 }
 
+/// End-diastolic pressures \[mmHg\] a left ventricle's EDPVR must be able
+/// to give: from a dry, compliant ventricle (2 mmHg) to restrictive
+/// filling (40 mmHg); healthy 8–12 (Zile et al. 2004).
+pub const PLAUSIBLE_LV_EDP_MMHG: (f64, f64) = (2.0, 40.0);
+/// The right ventricle's: 1 mmHg to RV failure's 20 mmHg (healthy 2–8).
+pub const PLAUSIBLE_RV_EDP_MMHG: (f64, f64) = (1.0, 20.0);
+
+/// For an EDPVR stiffness or scale (`lv.eed`, `lv.p0`, `rv.eed`, `rv.p0`):
+/// the read-out of the filling pressure it sets and that pressure's
+/// plausible range.
+pub fn filling_pressure(path: &str) -> Option<(&'static str, (f64, f64))> {
+    let tail = path.rsplit('.').next().unwrap_or(path);
+    if tail != "eed" && tail != "p0" {
+        return None;
+    }
+    let chamber = path.strip_suffix(tail)?.strip_suffix('.')?;
+    match chamber.rsplit('.').next() {
+        Some("lv") => Some(("edp_mmhg", PLAUSIBLE_LV_EDP_MMHG)),
+        Some("rv") => Some(("rv_edp_mmhg", PLAUSIBLE_RV_EDP_MMHG)),
+        _ => None,
+    }
+}
+
+/// `prior` of an EDPVR stiffness or scale, its range widened to every
+/// value that puts the healthy model's filling pressure `healthy_edp`
+/// within `plausible` (then kept within the allowed range):
+/// ```text
+/// at a fixed volume the EDPVR's pressure is proportional to its stiffness
+/// (P = Eed·(V − V0)) or scale (P = P0·(e^{λ(V − V0)} − 1)), so
+/// range = centre × [min(f_lo, EDP_lo/EDP_h), max(f_hi, EDP_hi/EDP_h)]
+/// ```
+/// A model whose healthy EDPVR is physiological (EDP_h ≈ 8 mmHg) keeps the
+/// table's factors; one whose healthy ventricle fills at under 1 mmHg
+/// (`six`, `three`) may stiffen to a real ventricle's 15 mmHg. The centre
+/// and spread stay the healthy model's. A healthy EDP that is not positive
+/// (a ventricle whose read-out includes a septum's or pericardium's
+/// pressure) leaves the prior as it is.
+pub fn widen_to_filling_pressure(
+    mut prior: Prior,
+    healthy_edp: f64,
+    plausible: (f64, f64),
+    allowed_min: f64,
+    allowed_max: f64,
+) -> Prior {
+    if prior.axis != Axis::Log || !(healthy_edp.is_finite() && healthy_edp > 0.0) {
+        return prior;
+    }
+    let min = prior.min.min(prior.centre * plausible.0 / healthy_edp).max(allowed_min);
+    let max = prior.max.max(prior.centre * plausible.1 / healthy_edp).min(allowed_max);
+    if min > 0.0 && min < max {
+        prior.min = min;
+        prior.max = max;
+    }
+    prior
+}
+
 /// Whether `path` may be fitted on a linear axis (it may be zero or negative).
 pub fn has_linear_prior(path: &str) -> bool {
     ROWS.iter().find(|r| path.ends_with(r.suffix)).is_some_and(|r| !r.log)
@@ -215,5 +271,24 @@ mod tests {
         assert!(prior_for("lv.vd", 0.0, -500.0, 2000.0).is_none(), "a zero value on a log row has no prior");
         let ao = prior_for("ao.compliance", 1.0, 0.01, 10000.0).unwrap();
         assert_eq!((ao.min, ao.max), (0.25, 2.5));
+    }
+
+    #[test]
+    fn an_edpvr_range_reaches_the_plausible_filling_pressures() {
+        assert_eq!(filling_pressure("lv.eed"), Some(("edp_mmhg", PLAUSIBLE_LV_EDP_MMHG)));
+        assert_eq!(filling_pressure("rv.p0"), Some(("rv_edp_mmhg", PLAUSIBLE_RV_EDP_MMHG)));
+        assert_eq!(filling_pressure("lv.ees"), None);
+        assert_eq!(filling_pressure("la.p0"), None);
+        // six's healthy ventricle fills at 0.5 mmHg: its Eed may rise ×80 (to 40 mmHg), not only ×6.
+        let eed = prior_for("lv.eed", 0.0025, 1e-5, 1000.0).unwrap();
+        let wide = widen_to_filling_pressure(eed.clone(), 0.5, PLAUSIBLE_LV_EDP_MMHG, 1e-5, 1000.0);
+        assert!((wide.max - 0.0025 * 80.0).abs() < 1e-15 && wide.min == eed.min, "{wide:?}");
+        assert_eq!((wide.centre, wide.sd), (eed.centre, eed.sd));
+        // A physiological healthy EDP (8 mmHg) keeps the table's ×0.25 – ×6.
+        let same = widen_to_filling_pressure(eed.clone(), 8.0, PLAUSIBLE_LV_EDP_MMHG, 1e-5, 1000.0);
+        assert_eq!((same.min, same.max), (eed.min, eed.max));
+        // The allowed range still bounds it; a negative healthy EDP changes nothing.
+        assert_eq!(widen_to_filling_pressure(eed.clone(), 0.5, PLAUSIBLE_LV_EDP_MMHG, 1e-5, 0.1).max, 0.1);
+        assert_eq!(widen_to_filling_pressure(eed.clone(), -0.2, PLAUSIBLE_LV_EDP_MMHG, 1e-5, 1000.0), eed);
     }
 }
