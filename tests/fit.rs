@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use haemolab::sim::fit::{FitJob, FitProgress, FitSpec, Target, Verdict, default_params, fit};
+use haemolab::sim::fit::{FitJob, FitProgress, FitSpec, Priors, Target, Verdict, default_params, fit};
 use haemolab::sim::{Scheme, Simulation, presets};
 
 fn sim(model: &str) -> Simulation {
@@ -432,6 +432,49 @@ fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters(
         let got = m[&t.key].unwrap();
         assert!((got - t.achieved).abs() <= 5e-3 * t.achieved.abs(), "{}: {got} vs the fit's {}", t.key, t.achieved);
     }
+    // Reset, not only re-based: the carotid set point moved with the mean sensed
+    // (systemic arterial) pressure, so the patient rests where the healthy adult
+    // does on the reflex's curve (any set point would hold the orbit with matching
+    // basal values; only this one keeps the healthy gain around rest).
+    let p_n = |s: &Simulation| s.network().param("baroreflex.p_n").unwrap();
+    let sa_mean = |s: &Simulation| s.last_beat().unwrap().metrics(s.network())["sa_p_mean_mmhg"].unwrap();
+    let (healthy_offset, fitted_offset) = (p_n(&healthy) - sa_mean(&healthy), p_n(&check) - sa_mean(&check));
+    assert!(
+        (fitted_offset - healthy_offset).abs() < 0.5,
+        "set point − mean pressure: {fitted_offset} mmHg fitted, {healthy_offset} healthy"
+    );
+    assert!((p_n(&check) - p_n(&healthy)).abs() > 2.0, "the set point did not move: {}", p_n(&check));
+}
+
+#[test]
+fn a_single_parameters_sd_and_prior_share_are_the_laplace_formula_on_an_independent_derivative() {
+    // sys.resistance alone fitted to MAP 110 mmHg on six, priors on. The posterior of
+    // u = ln R (Laplace): 1/sd_u² = (∂MAP/∂u / 5 mmHg)² + 1/σ_prior² (5 mmHg: a cuff's
+    // SD), the prior's share of the variance (1/σ_prior²)·sd_u², the target's the rest.
+    let mut spec = FitSpec::new(vec![Target::new("map_mmhg", 110.0)]);
+    spec.params = vec!["sys.resistance".into()];
+    spec.priors = Priors::On;
+    let result = fit(&sim("six"), spec).unwrap();
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    let p = &result.params[0];
+    // ∂MAP/∂ln R from two steady states of their own (central difference, ±1 %).
+    let map_at = |r: f64| {
+        let mut s = sim("six");
+        s.set_param("sys.resistance", r).unwrap();
+        let state = s.state().clone();
+        s.set_state(state).unwrap();
+        readouts(&s, &["map_mmhg"])[0].value
+    };
+    let h = 0.01_f64;
+    let slope = (map_at(p.value * h.exp()) - map_at(p.value * (-h).exp())) / (2.0 * h);
+    let prior_sd = p.prior.as_ref().unwrap().sd;
+    let precision = (slope / 5.0).powi(2) + prior_sd.powi(-2);
+    let sd = p.value / precision.sqrt();
+    assert!((p.sd.unwrap() / sd - 1.0).abs() < 0.01, "sd {:?}, Laplace {sd} (slope {slope} mmHg)", p.sd);
+    let prior_share = prior_sd.powi(-2) / precision;
+    assert!((p.prior_share - prior_share).abs() < 0.01, "prior share {}, Laplace {prior_share}", p.prior_share);
+    assert_eq!(p.drivers.len(), 1, "{:?}", p.drivers);
+    assert!((p.drivers[0].1 - (1.0 - prior_share)).abs() < 0.01 && p.drivers[0].0 == "map_mmhg", "{:?}", p.drivers);
 }
 
 #[test]
