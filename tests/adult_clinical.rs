@@ -91,10 +91,11 @@ const RANGES: &[(&str, &[Range])] = &[
     // Acute: the same leak into a ventricle that has not dilated: high LVEDP.
     ("aortic-regurgitation-acute", &[("ar_rf", 0.50, 1.0), ("edp_mmhg", 25.0, INF), ("edv_ml", 0.0, 240.0)]),
     ("mitral-regurgitation", &[("mr_rf", 0.30, 0.50)]),
-    // "Forward SV falls": below the healthy 60 ml.
+    // "Forward SV falls": below the healthy 60 ml; the acute atrium's
+    // v-wave (LA max − mean) at least 8 mmHg.
     (
         "mitral-regurgitation-severe",
-        &[("mr_rf", 0.50, 1.0), ("la_p_mean_mmhg", 15.0, INF), ("forward_sv_ml", 0.0, 60.0)],
+        &[("mr_rf", 0.50, 1.0), ("la_p_mean_mmhg", 15.0, INF), ("forward_sv_ml", 0.0, 60.0), ("la_v_wave_mmhg", 8.0, INF)],
     ),
     ("mitral-stenosis", &[("mv_gradient_mean_mmhg", 10.0, INF), ("la_p_mean_mmhg", 20.0, 30.0)]),
     ("tricuspid-regurgitation", &[("tr_rf", 0.30, 0.50), ("ra_p_mean_mmhg", 10.0, INF)]),
@@ -108,8 +109,18 @@ const RANGES: &[(&str, &[Range])] = &[
     ),
     // Class III: HR ≥ 115–120, SBP < 90.
     ("haemorrhage-class-iii", &[("hr_bpm", 115.0, 150.0), ("sbp_mmhg", 0.0, 90.0)]),
-    // Tachycardia and low output (the level of the equalised pressures: GAPS).
-    ("tamponade", &[("hr_bpm", 90.0, INF), ("co_l_min", 0.0, 4.0), ("sv_ml", 0.0, 45.0)]),
+    // Tachycardia and low output; right atrial and pericardial pressures
+    // equalised at 15–20 mmHg (the other two: the tamponade test below).
+    (
+        "tamponade",
+        &[
+            ("hr_bpm", 90.0, INF),
+            ("co_l_min", 0.0, 4.0),
+            ("sv_ml", 0.0, 45.0),
+            ("ra_p_mean_mmhg", 15.0, 20.0),
+            ("peri_p_mean_mmhg", 15.0, 20.0),
+        ],
+    ),
     // A ventricular escape rhythm, not asystole: slow, big beats, low output.
     ("complete-heart-block", &[("hr_bpm", 30.0, 40.0), ("sv_ml", 75.0, INF), ("co_l_min", 2.0, 4.5)]),
     ("tachycardia", &[("hr_bpm", 119.5, 120.5)]),
@@ -122,7 +133,6 @@ const RANGES: &[(&str, &[Range])] = &[
 /// "Known limits").
 type Gap = (&'static str, &'static str, (f64, f64), (f64, f64), &'static str);
 const GAPS: &[Gap] = &[
-    ("mitral-regurgitation-severe", "la_v_wave_mmhg", (8.0, INF), (3.5, 8.0), "passive LA with pulmonary veins lumped"),
     (
         "haemorrhage-class-iii",
         "ef",
@@ -130,8 +140,6 @@ const GAPS: &[Gap] = &[
         (0.40, 0.55),
         "EDV falls to about 48 ml, near the ventricle's unstressed volume, at 136 bpm",
     ),
-    ("tamponade", "ra_p_mean_mmhg", (15.0, 20.0), (10.0, 15.0), "equalised at 11–13 mmHg: compliant Ursino veins"),
-    ("tamponade", "peri_p_mean_mmhg", (12.0, 22.0), (4.0, 10.0), "the beat-mean pericardial pressure"),
     // A donor's heart rate barely moves (the healthy 71 bpm + a few).
     ("blood-donation", "hr_bpm", (70.0, 78.0), (80.0, 90.0), "the low-pressure afferent's vagal share: +15 bpm"),
 ];
@@ -143,6 +151,8 @@ struct Runs {
     /// (label, metrics) of the extension checks: the healthy state and class
     /// II blood loss with the cardiopulmonary afferent off.
     without_cp: (Metrics, Metrics),
+    /// Tamponade with the atria outside the sac (`pcd.atria_on` 0).
+    tamponade_atria_out: Metrics,
 }
 
 fn settled(mut sim: Simulation, label: &str) -> Metrics {
@@ -176,6 +186,9 @@ fn runs() -> &'static Runs {
             let cp_ii = scope.spawn(move || {
                 settled(sim_of(Some("haemorrhage-class-ii"), &off), "class II, no cardiopulmonary afferent")
             });
+            let atria_out = scope.spawn(|| {
+                settled(sim_of(Some("tamponade"), &[("pcd.atria_on", 0.0)]), "tamponade, atria outside the sac")
+            });
             let handles: Vec<_> = presets::scenarios_for(MODEL)
                 .into_iter()
                 .map(|s| {
@@ -190,6 +203,7 @@ fn runs() -> &'static Runs {
                 healthy: healthy.join().unwrap(),
                 scenarios,
                 without_cp: (cp_healthy.join().unwrap(), cp_ii.join().unwrap()),
+                tamponade_atria_out: atria_out.join().unwrap(),
             };
             print_table(&runs);
             runs
@@ -229,6 +243,7 @@ fn print_table(runs: &Runs) {
     }
     println!("{}", row("healthy, cp off", &runs.without_cp.0));
     println!("{}", row("class II, cp off", &runs.without_cp.1));
+    println!("{}", row("tamponade, atria out", &runs.tamponade_atria_out));
 }
 
 fn in_range(failures: &mut Vec<String>, label: &str, m: &Metrics, (key, lo, hi): Range) {
@@ -295,6 +310,20 @@ fn tamponade_equalises_the_diastolic_pressures() {
         assert!(get(m, k) > get(h, k) + 3.0, "{k} should rise");
     }
     assert!(get(m, "peri_p_mean_mmhg") > get(h, "peri_p_mean_mmhg") + 3.0);
+}
+
+/// The atria inside the sac are what hold the pericardial pressure up
+/// through systole: with them switched out (`pcd.atria_on` 0, the same
+/// effusion) the sac holds only the ventricles, its volume swings by both
+/// stroke volumes each beat and its beat-mean pressure falls far below the
+/// right atrial pressure.
+#[test]
+fn the_atria_in_the_sac_switch_off() {
+    let (on, off) = (scenario("tamponade"), &runs().tamponade_atria_out);
+    let gap = |m: &Metrics| get(m, "ra_p_mean_mmhg") - get(m, "peri_p_mean_mmhg");
+    println!("tamponade: RA − pericardial {:.2} mmHg with the atria in the sac, {:.2} without", gap(on), gap(off));
+    assert!(gap(on) < 3.0, "atria in: RA − pericardial {:.2} mmHg", gap(on));
+    assert!(gap(off) > gap(on) + 3.0, "atria out: RA − pericardial {:.2} mmHg", gap(off));
 }
 
 /// Every scenario offered on the adult has a row in [`RANGES`] (or is a

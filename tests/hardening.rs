@@ -447,3 +447,35 @@ fn a_beat_that_never_ends_stops_with_a_message() {
         assert!(sim.state().time <= good_time + MAX_BEAT_S, "{model}");
     }
 }
+
+/// A reflex settle whose coarse step goes unstable right after a parameter
+/// change used to roll back to the last good state — from before the change,
+/// with the old parameters — and settle *that*: `--set pcd.v0=50` on the
+/// adult printed the healthy adult's numbers. Now the fine run starts again
+/// from the changed model (a tight sac: pericardial pressure up, output
+/// down), and a change that the fine step cannot take either is an error
+/// naming the instability, exit code 1.
+#[test]
+fn a_settle_after_an_unstable_coarse_phase_keeps_the_new_parameters() {
+    let healthy = json_of(&haemolab(&["simulate", "--model", "adult"]));
+    let tight = json_of(&haemolab(&["simulate", "--model", "adult", "--set", "pcd.v0=50"]));
+    let metric = |j: &serde_json::Value, k: &str| j["metrics"][k].as_f64().unwrap();
+    let (peri0, peri) = (metric(&healthy, "peri_p_mean_mmhg"), metric(&tight, "peri_p_mean_mmhg"));
+    let (map0, map) = (metric(&healthy, "map_mmhg"), metric(&tight, "map_mmhg"));
+    println!("pcd.v0 = 50 ml: pericardial {peri0:.2} → {peri:.2} mmHg, MAP {map0:.1} → {map:.1} mmHg");
+    assert!(peri > peri0 + 3.0, "the tight sac's pressure: {peri:.2} (healthy {peri0:.2}) mmHg");
+    assert!(map < map0 - 20.0, "the tight sac's MAP: {map:.1} (healthy {map0:.1}) mmHg");
+    assert_eq!(tight["converged"], serde_json::Value::Bool(true));
+
+    let out = haemolab(&["simulate", "--model", "adult", "--set", "pcd.v0=0"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("pcd.v0 = 0 ml: {stderr}");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(out.stdout.is_empty(), "no JSON for a failed settle");
+    assert!(stderr.contains("unstable"), "{stderr}");
+}
+
+fn json_of(out: &std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}

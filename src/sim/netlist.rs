@@ -649,7 +649,7 @@ impl Netlist {
                     }
                 }
                 CouplingLaw::Pericardium(p) => {
-                    for name in &p.compartments {
+                    for name in p.compartments.iter().chain(&p.atria) {
                         if !in_sac.insert(name.clone()) {
                             return Err(ModelError::new(
                                 element,
@@ -661,7 +661,7 @@ impl Netlist {
                         let Some(x) = self.external_pressures.iter().find(|x| &x.name == ext) else {
                             return Err(ModelError::new(element, format!("unknown external pressure \"{ext}\"")));
                         };
-                        if let Some(dup) = p.compartments.iter().find(|c| x.law.compartments.contains(c)) {
+                        if let Some(dup) = p.compartments.iter().chain(&p.atria).find(|c| x.law.compartments.contains(c)) {
                             return Err(ModelError::new(
                                 element,
                                 format!(

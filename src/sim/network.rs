@@ -726,6 +726,7 @@ impl Network {
         for &i in &free {
             volumes[i] = self.laws[i].relaxed_volume_at(common_pressure).unwrap_or(0.0);
         }
+        let squeezed = self.fill_sacs_with_atria(&free, common_pressure, &mut volumes);
         let clock = BeatClock::new(self.netlist.heart_rate_bpm);
         let activation = self.activation(0.0, clock.beat_period);
         let mut state = State {
@@ -746,10 +747,54 @@ impl Network {
             let delta = total - self.total_volume(&state);
             self.add_venous_volume(&mut state, delta);
         }
+        if squeezed > 0.0 {
+            self.add_venous_volume(&mut state, squeezed);
+        }
         self.refresh_algebraic(&mut state);
         state.controllers = self.controllers.iter().map(|c| c.initial_state(&state)).collect();
         self.resync_controllers(&mut state);
         state
+    }
+
+    /// A sac that encloses its atria (switched on) holds most of the heart's
+    /// relaxed volume: filled naively at the common pressure it would start
+    /// far above its slack, at pressures the explicit step cannot take. Its
+    /// free members start instead at the common pressure *with* the sac's
+    /// pressure (transmural P_c − P_pcd, P_pcd solved by bisection), and
+    /// the blood this keeps out of the sac starts in the veins. Returns that
+    /// volume \[ml\]. Every other sac (Smith's) starts as before.
+    fn fill_sacs_with_atria(&self, free: &[usize], common: f64, volumes: &mut [f64]) -> f64 {
+        let mut squeezed = 0.0;
+        for c in &self.couplings {
+            let CouplingLaw::Pericardium(p) = &c.law else { continue };
+            if p.atria.is_empty() || p.atria_on < 0.5 {
+                continue;
+            }
+            let inside: Vec<usize> = c.members.iter().copied().filter(|i| free.contains(i)).collect();
+            let held = |sac: f64| -> f64 {
+                inside.iter().map(|&i| self.laws[i].relaxed_volume_at(common - sac).unwrap_or(0.0).max(0.0)).sum()
+            };
+            let fixed: f64 = c.members.iter().filter(|i| !free.contains(i)).map(|&i| volumes[i]).sum();
+            let excess = |sac: f64| p.pressure(fixed + held(sac)) - sac;
+            if excess(0.0) <= 0.0 {
+                continue;
+            }
+            let (mut lo, mut hi) = (0.0, common.max(0.0) + 100.0);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if excess(mid) > 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            for &i in &inside {
+                let v = self.laws[i].relaxed_volume_at(common - lo).unwrap_or(0.0).max(0.0);
+                squeezed += volumes[i] - v;
+                volumes[i] = v;
+            }
+        }
+        squeezed
     }
 
     /// The common relaxed pressure at which the `free` compartments hold `target` ml.
@@ -985,8 +1030,11 @@ impl Network {
                     let mut law = self.netlist.couplings[k].law.clone();
                     *law.param_mut(key).ok_or_else(|| self.unknown_param(path))? = value;
                     self.netlist.couplings[k].law = law.clone();
+                    let index = |name: &str| self.netlist.compartment_index(name).unwrap_or(0);
+                    let members: Vec<usize> = law.members().into_iter().map(index).collect();
                     if let Some(c) = self.couplings.iter_mut().find(|c| c.spec == k) {
                         c.law = law;
+                        c.members = members;
                     }
                 } else {
                     return Err(self.unknown_param(path));
@@ -1084,7 +1132,7 @@ impl Coupling {
                 Coupling {
                     spec,
                     law: x.law.clone(),
-                    members: x.law.compartments().into_iter().map(index).collect(),
+                    members: x.law.members().into_iter().map(index).collect(),
                     external,
                     cache: SeptumCache::new(guess),
                 }

@@ -507,7 +507,9 @@ impl Simulation {
     /// default tolerance: the coarse run takes the slow effectors most of the
     /// way for a tenth of the steps, the fine run removes its step-size error.
     /// If the coarse step proves unstable, the fine run starts from the last
-    /// stable state instead.
+    /// stable state instead — or, if that state is older than the last
+    /// parameter change (and so has the old parameters), from where the
+    /// settle began; an instability of the fine run is returned.
     pub fn settle_reflex(&mut self) -> Result<bool, SimError> {
         if self.already_steady() {
             return Ok(true);
@@ -517,15 +519,35 @@ impl Simulation {
         let (coarse_tolerance, fine_tolerance) = self.reflex_tolerances();
         let not_before = self.state.time + self.reflex_min_time();
         if self.network.has_controllers() && explicit && dt < REFLEX_SETTLE_DT {
+            let start = (self.network.clone(), self.state.clone());
             self.dt = REFLEX_SETTLE_DT;
             let coarse = self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, coarse_tolerance, not_before);
             self.dt = dt;
             match coarse {
-                Ok(_) | Err(SimError::Unstable { .. }) => {}
+                Ok(_) => {}
+                Err(SimError::Unstable { .. }) => self.resume_after_coarse_instability(start),
                 Err(e) => return Err(e),
             }
         }
         self.run_to_steady_state_after(MAX_REFLEX_SETTLE_BEATS, fine_tolerance, not_before)
+    }
+
+    /// After the coarse phase proved unstable, the roll-back has restored the
+    /// last good state. If that state is older than the last parameter
+    /// change it carries the old parameters, and settling it would report
+    /// the old model's steady state as the new one's: then the fine run
+    /// starts again from `start` (the model and state the settle began
+    /// with), and an instability of its own is the settle's error.
+    fn resume_after_coarse_instability(&mut self, start: (Network, State)) {
+        if self.last_beat.as_ref().is_some_and(|b| b.start_time >= self.changed_at) {
+            return;
+        }
+        let (network, state) = start;
+        self.network = network;
+        self.integrator.invalidate();
+        self.state = state;
+        self.analyzer = BeatAnalyzer::new(&self.network, &self.state);
+        self.last_beat = None;
     }
 
     /// A carotid-baroreflex model whose last beat already met the fine
@@ -665,8 +687,9 @@ enum SettlePhase {
     Start,
     /// The shooting run, advanced a step budget at a time.
     Shooting(Box<ShootingJob>),
-    /// The reflex's coarse phase ([`REFLEX_SETTLE_DT`]): beats run so far.
-    ReflexCoarse { beats: u64 },
+    /// The reflex's coarse phase ([`REFLEX_SETTLE_DT`]): beats run so far,
+    /// and the model and state it started from.
+    ReflexCoarse { beats: u64, start: Box<(Network, State)> },
     /// The reflex's run at the configured step: beats run so far.
     ReflexFine { beats: u64 },
     /// Beat by beat after (or instead of) shooting: beats run so far of `limit`.
@@ -781,7 +804,10 @@ impl Simulation {
                             ..SettleReport::default()
                         };
                         job.phase = if explicit && self.dt < REFLEX_SETTLE_DT {
-                            SettlePhase::ReflexCoarse { beats: 0 }
+                            SettlePhase::ReflexCoarse {
+                                beats: 0,
+                                start: Box::new((self.network.clone(), self.state.clone())),
+                            }
                         } else {
                             SettlePhase::ReflexFine { beats: 0 }
                         };
@@ -818,7 +844,7 @@ impl Simulation {
                     let limit = job.max_beats.saturating_sub(self.state.clock.beats - job.start_beats);
                     job.phase = SettlePhase::Beats { beats: 0, limit, analysed };
                 }
-                SettlePhase::ReflexCoarse { beats } => {
+                SettlePhase::ReflexCoarse { beats, start } => {
                     // As settle_reflex: the coarse step only while running.
                     let dt = self.dt;
                     self.dt = REFLEX_SETTLE_DT;
@@ -831,11 +857,13 @@ impl Simulation {
                     );
                     self.dt = dt;
                     match outcome {
-                        Ok((_, None)) | Err(SimError::Unstable { .. }) => {
+                        Ok((_, None)) => job.phase = SettlePhase::ReflexFine { beats: 0 },
+                        Err(SimError::Unstable { .. }) => {
+                            self.resume_after_coarse_instability(*start);
                             job.phase = SettlePhase::ReflexFine { beats: 0 }
                         }
                         Ok((run, Some(_))) => {
-                            job.phase = SettlePhase::ReflexCoarse { beats: run };
+                            job.phase = SettlePhase::ReflexCoarse { beats: run, start };
                             return Ok(None);
                         }
                         Err(e) => return Err(e),

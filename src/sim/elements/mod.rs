@@ -518,11 +518,19 @@ impl CouplingLaw {
         }
     }
 
-    /// Names of the compartments it couples.
+    /// Names of the compartments it couples (a pericardium's switched atria included).
     pub fn compartments(&self) -> Vec<&str> {
         match self {
             CouplingLaw::Septum(s) => vec![s.left.as_str(), s.right.as_str()],
-            CouplingLaw::Pericardium(p) => p.compartments.iter().map(String::as_str).collect(),
+            CouplingLaw::Pericardium(p) => p.compartments.iter().chain(&p.atria).map(String::as_str).collect(),
+        }
+    }
+
+    /// The compartments it couples now (a pericardium's switched atria only while on).
+    pub fn members(&self) -> Vec<&str> {
+        match self {
+            CouplingLaw::Pericardium(p) => p.enclosed(),
+            CouplingLaw::Septum(_) => self.compartments(),
         }
     }
 

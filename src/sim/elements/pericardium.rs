@@ -15,6 +15,16 @@
 //! the ventricles, so the external pressure's own group must not list them
 //! too (the netlist check rejects that, as it would count P_th twice). A
 //! tamponade raises P0 (a stiffer, fluid-filled sac) or lowers V0.
+//!
+//! Optional `atria` (an extension, not Smith's): compartments the sac also
+//! encloses while the switch `atria_on` is 1 — V_pcd then sums them too and
+//! they take P_peri as well (the pericardium's anatomy: it holds both atria
+//! and both ventricles). With `atria_on` 0 (the default) the sac is Smith's,
+//! exactly. A model whose lumped atria also stand for the great veins (their
+//! compliance ten times an atrium's) keeps them out of the slack sac of
+//! health and switches them in where an effusion surrounds the whole heart,
+//! so that the sac's volume no longer swings by both stroke volumes each
+//! beat and its pressure stays up through systole.
 
 use serde::{Deserialize, Serialize};
 
@@ -37,6 +47,16 @@ pub struct Pericardium {
     /// The external pressure surrounding the sac (`thorax`), if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub external: Option<String>,
+    /// Compartments the sac also encloses while [`Self::atria_on`] is 1.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub atria: Vec<String>,
+    /// 1: the `atria` are inside the sac; 0: outside (Smith's sac).
+    #[serde(default, skip_serializing_if = "is_off")]
+    pub atria_on: f64,
+}
+
+fn is_off(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Pericardium {
@@ -45,7 +65,15 @@ impl Pericardium {
         ParamInfo::new("p0", "Pericardium P0", Unit::Pressure, ParamScale::Positive),
         ParamInfo::new("lambda", "Pericardium λ (stiffness)", Unit::Stiffness, ParamScale::Positive).range(1e-3, 0.06),
         ParamInfo::new("v0", "Pericardium V0", Unit::Volume, ParamScale::Any),
+        ParamInfo::new("atria_on", "Pericardium encloses the atria (1) / not (0)", Unit::Switch, ParamScale::NonNegative)
+            .range(0.0, 1.0),
     ];
+
+    /// The compartments inside the sac now: `compartments`, and `atria` while switched on.
+    pub fn enclosed(&self) -> Vec<&str> {
+        let atria = if self.atria_on >= 0.5 { &self.atria[..] } else { &[] };
+        self.compartments.iter().chain(atria).map(String::as_str).collect()
+    }
 
     /// P_pcd \[mmHg\] for the enclosed volume `volume` \[ml\] (the surrounding pressure excluded).
     #[inline]
@@ -58,6 +86,7 @@ impl Pericardium {
             "p0" => Some(&mut self.p0),
             "lambda" => Some(&mut self.lambda),
             "v0" => Some(&mut self.v0),
+            "atria_on" => Some(&mut self.atria_on),
             _ => None,
         }
     }
