@@ -95,7 +95,12 @@ const RANGES: &[(&str, &[Range])] = &[
     // v-wave (LA max − mean) at least 8 mmHg.
     (
         "mitral-regurgitation-severe",
-        &[("mr_rf", 0.50, 1.0), ("la_p_mean_mmhg", 15.0, INF), ("forward_sv_ml", 0.0, 60.0), ("la_v_wave_mmhg", 8.0, INF)],
+        &[
+            ("mr_rf", 0.50, 1.0),
+            ("la_p_mean_mmhg", 15.0, INF),
+            ("forward_sv_ml", 0.0, 60.0),
+            ("la_v_wave_mmhg", 8.0, INF),
+        ],
     ),
     ("mitral-stenosis", &[("mv_gradient_mean_mmhg", 10.0, INF), ("la_p_mean_mmhg", 20.0, 30.0)]),
     ("tricuspid-regurgitation", &[("tr_rf", 0.30, 0.50), ("ra_p_mean_mmhg", 10.0, INF)]),
@@ -138,7 +143,7 @@ const GAPS: &[Gap] = &[
         "ef",
         (0.59, 1.0),
         (0.40, 0.55),
-        "EDV falls to about 48 ml, near the ventricle's unstressed volume, at 136 bpm",
+        "EDV falls to about 46 ml, near the ventricle's unstressed volume, at 139 bpm",
     ),
     // A donor's heart rate barely moves (the healthy 71 bpm + a few).
     ("blood-donation", "hr_bpm", (70.0, 78.0), (80.0, 90.0), "the low-pressure afferent's vagal share: +15 bpm"),

@@ -661,7 +661,9 @@ impl Netlist {
                         let Some(x) = self.external_pressures.iter().find(|x| &x.name == ext) else {
                             return Err(ModelError::new(element, format!("unknown external pressure \"{ext}\"")));
                         };
-                        if let Some(dup) = p.compartments.iter().chain(&p.atria).find(|c| x.law.compartments.contains(c)) {
+                        if let Some(dup) =
+                            p.compartments.iter().chain(&p.atria).find(|c| x.law.compartments.contains(c))
+                        {
                             return Err(ModelError::new(
                                 element,
                                 format!(

@@ -65,8 +65,13 @@ impl Pericardium {
         ParamInfo::new("p0", "Pericardium P0", Unit::Pressure, ParamScale::Positive),
         ParamInfo::new("lambda", "Pericardium λ (stiffness)", Unit::Stiffness, ParamScale::Positive).range(1e-3, 0.06),
         ParamInfo::new("v0", "Pericardium V0", Unit::Volume, ParamScale::Any),
-        ParamInfo::new("atria_on", "Pericardium encloses the atria (1) / not (0)", Unit::Switch, ParamScale::NonNegative)
-            .range(0.0, 1.0),
+        ParamInfo::new(
+            "atria_on",
+            "Pericardium encloses the atria (1) / not (0)",
+            Unit::Switch,
+            ParamScale::NonNegative,
+        )
+        .range(0.0, 1.0),
     ];
 
     /// The compartments inside the sac now: `compartments`, and `atria` while switched on.
