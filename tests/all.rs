@@ -27,6 +27,8 @@ mod cli;
 mod docs;
 #[path = "fit.rs"]
 mod fit;
+#[path = "fonts.rs"]
+mod fonts;
 #[path = "fuzz_app.rs"]
 mod fuzz_app;
 #[path = "fuzz_json.rs"]

@@ -140,6 +140,7 @@ impl HaemoApp {
 
     /// The app as eframe creates it: settings from storage, fonts and theme.
     pub fn from_creation_context(cc: &eframe::CreationContext<'_>) -> Result<Self, String> {
+        view::fonts::install(&cc.egui_ctx);
         let settings = stored_settings(cc);
         let app = Self::new_settling_in_frames(settings)?;
         platform::follow_hash_changes(&app.inbox, &cc.egui_ctx);
@@ -148,6 +149,7 @@ impl HaemoApp {
 
     /// The app for the web, sharing `core` with the scripting hook.
     pub fn from_creation_context_shared(cc: &eframe::CreationContext<'_>, core: SharedCore) -> Self {
+        view::fonts::install(&cc.egui_ctx);
         let settings = stored_settings(cc);
         if let (Ok(mut c), Ok(restored)) = (core.try_borrow_mut(), restore_core(&settings, true)) {
             let frame = core::FrameStats { open_ms: restored.frame.open_ms, ..c.frame };

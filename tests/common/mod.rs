@@ -15,7 +15,7 @@ pub fn app(model: &str) -> HaemoApp {
 /// commands the widgets queued.
 #[allow(dead_code)] // not every test file drives widgets
 pub fn frame_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
-    Harness::builder().with_size(size).build_ui_state(
+    Harness::builder().with_context_setup(haemolab::app::view::fonts::install).with_size(size).build_ui_state(
         |ui, app: &mut HaemoApp| {
             app.draw(ui);
             let ctx = ui.ctx().clone();

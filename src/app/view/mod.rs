@@ -3,6 +3,7 @@
 //! commands, all through the [`Pieces`] a frame hands out; they know no panel.
 
 pub mod a11y;
+pub mod fonts;
 pub mod palette;
 pub mod pieces;
 pub mod platform;

@@ -509,11 +509,17 @@ fn draw_family<'a>(plot: &mut egui_plot::PlotUi<'a>, family: &'a crate::app::sta
 /// when the long one is taller than the plot (turned on its side, it stood
 /// above the plot, over the key).
 fn pv_axis_label(ui: &Ui, chamber: &str, unit: &str, plot_height: f32) -> String {
-    let long = format!("{chamber} pressure [{unit}]");
+    fitting_y_label(ui, format!("{chamber} pressure [{unit}]"), format!("{chamber} P [{unit}]"), plot_height)
+}
+
+/// `long` as a y-axis label if, turned on its side, it fits the plot's
+/// height, else `short`: a longer label runs past the plot's top, over the
+/// key or off the panel.
+pub fn fitting_y_label(ui: &Ui, long: String, short: String, plot_height: f32) -> String {
     let font = ui.style().text_styles.get(&egui::TextStyle::Body).cloned().unwrap_or_default();
     let width = ui.ctx().fonts_mut(|f| f.layout_no_wrap(long.clone(), font, Color32::WHITE).size().x);
     // The x axis (ticks and its label) takes about 40 points of the height.
-    if width <= plot_height - 40.0 { long } else { format!("{chamber} P [{unit}]") }
+    if width <= plot_height - 40.0 { long } else { short }
 }
 
 /// A pressure–volume plot: volume \[ml\] across, `pressure_label` up, both axes

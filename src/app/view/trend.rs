@@ -6,7 +6,7 @@ use egui_plot::{HLine, Line, LineStyle, Plot, PlotPoints};
 
 use super::palette::{EFFECTOR_COLORS, HR_COLOR, MAP_COLOR, SV_COLOR, TILT_COLOR};
 use super::pieces::Pieces;
-use super::plots::{nice_axes, with_min_span};
+use super::plots::{fitting_y_label, nice_axes, with_min_span};
 use crate::app::commands::Command;
 use crate::app::state::settings::PressureUnit;
 use crate::app::state::traces::Ring;
@@ -94,11 +94,14 @@ impl Pieces<'_> {
         // HR, MAP and the effectors (or SV) each on its own axis: bpm and mmHg
         // on one axis made a 6-bpm rise and a 6-mmHg fall look alike.
         let plot_width = ((ui.available_width() - left_key - right_key - 60.0) / 3.0).max(100.0);
-        let plot = |id: &'static str, y_label: &str| {
+        // The keys beside the plots name each curve, so a plot too short for
+        // "MAP [mmHg]" on its side keeps the unit.
+        let plot = |ui: &Ui, id: &'static str, long: String, short: String| {
+            let y_label = fitting_y_label(ui, long, short, height);
             nice_axes(Plot::new(id))
                 .width(plot_width)
                 .height(height)
-                .y_axis_label(y_label.to_string())
+                .y_axis_label(y_label)
                 .x_axis_label("time [s]")
                 .y_axis_min_width(40.0)
                 .allow_drag(false)
@@ -135,22 +138,31 @@ impl Pieces<'_> {
                 PressureUnit::Mmhg => MIN_MAP_SPAN_MMHG,
                 PressureUnit::Kpa => mmhg_to_kpa(MIN_MAP_SPAN_MMHG),
             };
-            with_min_span(plot("trend_hr", "HR [bpm]"), trend.hr.ys(), MIN_HR_SPAN_BPM).show(ui, |plot| {
-                plot.set_plot_bounds_x(x0..=now);
-                tilt_mark(plot);
-                plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
-            });
-            with_min_span(plot("trend_map", &format!("MAP [{unit}]")), trend.map.ys(), map_span).show(ui, |plot| {
+            with_min_span(plot(ui, "trend_hr", "HR [bpm]".into(), "[bpm]".into()), trend.hr.ys(), MIN_HR_SPAN_BPM)
+                .show(ui, |plot| {
+                    plot.set_plot_bounds_x(x0..=now);
+                    tilt_mark(plot);
+                    plot.line(Line::new("HR", PlotPoints::Borrowed(trend.hr.as_slice())).color(HR_COLOR).width(3.0));
+                });
+            with_min_span(
+                plot(ui, "trend_map", format!("MAP [{unit}]"), format!("[{unit}]")),
+                trend.map.ys(),
+                map_span,
+            )
+            .show(ui, |plot| {
                 plot.set_plot_bounds_x(x0..=now);
                 tilt_mark(plot);
                 plot.line(Line::new("MAP", PlotPoints::Borrowed(trend.map.as_slice())).color(MAP_COLOR).width(3.0));
             });
             if trend.effectors.is_empty() {
-                with_min_span(plot("trend_sv", "SV [ml]"), trend.sv.ys(), MIN_SV_SPAN_ML).show(ui, |plot| {
-                    plot.set_plot_bounds_x(x0..=now);
-                    tilt_mark(plot);
-                    plot.line(Line::new("SV", PlotPoints::Borrowed(trend.sv.as_slice())).color(SV_COLOR).width(3.0));
-                });
+                with_min_span(plot(ui, "trend_sv", "SV [ml]".into(), "[ml]".into()), trend.sv.ys(), MIN_SV_SPAN_ML)
+                    .show(ui, |plot| {
+                        plot.set_plot_bounds_x(x0..=now);
+                        tilt_mark(plot);
+                        plot.line(
+                            Line::new("SV", PlotPoints::Borrowed(trend.sv.as_slice())).color(SV_COLOR).width(3.0),
+                        );
+                    });
                 ui.vertical(|ui| {
                     ui.set_width(right_key);
                     ui.strong("Stroke volume");
@@ -161,17 +173,20 @@ impl Pieces<'_> {
                 });
                 return;
             }
-            plot("trend_effectors", "% of basal").include_y(90.0).include_y(110.0).show(ui, |plot| {
-                plot.set_plot_bounds_x(x0..=now);
-                plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
-                for (k, s) in trend.effectors.iter().enumerate() {
-                    plot.line(
-                        Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
-                            .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
-                            .width(2.5),
-                    );
-                }
-            });
+            plot(ui, "trend_effectors", "% of basal".into(), "% of basal".into())
+                .include_y(90.0)
+                .include_y(110.0)
+                .show(ui, |plot| {
+                    plot.set_plot_bounds_x(x0..=now);
+                    plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
+                    for (k, s) in trend.effectors.iter().enumerate() {
+                        plot.line(
+                            Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
+                                .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
+                                .width(2.5),
+                        );
+                    }
+                });
             // The effectors' key in rows as wide as the column (seven names in a
             // list were taller than the strip's plots in presenter mode).
             ui.vertical(|ui| {
