@@ -173,26 +173,25 @@ impl Pieces<'_> {
                 });
                 return;
             }
-            plot(ui, "trend_effectors", "% of basal".into(), "% of basal".into())
-                .include_y(90.0)
-                .include_y(110.0)
-                .show(ui, |plot| {
-                    plot.set_plot_bounds_x(x0..=now);
-                    plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
-                    for (k, s) in trend.effectors.iter().enumerate() {
-                        plot.line(
-                            Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
-                                .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
-                                .width(2.5),
-                        );
-                    }
-                });
+            let effectors_plot = plot(ui, "trend_effectors", "% of basal".into(), "[%]".into());
+            effectors_plot.include_y(90.0).include_y(110.0).show(ui, |plot| {
+                plot.set_plot_bounds_x(x0..=now);
+                plot.hline(HLine::new("basal", 100.0).color(ink).style(LineStyle::dashed_loose()));
+                for (k, s) in trend.effectors.iter().enumerate() {
+                    plot.line(
+                        Line::new(s.label.clone(), PlotPoints::Borrowed(s.ring.as_slice()))
+                            .color(EFFECTOR_COLORS[k % EFFECTOR_COLORS.len()])
+                            .width(2.5),
+                    );
+                }
+            });
             // The effectors' key in rows as wide as the column (seven names in a
             // list were taller than the strip's plots in presenter mode).
             ui.vertical(|ui| {
                 ui.set_width(right_key);
                 ui.spacing_mut().item_spacing.y = 1.0;
-                // Presenter mode: the plot's axis says "% of basal"; no line to spare.
+                // Presenter mode: no line to spare; the axis says % and its dashed
+                // line at 100 is the basal value.
                 if !self.settings.presenter {
                     ui.strong("Effectors, % of basal");
                 }
