@@ -3,7 +3,6 @@
 #![cfg(all(feature = "gui", not(target_arch = "wasm32")))]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use haemolab::app::commands::Command;
 use haemolab::app::state::readouts::readouts;
@@ -63,15 +62,12 @@ fn sliders_exist_for_every_parameter_of_every_model() {
             .iter()
             .filter(|r| r.controlled.is_some() && !matches!(r.group, ParamGroup::Reflex | ParamGroup::Posture))
             .count();
-        let mut harness = Harness::builder()
-            .with_context_setup(haemolab::app::view::fonts::install)
-            .with_size([1600.0, 4000.0])
-            .build_ui_state(
-                |ui, app: &mut HaemoApp| {
-                    app.draw(ui);
-                },
-                app,
-            );
+        let mut harness = common::builder().with_size([1600.0, 4000.0]).build_ui_state(
+            |ui, app: &mut HaemoApp| {
+                app.draw(ui);
+            },
+            app,
+        );
         harness.run_steps(2);
         let sliders = harness.query_all_by_role(egui::accesskit::Role::Slider).count();
         // the speed slider in the top bar is one more
@@ -226,10 +222,8 @@ fn extreme_slider_values_never_give_nan_or_panic() {
             run(&mut app, 4.0);
             no_nan_on_screen(&app);
             // Draw a frame with whatever state resulted: no panic.
-            let mut harness = Harness::builder()
-                .with_context_setup(haemolab::app::view::fonts::install)
-                .with_size([1400.0, 900.0])
-                .build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
+            let mut harness =
+                common::builder().with_size([1400.0, 900.0]).build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
             harness.run_steps(2);
             let app = harness.into_state();
             let core = app.core.borrow();
@@ -266,18 +260,15 @@ fn instability_is_reported_and_the_state_restored() {
 #[test]
 fn keyboard_shortcuts_queue_commands() {
     let app = app("three");
-    let mut harness = Harness::builder()
-        .with_context_setup(haemolab::app::view::fonts::install)
-        .with_size([1400.0, 900.0])
-        .build_ui_state(
-            |ui, app: &mut HaemoApp| {
-                app.handle_shortcuts(ui.ctx());
-                app.draw(ui);
-                let ctx = ui.ctx().clone();
-                app.apply_queued(Some(&ctx));
-            },
-            app,
-        );
+    let mut harness = common::builder().with_size([1400.0, 900.0]).build_ui_state(
+        |ui, app: &mut HaemoApp| {
+            app.handle_shortcuts(ui.ctx());
+            app.draw(ui);
+            let ctx = ui.ctx().clone();
+            app.apply_queued(Some(&ctx));
+        },
+        app,
+    );
     harness.run_steps(1);
     assert!(harness.state().settings.playing);
     harness.key_press(egui::Key::Space);

@@ -19,7 +19,7 @@ use common::{app, frame_harness};
 
 /// A harness running a frame as eframe does: shortcuts (`logic`), drawing, then the commands.
 fn keyboard_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
-    Harness::builder().with_context_setup(haemolab::app::view::fonts::install).with_size(size).build_ui_state(
+    common::builder().with_size(size).build_ui_state(
         |ui, app: &mut HaemoApp| {
             let ctx = ui.ctx().clone();
             app.handle_shortcuts(&ctx);

@@ -6,7 +6,6 @@
 
 use std::collections::BTreeMap;
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use haemolab::app::HaemoApp;
 use haemolab::app::commands::Command;
@@ -322,18 +321,15 @@ fn bad_selections_give_a_clear_message_and_no_panic() {
 fn the_view_draws_table_legend_and_buttons() {
     let mut app = app("six");
     app.settings.playing = false;
-    let mut harness = Harness::builder()
-        .with_context_setup(haemolab::app::view::fonts::install)
-        .with_size([1400.0, 900.0])
-        .build_ui_state(
-            |ui, app: &mut HaemoApp| {
-                app.draw(ui);
-                let ctx = ui.ctx().clone();
-                app.apply_queued(Some(&ctx));
-                app.tick(0.0);
-            },
-            app,
-        );
+    let mut harness = common::builder().with_size([1400.0, 900.0]).build_ui_state(
+        |ui, app: &mut HaemoApp| {
+            app.draw(ui);
+            let ctx = ui.ctx().clone();
+            app.apply_queued(Some(&ctx));
+            app.tick(0.0);
+        },
+        app,
+    );
     harness.run_steps(1);
     harness.get_by_label("Compare").click();
     harness.run_steps(1);

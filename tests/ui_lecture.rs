@@ -121,10 +121,8 @@ fn the_kpa_toggle_switches_every_unit() {
     assert_eq!(sw.unit, "mJ");
     assert!((sw.value.unwrap() - sw_mmhg * 0.133_322).abs() < 1e-6 * sw_mmhg);
     // The sliders' labels and values too.
-    let mut harness = Harness::builder()
-        .with_context_setup(haemolab::app::view::fonts::install)
-        .with_size([1600.0, 3000.0])
-        .build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
+    let mut harness =
+        common::builder().with_size([1600.0, 3000.0]).build_ui_state(|ui, app: &mut HaemoApp| app.draw(ui), app);
     harness.run_steps(2);
     assert!(harness.query_all_by_label_contains("Ees (contractility) [kPa/ml]").next().is_some());
     assert!(harness.query_all_by_label_contains("Compliance [ml/kPa]").next().is_some());
@@ -196,7 +194,7 @@ const SIZES: [[f32; 2]; 4] = [[1280.0, 720.0], [1366.0, 768.0], [1920.0, 1080.0]
 
 /// A harness that runs the app's frame as eframe does: style (presenter zoom), draw, apply.
 fn styled_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
-    Harness::builder().with_context_setup(haemolab::app::view::fonts::install).with_size(size).build_ui_state(
+    common::builder().with_size(size).build_ui_state(
         |ui, app: &mut HaemoApp| {
             app.apply_style(ui.ctx());
             app.draw(ui);

@@ -11,11 +11,18 @@ pub fn app(model: &str) -> HaemoApp {
     HaemoApp::new(settings).unwrap()
 }
 
+/// kittest's harness builder with the app's fonts: kittest installs none and
+/// panics on a character no font has, so every harness draws with what ships.
+#[allow(dead_code)] // not every test file builds a harness
+pub fn builder() -> egui_kittest::HarnessBuilder<HaemoApp> {
+    Harness::builder().with_context_setup(haemolab::app::view::fonts::install)
+}
+
 /// A harness of `size` points whose frame draws the app and then applies the
 /// commands the widgets queued.
 #[allow(dead_code)] // not every test file drives widgets
 pub fn frame_harness(app: HaemoApp, size: [f32; 2]) -> Harness<'static, HaemoApp> {
-    Harness::builder().with_context_setup(haemolab::app::view::fonts::install).with_size(size).build_ui_state(
+    builder().with_size(size).build_ui_state(
         |ui, app: &mut HaemoApp| {
             app.draw(ui);
             let ctx = ui.ctx().clone();
