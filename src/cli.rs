@@ -12,12 +12,15 @@
 //! haemolab batch --model <M> [--scenario NAME] (--samples FILE.csv | --grid NAME=LO:HI:N ...)
 //!                [--jobs N] [--max-beats N] [--out FILE.csv|FILE.parquet]
 //! haemolab steady-states [--write] [--out FILE]
+//! haemolab fit-scenarios [--write]
 //! haemolab models
 //! haemolab arteries [NETWORK|FILE.json] [--beats N] [--dx MM] [--junction total|static]
 //!                   [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
 //! ```
 //! `steady-states` settles every built-in model × scenario as the app does
 //! and writes the states the app opens on ([`crate::sim::steady_states`]).
+//! `fit-scenarios` fits every shipped fitted patient again and (`--write`)
+//! rewrites its scenario's changes ([`crate::sim::fit::refit_scenario`]).
 //! `batch` runs every row to the steady state as `simulate` does
 //! ([`crate::batch`]) and writes a CSV (or Parquet) of the parameters, status,
 //! reason and metrics; a progress bar and a summary go to stderr.
@@ -192,10 +195,11 @@ pub fn run(args: &[String]) -> Result<String, CliError> {
         Some("fit") => fit(&args[1..]),
         Some("batch") => batch(&args[1..]),
         Some("steady-states") => steady_states(&args[1..]),
+        Some("fit-scenarios") => fit_scenarios(&args[1..]),
         Some("arteries") => arteries(&args[1..]),
         Some("--help" | "-h" | "help") | None => Ok(HELP.to_string()),
         Some(other) => Err(usage(format!(
-            "unknown command \"{other}\" (use simulate, batch, fit, steady-states, arteries or models)"
+            "unknown command \"{other}\" (use simulate, batch, fit, fit-scenarios, steady-states, arteries or models)"
         ))),
     }
 }
@@ -211,7 +215,7 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
   haemolab fit --model NAME [--scenario NAME] [--set PARAM=VALUE]...
                --target METRIC=VALUE... [--fit PARAM,PARAM,...]
                [--max-iterations N] [--max-evaluations N] [--priors on|off|auto]
-               [--height-cm H --weight-kg W]   (targets also lvidd_cm, ci_l_min_m2, ef_percent)
+               [--height-cm H --weight-kg W]   (targets also lvidd_cm, ci_l_min_m2, ef_percent, e_over_e_prime)
                        fit parameters so that the steady state shows the targets
                        (sbp_mmhg, dbp_mmhg, map_mmhg, sv_ml, edv_ml, esv_ml, ef,
                        co_l_min, edp_mmhg, cvp_mmhg, pa_p_mean_mmhg, pawp_mmhg,
@@ -229,6 +233,10 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                        state, the settle's and the restore's wall time; --write saves
                        them to assets/steady-states.json (or FILE), which the app
                        opens on (run from the repository's root, then rebuild)
+  haemolab fit-scenarios [--write]
+                       fit every fitted patient (a scenario with a \"fit\" block) again
+                       and print how far its shipped changes are from the fit's;
+                       --write rewrites them in assets/scenarios/ (then steady-states --write)
   haemolab arteries [NETWORK|FILE.json] [--beats N] [--dx MM] [--junction total|static]
                     [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
                        run a 1D arterial network (no NETWORK: list them) and print
@@ -1022,13 +1030,17 @@ fn fit(args: &[String]) -> Result<String, CliError> {
 /// Clinical inputs as the clinic writes them, turned into the model's
 /// read-outs: `lvidd_cm` (LV internal diameter in diastole) → `edv_ml` by
 /// Teichholz; `ci_l_min_m2` (cardiac index) → `co_l_min` with the BSA by
-/// Mosteller from `--height-cm` and `--weight-kg`; `ef_percent` → `ef`.
+/// Mosteller from `--height-cm` and `--weight-kg`; `e_over_e_prime` (the
+/// Doppler E/e′) → `pawp_mmhg` by Nagueh; `ef_percent` → `ef`.
 fn clinical_targets(
     targets: Vec<Target>,
     height_cm: Option<f64>,
     weight_kg: Option<f64>,
 ) -> Result<Vec<Target>, CliError> {
-    use crate::sim::units::{cardiac_output_from_index, mosteller_bsa_m2, percent_to_fraction, teichholz_volume_ml};
+    use crate::sim::units::{
+        cardiac_output_from_index, mosteller_bsa_m2, percent_to_fraction, teichholz_volume_ml,
+        wedge_from_e_over_e_prime_mmhg,
+    };
     let mut out = Vec::with_capacity(targets.len());
     for t in targets {
         let converted = match t.key.as_str() {
@@ -1050,6 +1062,12 @@ fn clinical_targets(
                 Target::new("co_l_min", cardiac_output_from_index(t.value, mosteller_bsa_m2(h, w)))
             }
             "ef_percent" => Target::new("ef", percent_to_fraction(t.value)),
+            "e_over_e_prime" => {
+                if !(3.0..=40.0).contains(&t.value) {
+                    return Err(usage(format!("e_over_e_prime = {} is outside [3, 40]", t.value)));
+                }
+                Target::new("pawp_mmhg", wedge_from_e_over_e_prime_mmhg(t.value))
+            }
             _ => t,
         };
         out.push(converted);
@@ -1233,6 +1251,63 @@ fn steady_states(args: &[String]) -> Result<String, CliError> {
             code: 1,
         })?;
         let _ = writeln!(table, "# written to {path}: rebuild for the app to use them");
+    }
+    Ok(table)
+}
+
+/// `fit-scenarios`: every fitted patient ([`presets::Scenario::fit`]) fitted
+/// again from its base model; a table of each fit and of how far the shipped
+/// changes are from what it gives; `--write` rewrites the scenario files'
+/// changes (`assets/scenarios/NAME.json`, from the repository's root).
+fn fit_scenarios(args: &[String]) -> Result<String, CliError> {
+    let mut flags = Flags::new(args);
+    let mut write = false;
+    while let Some(flag) = flags.next_flag() {
+        match flag {
+            "--write" => write = true,
+            other => return Err(usage(format!("fit-scenarios: unknown flag \"{other}\" (use --write)"))),
+        }
+    }
+    let mut table = String::from("scenario\tmodel\titerations\tevaluations\twall_s\tworst_target\tdrift\n");
+    let mut failed = Vec::new();
+    for mut scenario in presets::scenarios().into_iter().filter(|s| s.fit.is_some()) {
+        let started = Instant::now();
+        let (result, changes) = match crate::sim::fit::refit_scenario(&scenario) {
+            Ok(r) => r,
+            Err(e) => {
+                failed.push(e);
+                continue;
+            }
+        };
+        let worst = result.targets.iter().map(|t| t.rel_error.abs()).fold(0.0, f64::max);
+        let drift = crate::sim::fit::changes_drift(&scenario.changes, &changes);
+        let model = scenario.fit.as_ref().map_or("", |f| f.model.as_str()).to_string();
+        let _ = writeln!(
+            table,
+            "{}\t{model}\t{}\t{}\t{:.2}\t{worst:.1e}\t{}",
+            scenario.name,
+            result.iterations,
+            result.evaluations,
+            started.elapsed().as_secs_f64(),
+            drift.map_or_else(|| "changed".to_string(), |d| format!("{d:.1e}")),
+        );
+        if write {
+            scenario.changes = changes;
+            let path = format!("assets/scenarios/{}.json", scenario.name);
+            let text =
+                serde_json::to_string_pretty(&scenario).map_err(|e| CliError { message: e.to_string(), code: 1 })?;
+            std::fs::write(&path, text + "\n").map_err(|e| CliError {
+                message: format!("could not write {path}: {e} (run from the repository's root)"),
+                code: 1,
+            })?;
+            let _ = writeln!(table, "# written to {path}");
+        }
+    }
+    if !failed.is_empty() {
+        return Err(CliError { message: format!("a fitted patient does not fit: {}", failed.join("; ")), code: 1 });
+    }
+    if write {
+        let _ = writeln!(table, "# rebuild, then `haemolab steady-states --write` for the app's opening states");
     }
     Ok(table)
 }

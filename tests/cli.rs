@@ -271,6 +271,8 @@ fn clinical_inputs_are_converted_as_stated() {
         "80",
         "--target",
         "ef_percent=40",
+        "--target",
+        "e_over_e_prime=15",
         "--max-iterations",
         "1",
     ]);
@@ -279,6 +281,8 @@ fn clinical_inputs_are_converted_as_stated() {
     assert!((get("edv_ml") - 180.0).abs() < 1e-9, "{}", get("edv_ml"));
     assert!((get("co_l_min") - 5.0).abs() < 1e-9, "{}", get("co_l_min"));
     assert!((get("ef") - 0.4).abs() < 1e-12);
+    // E/e′ 15: Nagueh's wedge 1.24 · 15 + 1.9 = 20.5 mmHg.
+    assert!((get("pawp_mmhg") - 20.5).abs() < 1e-9, "{}", get("pawp_mmhg"));
 }
 
 #[test]

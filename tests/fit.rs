@@ -388,7 +388,20 @@ fn run_job(mut job: FitJob) -> (haemolab::sim::fit::FitResult, Simulation) {
 
 #[test]
 fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters() {
-    let start = sim("ursino");
+    clinic_patient_on_a_reflex_model("ursino");
+}
+
+#[test]
+fn the_clinic_patient_on_the_default_adult_is_a_closed_loop_rest_with_plausible_parameters() {
+    clinic_patient_on_a_reflex_model("adult");
+}
+
+/// The heart-failure clinic's patient on a reflex model: converged to 0.1 % in
+/// the closed loop, every parameter inside its plausible range, the stressed
+/// volume within 20 % of the healthy adult's, and the reset reflex's settings
+/// reproduce the patient on a fresh model.
+fn clinic_patient_on_a_reflex_model(model: &str) {
+    let start = sim(model);
     let mut healthy = start.clone();
     healthy.settle_reflex().unwrap();
     let healthy_stressed = healthy.network().stressed_volume(healthy.state());
@@ -396,13 +409,17 @@ fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters(
     let (result, fitted) = run_job(job);
     assert!(fitted.network().has_controllers(), "the result runs closed loop");
     assert!(result.message.contains("closed loop"), "{}", result.message);
+    assert_eq!(result.verdict, Verdict::Converged, "{}", result.message);
+    // The closed loop itself within a quarter of the tolerance: the open
+    // loop's fit was corrected for the closing's difference.
     for t in &result.targets {
-        assert!(t.achieved.is_finite() && t.rel_error.abs() < 0.01, "{t:?}: {}", result.message);
+        assert!(t.achieved.is_finite() && t.rel_error.abs() <= 2.5e-4, "{t:?}: {}", result.message);
     }
     for p in result.params.iter().filter(|p| p.path != "heart_rate") {
         let prior = p.prior.as_ref().unwrap();
+        // (a parameter on its bound may sit a rounding off it)
         assert!(
-            p.value >= prior.min && p.value <= prior.max,
+            p.value >= prior.min * (1.0 - 1e-12) && p.value <= prior.max * (1.0 + 1e-12),
             "{} = {} outside [{}, {}]",
             p.path,
             p.value,
@@ -410,17 +427,13 @@ fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters(
             prior.max
         );
     }
-    if result.verdict != Verdict::Converged {
-        // What kept it from the last 0.1 % is named.
-        assert!(!result.limits.is_empty() && result.message.contains("limited by"), "{}", result.message);
-    }
     let stressed = fitted.network().stressed_volume(fitted.state());
     assert!(
         (stressed / healthy_stressed - 1.0).abs() <= 0.2,
         "stressed volume {stressed} vs healthy {healthy_stressed}"
     );
     // The reset reflex holds the fitted patient: its settings on a fresh ursino settle there.
-    let mut check = Simulation::new(presets::model("ursino").unwrap(), Scheme::default(), result.dt).unwrap();
+    let mut check = Simulation::new(presets::model(model).unwrap(), Scheme::default(), result.dt).unwrap();
     for arg in result.set_args() {
         let (name, value) = arg.split_once('=').unwrap();
         check.set_param(name, value.parse().unwrap()).unwrap();
@@ -444,6 +457,98 @@ fn the_clinic_patient_on_ursino_is_a_closed_loop_rest_with_plausible_parameters(
         "set point − mean pressure: {fitted_offset} mmHg fitted, {healthy_offset} healthy"
     );
     assert!((p_n(&check) - p_n(&healthy)).abs() > 2.0, "the set point did not move: {}", p_n(&check));
+}
+
+/// Ursino patients for the recovery checks: the healthy adult with five
+/// parameters perturbed by up to ±30 % (seeded), each read back as the fit
+/// reports it — contractility and splanchnic resistance at their operating
+/// values (the reflex's basal value and gain scaled together, the truth the
+/// beat mean the reflex holds), the rest as set.
+const URSINO_PERTURBED: [(&str, &[&str], &str); 5] = [
+    ("lv.ees", &["baroreflex.emax_lv_basal", "baroreflex.emax_lv_gain"], "emax_lv"),
+    ("sp.resistance", &["baroreflex.r_sp_basal", "baroreflex.r_sp_gain"], "r_sp"),
+    ("sa.compliance", &["sa.compliance"], ""),
+    ("sa_p.resistance", &["sa_p.resistance"], ""),
+    ("lv.p0", &["lv.p0"], ""),
+];
+const URSINO_TARGETS: [&str; 6] = ["sbp_mmhg", "dbp_mmhg", "hr_bpm", "ef", "edv_ml", "edp_mmhg"];
+
+/// Fits `patients` seeded ursino patients (seed `seed`); per patient and
+/// perturbed parameter, |fitted − truth| in reported SDs.
+fn ursino_recovery(seed: u64, patients: usize) -> Vec<f64> {
+    let mut rng = Rng(seed);
+    let mut errors_in_sd = Vec::new();
+    for case in 0..patients {
+        let mut truth = sim("ursino");
+        for (_, set, _) in URSINO_PERTURBED {
+            let factor = 0.7 + 0.6 * rng.next();
+            for p in set {
+                let v = truth.network().param(p).unwrap();
+                truth.set_param(p, v * factor).unwrap();
+            }
+        }
+        truth.settle_reflex().unwrap();
+        let m = truth.last_beat().unwrap().metrics(truth.network());
+        let targets: Vec<Target> = URSINO_TARGETS.iter().map(|k| Target::new(*k, m[*k].unwrap())).collect();
+        let result = fit(&sim("ursino"), FitSpec::new(targets)).unwrap();
+        assert_eq!(result.verdict, Verdict::Converged, "patient {seed:x}/{case}: {}", result.message);
+        for t in &result.targets {
+            assert!(t.rel_error.abs() <= 5e-3, "patient {seed:x}/{case}: {t:?}");
+        }
+        for (path, set, operating) in URSINO_PERTURBED {
+            let want =
+                if operating.is_empty() { truth.network().param(set[0]).unwrap() } else { m[operating].unwrap() };
+            let p = result.params.iter().find(|p| p.path == path).unwrap_or_else(|| panic!("{path} not fitted"));
+            let sd = p.sd.unwrap_or_else(|| panic!("patient {seed:x}/{case}: {path} has no SD"));
+            let off = (p.value - want).abs() / sd;
+            assert!(off <= 3.0, "patient {seed:x}/{case}: {path} = {} ± {sd}, truth {want}", p.value);
+            errors_in_sd.push(off);
+        }
+    }
+    errors_in_sd
+}
+
+/// Twenty seeded patients in four groups (so the groups run in parallel):
+/// targets met to 0.5 %, every perturbed parameter within three reported SDs
+/// of its truth, and the SDs honest — most errors within one SD (a Gaussian
+/// posterior puts 68 % there; the check asks for half).
+fn ursino_recovery_group(seed: u64) {
+    let errors = ursino_recovery(seed, 5);
+    let within = errors.iter().filter(|e| **e <= 1.0).count();
+    assert!(2 * within >= errors.len(), "only {within} of {} errors within one SD: {errors:?}", errors.len());
+}
+
+#[test]
+fn ursino_recovers_perturbed_patients_within_their_reported_uncertainty_1() {
+    ursino_recovery_group(0x5eed_0000_0001);
+}
+#[test]
+fn ursino_recovers_perturbed_patients_within_their_reported_uncertainty_2() {
+    ursino_recovery_group(0x5eed_0000_0002);
+}
+#[test]
+fn ursino_recovers_perturbed_patients_within_their_reported_uncertainty_3() {
+    ursino_recovery_group(0x5eed_0000_0003);
+}
+#[test]
+fn ursino_recovers_perturbed_patients_within_their_reported_uncertainty_4() {
+    ursino_recovery_group(0x5eed_0000_0004);
+}
+
+#[test]
+fn an_impossible_patient_on_ursino_ends_with_what_limited_it_and_no_nan() {
+    let targets = vec![Target::new("ef", 0.9), Target::new("sv_ml", 20.0), Target::new("edv_ml", 160.0)];
+    let result = fit(&sim("ursino"), FitSpec::new(targets)).unwrap();
+    assert_eq!(result.verdict, Verdict::TargetsNotMet, "{}", result.message);
+    assert!(result.message.contains("contradict each other"), "{}", result.message);
+    for t in &result.targets {
+        assert!(t.achieved.is_finite() && t.rel_error.is_finite(), "{t:?}");
+    }
+    for p in &result.params {
+        assert!(p.value.is_finite() && p.sd.is_none_or(f64::is_finite), "{p:?}");
+    }
+    assert!(result.iterations <= haemolab::sim::fit::MAX_ITERATIONS);
+    assert!(result.evaluations <= haemolab::sim::fit::MAX_EVALUATIONS);
 }
 
 #[test]
@@ -503,4 +608,57 @@ fn the_browser_checks_five_target_fit_on_six_converges_with_priors_inside_their_
     let eed = result.params.iter().find(|p| p.path == "lv.eed").unwrap();
     assert!(eed.value > 6.0 * eed.initial && eed.at_bound.is_none(), "{eed:?}");
     assert!(result.evaluations <= 150, "{} evaluations", result.evaluations);
+}
+
+/// A shipped fitted patient: the fit run again from its base model converges
+/// and gives the shipped changes (to 1e-9: the fit is deterministic), and the
+/// scenario, settled afresh from the model's initial state, shows its targets
+/// to 0.5 %.
+fn fitted_patient_is_what_the_fit_gives(name: &str) {
+    let scenario = presets::scenarios().into_iter().find(|s| s.name == name).unwrap();
+    let recipe = scenario.fit.clone().unwrap();
+    assert_eq!(scenario.models, vec![recipe.model.clone()], "a fitted patient is one model's");
+    let (result, changes) = haemolab::sim::fit::refit_scenario(&scenario).unwrap();
+    let drift = haemolab::sim::fit::changes_drift(&scenario.changes, &changes);
+    assert!(
+        drift.is_some_and(|d| d <= 1e-9),
+        "{name}: the shipped changes are not what the fit gives (drift {drift:?}): run `cargo run --release --no-default-features -- fit-scenarios --write`, then `steady-states --write`"
+    );
+    assert!(result.iterations <= haemolab::sim::fit::MAX_ITERATIONS);
+    let netlist = presets::model_with_scenario(&recipe.model, Some(name)).unwrap();
+    let mut patient = Simulation::new(netlist, Scheme::default(), Scheme::default().default_dt()).unwrap();
+    patient.settle_reflex().unwrap();
+    let m = patient.last_beat().unwrap().metrics(patient.network());
+    for t in &recipe.targets {
+        let got = m[&t.metric].unwrap();
+        assert!((got - t.value).abs() <= 5e-3 * t.value.abs(), "{name}: {} = {got}, asked {}", t.metric, t.value);
+    }
+}
+
+#[test]
+fn the_fitted_hfref_patient_is_what_the_fit_gives() {
+    fitted_patient_is_what_the_fit_gives("fitted-hfref");
+}
+#[test]
+fn the_fitted_hfpef_patient_is_what_the_fit_gives() {
+    fitted_patient_is_what_the_fit_gives("fitted-hfpef");
+}
+#[test]
+fn the_fitted_aortic_stenosis_patient_is_what_the_fit_gives() {
+    fitted_patient_is_what_the_fit_gives("fitted-aortic-stenosis");
+}
+#[test]
+fn the_fitted_hypertensive_heart_patient_is_what_the_fit_gives() {
+    fitted_patient_is_what_the_fit_gives("fitted-hypertensive-heart");
+}
+
+#[test]
+fn a_changed_fitted_patient_is_caught() {
+    // The drift check can fail: one shipped value nudged by 1e-6.
+    let scenario = presets::scenarios().into_iter().find(|s| s.name == "fitted-hfref").unwrap();
+    let mut nudged = scenario.changes.clone();
+    nudged[0].set = nudged[0].set.map(|v| v * (1.0 + 1e-6));
+    let drift = haemolab::sim::fit::changes_drift(&scenario.changes, &nudged).unwrap();
+    assert!(drift > 1e-9, "{drift}");
+    assert!(haemolab::sim::fit::changes_drift(&scenario.changes, &nudged[1..]).is_none());
 }

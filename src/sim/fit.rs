@@ -90,6 +90,9 @@ const HELPFUL_SHARE: f64 = 0.1;
 const CLOSE_CHUNK_STEPS: u64 = 20_000;
 /// Beats the closed loop may take to settle from the fitted orbit.
 const MAX_CLOSE_BEATS: u64 = 1500;
+/// Times a reflex model's fit is resumed with the closed loop's read-outs'
+/// difference from the open loop's ([`FitJob`]'s closure bias).
+const MAX_CLOSURE_CORRECTIONS: u32 = 2;
 /// Default budgets.
 pub const MAX_ITERATIONS: u32 = 60;
 /// Default evaluation budget.
@@ -132,6 +135,13 @@ pub const TARGETS: &[TargetKind] = &[
     },
     TargetKind { key: "pa_p_mean_mmhg", label: "Mean pulmonary artery pressure", unit: "mmHg", min: 5.0, max: 80.0 },
     TargetKind { key: "pawp_mmhg", label: "Pulmonary wedge (left-atrial) pressure", unit: "mmHg", min: 1.0, max: 50.0 },
+    TargetKind {
+        key: "av_gradient_mean_mmhg",
+        label: "Mean aortic-valve gradient",
+        unit: "mmHg",
+        min: 0.0,
+        max: 150.0,
+    },
 ];
 
 /// The clinical target of a key, if it is one of [`TARGETS`].
@@ -220,6 +230,13 @@ pub fn default_params(network: &Network, targets: &[Target]) -> Vec<String> {
     if out.iter().any(|o| o == "sa.compliance") && have.iter().any(|h| h == "p.compliance") {
         out.push("p.compliance".into());
     }
+    // The pulse pressure is the arterial compliance's and the proximal
+    // aorta's characteristic impedance's (Ursino's resistance between its
+    // large arteries and the periphery): a stiff old aorta raises both.
+    let pulse = ["sbp_mmhg", "dbp_mmhg"].iter().all(|k| targets.iter().any(|t| t.key == *k));
+    if pulse && out.iter().any(|o| o == "sa.compliance") && have.iter().any(|h| h == "sa_p.resistance") {
+        out.push("sa_p.resistance".into());
+    }
     // Ventricular remodelling: with a ventricular volume or filling pressure
     // among the targets the LV's EDPVR intercept and its stiffness (or scale)
     // are always fitted, beyond the count — the priors decide between a
@@ -232,6 +249,12 @@ pub fn default_params(network: &Network, targets: &[Target]) -> Vec<String> {
                 out.push(path.to_string());
             }
         }
+    }
+    // A stenosis: a gradient across the aortic valve among the targets
+    // brings the valve's resistance in.
+    let gradient = targets.iter().any(|t| t.key.starts_with("av_gradient"));
+    if gradient && have.iter().any(|h| h == "av.resistance") && !out.iter().any(|o| o == "av.resistance") {
+        out.push("av.resistance".into());
     }
     out
 }
@@ -415,13 +438,61 @@ pub struct FitResult {
 impl FitResult {
     /// `--set` arguments that reproduce the fit (`lv.ees=1.234`), heart rate first.
     pub fn set_args(&self) -> Vec<String> {
+        self.settings().iter().map(|(path, v)| format!("{path}={v}")).collect()
+    }
+
+    /// The parameter values that make the fitted patient, by path: what
+    /// [`Self::set_args`] writes.
+    pub fn settings(&self) -> Vec<(String, f64)> {
         self.params
             .iter()
             .filter(|p| !self.controlled.contains(&p.path))
-            .map(|p| format!("{}={}", p.path, p.value))
-            .chain(self.reflex_settings.iter().map(|(path, v)| format!("{path}={v}")))
+            .map(|p| (p.path.clone(), p.value))
+            .chain(self.reflex_settings.iter().cloned())
             .collect()
     }
+}
+
+/// The largest relative difference between two lists of set-changes on the
+/// same parameters in the same order (`None`: the lists differ otherwise).
+pub fn changes_drift(shipped: &[presets::Change], fitted: &[presets::Change]) -> Option<f64> {
+    if shipped.len() != fitted.len() {
+        return None;
+    }
+    shipped.iter().zip(fitted).try_fold(0.0_f64, |worst, (a, b)| {
+        let (Some(x), Some(y)) = (a.set, b.set) else { return None };
+        (a.param == b.param && a.models == b.models).then(|| worst.max((x - y).abs() / x.abs().max(1e-300)))
+    })
+}
+
+/// A fitted patient ([`presets::ScenarioFit`]) fitted again from its base
+/// model with the default parameters and priors: the fit's result and the
+/// scenario changes it gives (every setting of [`FitResult::settings`], on
+/// that model only). An error if the scenario has no fit or it does not
+/// converge.
+pub fn refit_scenario(scenario: &presets::Scenario) -> Result<(FitResult, Vec<presets::Change>), String> {
+    let recipe =
+        scenario.fit.as_ref().ok_or_else(|| format!("scenario \"{}\" is not a fitted patient", scenario.name))?;
+    let netlist = presets::model(&recipe.model).map_err(|e| e.to_string())?;
+    let scheme = super::Scheme::default();
+    let sim = Simulation::new(netlist, scheme, scheme.default_dt()).map_err(|e| e.to_string())?;
+    let targets = recipe.targets.iter().map(|t| Target::new(t.metric.clone(), t.value)).collect();
+    let result = fit(&sim, FitSpec::new(targets))?;
+    if result.verdict != Verdict::Converged {
+        return Err(format!("scenario \"{}\": {}", scenario.name, result.message));
+    }
+    let changes = result
+        .settings()
+        .into_iter()
+        .map(|(param, value)| presets::Change {
+            param: Some(param),
+            scale: None,
+            set: Some(value),
+            driver: None,
+            models: vec![recipe.model.clone()],
+        })
+        .collect();
+    Ok((result, changes))
 }
 
 /// A point of the fit: its unknowns, its evaluation and the orbit it ended on.
@@ -506,8 +577,14 @@ pub struct FitJob {
     original: Option<Simulation>,
     /// The closed loop at the end: the model, the reflex's settings, its read-outs.
     closed: Option<ClosedLoop>,
-    /// Beats the closed loop took to settle.
+    /// Beats the closed loop took to settle (the last closing).
     close_beats: u64,
+    /// A reflex model: the closed loop's read-outs minus the open loop's at
+    /// the same fitted point, added to the open loop's read-outs in the
+    /// residuals (zero until a closing shows a difference).
+    closure_bias: Vec<f64>,
+    /// Times the fit was resumed with a new closure bias.
+    closure_corrections: u32,
     result: Option<FitResult>,
 }
 
@@ -659,6 +736,7 @@ impl FitJob {
         }
         let priors: Vec<Prior> = if with_priors { priors.into_iter().flatten().collect() } else { Vec::new() };
         let scales = targets.iter().map(|t| residual_scale(&t.key, t.value)).collect();
+        let m = targets.len();
         let probe = probe_candidates(network, &params, &targets, &healthy);
         Ok(Self {
             base,
@@ -689,6 +767,8 @@ impl FitJob {
             original: None,
             closed: None,
             close_beats: 0,
+            closure_bias: vec![0.0; m],
+            closure_corrections: 0,
             result: None,
         })
     }
@@ -942,20 +1022,28 @@ impl FitJob {
             sim.set_param(path, self.value_of(k, u[k])).map_err(|e| e.to_string())?;
         }
         let values = self.settle_and_read(&mut sim)?;
-        let mut r: Vec<f64> = values
-            .iter()
-            .zip(&self.targets)
-            .zip(&self.scales)
-            .map(|((y, t), s)| (y - t.value) / s * self.weight)
-            .collect();
-        if let Some(priors) = &self.priors {
-            r.extend(priors.iter().zip(u).map(|(prior, &uk)| (uk - prior.axis.to_u(prior.centre)) / prior.sd_u()));
-        }
-        let cost = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
+        let (r, cost) = self.residuals(&values, u);
         if !cost.is_finite() {
             return Err("a read-out is not finite".into());
         }
         Ok(Point { u: u.to_vec(), values, r, cost, sim })
+    }
+
+    /// Target `i`'s residual for the read-out `y` of the fitted (open-loop)
+    /// model: its miss, closure bias included, in units of the target's scale
+    /// times the fit's weight.
+    fn target_residual(&self, i: usize, y: f64) -> f64 {
+        (y + self.closure_bias[i] - self.targets[i].value) / self.scales[i] * self.weight
+    }
+
+    /// The residual vector (targets, then priors) and the cost at `u` with read-outs `values`.
+    fn residuals(&self, values: &[f64], u: &[f64]) -> (Vec<f64>, f64) {
+        let mut r: Vec<f64> = values.iter().enumerate().map(|(i, &y)| self.target_residual(i, y)).collect();
+        if let Some(priors) = &self.priors {
+            r.extend(priors.iter().zip(u).map(|(prior, &uk)| (uk - prior.axis.to_u(prior.centre)) / prior.sd_u()));
+        }
+        let cost = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
+        (r, cost)
     }
 
     /// The parameter value of unknown `k` at `u`, within its range.
@@ -1178,8 +1266,41 @@ impl FitJob {
             }
         };
         self.steps += sim.steps().saturating_sub(before).max(1);
+        if let Ok(closed) = &values
+            && self.resume_with_closure_bias(closed)
+        {
+            return;
+        }
         self.closed = Some(ClosedLoop { sim, settings, values });
         self.finish();
+    }
+
+    /// After a closing whose read-outs `closed` differ from the open loop's
+    /// at the same point by more than a quarter of the tolerance, while the
+    /// open loop met every target: the difference (the beat's ripple of the
+    /// effectors, which the closing's mean-value reset does not hold) joins
+    /// the closure bias and the fit resumes from its best point, on its last
+    /// Jacobian (a constant shift does not change it), to be closed again.
+    /// At most [`MAX_CLOSURE_CORRECTIONS`] times. Returns whether it resumed.
+    fn resume_with_closure_bias(&mut self, closed: &[f64]) -> bool {
+        let Some(p) = self.current.clone() else { return false };
+        let m = self.targets.len();
+        let open_met = p.r[..m].iter().all(|r| r.abs() <= MET_TOLERANCE * self.weight);
+        let differs = (0..m).any(|i| ((closed[i] - p.values[i]) / self.scales[i]).abs() > 0.25 * MET_TOLERANCE);
+        if !open_met || !differs || self.closure_corrections >= MAX_CLOSURE_CORRECTIONS || self.jacobian.is_none() {
+            return false;
+        }
+        self.closure_corrections += 1;
+        // The closed loop's read-outs are the open loop's plus a difference
+        // that varies slowly with the parameters: its latest value.
+        for i in 0..m {
+            self.closure_bias[i] = closed[i] - p.values[i];
+        }
+        let (r, cost) = self.residuals(&p.values, &p.u);
+        self.current = Some(Point { r, cost, ..p });
+        self.stalled = false;
+        self.phase = Phase::Trial { lambda: self.lambda };
+        true
     }
 
     /// The targets' read-outs of `sim`'s last beat.
@@ -1214,7 +1335,7 @@ impl FitJob {
             {
                 let column: Vec<f64> = (0..m)
                     .map(|i| {
-                        let r = (values[i] - self.targets[i].value) / self.scales[i] * self.weight;
+                        let r = self.target_residual(i, values[i]);
                         (r - p.r[i]) / PROBE_STEP
                     })
                     .collect();
@@ -1329,8 +1450,15 @@ impl FitJob {
         if let Some(c) = &self.closed {
             match &c.values {
                 Ok(_) => message.push_str(&format!(
-                    "; closed loop (settled in {} beats): the reflex reset to rest at the fitted state ({})",
+                    "; closed loop (settled in {} beats{}): the reflex reset to rest at the fitted state ({})",
                     self.close_beats,
+                    match self.closure_corrections {
+                        0 => String::new(),
+                        n => format!(
+                            ", after {n} correction{} for its difference from the open loop",
+                            if n == 1 { "" } else { "s" }
+                        ),
+                    },
                     c.settings.iter().map(|(k, v)| format!("{k} = {}", show(*v))).collect::<Vec<_>>().join(", ")
                 )),
                 Err(e) => message

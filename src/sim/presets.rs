@@ -64,6 +64,10 @@ pub const SCENARIO_FILES: &[(&str, &str)] = &[
     ("complete-heart-block", include_str!("../../assets/scenarios/complete-heart-block.json")),
     ("aortic-regurgitation-acute", include_str!("../../assets/scenarios/aortic-regurgitation-acute.json")),
     ("blood-donation", include_str!("../../assets/scenarios/blood-donation.json")),
+    ("fitted-hfref", include_str!("../../assets/scenarios/fitted-hfref.json")),
+    ("fitted-hfpef", include_str!("../../assets/scenarios/fitted-hfpef.json")),
+    ("fitted-aortic-stenosis", include_str!("../../assets/scenarios/fitted-aortic-stenosis.json")),
+    ("fitted-hypertensive-heart", include_str!("../../assets/scenarios/fitted-hypertensive-heart.json")),
 ];
 
 /// Name of the unchanged model, offered beside the scenarios.
@@ -71,8 +75,16 @@ pub const HEALTHY: &str = "healthy";
 
 /// Scenario menu groups in menu order; scenarios of a group not listed
 /// (a new model's own) follow, then those without a group ([`OTHER_GROUP`]).
-pub const SCENARIO_GROUPS: &[&str] =
-    &["Valves", "Heart failure", "Pressure and volume", "Rhythm", "Pericardium", "Reflex", "Posture"];
+pub const SCENARIO_GROUPS: &[&str] = &[
+    "Valves",
+    "Heart failure",
+    "Pressure and volume",
+    "Rhythm",
+    "Pericardium",
+    "Reflex",
+    "Posture",
+    "Fitted patients",
+];
 /// The menu group of a scenario or model that names none.
 pub const OTHER_GROUP: &str = "Other";
 pub use super::netlist::TEST_GROUP;
@@ -238,6 +250,33 @@ pub struct Scenario {
     /// Directional claims, tested.
     #[serde(default)]
     pub expect: Vec<Expectation>,
+    /// A fitted patient: the clinical numbers its `changes` were fitted to
+    /// (`haemolab fit-scenarios --write` fits them again and rewrites the
+    /// changes; the tests check that the file is what the fit gives).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<ScenarioFit>,
+}
+
+/// The recipe of a fitted patient ([`Scenario::fit`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFit {
+    /// The base model fitted (the scenario's only model).
+    pub model: String,
+    /// Where the numbers come from.
+    pub source: String,
+    /// The read-outs matched, each a metric key and its value in the metric's unit.
+    pub targets: Vec<ScenarioTarget>,
+}
+
+/// One read-out of a fitted patient.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioTarget {
+    /// A key of the metrics map (`sbp_mmhg`).
+    pub metric: String,
+    /// Its value, in the metric's unit (EF as a fraction).
+    pub value: f64,
 }
 
 impl Scenario {
@@ -354,10 +393,13 @@ mod tests {
         let groups: Vec<&str> = list.iter().map(|s| s.menu_group()).collect();
         let mut expected = groups.clone();
         expected.dedup();
-        // Smith has every group but the reflex's and the posture's (ursino's and heldt's).
-        let known: Vec<&str> = SCENARIO_GROUPS.iter().copied().filter(|g| !["Reflex", "Posture"].contains(g)).collect();
+        // Smith has every group but the reflex's, the posture's and the fitted
+        // patients' (ursino's and heldt's).
+        let known: Vec<&str> =
+            SCENARIO_GROUPS.iter().copied().filter(|g| !["Reflex", "Posture", "Fitted patients"].contains(g)).collect();
         assert_eq!(expected, known, "groups in order, each once");
         assert!(scenarios_for("ursino").iter().any(|s| s.group == "Reflex"), "ursino lists its reflex scenarios");
+        assert!(scenarios_for("ursino").iter().any(|s| s.group == "Fitted patients"), "and its fitted patients");
         for pair in list.windows(2) {
             if pair[0].group == pair[1].group {
                 assert!(pair[0].title.to_lowercase() <= pair[1].title.to_lowercase(), "{pair:?}");

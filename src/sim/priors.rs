@@ -82,6 +82,8 @@ impl Prior {
 /// on a log axis; healthy value plus offsets on a linear one) and basis.
 struct Row {
     suffix: &'static str,
+    /// The row covers exactly the path `suffix`, not every path ending so.
+    exact: bool,
     log: bool,
     sd: f64,
     lo: f64,
@@ -90,11 +92,17 @@ struct Row {
 }
 
 const fn log(suffix: &'static str, sd: f64, lo: f64, hi: f64, basis: &'static str) -> Row {
-    Row { suffix, log: true, sd, lo, hi, basis }
+    Row { suffix, exact: false, log: true, sd, lo, hi, basis }
+}
+
+/// A log row for exactly one path (a short compartment name such as `p`
+/// would otherwise also end `pp.compliance`).
+const fn log_exact(path: &'static str, sd: f64, lo: f64, hi: f64, basis: &'static str) -> Row {
+    Row { suffix: path, exact: true, log: true, sd, lo, hi, basis }
 }
 
 const fn linear(suffix: &'static str, sd: f64, lo: f64, hi: f64, basis: &'static str) -> Row {
-    Row { suffix, log: false, sd, lo, hi, basis }
+    Row { suffix, exact: false, log: false, sd, lo, hi, basis }
 }
 
 /// The table, most specific first (the first row whose suffix ends the
@@ -138,6 +146,15 @@ const ROWS: &[Row] = &[
     log("lv.p0", 0.40, 0.25, 6.0, "EDPVR scale, as Eed"),
     log("rv.p0", 0.40, 0.25, 6.0, "EDPVR scale, as Eed"),
     log(".lambda", 0.25, 0.5, 2.5, "EDPVR exponent k ≈ 0.01–0.05 /ml (Klotz 2006)"),
+    // A healthy aortic valve's resistance is nil (or nearly): a stenosis adds
+    // to it, so it moves on a linear axis from the healthy value upwards.
+    linear(
+        "av.resistance",
+        0.05,
+        0.0,
+        0.5,
+        "aortic stenosis: a mean gradient ≥ 40 mmHg at ≈ 250 ml/s of systolic flow is ≥ 0.16 mmHg·s/ml (Baumgartner 2017)",
+    ),
     log(
         "ao.compliance",
         0.30,
@@ -146,10 +163,25 @@ const ROWS: &[Row] = &[
         "total arterial compliance 1–2 ml/mmHg, lower with age and hypertension (Chemla 1998)",
     ),
     log("sa.compliance", 0.30, 0.25, 2.5, "arterial compliance, as the aorta's"),
+    // Ursino's peripheral arterial compartment holds most of its arterial
+    // compliance (3.72 of 4.0 ml/mmHg): it stiffens with the large arteries.
+    log_exact("p.compliance", 0.30, 0.25, 2.5, "peripheral arterial compliance, as the aorta's"),
+    log(
+        "sa_p.resistance",
+        0.35,
+        0.5,
+        3.0,
+        "proximal aortic characteristic impedance, raised up to ×2–3 in systolic hypertension (Mitchell 2003)",
+    ),
     log(".compliance", 0.30, 0.3, 3.0, "vessel compliance, ±30 %"),
     log(".resistance", 0.30, 0.3, 5.0, "resistance, ±30 %"),
     log("_basal", 0.35, 0.2, 5.0, "reflex effector's basal value, as its target"),
 ];
+
+/// The first row of the table that covers `path`.
+fn row_for(path: &str) -> Option<&'static Row> {
+    ROWS.iter().find(|r| if r.exact { path == r.suffix } else { path.ends_with(r.suffix) })
+}
 
 /// The generic prior of any other positive parameter.
 const GENERIC: Row = log("", 0.5, 0.1, 10.0, "no specific knowledge: a factor of 1.6 either way");
@@ -159,7 +191,7 @@ const GENERIC: Row = log("", 0.5, 0.1, 10.0, "no specific knowledge: a factor of
 /// the parameter cannot have one (a signed parameter with no linear row, or
 /// a log row on a healthy value that is not positive).
 pub fn prior_for(path: &str, healthy: f64, allowed_min: f64, allowed_max: f64) -> Option<Prior> {
-    let row = ROWS.iter().find(|r| path.ends_with(r.suffix)).unwrap_or(&GENERIC);
+    let row = row_for(path).unwrap_or(&GENERIC);
     if !healthy.is_finite() {
         return None;
     }
@@ -236,7 +268,7 @@ pub fn widen_to_filling_pressure(
 
 /// Whether `path` may be fitted on a linear axis (it may be zero or negative).
 pub fn has_linear_prior(path: &str) -> bool {
-    ROWS.iter().find(|r| path.ends_with(r.suffix)).is_some_and(|r| !r.log)
+    row_for(path).is_some_and(|r| !r.log)
 }
 
 /// A target's typical measurement error (one SD, in the metric's unit), for

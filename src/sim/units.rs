@@ -85,6 +85,13 @@ pub fn mosteller_bsa_m2(height_cm: f64, weight_kg: f64) -> f64 {
     (height_cm * weight_kg / 3600.0).sqrt()
 }
 
+/// Pulmonary wedge (mean left-atrial) pressure \[mmHg\] estimated from the
+/// Doppler ratio E/e′ of early mitral inflow to early annular velocity, by
+/// Nagueh et al. (1997): PCWP = 1.24 · E/e′ + 1.9.
+pub fn wedge_from_e_over_e_prime_mmhg(ratio: f64) -> f64 {
+    1.24f64.mul_add(ratio, 1.9)
+}
+
 /// Cardiac output \[L/min\] from the cardiac index \[L/min/m²\] and the BSA \[m²\].
 pub fn cardiac_output_from_index(index_l_min_m2: f64, bsa_m2: f64) -> f64 {
     index_l_min_m2 * bsa_m2
@@ -292,5 +299,8 @@ mod clinical_tests {
         assert!((teichholz_volume_ml(5.0) - 118.243_243).abs() < 1e-5, "{}", teichholz_volume_ml(5.0));
         assert!((mosteller_bsa_m2(170.0, 70.0) - 1.818_118).abs() < 1e-5, "{}", mosteller_bsa_m2(170.0, 70.0));
         assert!((cardiac_output_from_index(2.5, 2.0) - 5.0).abs() < 1e-12);
+        // E/e′ 15 (the guidelines' "raised filling pressure" cut-off): 1.24·15 + 1.9 = 20.5 mmHg.
+        assert!((wedge_from_e_over_e_prime_mmhg(15.0) - 20.5).abs() < 1e-12);
+        assert!((wedge_from_e_over_e_prime_mmhg(8.0) - 11.82).abs() < 1e-12);
     }
 }
