@@ -120,33 +120,9 @@ fn bench_step(c: &mut Criterion) {
 
 criterion_group!(benches, bench_step);
 
-/// The C baseline, built into the target directory; `None` (with a note on
-/// stderr) if it cannot be built.
-fn c_baseline() -> Option<std::path::PathBuf> {
-    let source = std::env::var("SIX_GS_C")
-        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/benches/c/six_gs.c").to_string());
-    let out = common::target_dir().join("six_gs");
-    let built = std::process::Command::new("gcc")
-        .args(["-O3", "-march=native", "-o"])
-        .arg(&out)
-        .arg(&source)
-        .arg("-lm")
-        .status();
-    match built {
-        Ok(status) if status.success() => Some(out),
-        other => {
-            eprintln!("C baseline {source} not built ({other:?}); the table has no C row");
-            None
-        }
-    }
-}
-
 /// One run of the C baseline over `beats` beats: its ns/step.
 fn c_ns_per_step(binary: &std::path::Path, beats: u64) -> Option<f64> {
-    let out = std::process::Command::new(binary).args([format!("{DT:e}"), beats.to_string()]).output().ok()?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let json: serde_json::Value = serde_json::from_str(text.trim()).ok()?;
-    json.get("ns_per_step")?.as_f64()
+    common::c_run(binary, DT, beats)?.get("ns_per_step")?.as_f64()
 }
 
 /// Timed runs per case (best of).
@@ -159,7 +135,7 @@ const RUN_BEATS: u64 = 100;
 /// its own back-to-back C figure (the ratio uses that one: on a shared machine
 /// the load changes between cases).
 fn summary() {
-    let c = c_baseline();
+    let c = common::c_baseline("six_gs", "SIX_GS_C");
     let mut c_best_overall = f64::INFINITY;
     let mut text = format!(
         "# Step benchmark (`cargo bench --no-default-features --bench step`)\n\n\

@@ -92,3 +92,32 @@ pub fn best_analysed_ns(models: &[&str], ready: fn(&str) -> haemolab::sim::Simul
         })
         .collect()
 }
+
+/// A hand-written C baseline (`benches/c/STEM.c`, or the path in the
+/// environment variable `env`), built with `gcc -O3 -march=native` into the
+/// target directory; `None` (with a note on stderr) if it cannot be built.
+#[allow(dead_code)]
+pub fn c_baseline(stem: &str, env: &str) -> Option<std::path::PathBuf> {
+    let source = std::env::var(env).unwrap_or_else(|_| format!("{}/benches/c/{stem}.c", env!("CARGO_MANIFEST_DIR")));
+    let out = target_dir().join(stem);
+    let built = std::process::Command::new("gcc")
+        .args(["-O3", "-march=native", "-o"])
+        .arg(&out)
+        .arg(&source)
+        .arg("-lm")
+        .status();
+    match built {
+        Ok(status) if status.success() => Some(out),
+        other => {
+            eprintln!("C baseline {source} not built ({other:?}); the table has no C row");
+            None
+        }
+    }
+}
+
+/// One run of a C baseline (`BINARY DT BEATS`, one JSON line out): its JSON.
+#[allow(dead_code)]
+pub fn c_run(binary: &std::path::Path, dt: f64, beats: u64) -> Option<serde_json::Value> {
+    let out = std::process::Command::new(binary).args([format!("{dt:e}"), beats.to_string()]).output().ok()?;
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).ok()
+}

@@ -42,7 +42,7 @@
 use std::collections::BTreeMap;
 
 use super::elements::CompartmentLaw;
-use super::network::{HeartSide, Network, State};
+use super::network::{CouplingReadout, HeartSide, Network, State};
 use super::schemes::{LANES, StepReport, StepRow};
 
 /// Default periodic-steady-state tolerance (relative volume change per beat).
@@ -470,6 +470,8 @@ struct Sample<'a> {
     open: &'a [bool],
     time: f64,
     activation: f64,
+    /// The couplings' read-out, if recorded with the step (else read from the network).
+    coupling: Option<CouplingReadout>,
 }
 
 impl<'a> Sample<'a> {
@@ -481,6 +483,7 @@ impl<'a> Sample<'a> {
             open: &state.open,
             time: state.time,
             activation: state.activation,
+            coupling: None,
         }
     }
 
@@ -493,6 +496,7 @@ impl<'a> Sample<'a> {
             open: &row.open[..m.min(LANES)],
             time: row.time,
             activation: row.activation,
+            coupling: Some(row.coupling),
         }
     }
 }
@@ -738,7 +742,13 @@ impl BeatAnalyzer {
         if let Some(row) = before.last() {
             self.prev_volumes.copy_from_slice(&row.volumes[..n]);
         }
-        self.record_sample(network, &Sample::of_row(closing?, n, m), last)
+        // The step that starts a beat reads the couplings from the network,
+        // as a single step does: between its two halves the beat's end
+        // solves the septum at the EDVs (the relaxed EDP), so the second
+        // half's read-out solves it again, and that solve is the warm start
+        // of the next step.
+        let closing = Sample { coupling: None, ..Sample::of_row(closing?, n, m) };
+        self.record_sample(network, &closing, last)
     }
 
     fn record_sample(&mut self, network: &Network, state: &Sample<'_>, report: StepReport) -> Option<BeatSummary> {
@@ -1106,7 +1116,7 @@ impl CouplingTracker {
         if !network.has_couplings() {
             return;
         }
-        let r = network.coupling_readout(state.volumes, state.activation);
+        let r = state.coupling.unwrap_or_else(|| network.coupling_readout(state.volumes, state.activation));
         if let Some(v) = r.septum_volume {
             let (lo, hi) = self.septum.unwrap_or((v, v));
             self.septum = Some((lo.min(v), hi.max(v)));

@@ -46,7 +46,9 @@ pub use posture::{
 };
 pub use pressure_boundary::PressureBoundary;
 pub use resistor::Resistor;
-pub use septal_coupling::{SEPTUM_MAX_ITERATIONS, SEPTUM_TOLERANCE_ML, SeptalCoupling, SeptumCache, SeptumSolution};
+pub use septal_coupling::{
+    SEPTUM_MAX_ITERATIONS, SEPTUM_TOLERANCE_ML, SeptalCoupling, SeptumCache, SeptumSolution, WarmStart,
+};
 pub use valve::Valve;
 
 use serde::{Deserialize, Serialize};

@@ -225,6 +225,59 @@ pub struct SeptumCache {
     iterations: AtomicU64,
 }
 
+/// V_spt ≈ V_spt,last + ∂V_spt/∂V_lv·ΔV_lv + ∂V_spt/∂V_rv·ΔV_rv + ∂V_spt/∂e·Δe
+/// from `last` = (root, V_lv, V_rv, e, sensitivities); the last root if that
+/// is not finite (no solve yet).
+#[inline(always)]
+fn prediction(last: &[f64; 7], v_left: f64, v_right: f64, e: f64) -> f64 {
+    let x = last[0];
+    let guess = x + last[4] * (v_left - last[1]) + last[5] * (v_right - last[2]) + last[6] * (e - last[3]);
+    if guess.is_finite() { guess } else { x }
+}
+
+/// What a solve stores as the next warm start, if all of it is finite.
+#[inline(always)]
+fn storable(solution: &SeptumSolution, v_left: f64, v_right: f64, e: f64) -> Option<[f64; 7]> {
+    let [a, b, c] = solution.sensitivity;
+    let values = [solution.volume, v_left, v_right, e, a, b, c];
+    // One test for all seven: their sum is finite only if each is (a sum
+    // of finite values overflows only past 1e308, and then the old warm
+    // start is kept, which is harmless).
+    values.iter().sum::<f64>().is_finite().then_some(values)
+}
+
+/// A [`SeptumCache`] as plain numbers ([`SeptumCache::load`]): the same
+/// prediction, solve and record on locals, so a batch loop gives the bits of
+/// step-by-step solves through the cache.
+#[derive(Clone, Copy, Debug)]
+pub struct WarmStart {
+    last: [f64; 7],
+    solves: u64,
+    iterations: u64,
+}
+
+impl WarmStart {
+    /// [`SeptumCache::solve`] on the locals.
+    #[inline(always)]
+    pub fn solve(
+        &mut self,
+        septum: &SeptalCoupling,
+        left: &ElastanceChamber,
+        right: &ElastanceChamber,
+        v_left: f64,
+        v_right: f64,
+        e: f64,
+    ) -> SeptumSolution {
+        let solution = septum.solve(left, right, v_left, v_right, e, prediction(&self.last, v_left, v_right, e));
+        if let Some(values) = storable(&solution, v_left, v_right, e) {
+            self.last = values;
+        }
+        self.solves = self.solves.wrapping_add(1);
+        self.iterations = self.iterations.wrapping_add(u64::from(solution.iterations));
+        solution
+    }
+}
+
 impl Clone for SeptumCache {
     fn clone(&self) -> Self {
         let copy = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
@@ -261,23 +314,13 @@ impl SeptumCache {
     /// The predicted root for new inputs (the last root if that is all there is).
     #[inline]
     pub fn predict(&self, v_left: f64, v_right: f64, e: f64) -> f64 {
-        let x = self.get(0);
-        let guess = x
-            + self.get(4) * (v_left - self.get(1))
-            + self.get(5) * (v_right - self.get(2))
-            + self.get(6) * (e - self.get(3));
-        if guess.is_finite() { guess } else { x }
+        prediction(&std::array::from_fn(|k| self.get(k)), v_left, v_right, e)
     }
 
     /// Stores a root with its inputs and counts its solve.
     #[inline]
     pub fn record(&self, solution: &SeptumSolution, v_left: f64, v_right: f64, e: f64) {
-        let [a, b, c] = solution.sensitivity;
-        let values = [solution.volume, v_left, v_right, e, a, b, c];
-        // One test for all seven: their sum is finite only if each is (a sum
-        // of finite values overflows only past 1e308, and then the old warm
-        // start is kept, which is harmless).
-        if values.iter().sum::<f64>().is_finite() {
+        if let Some(values) = storable(solution, v_left, v_right, e) {
             for (slot, v) in self.last.iter().zip(values) {
                 slot.store(v.to_bits(), Ordering::Relaxed);
             }
@@ -287,6 +330,24 @@ impl SeptumCache {
         let bump = |a: &AtomicU64, by: u64| a.store(a.load(Ordering::Relaxed).wrapping_add(by), Ordering::Relaxed);
         bump(&self.solves, 1);
         bump(&self.iterations, u64::from(solution.iterations));
+    }
+
+    /// The warm start and counters as plain numbers, for a batch loop to keep
+    /// in locals ([`WarmStart`]; [`Self::store`] puts them back).
+    #[inline]
+    pub fn load(&self) -> WarmStart {
+        let (solves, iterations) = self.counts();
+        WarmStart { last: std::array::from_fn(|k| self.get(k)), solves, iterations }
+    }
+
+    /// Takes the warm start and counters of [`Self::load`], as a batch loop left them.
+    #[inline]
+    pub fn store(&self, w: &WarmStart) {
+        for (slot, v) in self.last.iter().zip(w.last) {
+            slot.store(v.to_bits(), Ordering::Relaxed);
+        }
+        self.solves.store(w.solves, Ordering::Relaxed);
+        self.iterations.store(w.iterations, Ordering::Relaxed);
     }
 
     /// Solves `septum` from the predicted root ([`Self::predict`]) and

@@ -20,7 +20,7 @@ use super::elements::{
     CompartmentLaw, ConnectionLaw, CouplingLaw, Edpvr, ElastanceChamber, InertialResistor, InertialValve, Pericardium,
     SeptalCoupling,
 };
-use super::network::{Network, State};
+use super::network::{CouplingReadout, Network, State};
 
 pub use rk4_events::Rk4Workspace;
 
@@ -120,7 +120,11 @@ impl Integrator {
         let no_rows = &mut Vec::new();
         let batch = match self.scheme {
             Scheme::GaussSeidel => {
-                run_fixed_dispatch::<false, false>(network, self.kernel.prepare(network), state, dt, steps, no_rows)
+                let kernel = self.kernel.prepare(network);
+                match run_coupled_dispatch::<false>(network, kernel, state, dt, steps, no_rows) {
+                    Some(run) => Some(run),
+                    None => run_fixed_dispatch::<false, false>(network, kernel, state, dt, steps, no_rows),
+                }
             }
             Scheme::Jacobi => {
                 run_fixed_dispatch::<true, false>(network, self.kernel.prepare(network), state, dt, steps, no_rows)
@@ -148,10 +152,12 @@ impl Integrator {
     /// numbers — what the state holds after it — appended to `rows` (cleared
     /// first), for the beat analysis to read
     /// ([`crate::sim::beat::BeatAnalyzer::record_rows`]). Returns the
-    /// report of the last step taken; `None` (nothing done) where the batch
-    /// kernel does not take the model (RK4, couplings, inertia, more than
+    /// report of the last step taken; `None` (nothing done) where the rows
+    /// cannot hold the model or its laws move between steps (RK4, more than
     /// [`LANES`] compartments or connections, Voigt chambers, controllers):
-    /// step those one at a time.
+    /// step those one at a time. The coupled models (couplings, external
+    /// pressures, inertial connections) have a batch form of their own for
+    /// Gauss–Seidel ([`CoupledKernel`]).
     pub fn run_recorded(
         &mut self,
         network: &Network,
@@ -170,7 +176,10 @@ impl Integrator {
         }
         let (_, fired) = match self.scheme {
             Scheme::Jacobi => run_fixed_dispatch::<true, true>(network, kernel, state, dt, steps, rows)?,
-            _ => run_fixed_dispatch::<false, true>(network, kernel, state, dt, steps, rows)?,
+            _ => match run_coupled_dispatch::<true>(network, kernel, state, dt, steps, rows) {
+                Some(run) => run,
+                None => run_fixed_dispatch::<false, true>(network, kernel, state, dt, steps, rows)?,
+            },
         };
         Some(StepReport { dt, beat_started: fired.is_some(), beat_fraction: fired.unwrap_or(1.0) })
     }
@@ -193,6 +202,9 @@ pub struct StepRow {
     pub time: f64,
     /// Activation after the step.
     pub activation: f64,
+    /// What the couplings show after the step (the septum's volume, the
+    /// pericardial pressure), for a model with couplings; default otherwise.
+    pub coupling: CouplingReadout,
 }
 
 /// What [`Integrator::run`] did.
@@ -239,6 +251,9 @@ struct Kernel {
     /// The batch form ([`Integrator::run`]), for reducible models of at most
     /// [`LANES`] compartments and connections.
     fixed: Option<FixedKernel>,
+    /// The batch form of a coupled model ([`Integrator::run`]), for at most
+    /// [`LANES`] compartments and connections, one septum and one pericardium.
+    coupled_fixed: Option<Box<CoupledKernel>>,
     /// Models with Voigt chambers or controllers: every law is read from the
     /// network each step ([`element_step`]), since a controller changes them.
     element: bool,
@@ -393,7 +408,7 @@ impl SingleGaussian {
 /// (Rows rather than columns: LLVM vectorises a column loop, whose 16-byte
 /// loads of volumes just written by 8-byte stores can miss store-to-load
 /// forwarding; it was no faster here.)
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct PressureRow {
     ees: f64,
     vd: f64,
@@ -696,6 +711,10 @@ impl Kernel {
         };
         self.fixed =
             if self.mixed.is_empty() && !self.element { FixedKernel::build(network, &self.links) } else { None };
+        self.coupled_fixed = match &self.coupled {
+            Some(c) if !self.element => CoupledKernel::build(network, c, &self.links, &self.mixed).map(Box::new),
+            _ => None,
+        };
         self.built = true;
     }
 
@@ -1160,6 +1179,301 @@ fn flows_fixed<const MODES: bool>(
     }
 }
 
+/// A connection of [`CoupledKernel`]: what its flow update is.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+enum CoupledFlow {
+    /// Q = G(ΔP)·ΔP ([`algebraic_flow`]).
+    #[default]
+    Algebraic,
+    /// [`InertialValve::competent_step`] with (R, 1/L).
+    Valve,
+    /// Q + δt·(ΔP − R·Q)·(1/L).
+    Resistor,
+    /// A leaking inertial valve: the element's own step (`Kernel::mixed`).
+    Leaky,
+}
+
+/// The batch form of a coupled model (Smith's: a septum, a pericardium, a
+/// thoracic pressure, inertial valves) of at most [`LANES`] compartments and
+/// connections: [`CoupledPressures`] and [`mixed_flows`] on fixed-size
+/// arrays with `u8` indices masked into them, so [`run_coupled`] keeps the
+/// state in locals. The same laws and the same operations in the same order
+/// as the step-by-step kernel ([`gauss_seidel::step`] on [`CoupledPressures`]
+/// and [`mixed_flows`]), so the same numbers; the septum's warm start is kept
+/// in locals ([`WarmStart`](super::elements::WarmStart)) and written back to the network after the run.
+#[derive(Clone, Debug)]
+struct CoupledKernel {
+    compartments: usize,
+    connections: usize,
+    vessels: usize,
+    vessel_at: [u8; LANES],
+    vessel_elastance: [f64; LANES],
+    vessel_v0: [f64; LANES],
+    own: usize,
+    own_at: [u8; LANES],
+    own_row: [PressureRow; LANES],
+    /// The septum: (its position in [`Network::coupling_parts`], left, right, laws).
+    septum: Option<(usize, u8, u8, SeptalCoupling, ElastanceChamber, ElastanceChamber)>,
+    /// The pericardium: (members, member count, sac, P_ext passed on).
+    pericardium: Option<([u8; LANES], usize, Pericardium, f64)>,
+    externals: usize,
+    external_at: [u8; LANES],
+    external_pressure: [f64; LANES],
+    from: [u8; LANES],
+    to: [u8; LANES],
+    kind: [CoupledFlow; LANES],
+    /// Algebraic connections: [`Link`]'s conductances and mode.
+    g_forward: [f64; LANES],
+    g_back: [f64; LANES],
+    always_open: [bool; LANES],
+    /// Inertial connections: R and 1/L.
+    resistance: [f64; LANES],
+    inverse_inertance: [f64; LANES],
+    /// Leaking inertial valves, by connection (`None` elsewhere).
+    leaky: Vec<Option<InertialValve>>,
+}
+
+impl CoupledKernel {
+    /// The batch form, if the model fits it (see the type's doc): at most
+    /// [`LANES`] compartments and connections, at most one septum, then at
+    /// most one pericardium (the order [`CoupledPressures`] evaluates them in).
+    fn build(network: &Network, c: &CoupledPressures, links: &[Link], mixed: &[MixedLink]) -> Option<CoupledKernel> {
+        let (n, m) = (network.compartment_count(), network.connection_count());
+        if n > LANES || m > LANES || links.len() != m || (!mixed.is_empty() && mixed.len() != m) {
+            return None;
+        }
+        let at = |i: u32| u8::try_from(i).ok().filter(|&i| usize::from(i) < n);
+        let mut k = CoupledKernel {
+            compartments: n,
+            connections: m,
+            vessels: c.vessels.len(),
+            vessel_at: [0; LANES],
+            vessel_elastance: [0.0; LANES],
+            vessel_v0: [0.0; LANES],
+            own: c.own.len(),
+            own_at: [0; LANES],
+            own_row: [PressureRow::default(); LANES],
+            septum: None,
+            pericardium: None,
+            externals: c.external.len(),
+            external_at: [0; LANES],
+            external_pressure: [0.0; LANES],
+            from: [0; LANES],
+            to: [0; LANES],
+            kind: [CoupledFlow::Algebraic; LANES],
+            g_forward: [0.0; LANES],
+            g_back: [0.0; LANES],
+            always_open: [false; LANES],
+            resistance: [0.0; LANES],
+            inverse_inertance: [0.0; LANES],
+            leaky: vec![None; m],
+        };
+        if k.vessels > LANES || k.own > LANES || k.externals > LANES {
+            return None;
+        }
+        for (s, &(i, elastance, v0)) in c.vessels.iter().enumerate() {
+            (k.vessel_at[s], k.vessel_elastance[s], k.vessel_v0[s]) = (at(i)?, elastance, v0);
+        }
+        for (s, &(i, row)) in c.own.iter().enumerate() {
+            (k.own_at[s], k.own_row[s]) = (at(i)?, row);
+        }
+        for coupling in &c.couplings {
+            match coupling {
+                ReducedCoupling::Septum { position, left, right, septum, left_wall, right_wall } => {
+                    // One septum, evaluated before any pericardium.
+                    if k.septum.is_some() || k.pericardium.is_some() {
+                        return None;
+                    }
+                    network.septum_cache(*position)?;
+                    let walls = (septum.clone(), left_wall.clone(), right_wall.clone());
+                    k.septum = Some((*position, at(*left)?, at(*right)?, walls.0, walls.1, walls.2));
+                }
+                ReducedCoupling::Pericardium { members, sac, external } => {
+                    if k.pericardium.is_some() || members.len() > LANES {
+                        return None;
+                    }
+                    let mut at_members = [0; LANES];
+                    for (slot, &i) in at_members.iter_mut().zip(members) {
+                        *slot = at(i)?;
+                    }
+                    k.pericardium = Some((at_members, members.len(), sac.clone(), *external));
+                }
+            }
+        }
+        for (s, &(i, x)) in c.external.iter().enumerate() {
+            (k.external_at[s], k.external_pressure[s]) = (at(i)?, x);
+        }
+        for (j, link) in links.iter().enumerate() {
+            (k.from[j], k.to[j]) = (at(link.from)?, at(link.to)?);
+            (k.g_forward[j], k.g_back[j], k.always_open[j]) = (link.g_forward, link.g_back, link.always_open);
+            let Some(MixedLink::Inertial { law, .. }) = mixed.get(j) else { continue };
+            match law {
+                &InertialLaw::Valve { resistance, inverse_inertance } => {
+                    k.kind[j] = CoupledFlow::Valve;
+                    (k.resistance[j], k.inverse_inertance[j]) = (resistance, inverse_inertance);
+                }
+                &InertialLaw::Resistor { resistance, inverse_inertance } => {
+                    k.kind[j] = CoupledFlow::Resistor;
+                    (k.resistance[j], k.inverse_inertance[j]) = (resistance, inverse_inertance);
+                }
+                InertialLaw::LeakyValve(valve) => {
+                    k.kind[j] = CoupledFlow::Leaky;
+                    *k.leaky.get_mut(j)? = Some(valve.clone());
+                }
+            }
+        }
+        Some(k)
+    }
+}
+
+/// `steps` Gauss–Seidel steps of a coupled model on local copies of the
+/// state ([`CoupledKernel`]): per step the beat clock and activation, the
+/// volumes moved connection by connection, the pressures in the order of
+/// [`CoupledPressures::compute`] (vessels, other own laws, the septum's
+/// solve, the pericardium, the external pressures) and the flows in that of
+/// [`mixed_flows`] — the operations of [`gauss_seidel::step`], so the same
+/// numbers. With `RECORD`, each step's numbers are appended to `rows` (with
+/// the septum's volume and the pericardial pressure the step computed,
+/// what [`Network::coupling_readout`] reads after it) and the run stops after
+/// the first step that starts a beat.
+#[inline(never)]
+fn run_coupled<const RECORD: bool>(
+    network: &Network,
+    k: &CoupledKernel,
+    caches: (&mut PhaseStepCache, &mut Option<GaussianCache>),
+    state: &mut State,
+    dt: f64,
+    steps: u64,
+    rows: &mut Vec<StepRow>,
+) -> (RunReport, Option<f64>) {
+    let (n, m) = (k.compartments.min(LANES), k.connections.min(LANES));
+    let mut report = RunReport::default();
+    let cache = k.septum.as_ref().and_then(|s| network.septum_cache(s.0));
+    if steps == 0 || (k.septum.is_some() && cache.is_none()) {
+        return (report, None);
+    }
+    let mut warm = cache.map(|c| c.load());
+    let mut v = [0.0; LANES];
+    let mut p = [0.0; LANES];
+    let mut q = [0.0; LANES];
+    let mut open = [true; LANES];
+    v[..n].copy_from_slice(&state.volumes[..n]);
+    p[..n].copy_from_slice(&state.pressures[..n]);
+    q[..m].copy_from_slice(&state.flows[..m]);
+    open[..m].copy_from_slice(&state.open[..m]);
+    let heart_rate = network.heart_rate_bpm();
+    let (phase_step, gaussian) = caches;
+    let dphase = phase_step.get(dt, heart_rate);
+    let mut clock = state.clock;
+    let mut time = state.time;
+    let mut e = state.activation;
+    let mut fired = None;
+    let mut single = gaussian.as_ref().filter(|g| g.more.is_empty()).map(SingleGaussian::new);
+    let mut taken = 0u64;
+    for _ in 0..steps {
+        fired = clock.advance_with(dt, dphase, heart_rate);
+        time += dt;
+        e = match single.as_mut() {
+            Some(g) => g.activation(clock.time_in_beat, clock.beat_period),
+            None => activation(gaussian, network, clock.time_in_beat, clock.beat_period),
+        };
+        for j in 0..m {
+            let moved = dt * q[j];
+            v[lane(k.from[j])] -= moved;
+            v[lane(k.to[j])] += moved;
+        }
+        for c in 0..k.vessels.min(LANES) {
+            let at = lane(k.vessel_at[c]);
+            p[at] = k.vessel_elastance[c] * (v[at] - k.vessel_v0[c]);
+        }
+        for c in 0..k.own.min(LANES) {
+            let at = lane(k.own_at[c]);
+            p[at] = k.own_row[c].pressure(v[at], e);
+        }
+        let mut readout = CouplingReadout::default();
+        if let (Some((_, left, right, septum, left_wall, right_wall)), Some(w)) = (&k.septum, warm.as_mut()) {
+            let (l, r) = (lane(*left), lane(*right));
+            let solution = w.solve(septum, left_wall, right_wall, v[l], v[r], e);
+            p[l] = solution.p_left;
+            p[r] = solution.p_right;
+            readout.septum_volume = Some(solution.volume);
+        }
+        if let Some((members, count, sac, external)) = &k.pericardium {
+            let members = &members[..(*count).min(LANES)];
+            let enclosed: f64 = members.iter().map(|&i| v[lane(i)]).sum();
+            let peri = sac.pressure(enclosed) + external;
+            for &i in members {
+                p[lane(i)] += peri;
+            }
+            readout.pericardial_pressure = Some(peri);
+        }
+        for c in 0..k.externals.min(LANES) {
+            p[lane(k.external_at[c])] += k.external_pressure[c];
+        }
+        for j in 0..m {
+            let drop = p[lane(k.from[j])] - p[lane(k.to[j])];
+            q[j] = match k.kind[j] {
+                CoupledFlow::Algebraic => {
+                    let forward = drop > 0.0;
+                    open[j] = forward | k.always_open[j];
+                    let g = if forward { k.g_forward[j] } else { k.g_back[j] };
+                    g * drop + 0.0
+                }
+                CoupledFlow::Valve => {
+                    InertialValve::competent_step(k.resistance[j], k.inverse_inertance[j], drop, q[j], &mut open[j], dt)
+                }
+                CoupledFlow::Resistor => q[j] + dt * ((drop - k.resistance[j] * q[j]) * k.inverse_inertance[j]),
+                CoupledFlow::Leaky => match k.leaky.get(j) {
+                    Some(Some(valve)) => valve.step(drop, q[j], &mut open[j], dt),
+                    _ => q[j],
+                },
+            };
+        }
+        taken += 1;
+        if RECORD {
+            rows.push(StepRow { volumes: v, pressures: p, flows: q, open, time, activation: e, coupling: readout });
+            if fired.is_some() {
+                break;
+            }
+        }
+    }
+    if let (Some(local), Some(g)) = (single, gaussian.as_mut()) {
+        local.write_back(g);
+    }
+    if let (Some(w), Some(c)) = (warm, cache) {
+        c.store(&w);
+    }
+    report.beats_started = clock.beats.wrapping_sub(state.clock.beats);
+    state.clock = clock;
+    state.time = time;
+    state.activation = e;
+    state.volumes[..n].copy_from_slice(&v[..n]);
+    state.pressures[..n].copy_from_slice(&p[..n]);
+    state.flows[..m].copy_from_slice(&q[..m]);
+    state.open[..m].copy_from_slice(&open[..m]);
+    report.time = taken as f64 * dt;
+    (report, fired)
+}
+
+/// Runs [`run_coupled`] if the model has a [`CoupledKernel`] and the state
+/// is the model's; `None` otherwise.
+#[inline]
+fn run_coupled_dispatch<const RECORD: bool>(
+    network: &Network,
+    kernel: &mut Kernel,
+    state: &mut State,
+    dt: f64,
+    steps: u64,
+    rows: &mut Vec<StepRow>,
+) -> Option<(RunReport, Option<f64>)> {
+    let Kernel { coupled_fixed: Some(k), phase_step, gaussian, .. } = kernel else { return None };
+    let (n, m) = (k.compartments, k.connections);
+    if state.volumes.len() != n || state.pressures.len() != n || state.flows.len() != m || state.open.len() != m {
+        return None;
+    }
+    Some(run_coupled::<RECORD>(network, k, (phase_step, gaussian), state, dt, steps, rows))
+}
+
 /// Dispatches [`run_fixed`] on the model's shape.
 /// `None` if the kernel has no batch form.
 #[inline]
@@ -1283,7 +1597,7 @@ mod tests {
 
     #[test]
     fn batch_run_matches_single_steps_bit_for_bit() {
-        for model in ["single-passive", "single-active", "three", "six", "smith"] {
+        for model in ["single-passive", "single-active", "three", "six", "smith", "smith-2004"] {
             // Also one-step batches against single steps.
             one_step_batches_match(model);
             for scheme in [Scheme::GaussSeidel, Scheme::Jacobi] {
@@ -1315,8 +1629,54 @@ mod tests {
                     assert_eq!(report.beats_started, batch.clock.beats - (beats - report.beats_started));
                 }
                 assert!(beats >= 2, "{model}: the run crosses beat starts ({beats})");
+                let smith = model.starts_with("smith");
                 let fixed = by_run.kernel.fixed.is_some();
-                assert_eq!(fixed, model != "smith", "{model}: batch kernel used where it applies");
+                assert_eq!(fixed, !smith, "{model}: batch kernel used where it applies");
+                let coupled = by_run.kernel.coupled_fixed.is_some();
+                assert_eq!(coupled, smith, "{model}: coupled batch kernel used where it applies");
+            }
+        }
+    }
+
+    /// The coupled batch kernel's recorded rows ([`Integrator::run_recorded`])
+    /// hold each single step's state and the couplings' read-out after it,
+    /// bit for bit, and the septum's warm start ends where single steps leave
+    /// it — on Smith's models and with a leaking inertial valve.
+    #[test]
+    fn coupled_rows_match_single_steps_bit_for_bit() {
+        let mut leaky = presets::model("smith").unwrap();
+        let av = leaky.connections.iter_mut().find(|c| c.name == "av").unwrap();
+        let ConnectionLaw::InertialValve(v) = &mut av.law else { panic!("av is not inertial") };
+        v.set_backflow_factor(30.0);
+        let cases = [presets::model("smith").unwrap(), presets::model("smith-2004").unwrap(), leaky];
+        for netlist in cases {
+            let (network, network_b) = (Network::new(netlist.clone()).unwrap(), Network::new(netlist).unwrap());
+            let (mut one, mut batch) = (network.initial_state(), network_b.initial_state());
+            let (mut by_step, mut by_run) =
+                (Integrator::new(Scheme::GaussSeidel), Integrator::new(Scheme::GaussSeidel));
+            let mut rows = Vec::new();
+            let mut beats = 0;
+            while beats < 2 {
+                let last = by_run.run_recorded(&network_b, &mut batch, 1e-4, 777, &mut rows).unwrap();
+                assert!(!rows.is_empty() && rows.len() <= 777);
+                for (k, row) in rows.iter().enumerate() {
+                    let report = by_step.step(&network, &mut one, 1e-4);
+                    assert_eq!(report.beat_started, k + 1 == rows.len() && last.beat_started);
+                    let (n, m) = (one.volumes.len(), one.flows.len());
+                    let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+                    assert!(same(&row.volumes[..n], &one.volumes) && same(&row.pressures[..n], &one.pressures));
+                    assert!(same(&row.flows[..m], &one.flows) && row.open[..m] == one.open[..]);
+                    assert_eq!(
+                        (row.time.to_bits(), row.activation.to_bits()),
+                        (one.time.to_bits(), one.activation.to_bits())
+                    );
+                    let readout = network.coupling_readout(&one.volumes, one.activation);
+                    assert_eq!(format!("{:?}", row.coupling), format!("{readout:?}"), "read-out at row {k}");
+                }
+                assert_eq!(bits(&one), bits(&batch));
+                let warm = |n: &Network| n.septum_cache(0).map(|c| format!("{:?}", c.load()));
+                assert_eq!(warm(&network), warm(&network_b), "septum warm start");
+                beats += u64::from(last.beat_started);
             }
         }
     }
