@@ -217,9 +217,11 @@ fn against_c(text: &mut String) {
         println!("{name:40} {ns:8.2} ns/step; C smith_gs.c {c_best:7.2} ns/step: ×{:5.2}", ns / c_best);
         let _ = writeln!(text, "| {name} | {ns:.1} | {c_best:.1} | {:.2} |", ns / c_best);
     }
-    // The same computation: the C's last beat beside ours.
-    let mut sim = settled("smith", Scheme::GaussSeidel, 300);
-    let _ = sim.run_beats(1);
+    // The same computation: the C's last beat beside ours, both after the
+    // same number of beats from the model's start (as `haemolab simulate`).
+    let netlist = presets::model("smith").unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(netlist, Scheme::GaussSeidel, DT).unwrap_or_else(|e| panic!("{e}"));
+    sim.run_beats_analysing_last(BEATS).unwrap_or_else(|e| panic!("{e}"));
     if let (Some(json), Some(beat)) = (c_json, sim.last_beat()) {
         let ours = beat.metrics(sim.network());
         let get = |k: &str| ours.get(k).copied().flatten().unwrap_or(f64::NAN);

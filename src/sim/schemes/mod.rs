@@ -112,10 +112,11 @@ impl Integrator {
     /// Advances the state by `steps` steps of `dt` seconds, with the same
     /// results as `steps` calls of [`Self::step`], bit for bit (a zero
     /// pressure's sign aside). For the explicit schemes on a model the batch
-    /// kernel takes, the set-up (cache checks, dφ, the state's layout) is done
-    /// once per call and the steps run on fixed-size local arrays (no bounds
-    /// checks, no loads and stores through the state's vectors); otherwise it
-    /// loops over [`Self::step`].
+    /// kernel takes (and Gauss–Seidel on a coupled model of at most [`LANES`]
+    /// compartments and connections), the set-up (cache checks, dφ, the
+    /// state's layout) is done once per call and the steps run on fixed-size
+    /// local arrays (no bounds checks, no loads and stores through the
+    /// state's vectors); otherwise it loops over [`Self::step`].
     pub fn run(&mut self, network: &Network, state: &mut State, dt: f64, steps: u64) -> RunReport {
         let no_rows = &mut Vec::new();
         let batch = match self.scheme {
@@ -157,7 +158,7 @@ impl Integrator {
     /// [`LANES`] compartments or connections, Voigt chambers, controllers):
     /// step those one at a time. The coupled models (couplings, external
     /// pressures, inertial connections) have a batch form of their own for
-    /// Gauss–Seidel ([`CoupledKernel`]).
+    /// Gauss–Seidel (the coupled kernel, `run_coupled`).
     pub fn run_recorded(
         &mut self,
         network: &Network,
