@@ -79,7 +79,7 @@ impl From<ModelError> for SimError {
 }
 
 /// Steps [`Simulation::run_steps_analysed`] takes at most in one call (its
-/// recorded rows: 220 bytes a step).
+/// recorded rows: 248 bytes a step).
 pub const MAX_ANALYSED_CHUNK: u64 = 1024;
 
 /// What [`Simulation::run_steps_analysed`] did.
