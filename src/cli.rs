@@ -15,6 +15,7 @@
 //! haemolab models
 //! haemolab arteries [NETWORK|FILE.json] [--beats N] [--dx MM] [--junction total|static]
 //!                   [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
+//! haemolab arteries LOOP [--beats N] [--lumped] [same options]
 //! ```
 //! `steady-states` settles every built-in model × scenario as the app does
 //! and writes the states the app opens on ([`crate::sim::steady_states`]).
@@ -233,6 +234,11 @@ const HELP: &str = "haemolab — lumped-parameter circulation simulator
                     [--stiffness X] [--trace SITE]... [--pwv SITE_A:SITE_B]...
                        run a 1D arterial network (no NETWORK: list them) and print
                        pressures and flows at its sites, arrival times and PWV (JSON)
+  haemolab arteries LOOP [--beats N] [--lumped] [same options]
+                       run a closed loop (heart, veins, lungs around a tree; listed
+                       with the networks): the heart's read-outs (CO, EF, root
+                       pressure), the sites' and PWV; --lumped puts the tree's
+                       Windkessel reduction in the tree's place
   haemolab models      list models, scenarios and parameters with units
   haemolab gui         open the desktop app (also: no arguments)
 ";
@@ -1246,8 +1252,10 @@ fn arteries(args: &[String]) -> Result<String, CliError> {
     let mut options = BuildOptions::default();
     let mut traces: Vec<String> = Vec::new();
     let mut pwv: Vec<(String, String)> = Vec::new();
+    let mut lumped = false;
     while let Some(flag) = flags.next_flag() {
         match flag {
+            "--lumped" => lumped = true,
             "--beats" => {
                 let n: u64 = parsed(flag, &flags.value(flag, "a number of beats")?, "a whole number")?;
                 if n == 0 || n > 10_000 {
@@ -1300,8 +1308,20 @@ fn arteries(args: &[String]) -> Result<String, CliError> {
                 file.sites.keys().cloned().collect::<Vec<_>>().join(", ")
             );
         }
+        out.push_str("Closed loops (haemolab arteries LOOP [--lumped]):\n");
+        for name in arteries::closed_loops() {
+            let file = arteries::closed_loop(name).map_err(|e| CliError { message: e.0, code: 1 })?;
+            let _ = writeln!(out, "  {name:<28} network {}, {} bpm", file.network, file.heart_rate_bpm);
+        }
         return Ok(out);
     };
+    if arteries::closed_loops().any(|n| n == network) {
+        let file = arteries::closed_loop(&network).map_err(|e| usage(e.0))?;
+        return closed_loop(&file, &options, beats.unwrap_or(20), lumped, &traces, &pwv);
+    }
+    if lumped {
+        return Err(usage("--lumped needs a closed loop (haemolab arteries lists them)"));
+    }
     let file = if network.ends_with(".json") {
         let text = std::fs::read_to_string(&network).map_err(|e| usage(format!("cannot read {network}: {e}")))?;
         NetworkFile::from_json(&text)
@@ -1414,6 +1434,134 @@ fn arteries(args: &[String]) -> Result<String, CliError> {
                 }));
             }
         }
+        out.insert("traces".into(), list.into());
+    }
+    serde_json::to_string_pretty(&serde_json::Value::Object(out))
+        .map(|s| s + "\n")
+        .map_err(|e| CliError { message: e.to_string(), code: 1 })
+}
+
+/// `haemolab arteries LOOP`: run a closed loop `beats` beats and print the last one's
+/// read-outs as JSON.
+fn closed_loop(
+    file: &crate::sim::arteries::ClosedLoopFile,
+    options: &crate::sim::arteries::BuildOptions,
+    beats: u64,
+    lumped: bool,
+    traces: &[String],
+    pwv: &[(String, String)],
+) -> Result<String, CliError> {
+    use crate::sim::arteries::{ArterialModel, ClosedLoop, readout};
+    use crate::sim::units::{flow_from_si, pressure_from_si};
+    let model = if lumped { ArterialModel::Lumped } else { ArterialModel::Tree };
+    let mut lp = ClosedLoop::new(file, options, model).map_err(|e| usage(e.0))?;
+    let mut pairs: Vec<(String, String)> = pwv.to_vec();
+    if pairs.is_empty()
+        && let Some(pair) = &file.pwv_sites
+    {
+        pairs.push(pair.clone());
+    }
+    let sites = &lp.network().sites;
+    for site in traces.iter().chain(pairs.iter().flat_map(|(a, b)| [a, b])) {
+        if !sites.contains_key(site) {
+            return Err(usage(format!(
+                "no site \"{site}\" in {} (sites: {})",
+                lp.network().name,
+                sites.keys().cloned().collect::<Vec<_>>().join(", ")
+            )));
+        }
+    }
+    if lumped && !traces.is_empty() {
+        return Err(usage("--trace needs the tree (the lumped reduction has no sites)"));
+    }
+    let probes = lp.all_sites();
+    let started = Instant::now();
+    let run = lp.run_beats(beats, &probes).map_err(|e| CliError { message: e.0, code: 1 })?;
+    let wall = started.elapsed().as_secs_f64();
+    let period = file.period();
+    let mut out = serde_json::Map::new();
+    out.insert("loop".into(), file.name.clone().into());
+    out.insert("network".into(), lp.network().name.clone().into());
+    out.insert("arteries".into(), (if lumped { "lumped" } else { "tree" }).into());
+    out.insert("nodes".into(), lp.tree().map_or(0, |t| t.node_count()).into());
+    out.insert("dt_s".into(), json_number(lp.dt()));
+    out.insert("beats".into(), beats.into());
+    out.insert("steps".into(), lp.steps().into());
+    out.insert("wall_s".into(), json_number(wall));
+    out.insert("ms_per_beat".into(), json_number(wall * 1e3 / beats as f64));
+    out.insert("periodic_residual_mmhg".into(), json_number(run.residual_mmhg));
+    out.insert("max_volume_change_per_beat".into(), json_number(run.max_volume_change()));
+    out.insert(
+        "last_beat_volume_change".into(),
+        run.volume_changes.last().map_or(serde_json::Value::Null, |v| json_number(*v)),
+    );
+    out.insert("total_volume_ml".into(), json_number(lp.total_volume()));
+    let v = lp.volumes();
+    out.insert(
+        "volumes_ml".into(),
+        serde_json::json!({ "lv": json_number(v.lv), "rv": json_number(v.rv), "vc": json_number(v.vc),
+            "pa": json_number(v.pa), "pu": json_number(v.pu) }),
+    );
+    let last = run.last().and_then(|s| serde_json::to_value(s).ok()).unwrap_or(serde_json::Value::Null);
+    out.insert("heart".into(), last);
+    if let [.., before, last] = run.summaries.as_slice() {
+        out.insert(
+            "beat_to_beat_change".into(),
+            serde_json::json!({
+                "cardiac_output_l_min": json_number(last.cardiac_output_l_min - before.cardiac_output_l_min),
+                "root_mean_mmhg": json_number(last.root_mean_mmhg - before.root_mean_mmhg),
+                "edv_ml": json_number(last.edv_ml - before.edv_ml),
+            }),
+        );
+    }
+    if let Some(l) = lp.lumped() {
+        out.insert(
+            "lumped".into(),
+            serde_json::json!({
+                "compliance_ml_mmhg": json_number(l.compliance_ml_mmhg),
+                "resistance_mmhg_s_ml": json_number(l.resistance_mmhg_s_ml),
+            }),
+        );
+    }
+    let mut site_readouts = serde_json::Map::new();
+    for (name, _) in &probes {
+        let value = run.site(name, period).and_then(|r| serde_json::to_value(r).ok());
+        site_readouts.insert(name.clone(), value.unwrap_or(serde_json::Value::Null));
+    }
+    if !lumped {
+        out.insert("sites".into(), site_readouts.into());
+        let mut list = Vec::new();
+        for (a, b) in &pairs {
+            let v =
+                run.site(a, period).zip(run.site(b, period)).and_then(|(x, y)| readout::pulse_wave_velocity(&x, &y));
+            let theory = lp
+                .tree()
+                .zip(lp.site(a))
+                .zip(lp.site(b))
+                .and_then(|((tree, pa), pb)| readout::wave_speed_pwv(tree, &run.sites, &pa, &pb));
+            let number = |x: Option<f64>| x.map_or(serde_json::Value::Null, json_number);
+            list.push(
+                serde_json::json!({ "from": a, "to": b, "pwv_m_s": number(v), "pwv_wave_speed_m_s": number(theory) }),
+            );
+        }
+        out.insert("pwv".into(), list.into());
+    }
+    let stride = ((TRACE_INTERVAL_S / lp.dt()).round() as usize).max(1);
+    let mut list = Vec::new();
+    for name in traces {
+        if let Some(tr) = run.sites.traces.iter().find(|t| &t.name == name) {
+            let pick = |x: &[f64], f: fn(f64) -> f64| -> Vec<serde_json::Value> {
+                x.iter().step_by(stride).map(|v| json_number(f(*v))).collect()
+            };
+            list.push(serde_json::json!({
+                "site": name,
+                "t_s": pick(&tr.t, |t| t),
+                "p_mmhg": pick(&tr.p, pressure_from_si),
+                "q_ml_s": pick(&tr.q, flow_from_si),
+            }));
+        }
+    }
+    if !list.is_empty() {
         out.insert("traces".into(), list.into());
     }
     serde_json::to_string_pretty(&serde_json::Value::Object(out))

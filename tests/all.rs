@@ -17,6 +17,8 @@ mod adult_clinical;
 mod architecture;
 #[path = "arteries.rs"]
 mod arteries;
+#[path = "arteries_loop.rs"]
+mod arteries_loop;
 #[path = "batch.rs"]
 mod batch;
 #[path = "budgets.rs"]

@@ -118,6 +118,16 @@ pub fn flow_from_si(m3_per_s: f64) -> f64 {
     m3_per_s / M3_PER_ML
 }
 
+/// Volume ml → m³.
+pub fn volume_to_si(ml: f64) -> f64 {
+    ml * M3_PER_ML
+}
+
+/// Hydraulic conductance m³/(s·Pa) → ml/(s·mmHg) (a 1D vessel end's flow per pressure).
+pub fn conductance_from_si(m3_per_s_pa: f64) -> f64 {
+    m3_per_s_pa * PA_PER_MMHG / M3_PER_ML
+}
+
 /// Volume m³ → ml.
 pub fn volume_from_si(m3: f64) -> f64 {
     m3 / M3_PER_ML

@@ -7,17 +7,23 @@
 //! * [`network`](mod@network): the JSON format, its validation and the tree's connectivity;
 //! * [`tree`]: the grids, the two-step Lax–Wendroff scheme, the characteristic boundary
 //!   relation and its closures (inflow, junction, Windkessel, absorbing);
-//! * [`readout`]: waveforms at sites, beat read-outs, arrival times, pulse-wave velocity.
+//! * [`readout`]: waveforms at sites, beat read-outs, arrival times, pulse-wave velocity;
+//! * [`closed_loop`]: a tree in a closed loop with a beating heart (the thesis's
+//!   six-compartment circulation with a tree for its aorta), or with the tree's lumped
+//!   reduction in its place.
 //!
 //! SI units inside (Pa, m, m³/s); clinical units in the files and the read-outs.
-//! These networks are open-loop (a prescribed inflow or pressure at the root) and live in
-//! their own registry ([`networks`]), apart from the 0D models of the app.
+//! The networks are open-loop (a prescribed inflow or pressure at the root); the closed
+//! loops around them (`assets/arteries/loops/*.json`) have a registry of their own
+//! ([`closed_loops`]). Both live apart from the 0D models of the app.
 
+pub mod closed_loop;
 pub mod network;
 pub mod readout;
 pub mod tree;
 pub mod tube_law;
 
+pub use closed_loop::{ArterialModel, ClosedLoop, ClosedLoopFile};
 pub use network::{JunctionLaw, NetworkFile};
 pub use tree::{ArterialTree, BuildOptions, Probe};
 
@@ -62,4 +68,24 @@ pub fn network(name: &str) -> Result<NetworkFile, ArteryError> {
         ))
     })?;
     NetworkFile::from_json(text)
+}
+
+/// The built-in closed loops: (name, JSON text).
+pub const CLOSED_LOOPS: &[(&str, &str)] =
+    &[("six-adan56", include_str!("../../../assets/arteries/loops/six-adan56.json"))];
+
+/// Names of the built-in closed loops.
+pub fn closed_loops() -> impl Iterator<Item = &'static str> {
+    CLOSED_LOOPS.iter().map(|(name, _)| *name)
+}
+
+/// A built-in closed loop by name, parsed and validated.
+pub fn closed_loop(name: &str) -> Result<ClosedLoopFile, ArteryError> {
+    let (_, text) = CLOSED_LOOPS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        ArteryError::new(format!(
+            "unknown closed loop \"{name}\" (built in: {})",
+            closed_loops().collect::<Vec<_>>().join(", ")
+        ))
+    })?;
+    ClosedLoopFile::from_json(text)
 }

@@ -36,11 +36,11 @@ pub struct SiteTrace {
 }
 
 impl SiteTrace {
-    fn new(name: &str, probe: Probe) -> Self {
+    pub(super) fn new(name: &str, probe: Probe) -> Self {
         Self { name: name.to_string(), probe, t: Vec::new(), p: Vec::new(), q: Vec::new(), a: Vec::new() }
     }
 
-    fn push(&mut self, tree: &ArterialTree) {
+    pub(super) fn push(&mut self, tree: &ArterialTree) {
         let (p, q, a) = tree.sample(&self.probe);
         self.t.push(tree.time());
         self.p.push(p);
@@ -48,7 +48,7 @@ impl SiteTrace {
         self.a.push(a);
     }
 
-    fn clear(&mut self) {
+    pub(super) fn clear(&mut self) {
         self.t.clear();
         self.p.clear();
         self.q.clear();

@@ -51,6 +51,10 @@ const NEWTON_ITERATIONS: usize = 8;
 /// Newton stops when the pressure correction is below this \[Pa\].
 const NEWTON_TOLERANCE_PA: f64 = 1e-9;
 
+/// A closure of the root's inlet: given the root's compatibility relation `Q = a + b P`
+/// (SI) at the new time level, the root's (P \[Pa\], Q \[m³/s\]).
+pub type RootClosure<'a> = dyn FnMut(f64, f64) -> Result<(f64, f64), ArteryError> + 'a;
+
 /// How to build a tree from a file.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BuildOptions {
@@ -153,6 +157,9 @@ pub struct ArterialTree {
     dt_stable: f64,
     steps: u64,
     p_init: f64,
+    /// Flow out of the outlets to their P_out over the last step \[m³/s\] (the
+    /// Crank–Nicolson mean of (P_c − P_out)/R₂; a resistance's boundary flow).
+    outflow: f64,
 }
 
 fn lerp_law(a: &TubeLaw, b: &TubeLaw, w: f64) -> TubeLaw {
@@ -295,6 +302,7 @@ impl ArterialTree {
             dt_stable,
             steps: 0,
             p_init,
+            outflow: 0.0,
         })
     }
 
@@ -417,6 +425,48 @@ impl ArterialTree {
         vessels + capacitors
     }
 
+    /// Sets P_out of every Windkessel and resistance outlet \[Pa\] (a closed loop's venous
+    /// pressure); it acts from the next step on.
+    pub fn set_outlet_pressure(&mut self, pressure: f64) {
+        for o in &mut self.outlets {
+            if let OutletLaw::Windkessel { p_out, .. } = &mut o.law {
+                *p_out = pressure;
+            }
+        }
+    }
+
+    /// Total flow out of the outlets to their P_out over the last step \[m³/s\]: through
+    /// each Windkessel's R₂ the Crank–Nicolson mean ((P_cⁿ + P_cⁿ⁺¹)/2 − P_out)/R₂, the
+    /// one its capacitor's update used; a resistance's boundary flow. Times Δt, it is the
+    /// volume a closed loop's venous compartment receives in that step.
+    pub fn outflow(&self) -> f64 {
+        self.outflow
+    }
+
+    /// Volume compliance of the tree at its current state \[m³/Pa\]: Σ ∫ 2√A/β dx over the
+    /// vessels (trapezoid rule) plus the Windkessels' C — the compliance of its lumped
+    /// (Windkessel) reduction about this state.
+    pub fn compliance(&self) -> f64 {
+        let vessels: f64 = self
+            .vessels
+            .iter()
+            .map(|g| {
+                let c = |j: usize| self.laws[j].area_compliance(self.a[j]);
+                let sum: f64 = (g.start..=g.end()).map(c).sum();
+                g.dx * (sum - 0.5 * (c(g.start) + c(g.end())))
+            })
+            .sum();
+        let capacitors: f64 = self
+            .outlets
+            .iter()
+            .map(|o| match o.law {
+                OutletLaw::Windkessel { c, .. } => c,
+                OutletLaw::Absorbing { .. } => 0.0,
+            })
+            .sum();
+        vessels + capacitors
+    }
+
     /// Flow into the root at the current time \[m³/s\].
     pub fn inlet_flow(&self) -> f64 {
         self.q[self.vessels[self.inlet.vessel].start]
@@ -501,6 +551,18 @@ impl ArterialTree {
     /// One time step. On failure (a closed lumen, a non-finite value, a Courant number
     /// above [`MAX_COURANT`]) the state is left as it was before the step.
     pub fn step(&mut self) -> Result<(), ArteryError> {
+        self.advance(None)
+    }
+
+    /// One time step with the root's inlet closed by `root` instead of the file's inflow:
+    /// given the root's compatibility relation `Q = a + b P` (SI, b > 0) for the new time
+    /// level, it returns the root's (P \[Pa\], Q \[m³/s\]) — the coupling to a 0D heart.
+    /// On failure (of `root` or of the step) the state is left as it was before the step.
+    pub fn step_with_root(&mut self, root: &mut RootClosure<'_>) -> Result<(), ArteryError> {
+        self.advance(Some(root))
+    }
+
+    fn advance(&mut self, root: Option<&mut RootClosure<'_>>) -> Result<(), ArteryError> {
         let t1 = self.t + self.dt;
         for v in 0..self.vessels.len() {
             self.coef[v] = [self.compatibility(v, false), self.compatibility(v, true)];
@@ -508,7 +570,15 @@ impl ArterialTree {
         for v in 0..self.vessels.len() {
             self.interior(v);
         }
-        self.close_inlet(t1)?;
+        match root {
+            None => self.close_inlet(t1)?,
+            Some(solve) => {
+                let v = self.inlet.vessel;
+                let (a, b) = self.coef[v][0];
+                let (p, q) = solve(a, b)?;
+                self.set_boundary(self.vessels[v].start, p, q)?;
+            }
+        }
         for k in 0..self.outlets.len() {
             self.close_outlet(k)?;
         }
@@ -538,10 +608,17 @@ impl ArterialTree {
         std::mem::swap(&mut self.a, &mut self.a_new);
         std::mem::swap(&mut self.q, &mut self.q_new);
         std::mem::swap(&mut self.p, &mut self.p_new);
+        let mut outflow = 0.0;
         for (o, &pc) in self.outlets.iter_mut().zip(&self.pc_new) {
+            let q_end = self.q[self.vessels[o.vessel].end()];
+            outflow += match o.law {
+                OutletLaw::Windkessel { c, r2, p_out, .. } if c > 0.0 => (0.5 * (o.p_c + pc) - p_out) / r2,
+                _ => q_end,
+            };
             o.p_c = pc;
-            o.q_prev = self.q[self.vessels[o.vessel].end()];
+            o.q_prev = q_end;
         }
+        self.outflow = outflow;
         self.t = t1;
         self.steps += 1;
         Ok(())
