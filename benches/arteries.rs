@@ -11,7 +11,9 @@
 //! iteration. The table: best of 5 runs of one simulated beat each, as wall time and as
 //! this thread's CPU time (`/proc/thread-self/schedstat`, which a loaded machine's waiting
 //! does not inflate), also as real-time factor (simulated seconds per wall second); written to
-//! `$CARGO_TARGET_DIR/arteries-bench-report.md` (else `target/`).
+//! `$CARGO_TARGET_DIR/arteries-bench-report.md` (else `target/`). The table's last part is the
+//! closed loop `six-adan56` (the heart, veins and lungs around ADAN56): ms per simulated beat,
+//! best of 3 beats after 2 settling beats, wall and CPU.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -22,7 +24,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, Throughput, criterion_group};
-use haemolab::sim::arteries::{self, ArterialTree, BuildOptions};
+use haemolab::sim::arteries::{self, ArterialModel, ArterialTree, BuildOptions, ClosedLoop};
 
 const NETWORKS: &[&str] = &["adan56", "boileau-aortic-bifurcation"];
 
@@ -93,6 +95,35 @@ fn summary() {
             best_cpu / (n as f64 * nodes as f64),
             best * 1e3,
             period / best
+        );
+    }
+    let _ = writeln!(
+        text,
+        "\n| closed loop | nodes | dt [µs] | steps/beat | ms/beat (wall) | ms/beat (CPU) | ns/node-update (CPU) | × real time |\n|---|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for name in arteries::closed_loops() {
+        let file = arteries::closed_loop(name).unwrap();
+        let mut lp = ClosedLoop::new(&file, &BuildOptions::default(), ArterialModel::Tree).unwrap();
+        lp.run_beats(2, &[]).unwrap();
+        let n = lp.steps_per_beat();
+        let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..3 {
+            let (t0, c0) = (Instant::now(), cpu_ns());
+            for _ in 0..n {
+                black_box(lp.step()).unwrap();
+            }
+            best = best.min(t0.elapsed().as_secs_f64());
+            best_cpu = best_cpu.min(cpu_ns() - c0);
+        }
+        let nodes = lp.tree().unwrap().node_count();
+        let _ = writeln!(
+            text,
+            "| {name} | {nodes} | {:.1} | {n} | {:.0} | **{:.0}** | {:.1} | {:.2} |",
+            lp.dt() * 1e6,
+            best * 1e3,
+            best_cpu * 1e-6,
+            best_cpu / (n as f64 * nodes as f64),
+            file.period() / best
         );
     }
     print!("{text}");
