@@ -8,7 +8,7 @@
 //! * [`tree`]: the grids, the two-step Lax–Wendroff scheme, the characteristic boundary
 //!   relation and its closures (inflow, junction, Windkessel, absorbing);
 //! * [`readout`]: waveforms at sites, beat read-outs, arrival times, pulse-wave velocity;
-//! * [`closed_loop`]: a tree in a closed loop with a beating heart (the thesis's
+//! * [`closed_loop`](mod@closed_loop): a tree in a closed loop with a beating heart (the thesis's
 //!   six-compartment circulation with a tree for its aorta), or with the tree's lumped
 //!   reduction in its place.
 //!
