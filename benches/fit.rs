@@ -59,8 +59,11 @@ fn bench_fit(c: &mut Criterion) {
 
 criterion_group!(benches, bench_fit);
 
+/// A benchmark case: model, patient's name, its targets.
+type Case = (&'static str, &'static str, fn() -> Vec<Target>);
+
 fn summary() {
-    let cases: [(&str, &str, fn() -> Vec<Target>); 4] = [
+    let cases: [Case; 4] = [
         ("smith", "clinic patient", clinic_patient),
         ("ursino", "clinic patient", clinic_patient),
         ("adult", "clinic patient", clinic_patient),

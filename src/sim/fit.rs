@@ -1293,8 +1293,8 @@ impl FitJob {
         self.closure_corrections += 1;
         // The closed loop's read-outs are the open loop's plus a difference
         // that varies slowly with the parameters: its latest value.
-        for i in 0..m {
-            self.closure_bias[i] = closed[i] - p.values[i];
+        for (bias, (c, o)) in self.closure_bias.iter_mut().zip(closed.iter().zip(&p.values)) {
+            *bias = c - o;
         }
         let (r, cost) = self.residuals(&p.values, &p.u);
         self.current = Some(Point { r, cost, ..p });
