@@ -940,7 +940,7 @@ fn fit(args: &[String]) -> Result<String, CliError> {
         }
     }
     let model = model.ok_or_else(|| usage(format!("fit needs --model ({})", presets::model_names().join("|"))))?;
-    let targets = clinical_targets(targets, height_cm, weight_kg)?;
+    let targets = crate::sim::fit::clinical_targets(targets, height_cm, weight_kg).map_err(usage)?;
     if targets.is_empty() {
         return Err(usage("fit needs at least one --target METRIC=VALUE (e.g. --target sbp_mmhg=150)"));
     }
@@ -1031,54 +1031,6 @@ fn fit(args: &[String]) -> Result<String, CliError> {
         set_args,
     };
     serde_json::to_string_pretty(&output).map(|s| s + "\n").map_err(|e| CliError { message: e.to_string(), code: 1 })
-}
-
-/// Clinical inputs as the clinic writes them, turned into the model's
-/// read-outs: `lvidd_cm` (LV internal diameter in diastole) → `edv_ml` by
-/// Teichholz; `ci_l_min_m2` (cardiac index) → `co_l_min` with the BSA by
-/// Mosteller from `--height-cm` and `--weight-kg`; `e_over_e_prime` (the
-/// Doppler E/e′) → `pawp_mmhg` by Nagueh; `ef_percent` → `ef`.
-fn clinical_targets(
-    targets: Vec<Target>,
-    height_cm: Option<f64>,
-    weight_kg: Option<f64>,
-) -> Result<Vec<Target>, CliError> {
-    use crate::sim::units::{
-        cardiac_output_from_index, mosteller_bsa_m2, percent_to_fraction, teichholz_volume_ml,
-        wedge_from_e_over_e_prime_mmhg,
-    };
-    let mut out = Vec::with_capacity(targets.len());
-    for t in targets {
-        let converted = match t.key.as_str() {
-            "lvidd_cm" => {
-                if !(2.0..=10.0).contains(&t.value) {
-                    return Err(usage(format!("lvidd_cm = {} cm is outside [2, 10] cm", t.value)));
-                }
-                Target::new("edv_ml", teichholz_volume_ml(t.value))
-            }
-            "ci_l_min_m2" => {
-                let (Some(h), Some(w)) = (height_cm, weight_kg) else {
-                    return Err(usage("ci_l_min_m2 needs --height-cm and --weight-kg (BSA by Mosteller)"));
-                };
-                if !(100.0..=230.0).contains(&h) || !(20.0..=300.0).contains(&w) {
-                    return Err(usage(format!(
-                        "height {h} cm or weight {w} kg out of range ([100, 230] cm, [20, 300] kg)"
-                    )));
-                }
-                Target::new("co_l_min", cardiac_output_from_index(t.value, mosteller_bsa_m2(h, w)))
-            }
-            "ef_percent" => Target::new("ef", percent_to_fraction(t.value)),
-            "e_over_e_prime" => {
-                if !(3.0..=40.0).contains(&t.value) {
-                    return Err(usage(format!("e_over_e_prime = {} is outside [3, 40]", t.value)));
-                }
-                Target::new("pawp_mmhg", wedge_from_e_over_e_prime_mmhg(t.value))
-            }
-            _ => t,
-        };
-        out.push(converted);
-    }
-    Ok(out)
 }
 
 /// `haemolab batch`: parses its options, runs the rows ([`crate::batch`]), writes the CSV.

@@ -137,3 +137,36 @@ fn cancel_keeps_the_best_model_so_far_and_a_model_change_ends_the_fit() {
     app.apply(None, Command::SetModel("three".into()));
     assert!(!app.is_fitting());
 }
+
+#[test]
+fn the_clinics_own_measurements_are_converted_as_the_command_line_converts_them() {
+    use haemolab::app::state::fit::parse_form;
+    use haemolab::sim::fit::CLINICAL_INPUTS;
+    let clinical = |key: &str| CLINICAL_INPUTS.iter().position(|t| t.key == key).unwrap();
+    let mut app = app("six");
+    // LVIDd 6 cm: Teichholz 7/8.4 · 216 = 180 ml; E/e′ 15: Nagueh 1.24 · 15 + 1.9 = 20.5 mmHg;
+    // CI 2.5 at 180 cm and 80 kg: BSA 2 m², CO 5 L/min.
+    for (key, text) in
+        [("lvidd_cm", "6"), ("e_over_e_prime", "15"), ("ci_l_min_m2", "2,5"), ("height_cm", "180"), ("weight_kg", "80")]
+    {
+        app.fit.form.clinical[clinical(key)] = text.into();
+    }
+    let targets = parse_form(&app.fit.form).unwrap();
+    let get = |k: &str| targets.iter().find(|t| t.key == k).unwrap_or_else(|| panic!("{k}: {targets:?}")).value;
+    assert!((get("edv_ml") - 180.0).abs() < 1e-9 && (get("pawp_mmhg") - 20.5).abs() < 1e-9, "{targets:?}");
+    assert!((get("co_l_min") - 5.0).abs() < 1e-9, "{targets:?}");
+    assert_eq!(targets.len(), 3, "height and weight are not targets: {targets:?}");
+    // The same read-out twice (EDV typed and from LVIDd) and a cardiac index without the BSA are refused.
+    app.fit.form.fields[field("edv_ml")] = "170".into();
+    assert!(parse_form(&app.fit.form).unwrap_err().contains("given twice"));
+    app.fit.form.fields[field("edv_ml")] = String::new();
+    app.fit.form.clinical[clinical("weight_kg")] = String::new();
+    assert!(parse_form(&app.fit.form).unwrap_err().contains("height and weight"));
+    app.fit.form.clinical[clinical("lvidd_cm")] = "12".into();
+    assert!(parse_form(&app.fit.form).unwrap_err().contains("LV diastolic diameter"));
+    // The panel shows the clinical rows.
+    let mut h = harness(app);
+    h.get_by_label("Fit to patient").click();
+    h.run_steps(2);
+    let _ = h.get_by_label("E/e′ (→ wedge, Nagueh)");
+}

@@ -144,6 +144,77 @@ pub const TARGETS: &[TargetKind] = &[
     },
 ];
 
+/// A clinical input that is not itself a read-out: how the clinic writes a
+/// measurement the model shows under another name (converted by
+/// [`clinical_targets`]). `height_cm` and `weight_kg` go with the cardiac index.
+pub const CLINICAL_INPUTS: &[TargetKind] = &[
+    TargetKind {
+        key: "lvidd_cm", label: "LV diastolic diameter (→ EDV, Teichholz)", unit: "cm", min: 2.0, max: 10.0
+    },
+    TargetKind { key: "e_over_e_prime", label: "E/e′ (→ wedge, Nagueh)", unit: "", min: 3.0, max: 40.0 },
+    TargetKind {
+        key: "ci_l_min_m2",
+        label: "Cardiac index (→ CO with the BSA)",
+        unit: "L/min/m²",
+        min: 0.5,
+        max: 10.0,
+    },
+    TargetKind { key: "height_cm", label: "Height (for the BSA)", unit: "cm", min: 100.0, max: 230.0 },
+    TargetKind { key: "weight_kg", label: "Weight (for the BSA)", unit: "kg", min: 20.0, max: 300.0 },
+];
+
+/// Clinical inputs as the clinic writes them, turned into the model's
+/// read-outs: `lvidd_cm` (LV internal diameter in diastole) → `edv_ml` by
+/// Teichholz; `ci_l_min_m2` (cardiac index) → `co_l_min` with the BSA by
+/// Mosteller from `height_cm` and `weight_kg`; `e_over_e_prime` (the Doppler
+/// E/e′) → `pawp_mmhg` by Nagueh; `ef_percent` → `ef`. Other targets pass
+/// unchanged. An input out of its range ([`CLINICAL_INPUTS`]) is an error
+/// naming it.
+pub fn clinical_targets(
+    targets: Vec<Target>,
+    height_cm: Option<f64>,
+    weight_kg: Option<f64>,
+) -> Result<Vec<Target>, String> {
+    use super::units::{
+        cardiac_output_from_index, mosteller_bsa_m2, percent_to_fraction, teichholz_volume_ml,
+        wedge_from_e_over_e_prime_mmhg,
+    };
+    let within = |key: &str, value: f64| -> Result<f64, String> {
+        match CLINICAL_INPUTS.iter().find(|k| k.key == key) {
+            Some(k) if !(k.min..=k.max).contains(&value) => {
+                Err(format!("{key} = {value} is outside [{}, {}] {}", k.min, k.max, k.unit).trim_end().to_string())
+            }
+            _ => Ok(value),
+        }
+    };
+    let mut out = Vec::with_capacity(targets.len());
+    for t in targets {
+        let converted = match t.key.as_str() {
+            "lvidd_cm" => Target::new("edv_ml", teichholz_volume_ml(within("lvidd_cm", t.value)?)),
+            "ci_l_min_m2" => {
+                let (Some(h), Some(w)) = (height_cm, weight_kg) else {
+                    return Err(
+                        "ci_l_min_m2 needs the height and weight (on the command line --height-cm and --weight-kg; BSA by Mosteller)"
+                            .into(),
+                    );
+                };
+                let (h, w) = (within("height_cm", h)?, within("weight_kg", w)?);
+                Target::new(
+                    "co_l_min",
+                    cardiac_output_from_index(within("ci_l_min_m2", t.value)?, mosteller_bsa_m2(h, w)),
+                )
+            }
+            "ef_percent" => Target::new("ef", percent_to_fraction(t.value)),
+            "e_over_e_prime" => {
+                Target::new("pawp_mmhg", wedge_from_e_over_e_prime_mmhg(within("e_over_e_prime", t.value)?))
+            }
+            _ => t,
+        };
+        out.push(converted);
+    }
+    Ok(out)
+}
+
 /// The clinical target of a key, if it is one of [`TARGETS`].
 pub fn target_kind(key: &str) -> Option<&'static TargetKind> {
     TARGETS.iter().find(|t| t.key == key)

@@ -6,7 +6,7 @@ use egui::{RichText, Ui};
 use crate::app::commands::Command;
 use crate::app::state::fit::{parse_form, shown_unit, to_shown, verdict_word};
 use crate::app::view::Pieces;
-use crate::sim::fit::TARGETS;
+use crate::sim::fit::{CLINICAL_INPUTS, TARGETS};
 
 impl Pieces<'_> {
     /// The "Fit to patient" panel.
@@ -29,6 +29,19 @@ impl Pieces<'_> {
                         egui::TextEdit::singleline(text).desired_width(56.0).id_salt(("fit", kind.key)),
                     );
                     ui.label(unit);
+                    ui.end_row();
+                }
+            });
+            ui.label("Or as the clinic writes them (converted as stated):");
+            egui::Grid::new("fit-clinical").num_columns(3).striped(true).show(ui, |ui| {
+                for (kind, text) in CLINICAL_INPUTS.iter().zip(self.fit.form.clinical.iter_mut()) {
+                    ui.label(kind.label)
+                        .on_hover_text(format!("{} — range {}–{} {}", kind.key, kind.min, kind.max, kind.unit));
+                    ui.add_enabled(
+                        !fitting,
+                        egui::TextEdit::singleline(text).desired_width(56.0).id_salt(("fit-clinical", kind.key)),
+                    );
+                    ui.label(kind.unit);
                     ui.end_row();
                 }
             });

@@ -5,7 +5,7 @@
 //! that model. The result is the running simulation with changed
 //! parameters, so it shares, saves, pins and compares like any other.
 
-use crate::sim::fit::{FitJob, FitResult, TARGETS, Target, TargetKind, Verdict};
+use crate::sim::fit::{CLINICAL_INPUTS, FitJob, FitResult, TARGETS, Target, TargetKind, Verdict, clinical_targets};
 use crate::sim::units::{fraction_to_percent, percent_to_fraction};
 
 use super::core::{Core, DT};
@@ -20,12 +20,15 @@ pub const FIT_FRAME_BUDGET_MS: f64 = 12.0;
 pub struct FitForm {
     /// One entry per [`TARGETS`], as typed (EF in %).
     pub fields: Vec<String>,
+    /// One entry per [`CLINICAL_INPUTS`] (LVIDd, E/e′, cardiac index, height,
+    /// weight), as typed.
+    pub clinical: Vec<String>,
 }
 
 impl FitForm {
     /// An empty form.
     pub fn new() -> Self {
-        Self { fields: vec![String::new(); TARGETS.len()] }
+        Self { fields: vec![String::new(); TARGETS.len()], clinical: vec![String::new(); CLINICAL_INPUTS.len()] }
     }
 }
 
@@ -66,6 +69,31 @@ pub fn parse_form(form: &FitForm) -> Result<Vec<Target>, String> {
             ));
         }
         out.push(Target::new(kind.key, value));
+    }
+    // The clinic's own forms, converted as the command line converts them.
+    let (mut height, mut weight) = (None, None);
+    for (kind, text) in CLINICAL_INPUTS.iter().zip(&form.clinical) {
+        let text = text.trim();
+        if text.is_empty() {
+            continue;
+        }
+        let value: f64 =
+            text.replace(',', ".").parse().map_err(|_| format!("{}: \"{text}\" is not a number", kind.label))?;
+        if !value.is_finite() || !(kind.min..=kind.max).contains(&value) {
+            return Err(format!("{} must be within {}–{} {}, got {text}", kind.label, kind.min, kind.max, kind.unit));
+        }
+        match kind.key {
+            "height_cm" => height = Some(value),
+            "weight_kg" => weight = Some(value),
+            key => out.push(Target::new(key, value)),
+        }
+    }
+    let out = clinical_targets(out, height, weight)?;
+    for (i, t) in out.iter().enumerate() {
+        if out[..i].iter().any(|o| o.key == t.key) {
+            let label = TARGETS.iter().find(|k| k.key == t.key).map_or(t.key.as_str(), |k| k.label);
+            return Err(format!("{label} is given twice (directly and from a clinical input): keep one"));
+        }
     }
     if out.is_empty() {
         return Err("type at least one measurement (e.g. systolic and diastolic pressure)".into());
