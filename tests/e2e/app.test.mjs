@@ -500,7 +500,7 @@ try {
 
     // The heart-failure clinic's patient on the reflex model ursino (goal ≤ 5 s in the tab):
     // its computing, timed in a copy as the CLI runs it, and what it costs over frames at the
-    // Fit panel's 12 ms a frame (FIT_FRAME_BUDGET_MS) on a 30 and a 60 fps browser.
+    // Fit panel's 16 ms a frame (FIT_FRAME_BUDGET_MS) on a 30 and a 60 fps browser.
     await check("fitTime() on ursino: the clinic patient (5 targets, reflex closed) converges in the tab (goal ≤ 5 s)", async () => {
       const targets = { sbp_mmhg: 150, dbp_mmhg: 90, hr_bpm: 88, ef: 0.35, edv_ml: 190 };
       const r = await page.evaluate((t) => {
@@ -509,14 +509,14 @@ try {
         window.haemolab.setModel("six");
         return out;
       }, targets);
-      const slices = Math.ceil(r.ms / 12);
+      const slices = Math.ceil(r.ms / 16);
       report.fit_ursino_in_tab = { ms: r.ms, verdict: r.verdict, iterations: r.iterations, evaluations: r.evaluations,
         at_30fps_s: (slices * 1000 / 30) / 1000, at_60fps_s: (slices * 1000 / 60) / 1000 };
       assert(r.verdict === "converged", `verdict ${r.verdict}: ${JSON.stringify(r.targets)}`);
       assert(r.targets.every((x) => x.met), `targets ${JSON.stringify(r.targets)}`);
       assert(r.ms <= 10000, `the fit computed ${r.ms.toFixed(0)} ms in the tab (goal ≤ 5000)`);
       return `computing ${r.ms.toFixed(0)} ms, ${r.iterations} iterations, ${r.evaluations} steady states; ` +
-        `in 12 ms slices ${slices} frames: ${(slices / 30).toFixed(1)} s at 30 fps, ${(slices / 60).toFixed(1)} s at 60 fps (goal ≤ 5 s)`;
+        `in 16 ms slices ${slices} frames: ${(slices / 30).toFixed(1)} s at 30 fps, ${(slices / 60).toFixed(1)} s at 60 fps (goal ≤ 5 s)`;
     });
 
     // The Help panel's documentation links (docs.html#models/NAME.md, docs.html#scenarios.md#NAME):

@@ -12,8 +12,9 @@ use super::core::{Core, DT};
 
 /// Steps a fit takes per frame before the frame timing knows the rate.
 pub const FIT_FRAME_STEPS: u64 = 20_000;
-/// Wall-time budget of a fit in one frame \[ms\].
-pub const FIT_FRAME_BUDGET_MS: f64 = 12.0;
+/// Wall-time budget of a fit in one frame \[ms\]: half a 30 fps frame, as
+/// the Steady-state command's settle, so the frames go on being drawn.
+pub const FIT_FRAME_BUDGET_MS: f64 = 16.0;
 
 /// The form's text for each clinical target (empty: not measured).
 #[derive(Clone, Debug, Default, PartialEq)]
