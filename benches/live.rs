@@ -39,8 +39,7 @@ use criterion::{Criterion, Throughput, criterion_group};
 use haemolab::sim::{Scheme, Simulation, presets};
 
 const DT: f64 = 1e-4;
-/// The app's trace-sample interval in steps.
-const SAMPLE_EVERY: u64 = 10;
+use common::SAMPLE_EVERY;
 /// The benchmarked models.
 const MODELS: &[&str] = &["three", "six", "smith", "ursino", "heldt"];
 const MODES: [&str; 2] = ["per step (step)", "chunked (run_steps_analysed)"];
@@ -64,15 +63,7 @@ fn run(sim: &mut Simulation, steps: u64, mode: usize) {
         }
         return;
     }
-    let mut left = steps;
-    while left > 0 {
-        let chunk = sim.run_steps_analysed(left.min(256), SAMPLE_EVERY);
-        left -= chunk.steps.max(1);
-        black_box(sim.last_beat());
-        if sim.steps().is_multiple_of(SAMPLE_EVERY) {
-            black_box(sim.state().pressures[0]);
-        }
-    }
+    common::live_chunks(sim, steps);
 }
 
 #[inline(never)]

@@ -53,9 +53,6 @@ enum Mode {
     Live,
 }
 
-/// Steps between trace samples in the app's live stepping (1 ms at dt 1e-4 s).
-const SAMPLE_EVERY: u64 = 10;
-
 /// (model, scheme, mode). New cases go at the end (`.ci/bench` names them by index).
 const CASES: &[(&str, Scheme, Mode)] = &[
     ("six", Scheme::GaussSeidel, Mode::Bare),
@@ -96,16 +93,7 @@ fn run(sim: &mut Simulation, steps: u64, mode: Mode) {
             black_box(sim.run_steps_unobserved(steps));
         }
         Mode::Live => {
-            // As benches/live.rs: the app's frame loop, touching the state at each trace sample.
-            let mut left = steps;
-            while left > 0 {
-                let chunk = sim.run_steps_analysed(left.min(256), SAMPLE_EVERY);
-                left -= chunk.steps.max(1);
-                black_box(sim.last_beat());
-                if sim.steps().is_multiple_of(SAMPLE_EVERY) {
-                    black_box(sim.state().pressures[0]);
-                }
-            }
+            common::live_chunks(sim, steps);
         }
     }
 }

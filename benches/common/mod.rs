@@ -44,6 +44,27 @@ pub fn bench_main(measure_only: fn() -> bool, benches: fn(), summary: fn()) {
     summary();
 }
 
+/// The app's trace-sample interval in steps.
+#[allow(dead_code)]
+pub const SAMPLE_EVERY: u64 = 10;
+
+/// `steps` live steps as the app's frame loop takes them: chunks of
+/// `run_steps_analysed` (at most 256 steps, stopping at every trace sample),
+/// touching the state at each sample as the trace recording does.
+#[allow(dead_code)]
+#[inline(never)]
+pub fn live_chunks(sim: &mut haemolab::sim::Simulation, steps: u64) {
+    let mut left = steps;
+    while left > 0 {
+        let chunk = sim.run_steps_analysed(left.min(256), SAMPLE_EVERY);
+        left -= chunk.steps.max(1);
+        std::hint::black_box(sim.last_beat());
+        if sim.steps().is_multiple_of(SAMPLE_EVERY) {
+            std::hint::black_box(sim.state().pressures[0]);
+        }
+    }
+}
+
 /// `steps` steps with the beat analysis (`Simulation::step`), as the app runs them.
 #[allow(dead_code)]
 #[inline(never)]
